@@ -1,0 +1,79 @@
+"""The ``pps-bt`` command.
+
+Subcommands live next to the code they drive: each module in :data:`SUBCOMMANDS` has a
+``register(subparsers)`` function that adds its parser and sets ``func`` (a callable
+``(args) -> int``). Those modules import their heavy dependencies inside the handlers, so
+``pps-bt --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from pps_bt.errors import PPSBTError
+
+__all__ = ["main", "SUBCOMMANDS"]
+
+SUBCOMMANDS: tuple[str, ...] = (
+    "pps_bt.doctor",
+    "pps_bt.demo",
+    "pps_bt.sim.cli",
+    "pps_bt.knowledge.cli",
+    "pps_bt.pps.cli",
+    "pps_bt.control.cli",
+    "pps_bt.planning.cli",
+)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from pps_bt.bench import dumps, run_bench
+
+    print(dumps(run_bench(args.name, quick=args.quick, seed=args.seed, trials=args.trials)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every available subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="pps-bt",
+        description="Safe human-robot handovers on a simulated iCub (behaviour trees, PPS, mink, OMPL).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    bench = sub.add_parser("bench", help="run a benchmark; prints one JSON object last")
+    from pps_bt.bench import BENCHES
+
+    bench.add_argument("name", choices=sorted(BENCHES))
+    bench.add_argument("--quick", action="store_true", help="a run under a minute")
+    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument("--trials", type=int, default=None, help="trials for benchmarks that take them")
+    bench.set_defaults(func=_bench)
+    for name in SUBCOMMANDS:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and name.startswith(exc.name):
+                continue  # that package is not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pps-bt`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except PPSBTError as exc:
+        print(f"pps-bt: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -4,8 +4,9 @@ Forearms: the URDF has 24 fixed frames per forearm, ``{r,l}_forearm_skin_K`` wit
 K in :data:`FOREARM_TAXEL_IDS`; frame K sits at skin taxel 12K+3 with z along the skin
 normal, i.e. exactly the 24 receptive-field centres per forearm of thesis §3.2.3.
 Palms: 5 representative taxels per hand (no URDF frames), in the hand DH frame
-(``{r,l}_hand_dh_frame``), on its z = 0 plane with normal +z; the left hand mirrors the
-right in y. Positions are in metres, in the frame of the moving link that carries them.
+(``{r,l}_hand_dh_frame``), on its z = 0 plane. In both DH frames the fingers point along
++x and the thumb lies at -y; the right palm faces +z and the left palm faces -z (the left
+hand is the right one mirrored through its z = 0 plane), so the left normal is -z. Positions are in metres, in the frame of the moving link that carries them.
 """
 
 from __future__ import annotations
@@ -99,8 +100,8 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
         sign = 1.0 if side == "right" else -1.0
         out = []
         for i, (x, y) in enumerate(PALM_TAXELS_RIGHT_XY):
-            p = T[:3, :3] @ np.array([x, sign * y, 0.0]) + T[:3, 3]
-            out.append(Taxel(f"{s}_palm_{i}", side, "hand", link, p, T[:3, 2], i))
+            p = T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3]
+            out.append(Taxel(f"{s}_palm_{i}", side, "hand", link, p, sign * T[:3, 2], i))
         return tuple(out)
     raise ConfigurationError(f"unknown body part {part!r}: use 'hand' or 'forearm'")
 

@@ -16,6 +16,7 @@ from pps_bt.robot.icub import (
     package_root,
     pinocchio_model,
     robot_spec,
+    robot_xml,
     urdf_path,
     urdf_text,
 )
@@ -38,6 +39,7 @@ __all__ = [
     "package_root",
     "pinocchio_model",
     "robot_spec",
+    "robot_xml",
     "taxels",
     "urdf_path",
     "urdf_text",

@@ -37,6 +37,7 @@ __all__ = [
     "fixed_frame",
     "pinocchio_model",
     "robot_spec",
+    "robot_xml",
 ]
 
 ROBOT_NAME = "iCubGazeboV2_7"
@@ -162,6 +163,55 @@ def fixed_frame(name: str) -> tuple[str, np.ndarray]:
     return link, T
 
 
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return _quat_mul(_quat_mul(q, np.array([0.0, *v])), q * np.array([1, -1, -1, -1]))[1:]
+
+
+def _vec(el: ET.Element, attr: str, default: list[float]) -> np.ndarray:
+    text = el.get(attr)
+    return np.array([float(v) for v in text.split()]) if text else np.array(default, dtype=float)
+
+
+def _flatten_frames(parent: ET.Element) -> None:
+    """Replace every ``<frame>`` under ``parent`` by its children, posed in the parent."""
+    for child in list(parent):
+        _flatten_frames(child)
+    for index, frame in reversed(list(enumerate(parent))):
+        if frame.tag != "frame":
+            continue
+        p_f = _vec(frame, "pos", [0, 0, 0])
+        q_f = _vec(frame, "quat", [1, 0, 0, 0])
+        parent.remove(frame)
+        for offset, child in enumerate(list(frame)):
+            p_c = _vec(child, "pos", [0, 0, 0])
+            q_c = _vec(child, "quat", [1, 0, 0, 0])
+            child.set("pos", " ".join(f"{v:.9g}" for v in p_f + _quat_rotate(q_f, p_c)))
+            child.set("quat", " ".join(f"{v:.9g}" for v in _quat_mul(q_f, q_c)))
+            parent.insert(index + offset, child)
+
+
+def robot_xml(freeze_legs: bool = True) -> str:
+    """MJCF text of :func:`robot_spec`, loadable by dm_control's ``mjcf`` parser.
+
+    MuJoCo writes ``<frame>`` elements for the fused static links, which ``mjcf`` does not
+    know; each is replaced by its children with the frame's pose folded into theirs.
+    """
+    root = ET.fromstring(robot_spec(freeze_legs=freeze_legs).to_xml())
+    _flatten_frames(root)
+    return ET.tostring(root, encoding="unicode")
+
+
 @functools.cache
 def pinocchio_model() -> pinocchio.Model:
     """The full iCub as a pinocchio model (fixed base, 32 revolute joints)."""
@@ -191,6 +241,13 @@ def robot_spec(freeze_legs: bool = True, visual_meshes: bool = True) -> mujoco.M
         for joint in list(spec.joints):
             if joint.name.startswith(LEG_PREFIXES):
                 spec.delete(joint)
+    seen: set[tuple[str, str, tuple[float, ...]]] = set()
+    for geom in list(spec.geoms):
+        # The URDF lists each mesh twice (visual and collision): keep one copy.
+        key = (geom.parent.name, geom.meshname, tuple(np.round([*geom.pos, *geom.quat], 6)))
+        if key in seen:
+            spec.delete(geom)
+        seen.add(key)
     for geom in spec.geoms:
         geom.contype = 0
         geom.conaffinity = 0

@@ -1,0 +1,484 @@
+"""The multiple-Cartesian-point planner of §5.2.3 (Algorithm 3).
+
+Control points, planned top-down, each with OMPL's RRT* (:class:`PointRRTStar`):
+
+1. **hand (EE)**: a global plan from the current hand position to the goal box centre,
+   among the obstacles grown by ``margin_m`` (the arm's radius), inside the hand's
+   workspace map (MODULAR-PLANNER(EE)).
+2. **forearm midpoint (MP)**: obstacles near any EE via point (closer than the EE–MP
+   distance) are grown by a further ``dilation_m`` (DILATE-OBSTACLE); then for every EE
+   segment ``(w_i, w_{i+1})`` a local RRT* takes the MP from its current position to a
+   goal at the EE–MP distance from ``w_{i+1}`` (PICK-VIAPOINT: the forearm direction of
+   the previous via point if free, else the free direction closest to it), inside the
+   MP workspace map and within ``mp_band`` of the EE–MP distance from the EE segment.
+   A local path with intermediate via points pads the EE path with as many points on
+   the segment, at the same length fractions (PAD-VIAPOINT), so all control points have
+   the same number of via points.
+3. **elbow**: placed on the ray EE → MP at the EE–elbow distance (FIND-ELBOW); its via
+   points, its path, and the forearm line EE → elbow swept along every segment (every
+   ``sweep_step_m`` of the hand's motion) are checked against the grown obstacles
+   (CHECK-COLLISION-ELBOW).
+
+A failure of the MP planners (``mp_attempts`` times) or of the elbow check replans from
+the top with a fresh EE tree; everything stops when ``total_time_s`` is spent and the
+result says why. Bad input (NaN, inconsistent boxes, start in collision, goal outside
+the workspace) gives a failed result at once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
+from pps_bt.planning.cost import path_cost
+from pps_bt.planning.errors import SceneError
+from pps_bt.planning.ompl_rrtstar import AABB, PointProblem, PointRRTStar
+from pps_bt.planning.scene import Scene, segment_hits_aabb
+from pps_bt.planning.status import PlanStatus
+from pps_bt.planning.workspace import Workspace, estimate_workspace
+
+__all__ = ["MultiPointConfig", "MultiPointPlan", "MultiPointPlanner"]
+
+FloatArray = npt.NDArray[np.float64]
+P3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MultiPointConfig:
+    """Settings of Algorithm 3.
+
+    Attributes:
+        modular_time_s: time limit of each modular RRT* call [s] (0.1 in the thesis' batch runs).
+        total_time_s: budget of a whole plan, replanning included [s].
+        margin_m: obstacles grown by this for every control point (arm radius) [m].
+        dilation_m: extra growth of obstacles near EE via points for the MP planners [m].
+        mp_band: MP within ``(1 ± mp_band)`` × EE–MP distance of the EE segment.
+        mp_attempts: MP/elbow attempts per EE path before replanning from the top.
+        sweep_step_m: spacing of forearm checks along each segment of the hand [m].
+        refine_ratio: RRT* refines its first solution for this multiple of its time.
+        min_refine_s: RRT* refines at least this long [s].
+        range_m: RRT* extension step [m]; None lets OMPL choose.
+    """
+
+    modular_time_s: float = 0.1
+    total_time_s: float = 2.0
+    margin_m: float = 0.03
+    dilation_m: float = 0.02
+    mp_band: float = 0.35
+    mp_attempts: int = 2
+    sweep_step_m: float = 0.02
+    refine_ratio: float = 2.0
+    min_refine_s: float = 0.003
+    range_m: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("modular_time_s", "total_time_s", "sweep_step_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise SceneError(f"{name}={v} must be a positive finite number")
+        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise SceneError(f"{name}={v} must be >= 0")
+        if not 0.0 < self.mp_band < 1.0:
+            raise SceneError(f"mp_band={self.mp_band} must lie in (0, 1)")
+        if self.mp_attempts < 1:
+            raise SceneError(f"mp_attempts={self.mp_attempts} must be >= 1")
+
+
+_EMPTY = np.zeros((0, 3))
+_EMPTY.flags.writeable = False
+
+
+@dataclass(frozen=True)
+class MultiPointPlan:
+    """A plan for hand, forearm midpoint and elbow, or the reason there is none.
+
+    Attributes:
+        status: how planning ended.
+        message: why it failed (empty on success).
+        hand_m: hand via points, shape (N, 3) [m] ((0, 3) on failure).
+        mp_m: forearm midpoint via points, shape (N, 3) [m].
+        elbow_m: elbow via points, shape (N, 3) [m].
+        plan_time_s: wall time of the whole call [s].
+        replans: how many times planning restarted from the top.
+        modular_calls: RRT* calls made (EE and MP).
+    """
+
+    status: PlanStatus
+    message: str
+    hand_m: FloatArray = field(default_factory=lambda: _EMPTY)
+    mp_m: FloatArray = field(default_factory=lambda: _EMPTY)
+    elbow_m: FloatArray = field(default_factory=lambda: _EMPTY)
+    plan_time_s: float = 0.0
+    replans: int = 0
+    modular_calls: int = 0
+
+    def __post_init__(self) -> None:
+        shapes = set()
+        for name in ("hand_m", "mp_m", "elbow_m"):
+            arr = np.array(getattr(self, name), dtype=float).reshape(-1, 3)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+            shapes.add(arr.shape)
+        if len(shapes) != 1:
+            raise SceneError(f"control point paths differ in length: {sorted(shapes)}")
+
+    @property
+    def success(self) -> bool:
+        """Whether the plan holds collision-free paths for all control points."""
+        return self.status is PlanStatus.SOLVED
+
+    @property
+    def via_points(self) -> dict[str, FloatArray]:
+        """``{"hand", "mp", "elbow"} -> (N, 3)`` via points [m]."""
+        return {"hand": self.hand_m, "mp": self.mp_m, "elbow": self.elbow_m}
+
+    @property
+    def cost_hand_m(self) -> float:
+        """Eq. 5.3 for the hand [m]."""
+        return path_cost(self.hand_m)
+
+    @property
+    def cost_elbow_m(self) -> float:
+        """Eq. 5.3 for the elbow [m]."""
+        return path_cost(self.elbow_m)
+
+
+class MultiPointPlanner:
+    """Algorithm 3 for one arm.
+
+    Args:
+        workspace: the reachable sets (ESTIMATE-WORKSPACE); built or read from the cache
+            if None.
+        config: settings.
+        arm: control point kinematics; the shared one for the workspace's arm if None.
+        seed: seed of the planner's own random choices (forearm poses on retries); OMPL's
+            sampler is seeded once per process by :func:`~pps_bt.planning.seed_ompl`.
+    """
+
+    def __init__(
+        self,
+        workspace: Workspace | None = None,
+        config: MultiPointConfig = MultiPointConfig(),  # noqa: B008 - frozen value
+        arm: ControlPoints | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.workspace = workspace if workspace is not None else estimate_workspace()
+        self.config = config
+        self.arm = arm if arm is not None else control_points(self.workspace.side,
+                                                              self.workspace.with_torso)
+        self.geometry: ArmGeometry = self.arm.geometry
+        self._hand_region = self.workspace.membership("hand")
+        self._mp_region = self.workspace.membership("mp")
+        self._lo, self._hi = self.workspace.bounds_m
+        self._rrt = PointRRTStar(range_m=config.range_m, refine_ratio=config.refine_ratio,
+                                 min_refine_s=config.min_refine_s)
+        self._directions = _sphere_directions(96)
+        self._rng = np.random.default_rng(seed)
+
+    # ------------------------------------------------------------------ entry points
+
+    def plan(self, scene: Scene, q_start: Sequence[float] | FloatArray | None = None) -> MultiPointPlan:
+        """Plan from joint configuration ``q_start`` [rad] (the arm's home if None).
+
+        UPDATE-MANIPULATOR-POSE places hand, midpoint and elbow with forward kinematics.
+        """
+        t0 = time.perf_counter()
+        q = self.arm.home() if q_start is None else np.asarray(q_start, dtype=float)
+        if q.shape != (self.arm.dof,) or not np.all(np.isfinite(q)):
+            return MultiPointPlan(PlanStatus.INVALID_INPUT,
+                                  f"q_start must be {self.arm.dof} finite joint angles "
+                                  f"{self.arm.joint_names} [rad], got {np.asarray(q).tolist()}",
+                                  plan_time_s=time.perf_counter() - t0)
+        p = self.arm.positions(q)
+        return self.plan_from_points(scene, p, t0=t0)
+
+    def plan_from_points(
+        self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray], t0: float | None = None
+    ) -> MultiPointPlan:
+        """Plan from given start positions ``{"hand", "mp", "elbow"} -> (3,)`` [m]."""
+        t0 = time.perf_counter() if t0 is None else t0
+        try:
+            return self._plan(scene, start_m, t0)
+        except SceneError as exc:  # malformed start values reach here
+            return MultiPointPlan(PlanStatus.INVALID_INPUT, str(exc),
+                                  plan_time_s=time.perf_counter() - t0)
+
+    # ------------------------------------------------------------------ Algorithm 3
+
+    def _plan(self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray],
+              t0: float) -> MultiPointPlan:
+        cfg = self.config
+        deadline = t0 + cfg.total_time_s
+
+        def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
+            return MultiPointPlan(status, msg, plan_time_s=time.perf_counter() - t0,
+                                  replans=replans, modular_calls=calls)
+
+        if not isinstance(scene, Scene):
+            return fail(PlanStatus.INVALID_INPUT, f"scene must be a Scene, got {type(scene).__name__}")
+        start: dict[str, P3] = {}
+        for name in ("hand", "mp", "elbow"):
+            if name not in start_m:
+                return fail(PlanStatus.INVALID_INPUT, f"start position of {name!r} missing")
+            v = np.asarray(start_m[name], dtype=float).reshape(-1)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                return fail(PlanStatus.INVALID_INPUT,
+                            f"start position of {name!r} must be 3 finite metres, got {v.tolist()}")
+            start[name] = (float(v[0]), float(v[1]), float(v[2]))
+        pair = scene.overlapping_pair()
+        if pair is not None:
+            return fail(PlanStatus.INVALID_INPUT,
+                        f"boxes {pair[0]!r} and {pair[1]!r} overlap: solid objects cannot share "
+                        "volume; fix the perception or merge them into one box")
+        boxes = tuple(scene.aabbs(cfg.margin_m))
+        for name, p in start.items():
+            for b, box in zip(boxes, scene.obstacles, strict=True):
+                if _inside(p, b):
+                    return fail(PlanStatus.START_IN_COLLISION,
+                                f"start {name} {np.round(p, 3).tolist()} m is within {cfg.margin_m} m "
+                                f"of obstacle {box.name!r}; move the arm clear first")
+        for b, box in zip(boxes, scene.obstacles, strict=True):
+            if segment_hits_aabb(start["hand"], start["elbow"], b):
+                return fail(PlanStatus.START_IN_COLLISION,
+                            f"start forearm (hand to elbow) passes within {cfg.margin_m} m of "
+                            f"obstacle {box.name!r}; move the arm clear first")
+        goal = tuple(float(v) for v in scene.goal.centre_m)
+        if not self._hand_region(*goal):
+            return fail(PlanStatus.GOAL_UNREACHABLE,
+                        f"goal {np.round(goal, 3).tolist()} m is outside the {self.workspace.side} "
+                        f"hand's workspace (bounds {np.round(self._lo, 2).tolist()} .. "
+                        f"{np.round(self._hi, 2).tolist()} m); move the target closer")
+        ee_problem = PointProblem(self._lo, self._hi, boxes, self._hand_region)
+        if not ee_problem.valid(*goal):
+            return fail(PlanStatus.GOAL_UNREACHABLE,
+                        f"goal {np.round(goal, 3).tolist()} m is within {cfg.margin_m} m of an obstacle")
+        if not ee_problem.valid(*start["hand"]):
+            return fail(PlanStatus.START_IN_COLLISION,
+                        f"start hand {np.round(start['hand'], 3).tolist()} m is outside its workspace")
+
+        replans = 0
+        calls = 0
+        attempts = 0
+        reason = "no time left"
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 1e-4:
+                return fail(PlanStatus.TIMEOUT,
+                            f"no collision-free plan within {cfg.total_time_s} s after {replans} "
+                            f"replans (last failure: {reason})", replans, calls)
+            ee = self._rrt.plan(ee_problem, start["hand"], goal, min(cfg.modular_time_s, remaining),
+                                straight_first=replans == 0)
+            calls += 1
+            if not ee.success or ee.path is None:
+                reason = f"hand: {ee.message}"
+                if ee.status in (PlanStatus.TIMEOUT, PlanStatus.PLANNER_ERROR):
+                    replans += 1
+                    continue
+                return fail(ee.status, reason, replans, calls)
+            waypoints = [tuple(map(float, w)) for w in ee.path.points_m]
+            dilated = self._dilate(scene, waypoints, start["mp"])
+            for _ in range(cfg.mp_attempts):
+                hand, mp, why, n = self._plan_mp(waypoints, start["mp"], dilated, boxes, deadline,
+                                                 explore=attempts)
+                attempts += 1
+                calls += n
+                if hand is None or mp is None:
+                    reason = why
+                    break
+                elbow = self.geometry.elbow_from(hand, mp)
+                ok, why = self._check_elbow(hand, mp, elbow, boxes)
+                if ok:
+                    return MultiPointPlan(PlanStatus.SOLVED, "", hand, mp, elbow,
+                                          plan_time_s=time.perf_counter() - t0,
+                                          replans=replans, modular_calls=calls)
+                reason = why
+                if time.perf_counter() >= deadline:
+                    break
+            replans += 1
+
+    def _dilate(self, scene: Scene, waypoints: list[P3], mp_start: P3) -> tuple[AABB, ...]:
+        """DILATE-OBSTACLE: grow boxes near any EE via point for the MP planners.
+
+        A box is never dilated over the midpoint's start (which would make the local
+        planners' start invalid): its dilation stops 1 mm short of it.
+        """
+        cfg = self.config
+        reach = self.geometry.ee_to_mp_m + cfg.margin_m
+        out = []
+        for box in scene.obstacles:
+            near = min(box.signed_distance(w) for w in waypoints) < reach
+            extra = cfg.dilation_m if near else 0.0
+            extra = max(0.0, min(extra, box.signed_distance(mp_start) - cfg.margin_m - 1e-3))
+            grow = cfg.margin_m + extra
+            lo, hi = box.lower_m - grow, box.upper_m + grow
+            out.append((float(lo[0]), float(lo[1]), float(lo[2]),
+                        float(hi[0]), float(hi[1]), float(hi[2])))
+        return tuple(out)
+
+    def _plan_mp(
+        self,
+        waypoints: list[P3],
+        mp_start: P3,
+        boxes: tuple[AABB, ...],
+        margin_boxes: tuple[AABB, ...],
+        deadline: float,
+        explore: int = 0,
+    ) -> tuple[FloatArray | None, FloatArray | None, str, int]:
+        """Local MP plans for every EE segment, with PAD-VIAPOINT; returns (hand, mp, why, calls).
+
+        ``boxes`` are the dilated obstacles, ``margin_boxes`` the obstacles grown by the
+        margin only; ``explore`` > 0 (a retry) randomises the choice of forearm poses.
+        """
+        cfg, geo = self.config, self.geometry
+        d = geo.ee_to_mp_m
+        lo_band, hi_band = d * (1.0 - cfg.mp_band), d * (1.0 + cfg.mp_band)
+        hand_out: list[P3] = [waypoints[0]]
+        mp_out: list[P3] = [mp_start]
+        s_mp = mp_start
+        calls = 0
+        for i in range(len(waypoints) - 1):
+            a, b = waypoints[i], waypoints[i + 1]
+            g_mp = self._pick_mp_goal(a, s_mp, b, boxes, margin_boxes, explore)
+            if g_mp is None:
+                return None, None, f"no free forearm pose at hand via point {np.round(b, 3).tolist()}", calls
+            margin = hi_band + 0.02
+            pts = np.array([a, b, s_mp, g_mp])
+            lo = np.maximum(pts.min(0) - margin, self._lo)
+            hi = np.minimum(pts.max(0) + margin, self._hi)
+            mp_region = self._mp_region
+
+            def region(x: float, y: float, z: float, a: P3 = a, b: P3 = b) -> bool:
+                # some hand point on the segment a-b is at an admissible EE-MP distance
+                p = (x, y, z)
+                if _point_segment_distance(p, a, b) > hi_band:
+                    return False
+                if max(math.dist(p, a), math.dist(p, b)) < lo_band:
+                    return False
+                return mp_region(x, y, z)
+
+            local = PointProblem(lo, hi, boxes, region, region_step_m=0.01)
+            remaining = deadline - time.perf_counter()
+            if remaining <= 1e-4:
+                return None, None, "time budget spent in the forearm planners", calls
+            r = self._rrt.plan(local, s_mp, g_mp, min(cfg.modular_time_s, remaining))
+            calls += int(r.used_sampling)
+            if not r.success or r.path is None:
+                return None, None, f"forearm midpoint on segment {i}: {r.message}", calls
+            mp_pts = r.path.points_m
+            if len(mp_pts) > 2:  # PAD-VIAPOINT: as many hand points on the hand segment
+                hand_out.extend(_pad(a, b, mp_pts[1:-1], d))
+            hand_out.append(b)
+            mp_out.extend(tuple(map(float, p)) for p in mp_pts[1:])  # type: ignore[misc]
+            s_mp = g_mp
+        return np.array(hand_out), np.array(mp_out), "", calls
+
+    def _pick_mp_goal(self, a: P3, mp_a: P3, b: P3, boxes: tuple[AABB, ...],
+                      margin_boxes: tuple[AABB, ...], explore: int) -> P3 | None:
+        """PICK-VIAPOINT: the MP goal for hand via point ``b``.
+
+        The forearm keeps its previous direction when that pose is free; otherwise the free
+        direction closest to it wins (on retries, ``explore`` > 0, with random tie-breaking
+        so a new pose gets tried). Free: MP and elbow outside the dilated boxes and inside
+        their workspace bounds, the forearm line hand → elbow outside the margin boxes.
+        """
+        geo = self.geometry
+        u_prev = np.subtract(mp_a, a)
+        n = np.linalg.norm(u_prev)
+        u_prev = u_prev / n if n > 1e-9 else np.array([0.0, 0.0, 1.0])
+        score = self._directions @ u_prev
+        if explore:
+            score = score + self._rng.normal(0.0, 0.5, size=score.shape)
+        candidates = [u_prev, *self._directions[np.argsort(-score)]] if not explore \
+            else list(self._directions[np.argsort(-score)])
+        for u in candidates:
+            mp = (b[0] + geo.ee_to_mp_m * u[0], b[1] + geo.ee_to_mp_m * u[1],
+                  b[2] + geo.ee_to_mp_m * u[2])
+            eb = (b[0] + geo.ee_to_elbow_m * u[0], b[1] + geo.ee_to_elbow_m * u[1],
+                  b[2] + geo.ee_to_elbow_m * u[2])
+            if not self._mp_region(*mp) or not _within(eb, self._lo, self._hi):
+                continue
+            if any(_inside(mp, box) or _inside(eb, box) for box in boxes):
+                continue
+            if any(segment_hits_aabb(b, eb, box) for box in margin_boxes):
+                continue
+            return mp
+        return None
+
+    def _check_elbow(self, hand: FloatArray, mp: FloatArray, elbow: FloatArray,
+                     boxes: tuple[AABB, ...]) -> tuple[bool, str]:
+        """CHECK-COLLISION-ELBOW, plus the forearm line swept along every segment."""
+        cfg, geo = self.config, self.geometry
+        d = np.linalg.norm(mp - hand, axis=1)
+        lo_b, hi_b = geo.ee_to_mp_m * (1 - cfg.mp_band), geo.ee_to_mp_m * (1 + cfg.mp_band)
+        if np.any(d < lo_b - 1e-9) or np.any(d > hi_b + 1e-9):
+            k = int(np.argmax(np.abs(d - geo.ee_to_mp_m)))
+            return False, f"forearm length off at via point {k} ({d[k]:.3f} m vs {geo.ee_to_mp_m:.3f} m)"
+        for k, e in enumerate(elbow):
+            p = (float(e[0]), float(e[1]), float(e[2]))
+            if not _within(p, self._lo, self._hi) or any(_inside(p, bx) for bx in boxes):
+                return False, f"elbow via point {k} {np.round(p, 3).tolist()} m collides"
+        for k in range(len(hand) - 1):
+            length = float(np.linalg.norm(hand[k + 1] - hand[k]))
+            length = max(length, float(np.linalg.norm(elbow[k + 1] - elbow[k])))
+            n = max(1, int(math.ceil(length / cfg.sweep_step_m)))
+            for j in range(n + 1):
+                s = j / n
+                h = hand[k] + s * (hand[k + 1] - hand[k])
+                e = elbow[k] + s * (elbow[k + 1] - elbow[k])
+                ht = (float(h[0]), float(h[1]), float(h[2]))
+                et = (float(e[0]), float(e[1]), float(e[2]))
+                if any(segment_hits_aabb(ht, et, bx) for bx in boxes):
+                    return False, f"forearm collides on segment {k} at s={s:.2f}"
+            a = tuple(map(float, elbow[k]))
+            b = tuple(map(float, elbow[k + 1]))
+            if any(segment_hits_aabb(a, b, bx) for bx in boxes):  # type: ignore[arg-type]
+                return False, f"elbow path segment {k} collides"
+        return True, ""
+
+
+def _pad(a: P3, b: P3, mp_inner: FloatArray, d: float) -> list[P3]:
+    """Hand points on segment ``a → b``, in order, each at the distance nearest ``d`` from its MP."""
+    ts = np.linspace(0.0, 1.0, 101)
+    line = np.asarray(a) + ts[:, None] * (np.asarray(b) - np.asarray(a))
+    out: list[P3] = []
+    lo = 0
+    for mp in mp_inner:
+        err = np.abs(np.linalg.norm(line[lo:] - mp, axis=1) - d)
+        j = lo + int(np.argmin(err))
+        out.append((float(line[j, 0]), float(line[j, 1]), float(line[j, 2])))
+        lo = j
+    return out
+
+
+def _inside(p: P3, b: AABB) -> bool:
+    return b[0] <= p[0] <= b[3] and b[1] <= p[1] <= b[4] and b[2] <= p[2] <= b[5]
+
+
+def _within(p: P3, lo: FloatArray, hi: FloatArray) -> bool:
+    return bool(lo[0] <= p[0] <= hi[0] and lo[1] <= p[1] <= hi[1] and lo[2] <= p[2] <= hi[2])
+
+
+def _point_segment_distance(p: P3, a: P3, b: P3) -> float:
+    ab = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+    ap = (p[0] - a[0], p[1] - a[1], p[2] - a[2])
+    den = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]
+    t = 0.0 if den < 1e-18 else max(0.0, min(1.0, (ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / den))
+    dx, dy, dz = ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+def _sphere_directions(n: int) -> FloatArray:
+    """``n`` unit vectors spread evenly on the sphere (Fibonacci lattice), shape (n, 3)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)

@@ -1,0 +1,76 @@
+"""The reactive controller: reaching with whole-arm avoidance on mink.
+
+Thesis §3.2.4, §4.2.5, §5.2.4.
+
+Each control period one QP over the arm's joint velocities: the hand tracks its target,
+PPS loci and tactile contacts reshape the joint velocity bounds (:class:`PPSLimit`), other
+control points stay within tolerance bands (:class:`ToleranceBandLimit`), a minimum-jerk
+filter smooths the result and an integrator turns it into position-direct commands.
+:class:`IpoptStepSolver` solves the same step with IPOPT as the thesis did, for reference.
+"""
+
+from pps_bt.control.control_model import CONTROL_POINTS, chain_dofs, control_model
+from pps_bt.control.controller import (
+    ControlCommand,
+    ControllerConfig,
+    ControlStatus,
+    ReactiveController,
+)
+from pps_bt.control.errors import (
+    ControlError,
+    ControllerConfigError,
+    TargetError,
+    UnknownFrameError,
+    UnknownSolverError,
+    UnreachableTargetError,
+)
+from pps_bt.control.integrator import PositionIntegrator
+from pps_bt.control.ipopt_baseline import IpoptOptions, IpoptStepSolver
+from pps_bt.control.min_jerk import MinJerkFilter
+from pps_bt.control.multi_target import ToleranceBandLimit
+from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
+from pps_bt.control.problem import ControlProblem, QPResult, build_problem, solve_qp
+from pps_bt.control.safe_stop import safe_stop_velocity
+from pps_bt.control.targets import (
+    CartesianPath,
+    CircleTrajectory,
+    PlannerPathTarget,
+    StaticTarget,
+    Target,
+    TargetSample,
+)
+
+__all__ = [
+    "CONTROL_POINTS",
+    "AvoidancePoint",
+    "CartesianPath",
+    "CircleTrajectory",
+    "ControlCommand",
+    "ControlError",
+    "ControlProblem",
+    "ControlStatus",
+    "ControllerConfig",
+    "ControllerConfigError",
+    "IpoptOptions",
+    "IpoptStepSolver",
+    "MinJerkFilter",
+    "PPSLimit",
+    "PlannerPathTarget",
+    "PositionIntegrator",
+    "QPResult",
+    "ReactiveController",
+    "StaticTarget",
+    "Target",
+    "TargetError",
+    "TargetSample",
+    "ToleranceBandLimit",
+    "UnknownFrameError",
+    "UnknownSolverError",
+    "UnreachableTargetError",
+    "VelocityBounds",
+    "build_problem",
+    "chain_dofs",
+    "control_model",
+    "safe_stop_velocity",
+    "solve_qp",
+]

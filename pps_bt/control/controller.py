@@ -1,0 +1,402 @@
+"""The reactive reaching-with-avoidance controller (thesis §3.2.4, §4.2.5, §5.2.4) on mink.
+
+Every control period :math:`T_S` the controller reads the joint positions, the target and
+the PPS / tactile points and
+
+1. builds Eq. (3.2) as a QP with mink: a frame task for the hand (gain 1: the one-step-ahead
+   error), a light posture task that settles the redundant DoFs, position limits, velocity
+   limits, the PPS-reshaped velocity bounds (:class:`~pps_bt.control.pps_limit.PPSLimit`,
+   Eq. 4.4) and the tolerance bands of Eq. (5.2)
+   (:class:`~pps_bt.control.multi_target.ToleranceBandLimit`);
+2. solves it with DAQP through qpsolvers; if infeasible, retries without the bands
+   (avoidance has priority over the extra targets), and if still infeasible or the solver
+   fails, answers with a controlled stop (:func:`~pps_bt.control.safe_stop.safe_stop_velocity`);
+3. smooths the velocities with a minimum-jerk filter, clips them back into the step's bounds
+   and integrates them into position references for the position-direct servos.
+
+It controls one arm, with or without the torso (7 or 10 DoF, :class:`ControllerConfig`);
+the other joints are read but held. The iCub URDF's velocity limits (50000 rad/s) are not
+physical; the bound used is the published one, ±25 deg/s (thesis §3.2.4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mink
+import numpy as np
+
+from pps_bt.control.control_model import CONTROL_POINTS, control_model, point_position, point_sites
+from pps_bt.control.errors import (
+    ControllerConfigError,
+    TargetError,
+    UnknownFrameError,
+    UnreachableTargetError,
+)
+from pps_bt.control.integrator import PositionIntegrator
+from pps_bt.control.min_jerk import MinJerkFilter
+from pps_bt.control.multi_target import ToleranceBandLimit
+from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
+from pps_bt.control.problem import ControlProblem, QPResult, build_problem, check_solver, solve_qp
+from pps_bt.control.safe_stop import safe_stop_velocity
+from pps_bt.control.targets import TargetSample
+from pps_bt.robot import Side, arm_joint_names
+
+__all__ = ["ControllerConfig", "ControlStatus", "ControlCommand", "ReactiveController"]
+
+ControlStatus = Literal["ok", "bands_relaxed", "safe_stop"]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of :class:`ReactiveController` (defaults: the thesis' published values).
+
+    Attributes:
+        side: arm to control, ``"right"`` or ``"left"``.
+        with_torso: control the 3 torso joints too (10 DoF) or hold them (7 DoF).
+        dt: control period :math:`T_S` [s] (thesis: 20 ms).
+        max_joint_speed: nominal bound :math:`V_U = -V_L` [rad/s] (thesis: 25 deg/s; the
+            URDF's 50000 is not a real limit).
+        avoidance_speed: :math:`V_C` [rad/s] of Eq. (3.4) (react-control: 50 deg/s).
+        visual_gain: :math:`K` of Eq. (4.4) for visual PPS points (0.5).
+        tactile_gain: :math:`K` for tactile super-contacts (1.5, 3x visual).
+        task_gain: share of the hand error one step asks to remove, in (0, 1]. 1 is Eq.
+            (3.2)'s dead-beat one-step-ahead error; with the minimum-jerk filter in the
+            loop that oscillates, so the reference of each step is the target approached
+            by this share (0.3: settles in 0.3 s, circle lag 2.6 mm, see docs/control.md).
+        position_cost: weight of the hand position error [1/m].
+        orientation_cost: weight of the hand orientation error [1/rad].
+        posture_cost: weight pulling every joint toward the reset posture [1/rad]; small,
+            it only picks among equally good solutions of the redundant arm.
+        damping: mink Levenberg-Marquardt damping on the step (regularises singularities).
+        position_limit_gain: fraction of the distance to a joint limit one step may cover.
+        min_jerk_time_s: trajectory time of the minimum-jerk filter [s]; None: no filter.
+        stop_deceleration: speed change per second of a safe stop [rad/s²].
+        max_tracking_lag: reference-measurement gap that re-synchronises the integrator [rad].
+        solver: qpsolvers solver name.
+    """
+
+    side: Side = "right"
+    with_torso: bool = False
+    dt: float = 0.02
+    max_joint_speed: float = float(np.deg2rad(25.0))
+    avoidance_speed: float = float(np.deg2rad(50.0))
+    visual_gain: float = 0.5
+    tactile_gain: float = 1.5
+    task_gain: float = 0.3
+    position_cost: float = 1.0
+    orientation_cost: float = 0.1
+    posture_cost: float = 1e-3
+    damping: float = 1e-6
+    position_limit_gain: float = 0.95
+    min_jerk_time_s: float | None = 0.1
+    stop_deceleration: float = float(np.deg2rad(250.0))
+    max_tracking_lag: float = float(np.deg2rad(10.0))
+    solver: str = "daqp"
+
+    def __post_init__(self) -> None:
+        if self.side not in ("right", "left"):
+            raise ControllerConfigError(f"side {self.side!r} unknown: use 'right' or 'left'")
+        positive = ("dt", "max_joint_speed", "stop_deceleration", "max_tracking_lag")
+        for name in positive:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ControllerConfigError(f"{name} must be finite and > 0, got {v}")
+        nonneg = ("avoidance_speed", "visual_gain", "tactile_gain", "position_cost",
+                  "orientation_cost", "posture_cost", "damping")
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ControllerConfigError(f"{name} must be finite and >= 0, got {v}")
+        if not 0 < self.task_gain <= 1:
+            raise ControllerConfigError(f"task_gain must be in (0, 1], got {self.task_gain}")
+        if not 0 < self.position_limit_gain <= 1:
+            raise ControllerConfigError(
+                f"position_limit_gain must be in (0, 1], got {self.position_limit_gain}")
+        check_solver(self.solver)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The controlled joints, torso first when ``with_torso``."""
+        return arm_joint_names(self.side, with_torso=self.with_torso)
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ControlCommand:
+    """What one control period sends to the robot, and why.
+
+    Attributes:
+        joint_names: the controlled joints.
+        q_ref: (n,) position references for the position-direct servos [rad].
+        qdot: (n,) commanded velocity (filtered, inside ``[lower, upper]``) [rad/s].
+        qdot_solution: (n,) the QP's solution (or the safe stop) before the filter [rad/s].
+        lower: (n,) velocity lower bounds of the step (PPS-reshaped) [rad/s].
+        upper: (n,) velocity upper bounds of the step [rad/s].
+        status: ``"ok"``, ``"bands_relaxed"`` (the Eq. 5.2 bands were dropped to stay
+            feasible) or ``"safe_stop"`` (no feasible step: controlled stop).
+        message: why, when the status is not ``"ok"``.
+        hand_error_m: distance of the hand from its reference [m].
+        band_errors_m: distance of each banded point from its reference [m].
+        active_points: number of PPS / tactile points that shaped the bounds.
+    """
+
+    joint_names: tuple[str, ...]
+    q_ref: np.ndarray = field(repr=False)
+    qdot: np.ndarray = field(repr=False)
+    qdot_solution: np.ndarray = field(repr=False)
+    lower: np.ndarray = field(repr=False)
+    upper: np.ndarray = field(repr=False)
+    status: ControlStatus
+    message: str
+    hand_error_m: float
+    band_errors_m: Mapping[str, float]
+    active_points: int
+
+    def __post_init__(self) -> None:
+        for name in ("q_ref", "qdot", "qdot_solution", "lower", "upper"):
+            object.__setattr__(self, name, _ro(getattr(self, name)))
+
+    def position_targets(self) -> dict[str, float]:
+        """``joint name -> q_ref`` [rad], the form the sim's servos take."""
+        return {n: float(v) for n, v in zip(self.joint_names, self.q_ref, strict=True)}
+
+
+class ReactiveController:
+    """Reaching with whole-arm avoidance, one QP per control period.
+
+    Args:
+        config: the settings.
+
+    Example:
+        >>> ctrl = ReactiveController(ControllerConfig(with_torso=True))  # doctest: +SKIP
+        >>> ctrl.reset(q)                                # joint name -> [rad]
+        >>> cmd = ctrl.step(q, target.sample(t), pps_points)
+        >>> world.set_position_targets(cmd.position_targets())
+    """
+
+    def __init__(self, config: ControllerConfig | None = None) -> None:
+        self.config = cfg = config if config is not None else ControllerConfig()
+        self.model = control_model()
+        self.configuration = mink.Configuration(self.model)
+        self.joint_names: tuple[str, ...] = cfg.joint_names
+        self.dofs = np.array([self.model.joint(n).dofadr[0] for n in self.joint_names], dtype=int)
+        self._qpos = np.array([self.model.joint(n).qposadr[0] for n in self.joint_names], dtype=int)
+        jids = [self.model.joint(n).id for n in self.joint_names]
+        self.q_lower = _ro(self.model.jnt_range[jids, 0])
+        self.q_upper = _ro(self.model.jnt_range[jids, 1])
+        self.max_speed = _ro(np.full(len(self.joint_names), cfg.max_joint_speed))
+        self._all_joints = {self.model.joint(i).name: int(self.model.jnt_qposadr[i])
+                            for i in range(self.model.njnt)}
+        self.hand_site = f"{cfg.side[0]}_hand"
+        self.hand_task = mink.FrameTask(self.hand_site, "site", cfg.position_cost,
+                                        cfg.orientation_cost, gain=cfg.task_gain)
+        self.posture_task = mink.PostureTask(self.model, cost=cfg.posture_cost)
+        self.position_limit = mink.ConfigurationLimit(self.model, gain=cfg.position_limit_gain)
+        self.velocity_limit = mink.VelocityLimit(
+            self.model, {n: cfg.max_joint_speed for n in self.joint_names})
+        self.pps_limit = PPSLimit(self.model, self.joint_names, cfg.max_joint_speed,
+                                  cfg.avoidance_speed, cfg.visual_gain, cfg.tactile_gain)
+        mask = np.zeros(self.model.nv, dtype=bool)
+        mask[self.dofs] = True
+        self.band_limit = ToleranceBandLimit(self.model, cfg.side, mask)
+        self._hand_sites = point_sites(self.model, cfg.side, "hand")
+        self._orientation_cost = cfg.orientation_cost
+        self.filter = (MinJerkFilter(len(self.dofs), cfg.dt, cfg.min_jerk_time_s)
+                       if cfg.min_jerk_time_s is not None else None)
+        self.integrator = PositionIntegrator(self.q_lower, self.q_upper, cfg.dt,
+                                             cfg.max_tracking_lag)
+        self.reach_m, self._reach_origin_joint = self._reach()
+        self._reach_origin_id = self.model.joint(self._reach_origin_joint).id
+        self._last = np.zeros(len(self.dofs))
+        self._q = self.model.qpos0.copy()
+        self.configuration.update(self._q)
+        self.posture_task.set_target(self._q)
+
+    # -- state -------------------------------------------------------------------------
+    def _full_q(self, q: Mapping[str, float]) -> np.ndarray:
+        full = self._q.copy()
+        for name, value in q.items():
+            adr = self._all_joints.get(name)
+            if adr is not None:
+                full[adr] = float(value)
+        missing = [n for n in self.joint_names if n not in q]
+        if missing:
+            raise TargetError(f"joint positions lack the controlled joints {missing}")
+        if not np.isfinite(full).all():
+            bad = [n for n, a in self._all_joints.items() if not np.isfinite(full[a])]
+            raise TargetError(f"joint positions are not finite for {bad}")
+        return full
+
+    def reset(self, q: Mapping[str, float], posture: Mapping[str, float] | None = None) -> None:
+        """Start from joint positions ``q`` (name -> [rad]); the posture task holds ``posture``.
+
+        Args:
+            q: current joint positions; names the model lacks (fingers) are ignored.
+            posture: preferred posture for the redundant DoFs; defaults to ``q``.
+        """
+        self._q = self._full_q(q)
+        self.configuration.update(self._q)
+        self.posture_task.set_target(self._full_q(posture) if posture is not None else self._q)
+        self.integrator.reset(self._q[self._qpos])
+        if self.filter is not None:
+            self.filter.reset()
+        self._last = np.zeros(len(self.dofs))
+
+    @property
+    def q(self) -> np.ndarray:
+        """Positions of the controlled joints at the last update [rad], shape (n,)."""
+        return self._q[self._qpos].copy()
+
+    def hand_position(self) -> np.ndarray:
+        """Hand control point in the root frame at the last update [m], shape (3,)."""
+        return point_position(self.configuration.data, self._hand_sites)
+
+    def point_position(self, point: str) -> np.ndarray:
+        """A control point (``hand``, ``mp``, ``elbow``) at the last update [m], shape (3,)."""
+        return point_position(self.configuration.data,
+                              point_sites(self.model, self.config.side, point))
+
+    def _reach(self) -> tuple[float, str]:
+        """Upper bound of the hand's distance from the first controlled joint [m]."""
+        import mujoco
+
+        data = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, data)
+        anchors = [data.xanchor[self.model.joint(n).id].copy() for n in self.joint_names]
+        anchors.append(data.site_xpos[self._hand_sites[0]].copy())
+        steps = np.diff(np.array(anchors), axis=0)
+        total = float(np.linalg.norm(steps, axis=1).sum())
+        return total, self.joint_names[0]
+
+    def check_target(self, target: TargetSample) -> None:
+        """Raise if the sample is unusable: unknown point names or out of reach.
+
+        Raises:
+            UnknownFrameError: a banded point is not a control point of the arm.
+            UnreachableTargetError: the hand target is farther from the first controlled
+                joint than the sum of the arm's link lengths.
+        """
+        for name in list(target.points) + list(target.band_radius_m):
+            if name not in CONTROL_POINTS or name == "hand":
+                raise UnknownFrameError(name, "band control point",
+                                        [p for p in CONTROL_POINTS if p != "hand"])
+        origin = self.configuration.data.xanchor[self._reach_origin_id]
+        dist = float(np.linalg.norm(target.p_root_hand - origin))
+        if dist > self.reach_m:
+            raise UnreachableTargetError(
+                f"hand target {np.round(target.p_root_hand, 3).tolist()} m is {dist:.3f} m from "
+                f"{self._reach_origin_joint}, beyond the arm's reach of {self.reach_m:.3f} m; "
+                "move it closer (or enable the torso)")
+
+    # -- the step --------------------------------------------------------------------------
+    def _set_target(self, target: TargetSample) -> None:
+        self.check_target(target)
+        R = target.R_root_hand
+        orientation_cost = 0.0 if R is None else self.config.orientation_cost
+        if orientation_cost != self._orientation_cost:
+            self.hand_task.set_orientation_cost(orientation_cost)
+            self._orientation_cost = orientation_cost
+        if R is None:
+            R = self.configuration.data.site_xmat[self._hand_sites[0]].reshape(3, 3)
+        self.hand_task.set_target(mink.SE3.from_rotation_and_translation(
+            mink.SO3.from_matrix(np.asarray(R)), target.p_root_hand))
+        self.band_limit.set_bands(target.points, target.band_radius_m)
+
+    def build(
+        self,
+        q: Mapping[str, float],
+        target: TargetSample,
+        points: Sequence[AvoidancePoint] = (),
+    ) -> tuple[ControlProblem, VelocityBounds]:
+        """Update the state and assemble this period's QP (without solving it).
+
+        Args:
+            q: joint positions, name -> [rad] (all controlled joints; others optional).
+            target: this period's references.
+            points: PPS loci and tactile super-contacts (``pps_bt.pps.PPSPoint``).
+
+        Returns:
+            The problem and the PPS-reshaped velocity bounds of the controlled joints.
+        """
+        self._q = self._full_q(q)
+        self.configuration.update(self._q)
+        self._set_target(target)
+        self.pps_limit.set_points(points)
+        problem = build_problem(
+            self.configuration, [self.hand_task, self.posture_task],
+            [self.position_limit, self.velocity_limit, self.pps_limit, self.band_limit],
+            self.dofs, self.joint_names, self.config.dt, self.config.damping)
+        return problem, self.pps_limit.last_bounds
+
+    def solve(self, problem: ControlProblem) -> tuple[np.ndarray, ControlStatus, str]:
+        """Solve a built problem, falling back to no bands, then to a safe stop.
+
+        Returns:
+            ``(velocity (n,) [rad/s], status, message)``; the velocity is always finite.
+        """
+        result: QPResult = solve_qp(problem, self.config.solver)
+        if result.found and result.velocity is not None:
+            return result.velocity, "ok", ""
+        message = result.message
+        if problem.G.shape[0]:
+            relaxed = solve_qp(problem.without_coupled_rows(), self.config.solver)
+            if relaxed.found and relaxed.velocity is not None:
+                return relaxed.velocity, "bands_relaxed", f"{message}; tolerance bands dropped"
+        q = self.q
+        dt = self.config.dt
+        gain = self.config.position_limit_gain
+        stop = safe_stop_velocity(
+            self._last, problem.lower, problem.upper,
+            gain * (self.q_lower - q) / dt, gain * (self.q_upper - q) / dt,
+            self.max_speed, self.config.stop_deceleration, dt)
+        return stop, "safe_stop", message
+
+    def step(
+        self,
+        q: Mapping[str, float],
+        target: TargetSample,
+        points: Sequence[AvoidancePoint] = (),
+    ) -> ControlCommand:
+        """One control period: build, solve, filter, integrate.
+
+        Args:
+            q: measured joint positions, name -> [rad].
+            target: this period's references (``target.sample(t)``).
+            points: the PPS loci and tactile super-contacts of the arm, in the root frame.
+
+        Returns:
+            The command for the servos; never None, never NaN.
+
+        Raises:
+            TargetError: NaN joint positions or a malformed target.
+            UnknownFrameError: a target names a control point the arm does not have.
+            UnreachableTargetError: the hand target is out of the arm's reach.
+        """
+        problem, bounds = self.build(q, target, points)
+        v_sol, status, message = self.solve(problem)
+        lower = np.minimum(problem.lower, problem.upper)
+        upper = problem.upper
+        if status == "safe_stop":
+            lower = np.minimum(lower, v_sol)
+            upper = np.maximum(upper, v_sol)
+        if self.filter is not None:
+            self.filter.step(v_sol)
+            v_cmd = self.filter.clamp(lower, upper)
+        else:
+            v_cmd = np.clip(v_sol, lower, upper)
+        v_cmd = np.nan_to_num(v_cmd, nan=0.0, posinf=0.0, neginf=0.0)
+        self._last = v_cmd
+        q_meas = self._q[self._qpos]
+        q_ref = self.integrator.step(v_cmd, q_meas)
+        hand_err = float(np.linalg.norm(self.hand_position() - target.p_root_hand))
+        return ControlCommand(
+            self.joint_names, q_ref, v_cmd, v_sol, bounds.lower, bounds.upper, status, message,
+            hand_err, self.band_limit.errors(self.configuration.data), len(self.pps_limit.points))

@@ -1,0 +1,278 @@
+"""One control step as a quadratic program over the controlled joint velocities.
+
+Building is separate from solving so the problem can be inspected and handed to another
+solver (:mod:`pps_bt.control.ipopt_baseline` solves the very same problem with IPOPT).
+In the variables :math:`\\dot q \\in \\mathbb{R}^n` [rad/s] of the controlled joints
+(the others are frozen for this step), Eq. (3.2) of the thesis with mink's tasks reads
+
+.. math::
+
+    \\min_{\\dot q} \\; \\| W \\dot q - b \\|^2 + \\rho \\|\\dot q\\|^2
+    \\quad \\text{s.t.} \\quad l \\le \\dot q \\le u, \\quad G \\dot q \\le h
+
+where :math:`W = T_S\\,[\\text{stacked weighted task Jacobians}]` and :math:`b` the
+stacked weighted task errors (mink's residual form, gain 1: the one-step-ahead error
+:math:`x_d - (x + T_S J \\dot q)`), the box :math:`[l, u]` collects every single-joint
+row of the mink limits (position limits :math:`q_L \\le q + T_S \\dot q \\le q_U`,
+velocity limits, the PPS-reshaped bounds) and :math:`(G, h)` the rows that couple joints
+(the tolerance bands of Eq. 5.2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mink
+import numpy as np
+import qpsolvers
+
+from pps_bt.control.errors import UnknownSolverError
+
+__all__ = ["ControlProblem", "QPResult", "build_problem", "solve_qp"]
+
+_ZERO_TOL = 1e-12
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ControlProblem:
+    """The QP of one control period, in joint velocities [rad/s].
+
+    Attributes:
+        joint_names: the n controlled joints, in variable order.
+        dt: control period :math:`T_S` [s].
+        W: (m, n) weighted, period-scaled task Jacobian.
+        b: (m,) weighted task error.
+        rho: Tikhonov weight :math:`\\rho` (mink damping times :math:`T_S^2`).
+        lower: (n,) lower velocity bound [rad/s] (all box limits intersected).
+        upper: (n,) upper velocity bound [rad/s].
+        G: (k, n) coupled inequality rows (k may be 0).
+        h: (k,) their right-hand sides [rad/s].
+    """
+
+    joint_names: tuple[str, ...]
+    dt: float
+    W: np.ndarray = field(repr=False)
+    b: np.ndarray = field(repr=False)
+    rho: float
+    lower: np.ndarray = field(repr=False)
+    upper: np.ndarray = field(repr=False)
+    G: np.ndarray = field(repr=False)
+    h: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("W", "b", "lower", "upper", "G", "h"):
+            object.__setattr__(self, name, _ro(getattr(self, name)))
+
+    @property
+    def n(self) -> int:
+        """Number of variables (controlled joints)."""
+        return len(self.joint_names)
+
+    @property
+    def P(self) -> np.ndarray:
+        """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv``."""
+        return 2.0 * (self.W.T @ self.W + self.rho * np.eye(self.n))
+
+    @property
+    def q(self) -> np.ndarray:
+        """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv``."""
+        return -2.0 * (self.W.T @ self.b)
+
+    def objective(self, v: np.ndarray) -> float:
+        """Value of ``‖W v − b‖² + ρ‖v‖²`` at ``v`` [rad/s], shape (n,)."""
+        r = self.W @ v - self.b
+        return float(r @ r + self.rho * (v @ v))
+
+    def box_consistent(self, tol: float = 1e-9) -> bool:
+        """True when every joint's ``lower <= upper`` (else no velocity can be feasible)."""
+        return bool((self.lower <= self.upper + tol).all())
+
+    def violation(self, v: np.ndarray) -> float:
+        """Largest constraint violation of ``v`` [rad/s] (0 when feasible)."""
+        worst = max(float(np.max(self.lower - v, initial=0.0)),
+                    float(np.max(v - self.upper, initial=0.0)))
+        if self.G.shape[0]:
+            worst = max(worst, float(np.max(self.G @ v - self.h, initial=0.0)))
+        return worst
+
+    def without_coupled_rows(self) -> ControlProblem:
+        """The same problem without the coupled rows (the bands), keeping the box."""
+        return ControlProblem(self.joint_names, self.dt, self.W, self.b, self.rho, self.lower,
+                              self.upper, np.zeros((0, self.n)), np.zeros(0))
+
+
+def build_problem(
+    configuration: mink.Configuration,
+    tasks: Sequence[mink.Task],
+    limits: Sequence[mink.Limit],
+    dofs: np.ndarray,
+    joint_names: Sequence[str],
+    dt: float,
+    damping: float,
+) -> ControlProblem:
+    """Assemble the step's QP from mink tasks and limits, restricted to ``dofs``.
+
+    Args:
+        configuration: the current configuration (kinematics up to date).
+        tasks: mink tasks (their residual form is used: hand frame task, posture task).
+        limits: mink limits over the full tangent space.
+        dofs: (n,) tangent indices of the controlled joints; other DoFs are frozen.
+        joint_names: the controlled joints' names, same order as ``dofs``.
+        dt: control period [s].
+        damping: mink's Levenberg-Marquardt damping on ``Δq``.
+
+    Returns:
+        The problem in joint velocities [rad/s].
+    """
+    Ws: list[np.ndarray] = []
+    bs: list[np.ndarray] = []
+    mu = float(damping)
+    for task in tasks:
+        residual = task.compute_qp_residual(configuration)
+        assert residual is not None  # the tasks used here all have the residual form
+        W_t, b_t, mu_t = residual
+        Ws.append(W_t[:, dofs])
+        bs.append(b_t)
+        mu += mu_t
+    W = dt * np.vstack(Ws)
+    b = np.concatenate(bs)
+    n = len(dofs)
+    lower = np.full(n, -np.inf)
+    upper = np.full(n, np.inf)
+    G_rows: list[np.ndarray] = []
+    h_rows: list[np.ndarray] = []
+    for limit in limits:
+        box = _box_of(limit, configuration, dt, dofs)
+        if box is not None:
+            np.maximum(lower, box[0], out=lower)
+            np.minimum(upper, box[1], out=upper)
+            continue
+        con = limit.compute_qp_inequalities(configuration, dt)
+        if con.inactive:
+            continue
+        assert con.G is not None and con.h is not None
+        G = con.G[:, dofs] * dt  # G Δq <= h with Δq = dt v
+        h = con.h
+        nz = np.abs(G) > _ZERO_TOL
+        nnz = nz.sum(axis=1)
+        single = np.flatnonzero(nnz == 1)
+        if single.size:
+            cols = np.argmax(nz[single], axis=1)
+            g = G[single, cols]
+            val = h[single] / g
+            cand = np.full((single.size, n), np.inf)
+            cand[np.arange(single.size), cols] = np.where(g > 0, val, np.inf)
+            np.minimum(upper, cand.min(axis=0), out=upper)
+            cand[:] = -np.inf
+            cand[np.arange(single.size), cols] = np.where(g < 0, val, -np.inf)
+            np.maximum(lower, cand.max(axis=0), out=lower)
+        multi = np.flatnonzero(nnz > 1)
+        if multi.size:
+            G_rows.append(G[multi])
+            h_rows.append(h[multi])
+    G_all = np.vstack(G_rows) if G_rows else np.zeros((0, n))
+    h_all = np.concatenate(h_rows) if h_rows else np.zeros(0)
+    return ControlProblem(tuple(joint_names), float(dt), W, b, mu * dt * dt, lower, upper,
+                          G_all, h_all)
+
+
+def _box_of(
+    limit: mink.Limit, configuration: mink.Configuration, dt: float, dofs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The velocity box [rad/s] on ``dofs`` of a limit that is a box, or None.
+
+    A shortcut with the semantics of the limit's ``compute_qp_inequalities`` (checked in
+    the tests): mink's hinge-joint :class:`~mink.ConfigurationLimit` and
+    :class:`~mink.VelocityLimit`, and limits with a ``velocity_box(configuration, dofs)``
+    method (the PPS limit). Any other limit goes through its generic rows.
+    """
+    if hasattr(limit, "velocity_box"):
+        box: tuple[np.ndarray, np.ndarray] = limit.velocity_box(configuration, dofs)
+        return box
+    key = (id(limit), dofs.tobytes())
+    cached = _BOX_CACHE.get(key)
+    if cached is not None and cached[0] is limit:
+        _, qadr, lo_q, up_q, v = cached
+    elif isinstance(limit, mink.ConfigurationLimit) and not len(limit._ball_qposadr):
+        model = configuration.model
+        qadr = model.jnt_qposadr[model.dof_jntid[dofs]]
+        mask = np.zeros(model.nv, dtype=bool)
+        mask[limit.indices] = True
+        lo_q = np.where(mask[dofs], limit.lower[qadr], -np.inf)
+        up_q = np.where(mask[dofs], limit.upper[qadr], np.inf)
+        v = None
+        _BOX_CACHE[key] = (limit, qadr, lo_q, up_q, v)
+    elif type(limit) is mink.VelocityLimit:
+        full = np.full(configuration.model.nv, np.inf)
+        if len(limit.indices):
+            full[limit.indices] = limit.limit
+        qadr, lo_q, up_q, v = None, None, None, full[dofs]
+        _BOX_CACHE[key] = (limit, qadr, lo_q, up_q, v)
+    else:
+        return None
+    if v is not None:
+        return -v, v.copy()
+    assert qadr is not None and lo_q is not None and up_q is not None
+    q = configuration.data.qpos[qadr]
+    gain = limit.gain  # type: ignore[attr-defined]
+    return gain * (lo_q - q) / dt, gain * (up_q - q) / dt
+
+
+# Per-(limit, dofs) index data of the box shortcut; the limit is kept to check identity.
+_BOX_CACHE: dict[tuple[int, bytes], tuple[object, Any, Any, Any, Any]] = {}
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """Outcome of one solve.
+
+    Attributes:
+        velocity: (n,) solution [rad/s], or None when the solver found none.
+        found: True when a finite solution meeting the constraints (to 1e-6) came back.
+        message: why not, when not found.
+    """
+
+    velocity: np.ndarray | None
+    found: bool
+    message: str = ""
+
+
+def check_solver(solver: str) -> str:
+    """Return ``solver`` if qpsolvers has it installed, else raise listing those it has."""
+    if solver not in qpsolvers.available_solvers:
+        raise UnknownSolverError(
+            f"QP solver {solver!r} is not available; "
+            f"installed: {sorted(qpsolvers.available_solvers)}")
+    return solver
+
+
+def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
+    """Solve the problem with a QP solver through qpsolvers.
+
+    Never raises on an infeasible or failed solve: returns ``found=False`` with a message.
+    """
+    if not problem.box_consistent():
+        j = int(np.argmax(problem.lower - problem.upper))
+        return QPResult(None, False, f"bounds cross on {problem.joint_names[j]}: "
+                        f"lower {problem.lower[j]:.4f} > upper {problem.upper[j]:.4f} rad/s")
+    G = problem.G if problem.G.shape[0] else None
+    h = problem.h if problem.G.shape[0] else None
+    try:
+        x = qpsolvers.solve_qp(problem.P, problem.q, G, h, lb=problem.lower, ub=problem.upper,
+                               solver=solver)
+    except Exception as exc:  # solver-side failure is a runtime condition, not a bug here
+        return QPResult(None, False, f"{solver} raised {type(exc).__name__}: {exc}")
+    if x is None or not np.isfinite(x).all():
+        return QPResult(None, False, f"{solver} found no solution (infeasible or failed)")
+    if problem.violation(x) > 1e-6:
+        return QPResult(None, False, f"{solver} solution violates the constraints by "
+                        f"{problem.violation(x):.2e} rad/s")
+    return QPResult(np.asarray(x, dtype=float), True)

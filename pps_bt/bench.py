@@ -27,8 +27,23 @@ BENCHES: dict[str, str] = {
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (
-    "_ms", "_us", "_ns", "_s", "_hz", "_fps", "_m", "_cm", "_mm", "_pct", "_x", "_count",
-    "_per_s", "_mb", "_rad", "_rad_s", "_bytes",
+    "_ms",
+    "_us",
+    "_ns",
+    "_s",
+    "_hz",
+    "_fps",
+    "_m",
+    "_cm",
+    "_mm",
+    "_pct",
+    "_x",
+    "_count",
+    "_per_s",
+    "_mb",
+    "_rad",
+    "_rad_s",
+    "_bytes",
 )
 
 
@@ -50,7 +65,9 @@ def validate_result(result: dict[str, Any]) -> dict[str, Any]:
     return result
 
 
-def run_bench(name: str, quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
+def run_bench(
+    name: str, quick: bool = False, seed: int = 0, trials: int | None = None
+) -> dict[str, Any]:
     """Run the benchmark ``name`` and return its validated result."""
     if name not in BENCHES:
         raise ConfigurationError(f"unknown benchmark {name!r}; known: {sorted(BENCHES)}")

@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every available subcommand."""
     parser = argparse.ArgumentParser(
         prog="pps-bt",
-        description="Safe human-robot handovers on a simulated iCub (behaviour trees, PPS, mink, OMPL).",
+        description="Safe human-robot handovers on a simulated iCub "
+        "(behaviour trees, PPS, mink, OMPL).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     bench = sub.add_parser("bench", help="run a benchmark; prints one JSON object last")
@@ -48,7 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("name", choices=sorted(BENCHES))
     bench.add_argument("--quick", action="store_true", help="a run under a minute")
     bench.add_argument("--seed", type=int, default=0)
-    bench.add_argument("--trials", type=int, default=None, help="trials for benchmarks that take them")
+    bench.add_argument(
+        "--trials", type=int, default=None, help="trials for benchmarks that take them"
+    )
     bench.set_defaults(func=_bench)
     for name in SUBCOMMANDS:
         try:

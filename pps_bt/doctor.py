@@ -35,7 +35,7 @@ DEPENDENCIES: dict[str, str] = {
 }
 
 _RENDER_PROBE = (
-    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\".1\"/>"
+    'import mujoco; m = mujoco.MjModel.from_xml_string(\'<mujoco><worldbody><geom size=".1"/>'
     "</worldbody></mujoco>'); r = mujoco.Renderer(m, 24, 32); d = mujoco.MjData(m); "
     "mujoco.mj_forward(m, d); r.update_scene(d); img = r.render(); assert img.shape == (24, 32, 3)"
 )
@@ -56,10 +56,13 @@ def check_dependencies() -> dict[str, str | None]:
 def working_render_backend(candidates: tuple[str, ...] = ("egl", "osmesa", "glfw")) -> str | None:
     """The first ``MUJOCO_GL`` backend that renders a frame in a child process, or None."""
     for backend in candidates:
-        env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend if backend != "glfw" else "")
+        env = dict(
+            os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend if backend != "glfw" else ""
+        )
         try:
-            proc = subprocess.run([sys.executable, "-c", _RENDER_PROBE], env=env,
-                                  capture_output=True, timeout=60)
+            proc = subprocess.run(
+                [sys.executable, "-c", _RENDER_PROBE], env=env, capture_output=True, timeout=60
+            )
         except subprocess.TimeoutExpired:
             continue
         if proc.returncode == 0:

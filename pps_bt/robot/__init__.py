@@ -20,7 +20,14 @@ from pps_bt.robot.icub import (
     urdf_path,
     urdf_text,
 )
-from pps_bt.robot.skin import FOREARM_TAXEL_IDS, PALM_TAXELS_RIGHT_XY, BodyPart, Taxel, all_taxels, taxels
+from pps_bt.robot.skin import (
+    FOREARM_TAXEL_IDS,
+    PALM_TAXELS_RIGHT_XY,
+    BodyPart,
+    Taxel,
+    all_taxels,
+    taxels,
+)
 
 __all__ = [
     "ARM_JOINTS",

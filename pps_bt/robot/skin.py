@@ -6,7 +6,8 @@ normal, i.e. exactly the 24 receptive-field centres per forearm of thesis §3.2.
 Palms: 5 representative taxels per hand (no URDF frames), in the hand DH frame
 (``{r,l}_hand_dh_frame``), on its z = 0 plane. In both DH frames the fingers point along
 +x and the thumb lies at -y; the right palm faces +z and the left palm faces -z (the left
-hand is the right one mirrored through its z = 0 plane), so the left normal is -z. Positions are in metres, in the frame of the moving link that carries them.
+hand is the right one mirrored through its z = 0 plane), so the left normal is -z.
+Positions are in metres, in the frame of the moving link that carries them.
 """
 
 from __future__ import annotations
@@ -73,8 +74,14 @@ class Taxel:
     def __post_init__(self) -> None:
         p = _ro(self.p_link)
         n = _ro(self.n_link)
-        if p.shape != (3,) or n.shape != (3,) or not (np.isfinite(p).all() and np.isfinite(n).all()):
-            raise ConfigurationError(f"taxel {self.name}: p_link and n_link must be finite (3,) vectors")
+        if (
+            p.shape != (3,)
+            or n.shape != (3,)
+            or not (np.isfinite(p).all() and np.isfinite(n).all())
+        ):
+            raise ConfigurationError(
+                f"taxel {self.name}: p_link and n_link must be finite (3,) vectors"
+            )
         norm = float(np.linalg.norm(n))
         if not 0.99 < norm < 1.01:
             raise ConfigurationError(f"taxel {self.name}: normal has norm {norm:.3f}, must be unit")
@@ -92,8 +99,11 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
         out = []
         for k in FOREARM_TAXEL_IDS:
             link, T = fixed_frame(f"{s}_forearm_skin_{k}")
-            out.append(Taxel(f"{s}_forearm_skin_{k}", side, "forearm", link, T[:3, 3], T[:3, 2],
-                             12 * k + 3))
+            out.append(
+                Taxel(
+                    f"{s}_forearm_skin_{k}", side, "forearm", link, T[:3, 3], T[:3, 2], 12 * k + 3
+                )
+            )
         return tuple(out)
     if part == "hand":
         link, T = fixed_frame(f"{s}_hand_dh_frame")
@@ -108,5 +118,6 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
 
 def all_taxels() -> tuple[Taxel, ...]:
     """All 58 taxels: right hand, right forearm, left hand, left forearm."""
-    return tuple(t for side in ("right", "left") for part in ("hand", "forearm")
-                 for t in taxels(side, part))  # type: ignore[arg-type]
+    return tuple(
+        t for side in ("right", "left") for part in ("hand", "forearm") for t in taxels(side, part)
+    )  # type: ignore[arg-type]

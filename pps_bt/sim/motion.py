@@ -1,0 +1,298 @@
+"""Scripted motions of the partner, parameterised by target, speed and start time.
+
+A motion moves one channel of the partner's posture (``root``, ``right_hand``,
+``left_hand``, ``head``) from wherever it is when the motion starts to its target, along a
+minimum-jerk profile whose duration is distance / mean speed. A later motion on the same
+channel takes over from wherever the earlier one got to. A target of ``None`` returns the
+channel to rest (arm hanging, head upright). Prop events make the partner's hand grab or
+release a prop at a given time.
+
+The experiments' motions are factories here: :func:`offer`, :func:`reach_out`,
+:func:`block_with_left_hand`, :func:`lean_head_in`, :func:`walk_to_table`,
+:func:`walk_away`; :func:`jitter` randomises any of them by seed. All positions are in the
+robot root frame [m], speeds in [m/s] (root yaw: the same profile), times in sim seconds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from pps_bt.sim.errors import MotionError
+
+__all__ = [
+    "Channel",
+    "Motion",
+    "PropEvent",
+    "Schedule",
+    "min_jerk",
+    "walk_to",
+    "move_hand",
+    "rest_hand",
+    "lean_head",
+    "upright",
+    "grab",
+    "release",
+    "offer",
+    "reach_out",
+    "block_with_left_hand",
+    "lean_head_in",
+    "walk_to_table",
+    "walk_away",
+    "jitter",
+]
+
+Channel = Literal["root", "right_hand", "left_hand", "head"]
+CHANNELS: tuple[str, ...] = ("root", "right_hand", "left_hand", "head")
+MIN_DURATION = 0.2  # [s]; shorter moves are stretched to this (no teleporting)
+
+
+def min_jerk(tau: float) -> float:
+    """Minimum-jerk position profile s(tau) in [0, 1] for tau in [0, 1]."""
+    t = min(max(tau, 0.0), 1.0)
+    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Move one channel to a target.
+
+    Attributes:
+        channel: which part of the posture moves.
+        target: root: (x, y, yaw) [m, m, rad]; hands and head: a point [m]; None: rest.
+        speed: mean speed [m/s] (> 0).
+        start: start time [s] (>= 0).
+    """
+
+    channel: Channel
+    target: tuple[float, ...] | None
+    speed: float
+    start: float
+
+    def __post_init__(self) -> None:
+        if self.channel not in CHANNELS:
+            raise MotionError(f"unknown motion channel {self.channel!r}; use one of {CHANNELS}")
+        if not (np.isfinite(self.speed) and self.speed > 0):
+            raise MotionError(f"motion speed {self.speed} must be a positive number of m/s")
+        if not (np.isfinite(self.start) and self.start >= 0):
+            raise MotionError(f"motion start {self.start} must be a time >= 0 s")
+        if self.target is None:
+            if self.channel == "root":
+                raise MotionError("a root motion needs a target (x, y, yaw)")
+            return
+        arr = np.asarray(self.target, dtype=float)
+        if arr.shape != (3,):
+            raise MotionError(f"{self.channel} target must have 3 numbers, got {self.target!r}")
+        if not np.isfinite(arr).all():
+            raise MotionError(f"{self.channel} target {self.target!r} is not finite")
+        object.__setattr__(self, "target", tuple(float(v) for v in arr))
+
+
+@dataclass(frozen=True)
+class PropEvent:
+    """The partner's hand grabs or releases a prop at ``time`` [s]."""
+
+    kind: Literal["grab", "release"]
+    prop: str
+    side: Literal["right", "left"]
+    time: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("grab", "release"):
+            raise MotionError(f"prop event kind {self.kind!r} must be 'grab' or 'release'")
+        if self.side not in ("right", "left"):
+            raise MotionError(f"prop event side {self.side!r} must be 'right' or 'left'")
+        if not (np.isfinite(self.time) and self.time >= 0):
+            raise MotionError(f"prop event time {self.time} must be >= 0 s")
+
+
+class Schedule:
+    """The partner's motions, evaluated as a pure function of time.
+
+    ``rest(channel, root)`` gives the rest value of a channel (hand hanging, head upright)
+    for a root pose; it comes from the body model so that motions blend to and from rest.
+    """
+
+    def __init__(self, initial_root: Sequence[float]) -> None:
+        self._initial_root = np.asarray(initial_root, dtype=float)
+        self._motions: dict[str, list[Motion]] = {c: [] for c in CHANNELS}
+        self.events: list[PropEvent] = []
+
+    def add(self, motion: Motion) -> None:
+        """Add a motion; motions on a channel are kept sorted by start time."""
+        lst = self._motions[motion.channel]
+        lst.append(motion)
+        lst.sort(key=lambda m: m.start)
+
+    def add_event(self, event: PropEvent) -> None:
+        """Add a prop event (kept sorted by time)."""
+        self.events.append(event)
+        self.events.sort(key=lambda e: e.time)
+
+    def motions(self, channel: Channel) -> tuple[Motion, ...]:
+        """The motions of one channel, by start time."""
+        return tuple(self._motions[channel])
+
+    def root(self, t: float) -> tuple[np.ndarray, float]:
+        """Root (x, y, yaw) at time t and the distance walked so far [m]."""
+        v = self._initial_root.copy()
+        walked = 0.0
+        ms = self._motions["root"]
+        for i, m in enumerate(ms):
+            if m.start > t:
+                break
+            t_stop = min(t, ms[i + 1].start) if i + 1 < len(ms) else t
+            target = np.asarray(m.target)
+            dist = float(np.linalg.norm(target[:2] - v[:2]))
+            duration = max(max(dist, 0.3 * abs(target[2] - v[2])) / m.speed, MIN_DURATION)
+            s = min_jerk((t_stop - m.start) / duration)
+            walked += s * dist
+            v = v + s * (target - v)
+        return v, walked
+
+    def point(
+        self, channel: Channel, t: float, rest_at: Callable[[], np.ndarray]
+    ) -> np.ndarray | None:
+        """Value of a point channel at time t (None when fully at rest).
+
+        Args:
+            channel: ``right_hand``, ``left_hand`` or ``head``.
+            t: time [s].
+            rest_at: gives the channel's rest point at time t [m], for blending to or from
+                rest (called only when needed).
+        """
+        v: np.ndarray | None = None
+        ms = self._motions[channel]
+        if not ms or ms[0].start > t:
+            return None
+        rest = rest_at()
+        for i, m in enumerate(ms):
+            if m.start > t:
+                break
+            t_stop = min(t, ms[i + 1].start) if i + 1 < len(ms) else t
+            start = rest if v is None else v
+            end = rest if m.target is None else np.asarray(m.target)
+            dist = float(np.linalg.norm(end - start))
+            s = min_jerk((t_stop - m.start) / max(dist / m.speed, MIN_DURATION))
+            v = None if (m.target is None and s >= 1.0) else start + s * (end - start)
+        return v
+
+    def end_time(self) -> float:
+        """A time by which every motion has started (the last start or event) [s]."""
+        starts = [m.start for ms in self._motions.values() for m in ms]
+        starts += [e.time for e in self.events]
+        return max(starts, default=0.0)
+
+
+def walk_to(x: float, y: float, yaw: float = 0.0, speed: float = 0.8, start: float = 0.0) -> Motion:
+    """Walk to (x, y) [m] in the root frame and face ``yaw`` [rad] (0: facing +x, the robot)."""
+    return Motion("root", (x, y, yaw), speed, start)
+
+
+def move_hand(
+    side: Literal["right", "left"], target: Sequence[float], speed: float = 0.4, start: float = 0.0
+) -> Motion:
+    """Move one hand's centre to ``target`` [m]."""
+    if side not in ("right", "left"):
+        raise MotionError(f"hand side {side!r} must be 'right' or 'left'")
+    return Motion(f"{side}_hand", tuple(target), speed, start)  # type: ignore[arg-type]
+
+
+def rest_hand(side: Literal["right", "left"], speed: float = 0.4, start: float = 0.0) -> Motion:
+    """Let one arm hang again."""
+    if side not in ("right", "left"):
+        raise MotionError(f"hand side {side!r} must be 'right' or 'left'")
+    return Motion(f"{side}_hand", None, speed, start)  # type: ignore[arg-type]
+
+
+def lean_head(target: Sequence[float], speed: float = 0.3, start: float = 0.0) -> Motion:
+    """Lean the trunk so that the head centre moves towards ``target`` [m]."""
+    return Motion("head", tuple(target), speed, start)
+
+
+def upright(speed: float = 0.3, start: float = 0.0) -> Motion:
+    """Stand upright again."""
+    return Motion("head", None, speed, start)
+
+
+def grab(prop: str, side: Literal["right", "left"] = "right", time: float = 0.0) -> PropEvent:
+    """Hold ``prop`` in a hand from ``time`` on (it must be touching or near the hand)."""
+    return PropEvent("grab", prop, side, time)
+
+
+def release(prop: str, side: Literal["right", "left"] = "right", time: float = 0.0) -> PropEvent:
+    """Let go of ``prop`` at ``time``."""
+    return PropEvent("release", prop, side, time)
+
+
+def offer(target: Sequence[float], start: float = 0.0, speed: float = 0.35) -> list[Motion]:
+    """Offer the object held in the right hand at ``target`` [m] (the handover point)."""
+    return [move_hand("right", target, speed, start)]
+
+
+def reach_out(
+    target: Sequence[float],
+    start: float = 0.0,
+    speed: float = 0.35,
+    side: Literal["right", "left"] = "right",
+) -> list[Motion]:
+    """Reach out to take an object at ``target`` [m] (e.g. in the robot's hand)."""
+    return [move_hand(side, target, speed, start)]
+
+
+def block_with_left_hand(
+    target: Sequence[float], start: float = 0.0, speed: float = 0.5, hold: float = 2.0
+) -> list[Motion]:
+    """Put the left hand in the robot's way at ``target`` for ``hold`` s, then withdraw."""
+    return [move_hand("left", target, speed, start), rest_hand("left", speed, start + hold + 1.0)]
+
+
+def lean_head_in(
+    target: Sequence[float], start: float = 0.0, speed: float = 0.25, hold: float = 2.0
+) -> list[Motion]:
+    """Lean the head towards ``target`` for ``hold`` s, then stand up again."""
+    return [lean_head(target, speed, start), upright(speed, start + hold + 1.5)]
+
+
+def walk_to_table(
+    start: float = 0.0, x: float = -1.05, y: float = 0.0, speed: float = 0.8
+) -> list[Motion]:
+    """Walk up to the human side of the tables, facing the robot."""
+    return [walk_to(x, y, 0.0, speed, start)]
+
+
+def walk_away(
+    start: float = 0.0, x: float = -2.6, y: float = 0.8, speed: float = 0.8
+) -> list[Motion]:
+    """Walk away from the tables."""
+    return [
+        rest_hand("right", 0.5, start),
+        rest_hand("left", 0.5, start),
+        upright(0.3, start),
+        walk_to(x, y, 0.0, speed, start + 0.5),
+    ]
+
+
+def jitter(
+    motions: Iterable[Motion],
+    rng: np.random.Generator,
+    position_sd: float = 0.02,
+    speed_rel_sd: float = 0.1,
+    time_sd: float = 0.2,
+) -> list[Motion]:
+    """Randomise targets [m], speeds (relative) and start times [s] of motions by seed."""
+    out = []
+    for m in motions:
+        target = m.target
+        if target is not None:
+            noise = rng.normal(0.0, position_sd, 3)
+            if m.channel == "root":
+                noise[2] = 0.0
+            target = tuple(np.asarray(target) + noise)
+        speed = m.speed * float(np.clip(1.0 + rng.normal(0.0, speed_rel_sd), 0.5, 1.5))
+        start = max(0.0, m.start + float(rng.normal(0.0, time_sd)))
+        out.append(replace(m, target=target, speed=speed, start=start))
+    return out

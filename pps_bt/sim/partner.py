@@ -1,0 +1,167 @@
+"""The partner at run time: its motion schedule, its pose now, what it holds.
+
+:class:`Partner` is what experiments and trees talk to (``world.human``): ``play`` adds
+motions and prop events (validated at once, so a bad script fails before the run),
+``parts()`` gives the ground-truth body parts now, ``holding()`` what each hand holds.
+The world calls :meth:`Partner.mocap_targets` each control period and interpolates the
+mocap segments over the physics substeps in between.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+
+import numpy as np
+
+from pps_bt.sim.errors import MotionError
+from pps_bt.sim.human import Human, HumanPose, check_point, solve_pose, upright_shoulder
+from pps_bt.sim.motion import Motion, PropEvent, Schedule
+
+__all__ = ["Partner", "WORKSPACE_BOUNDS"]
+
+WORKSPACE_BOUNDS = np.array([[-3.5, 1.0], [-3.0, 3.0], [-0.732, 1.6]])
+"""Where the partner's targets may lie: (x, y, z) min/max in the root frame [m]."""
+
+_LEAN_REACH = 0.35  # extra reach [m] the partner gets by leaning the trunk
+
+
+class Partner:
+    """The scripted human partner of a :class:`~pps_bt.sim.world.World`."""
+
+    def __init__(
+        self,
+        entity: Human,
+        floor_z: float,
+        root: tuple[float, float, float],
+        clock: Callable[[], float],
+        prop_names: Iterable[str],
+    ) -> None:
+        self._entity = entity
+        self._floor_z = floor_z
+        self._clock = clock
+        self._props = frozenset(prop_names)
+        self.schedule = Schedule(root)
+        self._holding: dict[str, str | None] = {"right": None, "left": None}
+        self._rest_cache: tuple[object, dict[str, tuple[np.ndarray, np.ndarray]]] = (None, {})
+
+    @property
+    def height(self) -> float:
+        """The partner's height [m]."""
+        return self._entity.body.height
+
+    def play(self, *items: Motion | PropEvent | Iterable[Motion | PropEvent]) -> None:
+        """Schedule motions and prop events (or lists of them, as the factories return).
+
+        Raises:
+            MotionError: a target outside the workspace or out of the partner's reach, an
+                unknown prop; nothing is scheduled then.
+        """
+        flat: list[Motion | PropEvent] = []
+        for item in items:
+            if isinstance(item, Motion | PropEvent):
+                flat.append(item)
+            else:
+                flat.extend(item)
+        for item in flat:
+            self._validate(item)
+        for item in flat:
+            if isinstance(item, Motion):
+                self.schedule.add(item)
+            else:
+                self.schedule.add_event(item)
+
+    def _validate(self, item: Motion | PropEvent) -> None:
+        if isinstance(item, PropEvent):
+            if item.prop not in self._props:
+                raise MotionError(
+                    f"prop event names unknown prop {item.prop!r}; "
+                    f"the world has {sorted(self._props)}"
+                )
+            return
+        if item.target is None:
+            return
+        target = np.asarray(item.target)
+        lo, hi = WORKSPACE_BOUNDS[:, 0], WORKSPACE_BOUNDS[:, 1]
+        check = target if item.channel != "root" else np.array([target[0], target[1], 0.0])
+        if ((check < lo) | (check > hi)).any():
+            raise MotionError(
+                f"{item.channel} target {target.tolist()} is outside the workspace "
+                f"x {WORKSPACE_BOUNDS[0].tolist()}, y {WORKSPACE_BOUNDS[1].tolist()}, "
+                f"z {WORKSPACE_BOUNDS[2].tolist()} m (root frame)"
+            )
+        if item.channel in ("right_hand", "left_hand"):
+            root, _ = self.schedule.root(item.start + 1e3)  # where the partner ends up
+            side = item.channel.split("_")[0]
+            shoulder = upright_shoulder(self._entity.body, root, side, self._floor_z)
+            dist = float(np.linalg.norm(target - shoulder))
+            reach = self._entity.body.arm_reach + _LEAN_REACH
+            if dist > reach:
+                raise MotionError(
+                    f"{item.channel} target {np.round(target, 3).tolist()} is {dist:.2f} m from "
+                    f"the partner's shoulder, beyond its reach of {reach:.2f} m: walk closer "
+                    f"first or pick a nearer target"
+                )
+
+    def pose_at(self, t: float) -> HumanPose:
+        """The partner's posture at time t [s] (pure: does not depend on the past)."""
+        root, walked = self.schedule.root(t)
+        pose = HumanPose(root=root, walk_phase=walked / 0.35 * np.pi)
+
+        def rest_of(part: str) -> np.ndarray:
+            key = (float(root[0]), float(root[1]), float(root[2]), pose.walk_phase)
+            if self._rest_cache[0] != key:
+                self._rest_cache = (
+                    key,
+                    solve_pose(
+                        self._entity.body,
+                        HumanPose(root=root, walk_phase=pose.walk_phase),
+                        self._floor_z,
+                    ),
+                )
+            return self._rest_cache[1][part][0]
+
+        pose.right_hand = self.schedule.point("right_hand", t, lambda: rest_of("right_hand"))
+        pose.left_hand = self.schedule.point("left_hand", t, lambda: rest_of("left_hand"))
+        pose.head = self.schedule.point("head", t, lambda: rest_of("head"))
+        if pose.head is None and (pose.right_hand is not None or pose.left_hand is not None):
+            pose.head = self._auto_lean(pose)
+        return pose
+
+    def _auto_lean(self, pose: HumanPose) -> np.ndarray | None:
+        """Lean forward when a hand target is beyond the upright reach (people do)."""
+        worst = 0.0
+        for side in ("right", "left"):
+            target = getattr(pose, f"{side}_hand")
+            if target is None:
+                continue
+            shoulder = upright_shoulder(self._entity.body, pose.root, side, self._floor_z)
+            d = float(np.linalg.norm(np.asarray(target) - shoulder))
+            worst = max(worst, d - 0.97 * self._entity.body.arm_reach)
+        if worst <= 0.0:
+            return None
+        head = np.array(
+            [pose.root[0], pose.root[1], self._floor_z + self._entity.body.head_height()]
+        )
+        fwd = np.array([np.cos(pose.root[2]), np.sin(pose.root[2]), 0.0])
+        return head + min(worst * 1.6, 0.5) * fwd - np.array([0.0, 0.0, min(worst, 0.3)])
+
+    def mocap_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Mocap positions (n, 3) and quaternions (n, 4) of the segments at time t."""
+        return self._entity.segment_targets(self.pose_at(t), self._floor_z)
+
+    def parts(self, t: float | None = None) -> dict[str, tuple[np.ndarray, float]]:
+        """Ground-truth body parts ``name -> (centre [m], radius [m])`` at time t (default now)."""
+        when = self._clock() if t is None else t
+        return Human.part_points(self._entity.body, self.pose_at(when), self._floor_z)
+
+    def holding(self) -> dict[str, str | None]:
+        """Which prop each hand holds (``None``: empty)."""
+        return dict(self._holding)
+
+    def _set_holding(self, side: str, prop: str | None) -> None:
+        self._holding[side] = prop
+
+    @staticmethod
+    def check_target(p: Iterable[float], what: str = "target") -> np.ndarray:
+        """Validate a point given by a user [m]; raises :class:`MotionError` on NaN/shape."""
+        return check_point(list(p), what)

@@ -169,6 +169,23 @@ class ControlCommand:
         return {n: float(v) for n, v in zip(self.joint_names, self.q_ref, strict=True)}
 
 
+def _toward_feasible(v_ok: np.ndarray, v: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The point of the segment ``v_ok → v`` closest to ``v`` that meets ``G x <= h``.
+
+    ``v_ok`` meets the rows (the QP's solution); both ends lie in the step's box, so the
+    whole segment does. Returns ``v`` itself when it already meets the rows.
+    """
+    gv = G @ v
+    if (gv <= h + 1e-12).all():
+        return v
+    g_ok = G @ v_ok
+    d = gv - g_ok
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.where(d > 1e-15, (h - g_ok) / d, np.inf)
+    a = float(np.clip(alpha.min(), 0.0, 1.0))
+    return np.asarray(v_ok + a * (v - v_ok))
+
+
 class ReactiveController:
     """Reaching with whole-arm avoidance, one QP per control period.
 
@@ -263,6 +280,20 @@ class ReactiveController:
         """A control point (``hand``, ``mp``, ``elbow``) at the last update [m], shape (3,)."""
         return point_position(self.configuration.data,
                               point_sites(self.model, self.config.side, point))
+
+    def link_poses(
+        self, links: Sequence[str] = ("r_hand", "r_forearm", "l_hand", "l_forearm")
+    ) -> dict[str, np.ndarray]:
+        """Poses ``T_root_link`` (4, 4) of links at the last update [m] (what PPS needs)."""
+        data = self.configuration.data
+        out: dict[str, np.ndarray] = {}
+        for name in links:
+            bid = self.model.body(name).id
+            T = np.eye(4)
+            T[:3, :3] = data.xmat[bid].reshape(3, 3)
+            T[:3, 3] = data.xpos[bid]
+            out[name] = T
+        return out
 
     def _reach(self) -> tuple[float, str]:
         """Upper bound of the hand's distance from the first controlled joint [m]."""
@@ -390,9 +421,15 @@ class ReactiveController:
         if self.filter is not None:
             self.filter.step(v_sol)
             v_cmd = self.filter.clamp(lower, upper)
+            if status == "ok" and problem.G.shape[0]:
+                v_band = _toward_feasible(v_sol, v_cmd, problem.G, problem.h)
+                if v_band is not v_cmd:
+                    self.filter.override(v_band)
+                    v_cmd = v_band
         else:
             v_cmd = np.clip(v_sol, lower, upper)
-        v_cmd = np.nan_to_num(v_cmd, nan=0.0, posinf=0.0, neginf=0.0)
+        if not np.isfinite(v_cmd).all():  # pragma: no cover - guarded upstream
+            v_cmd = np.zeros_like(v_cmd)
         self._last = v_cmd
         q_meas = self._q[self._qpos]
         q_ref = self.integrator.step(v_cmd, q_meas)

@@ -98,6 +98,12 @@ class MinJerkFilter:
         self._x = self.A @ self._x + np.outer(self.B, command)
         return self._x[0].copy()
 
+    def override(self, velocity: np.ndarray) -> None:
+        """Replace the filtered velocity [rad/s], shape (n,); changed joints restart at rest."""
+        changed = np.abs(self._x[0] - velocity) > 1e-15
+        self._x[0] = velocity
+        self._x[1:, changed] = 0.0
+
     def clamp(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
         """Clip the filtered velocity into ``[lower, upper]`` [rad/s]; reset the clipped joints.
 

@@ -68,8 +68,8 @@ class AvoidancePoint(Protocol):
     def tactile(self) -> bool: ...
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
+def _ro(a: np.ndarray, dtype: type = float) -> np.ndarray:
+    a = np.array(a, dtype=dtype)
     a.setflags(write=False)
     return a
 
@@ -89,9 +89,9 @@ class VelocityBounds:
     active: np.ndarray = field(repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("lower", "upper", "active"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
-        object.__setattr__(self, "active", _ro(self.active.astype(bool)))
+        object.__setattr__(self, "lower", _ro(self.lower))
+        object.__setattr__(self, "upper", _ro(self.upper))
+        object.__setattr__(self, "active", _ro(self.active, bool))
 
 
 class PPSLimit(mink.Limit):

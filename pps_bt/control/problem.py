@@ -263,11 +263,12 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
         j = int(np.argmax(problem.lower - problem.upper))
         return QPResult(None, False, f"bounds cross on {problem.joint_names[j]}: "
                         f"lower {problem.lower[j]:.4f} > upper {problem.upper[j]:.4f} rad/s")
-    G = problem.G if problem.G.shape[0] else None
-    h = problem.h if problem.G.shape[0] else None
+    # daqp writes into its inputs: hand it copies of the read-only arrays
+    G = problem.G.copy() if problem.G.shape[0] else None
+    h = problem.h.copy() if problem.G.shape[0] else None
     try:
-        x = qpsolvers.solve_qp(problem.P, problem.q, G, h, lb=problem.lower, ub=problem.upper,
-                               solver=solver)
+        x = qpsolvers.solve_qp(problem.P, problem.q, G, h, lb=problem.lower.copy(),
+                               ub=problem.upper.copy(), solver=solver)
     except Exception as exc:  # solver-side failure is a runtime condition, not a bug here
         return QPResult(None, False, f"{solver} raised {type(exc).__name__}: {exc}")
     if x is None or not np.isfinite(x).all():

@@ -1,0 +1,234 @@
+"""ReactiveController: tracking, avoidance with the real PPS, bands, safe stop, bad targets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pps_bt.control import (
+    CircleTrajectory,
+    ControllerConfig,
+    ControllerConfigError,
+    PlannerPathTarget,
+    ReactiveController,
+    StaticTarget,
+    TargetError,
+    TargetSample,
+    UnknownFrameError,
+    UnknownSolverError,
+    UnreachableTargetError,
+)
+from pps_bt.pps import PeripersonalSpace, PPSPoint, Stimulus
+
+ARM_HOME = {"r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.2,
+            "r_elbow": 1.2, "r_wrist_prosup": 0.0, "r_wrist_pitch": 0.0, "r_wrist_yaw": 0.0,
+            "torso_pitch": 0.0, "torso_roll": 0.0, "torso_yaw": 0.0}
+
+
+@pytest.fixture(scope="module")
+def pps() -> PeripersonalSpace:
+    return PeripersonalSpace()
+
+
+def make(torso: bool = False, **kw) -> ReactiveController:
+    c = ReactiveController(ControllerConfig(with_torso=torso, **kw))
+    c.reset(ARM_HOME)
+    return c
+
+
+def run(c: ReactiveController, target, steps: int, stimulus_at=None, pps=None, points_fn=None):
+    """Integrate the controller on the model (ideal servos: q <- q_ref)."""
+    q = dict(ARM_HOME)
+    log = []
+    for k in range(steps):
+        t = k * c.config.dt
+        c.configuration.update(c._full_q(q))
+        points = ()
+        if stimulus_at is not None:
+            points = pps.evaluate(c.link_poses(), stimulus_at(t)).points
+            points = tuple(p for p in points if p.side == "right")
+        if points_fn is not None:
+            points = points_fn(t, c)
+        cmd = c.step(q, target.sample(t), points)
+        q.update(cmd.position_targets())
+        log.append((t, cmd, c.hand_position(), c.point_position("elbow")))
+    return log
+
+
+@pytest.mark.parametrize("torso", [False, True])
+def test_circle_tracked_within_1cm_rms_without_interference(torso):
+    c = make(torso)
+    p0 = c.hand_position()
+    R0 = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3).copy()
+    circle = CircleTrajectory(p0, 0.05, 8.0, R_root_hand=R0)
+    log = run(c, circle, 600)
+    errs = np.array([cmd.hand_error_m for t, cmd, *_ in log if t > 2.0])
+    rms = float(np.sqrt(np.mean(errs**2)))
+    assert rms <= 0.01
+    assert all(cmd.status == "ok" for _, cmd, *_ in log)
+    speeds = np.array([np.abs(cmd.qdot).max() for _, cmd, *_ in log])
+    assert speeds.max() <= np.deg2rad(25.0) + 1e-9
+
+
+def test_static_target_is_reached():
+    c = make()
+    p0 = c.hand_position()
+    log = run(c, StaticTarget(p0 + [0.0, 0.04, 0.04]), 100)
+    assert log[0][1].hand_error_m > 0.05
+    assert log[-1][1].hand_error_m < 1e-3
+
+
+def _stimulus_path(p_start, p_end, duration, valence=0.0, contactable=False):
+    def at(t):
+        s = min(t / duration, 1.0)
+        p = (1 - s) * p_start + s * p_end
+        return [Stimulus("partner/hand", p, 0.035, valence, contactable)]
+    return at
+
+
+def _hand_normal_offset(c):
+    # a point in front of the palm (along the hand DH frame's palm normal)
+    R = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3)
+    return R[:, 2]
+
+
+def test_moves_away_from_an_approaching_stimulus(pps):
+    c = make()
+    p0 = c.hand_position()
+    n = _hand_normal_offset(c)
+    approach = _stimulus_path(p0 + 0.45 * n, p0 + 0.08 * n, 2.0)
+    log = run(c, StaticTarget(p0), 150, approach, pps)
+    hand_final = log[-1][2]
+    assert max(cmd.active_points for _, cmd, *_ in log) >= 1
+    # the hand left its target, away from the stimulus (along -n)
+    assert log[-1][1].hand_error_m > 0.02
+    assert float((hand_final - p0) @ n) < -0.02
+    # and ended farther from the stimulus than if it had held still
+    assert np.linalg.norm(hand_final - (p0 + 0.08 * n)) > 0.08 + 0.02
+
+
+def test_does_not_move_for_a_receding_or_contactable_stimulus(pps):
+    c = make()
+    p0 = c.hand_position()
+    n = _hand_normal_offset(c)
+    recede = _stimulus_path(p0 + 0.30 * n, p0 + 0.60 * n, 2.0)
+    log = run(c, StaticTarget(p0), 120, recede, pps)
+    assert max(cmd.hand_error_m for _, cmd, *_ in log) < 2e-3
+    c = make()
+    offer = _stimulus_path(p0 + 0.45 * n, p0 + 0.08 * n, 2.0, valence=-1.0, contactable=True)
+    log = run(c, StaticTarget(p0), 150, offer, pps)
+    assert max(cmd.active_points for _, cmd, *_ in log) == 0
+    assert max(cmd.hand_error_m for _, cmd, *_ in log) < 2e-3
+
+
+def test_tactile_push_on_the_forearm_moves_the_elbow_away():
+    c = make()
+    p0 = c.hand_position()
+    c.configuration.update(c._full_q(ARM_HOME))
+    p_el = c.point_position("elbow")
+    p_mp = c.point_position("mp")
+    # push on the forearm's outer side, normal pointing away from the body (+y for the right)
+    n = np.array([0.0, 1.0, 0.0])
+
+    def touch(t, ctrl):
+        if t > 1.0:
+            return ()
+        p = ctrl.point_position("mp")
+        return (PPSPoint("right", "forearm", "r_forearm", p, n, 1.0, True),)
+
+    log = run(c, StaticTarget(p0), 50, points_fn=touch)
+    moved = log[49][3] - p_el
+    assert float(moved @ n) < -0.01  # the elbow recedes from the push
+    lowered = [cmd for _, cmd, *_ in log[:50] if cmd.active_points]
+    assert lowered and (lowered[0].upper < np.deg2rad(25.0) - 1e-6).any()
+    del p_mp
+
+
+def test_elbow_band_holds_the_elbow_while_the_hand_moves():
+    c = make()
+    c.configuration.update(c._full_q(ARM_HOME))
+    p0, el0 = c.hand_position(), c.point_position("elbow")
+    move = p0 + [0.0, 0.08, 0.06]
+    free = run(c, StaticTarget(move), 120)
+    free_dev = max(np.linalg.norm(e - el0) for *_, e in free)
+
+    class Banded:
+        def sample(self, t):
+            return TargetSample(move, None, {"elbow": el0}, {"elbow": 0.015})
+
+    c = make()
+    banded = run(c, Banded(), 120)
+    band_dev = max(np.linalg.norm(e - el0) for *_, e in banded)
+    assert free_dev > 0.03
+    assert band_dev <= 0.015 + 1e-3
+    assert banded[-1][1].band_errors_m["elbow"] <= 0.015 + 1e-3
+
+
+def test_planner_path_target_tracks_the_path_with_bands():
+    from pps_bt.planning.supervisor import CartesianTrajectory
+
+    c = make(torso=True)
+    c.configuration.update(c._full_q(ARM_HOME))
+    p0, el0, mp0 = c.hand_position(), c.point_position("elbow"), c.point_position("mp")
+    shift = np.array([0.0, 0.05, 0.05])
+    path = CartesianTrajectory(np.array([0.0, 3.0]),
+                               {"hand": np.array([p0, p0 + shift]),
+                                "elbow": np.array([el0, el0 + shift]),
+                                "mp": np.array([mp0, mp0 + shift])})
+    target = PlannerPathTarget(path, {"elbow": 0.05, "mp": 0.05})
+    log = run(c, target, 200)
+    assert log[-1][1].hand_error_m < 5e-3
+    assert max(max(cmd.band_errors_m.values()) for _, cmd, *_ in log) <= 0.05 + 1e-3
+
+
+def test_infeasible_step_answers_with_a_safe_stop():
+    # elbow at its upper limit and a tactile push asking it to flex further: the PPS
+    # lower bound exceeds what the joint range allows -> crossed box -> safe stop
+    c = make()
+    q = dict(ARM_HOME, r_elbow=1.85004901)
+    c.reset(q)
+    p0 = c.hand_position()
+    c.configuration.update(c._full_q(q))
+    n = None
+    for trial in [np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]),
+                  np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([0, -1.0, 0])]:
+        point = PPSPoint("right", "forearm", "r_forearm", c.point_position("mp"), trial, 1.0, True)
+        c.pps_limit.set_points([point])
+        s = c.pps_limit.repulsion(c.configuration.data, point)
+        if s[c.joint_names.index("r_elbow")] > 0.05:
+            n = trial
+            break
+    assert n is not None
+    point = PPSPoint("right", "forearm", "r_forearm", c.point_position("mp"), n, 1.0, True)
+    cmd = c.step(q, StaticTarget(p0).sample(0.0), [point])
+    assert cmd.status == "safe_stop"
+    assert "r_elbow" in cmd.message
+    assert np.isfinite(cmd.qdot).all() and np.isfinite(cmd.q_ref).all()
+    assert np.abs(cmd.qdot).max() <= np.deg2rad(25.0) + 1e-12
+    assert (cmd.q_ref <= c.q_upper + 1e-12).all() and (cmd.q_ref >= c.q_lower - 1e-12).all()
+
+
+def test_bad_targets_raise_clear_errors():
+    c = make()
+    p0 = c.hand_position()
+    with pytest.raises(TargetError, match="finite"):
+        StaticTarget([np.nan, 0.0, 0.0])
+    with pytest.raises(TargetError, match="rotation"):
+        StaticTarget(p0, np.ones((3, 3)))
+    with pytest.raises(UnreachableTargetError, match="reach"):
+        c.step(ARM_HOME, StaticTarget(p0 + [0.0, 1.0, 0.0]).sample(0.0))
+    with pytest.raises(UnknownFrameError) as info:
+        c.step(ARM_HOME, TargetSample(p0, None, {"knee": p0}, {"knee": 0.05}))
+    assert "elbow" in str(info.value) and "mp" in str(info.value)
+    with pytest.raises(TargetError, match="r_elbow"):
+        c.step(dict(ARM_HOME, r_elbow=np.nan), StaticTarget(p0).sample(0.0))
+    with pytest.raises(TargetError, match="lack"):
+        c.step({"r_elbow": 1.0}, StaticTarget(p0).sample(0.0))
+    with pytest.raises(TargetError):
+        CircleTrajectory(p0, -0.1, 5.0)
+    with pytest.raises(UnknownSolverError, match="daqp"):
+        ControllerConfig(solver="nonexistent")
+    with pytest.raises(ControllerConfigError):
+        ControllerConfig(dt=0.0)
+    with pytest.raises(ControllerConfigError):
+        ControllerConfig(side="middle")  # type: ignore[arg-type]

@@ -1,0 +1,238 @@
+"""The peripersonal space of the iCub's arms: every taxel against every stimulus at once.
+
+Each period the evaluator poses the 58 taxels from the link poses, measures every stimulus
+in every taxel's receptive field, modulates by valence (Eq. 4.2), keeps for each taxel its
+most activating stimulus, and aggregates the taxels of each body part into a
+:class:`PPSPoint` (Eq. 3.3). Everything over taxel × stimulus pairs is a handful of array
+operations: positions enter through matrix products (``z = n·c - n·p``,
+``|c - p|² = |c|² - 2 p·c + |p|²``), the Parzen window through a precomputed table.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pps_bt.pps.aggregation import aggregate
+from pps_bt.pps.errors import PPSValueError, StimulusError
+from pps_bt.pps.pps_point import PPSPoint
+from pps_bt.pps.receptive_field import ReceptiveField
+from pps_bt.pps.skin_layout import SkinLayout
+from pps_bt.pps.skin_state import SkinState, pose_skin
+from pps_bt.pps.stimulus import Stimulus
+from pps_bt.pps.tactile import DEFAULT_ADJACENCY_M, pressure_vector, super_contacts
+from pps_bt.robot import BodyPart, Side
+
+__all__ = ["PPSState", "PeripersonalSpace"]
+
+
+@dataclass(frozen=True, eq=False)
+class PPSState:
+    """What the visual PPS sees at one instant.
+
+    Attributes:
+        skin: the posed taxels (positions, normals, robot root frame).
+        taxel_activation: (N,) modulated activation of each taxel in [0, 1] (N = 58).
+        taxel_stimulus: (N,) index into ``stimulus_names`` of each taxel's most activating
+            stimulus, -1 where no stimulus activates it.
+        stimulus_names: names of the stimuli evaluated, in the order given.
+        points: one :class:`PPSPoint` per body part with a taxel above the threshold.
+    """
+
+    skin: SkinState
+    taxel_activation: np.ndarray
+    taxel_stimulus: np.ndarray
+    stimulus_names: tuple[str, ...]
+    points: tuple[PPSPoint, ...]
+
+    def point(self, side: Side, part: BodyPart) -> PPSPoint | None:
+        """The aggregated point of one body part, ``None`` if it is below threshold."""
+        for p in self.points:
+            if p.side == side and p.part == part:
+                return p
+        return None
+
+    def activation_of(self, side: Side, part: BodyPart) -> float:
+        """Highest taxel activation of one body part (0 if nothing is near) [0, 1]."""
+        mask = self.skin.layout.part_index == self.skin.layout.part(side, part)
+        return float(self.taxel_activation[mask].max())
+
+
+def _stimulus_rows(stimuli: Sequence[Stimulus]) -> np.ndarray:
+    """(S, 20) stacked :attr:`Stimulus.features` rows."""
+    try:
+        return np.array([s.features for s in stimuli]).reshape(len(stimuli), 20)
+    except AttributeError:
+        bad = next(s for s in stimuli if not isinstance(s, Stimulus))
+        raise StimulusError(
+            f"stimuli must be pps_bt.pps.Stimulus values, got {type(bad).__name__}; build them "
+            "with Stimulus(...) or stimuli_from_opc(opc)"
+        ) from None
+
+
+class PeripersonalSpace:
+    """Visual and tactile PPS of both arms.
+
+    Args:
+        rf: receptive field shared by every taxel; :meth:`ReceptiveField.uniform` if
+            ``None``.
+        threshold: a taxel counts towards its body part's point above this activation
+            (0.2 in the thesis).
+        layout: the skin; :meth:`SkinLayout.default` (58 taxels) if ``None``.
+        touch_threshold: a taxel is pressed above this normalised pressure.
+        touch_full_scale: pressure that counts as tactile activation 1 (pressures are
+            divided by it, then clipped to 1); 1.0 for pressures already in [0, 1].
+        touch_adjacency_m: taxels of one body part at most this far apart [m] merge into
+            one super-contact.
+    """
+
+    def __init__(
+        self,
+        rf: ReceptiveField | None = None,
+        threshold: float = 0.2,
+        layout: SkinLayout | None = None,
+        touch_threshold: float = 0.01,
+        touch_full_scale: float = 1.0,
+        touch_adjacency_m: float = DEFAULT_ADJACENCY_M,
+    ) -> None:
+        for name, value in (("threshold", threshold), ("touch_threshold", touch_threshold)):
+            if not (math.isfinite(value) and 0.0 <= value < 1.0):
+                raise PPSValueError(f"{name} = {value} must lie in [0, 1)")
+        if not (math.isfinite(touch_adjacency_m) and touch_adjacency_m >= 0.0):
+            raise PPSValueError(f"touch_adjacency_m = {touch_adjacency_m} must be a distance >= 0 [m]")
+        if not (math.isfinite(touch_full_scale) and touch_full_scale > 0):
+            raise PPSValueError(f"touch_full_scale must be a positive pressure, got {touch_full_scale}")
+        if rf is not None and not isinstance(rf, ReceptiveField):
+            raise PPSValueError(f"rf must be a ReceptiveField, got {type(rf).__name__}")
+        self.rf: ReceptiveField = rf if rf is not None else ReceptiveField.uniform()
+        self.threshold = float(threshold)
+        self.layout: SkinLayout = layout or SkinLayout.default()
+        self.touch_threshold = float(touch_threshold)
+        self.touch_full_scale = float(touch_full_scale)
+        self.touch_adjacency_m = float(touch_adjacency_m)
+        self._neighbours = self.layout.neighbours(self.touch_adjacency_m)
+        self._neighbours.setflags(write=False)
+        N = len(self.layout)
+        self._taxel_range = np.arange(N)
+        # Linear map from a stimulus's 19 coefficients (Stimulus.features[:19]) to the
+        # (3, 9) coefficients of [squared distance, height, sector term], in table units.
+        scale = self.rf.table_scale
+        sec = 1.0 / math.cos(self.rf.half_angle_rad)
+        sin = math.sin(self.rf.half_angle_rad)
+        h = self.rf.apex_offset_m
+        coeff = np.zeros((19, 3, 9))
+        coeff[0:9, 0, :] = np.eye(9) * scale**2
+        coeff[9:18, 1, :] = np.eye(9) * scale
+        coeff[9:18, 2, :] = np.eye(9) * scale * sec
+        coeff[18, 2, 8] = scale * sec * h * sin**2
+        self._coeff_map = coeff.reshape(19, 27)
+        self._sector_offset = (scale * h * sin) ** 2
+
+    # ------------------------------------------------------------------ visual
+    def pose(self, T_root_link: Mapping[str, np.ndarray]) -> SkinState:
+        """Taxels in the root frame for these link poses (see :func:`pose_skin`)."""
+        return pose_skin(T_root_link, self.layout)
+
+    def pair_activations(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> np.ndarray:
+        """(N, S) modulated activation of every taxel by every stimulus, in [0, 1]."""
+        return np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0)
+
+    def _pairs(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray) -> np.ndarray:
+        """(N, S) modulated activations, not yet clipped to 1.
+
+        With c the stimulus centre, r its radius and (p, n) a taxel, the RF measures the
+        point ``q = c - r n``: its height over the skin ``zr = n·(c - p) - r`` and its
+        squared distance ``|q - p|² = |c - p|² - 2 r n·(c - p) + r²`` are both linear in
+        the taxel features ``[p, n, |p|², n·p, 1]`` (:class:`SkinState`) with
+        coefficients fixed by the stimulus (:attr:`Stimulus.features`). The sector test
+        ``|q - p|² - zr² <= tan²α (zr + h)²`` rearranges to
+        ``|q - p|² <= (sec α (zr + h sin²α))² + h² sin²α``, whose inner term is linear
+        too. So one (N, 9) @ (9, 3S) product gives, in table units, the squared distance,
+        the height and that term for every pair; a few element-wise operations and one
+        table gather finish the job.
+        """
+        S = rows.shape[0]
+        W = (rows[:, :19] @ self._coeff_map).reshape(S, 3, 9).transpose(2, 1, 0).reshape(9, 3 * S)
+        res = skin.features @ W
+        ds, zs, y = res[:, :S], res[:, S:2 * S], res[:, 2 * S:]
+        np.maximum(ds, 0.0, out=ds)
+        u = np.sqrt(ds)
+        np.copysign(u, zs, out=u)
+        u += self.rf.table_offset
+        y *= y
+        y += self._sector_offset
+        inside = ds <= y
+        u *= inside
+        a = self.rf.lookup(u)
+        if self.rf.has_ttc:
+            self._ttc_activations(a, skin, stimuli, ds, zs, inside)
+        a *= rows[:, 19]
+        return a
+
+    def _ttc_activations(self, a: np.ndarray, skin: SkinState, stimuli: Sequence[Stimulus],
+                         ds: np.ndarray, zs: np.ndarray, inside: np.ndarray) -> None:
+        """Overwrite, in ``a``, the columns of moving stimuli by the 2D (distance, time to
+        contact) activation; the time is the signed distance over the closing speed."""
+        cols = [k for k, s in enumerate(stimuli) if s.v_root is not None]
+        if not cols:
+            return
+        v = np.array([stimuli[k].v_root for k in cols])
+        c = np.array([stimuli[k].p_root for k in cols])
+        rel = c[None, :, :] - skin.p_root[:, None, :]
+        # rate at which each centre approaches each taxel [m/s] (> 0 when closing in)
+        closing = -np.einsum("nsk,sk->ns", rel, v) / np.maximum(np.linalg.norm(rel, axis=2), 1e-9)
+        dist = np.copysign(np.sqrt(ds[:, cols]), zs[:, cols]) / self.rf.table_scale
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ttc = np.where(closing > 0, np.maximum(dist, 0.0) / closing, np.inf)
+        a[:, cols] = np.where(inside[:, cols], self.rf.activation(dist, ttc), 0.0)
+
+    def evaluate(self, T_root_link: Mapping[str, np.ndarray], stimuli: Sequence[Stimulus]) -> PPSState:
+        """Visual PPS for one period.
+
+        Args:
+            T_root_link: link name -> (4, 4) pose in the robot root frame [m] for every
+                link that carries taxels (``r_hand``, ``r_forearm``, ``l_hand``,
+                ``l_forearm``); e.g. :func:`pps_bt.pps.link_poses` or the sim's bodies.
+            stimuli: what the robot sees (humans' body parts, objects).
+
+        Returns:
+            Per-taxel activations (each taxel takes its most activating stimulus) and the
+            aggregated point of each body part above ``threshold``.
+        """
+        skin = self.pose(T_root_link)
+        return self.evaluate_skin(skin, stimuli)
+
+    def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> PPSState:
+        """:meth:`evaluate` for an already posed skin."""
+        names = tuple(s.name for s in stimuli)
+        if not stimuli:
+            zeros = np.zeros(len(self.layout))
+            zeros.setflags(write=False)
+            none = np.full(len(self.layout), -1)
+            none.setflags(write=False)
+            return PPSState(skin, zeros, none, names, ())
+        a = self._pairs(skin, stimuli, _stimulus_rows(stimuli))
+        best = a.argmax(axis=1)
+        taxel_a = a[self._taxel_range, best]
+        np.minimum(taxel_a, 1.0, out=taxel_a)
+        best[taxel_a <= 0.0] = -1
+        taxel_a.setflags(write=False)
+        best.setflags(write=False)
+        return PPSState(skin, taxel_a, best, names, aggregate(skin, taxel_a, self.threshold))
+
+    # ------------------------------------------------------------------ touch
+    def tactile_points(self, T_root_link: Mapping[str, np.ndarray],
+                       pressures: Mapping[str, float]) -> tuple[PPSPoint, ...]:
+        """Tactile super-contacts (``tactile=True``) from skin pressures.
+
+        Args:
+            T_root_link: link poses as for :meth:`evaluate`.
+            pressures: taxel name (``"r_forearm_skin_7"``, ``"l_palm_2"``, ...) ->
+                pressure in units of ``touch_full_scale``; absent taxels read 0.
+        """
+        skin = self.pose(T_root_link)
+        pressure = pressure_vector(skin, pressures, self.touch_full_scale)
+        return super_contacts(skin, pressure, self._neighbours, self.touch_threshold)

@@ -1,0 +1,91 @@
+"""The value PPS hands to the controller: one (P_C, n_C, a) point per body part.
+
+Thesis §3.2.4: the distributed activations of a body part are summarised as a control
+point on the skin, the direction it is threatened from (the outward normal) and how much.
+The controller turns each into joint-velocity bounds (Eq. 3.4); tactile super-contacts
+come in the same form with ``tactile=True`` (their gain is larger, Eq. 4.4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pps_bt.pps.errors import PPSError
+from pps_bt.robot import BodyPart, Side
+
+__all__ = ["PPSPoint", "PPSPointError"]
+
+_UNIT_TOL = 1e-6
+
+
+class PPSPointError(PPSError, ValueError):
+    """A PPS point was built with a bad side, part, position, normal or activation."""
+
+
+@dataclass(frozen=True)
+class PPSPoint:
+    """A threatened point of one body part.
+
+    Attributes:
+        side: ``"right"`` or ``"left"`` arm.
+        part: ``"hand"`` or ``"forearm"``.
+        link: moving link that carries the taxels (``"r_hand"``, ``"r_forearm"``, ...);
+            the controller's Jacobian is taken at ``p_root`` on this link.
+        p_root: (3,) point on the skin in the robot root frame [m] (activation-weighted
+            mean of the active taxels' positions).
+        n_root: (3,) unit outward skin normal there, robot root frame: the direction the
+            threat comes from; avoidance moves the point along ``-n_root``.
+        activation: in [0, 1]: probability of contact (visual) or normalised pressure
+            (tactile).
+        tactile: True for a super-contact from skin pressure, False for visual PPS.
+    """
+
+    side: Side
+    part: BodyPart
+    link: str
+    p_root: np.ndarray
+    n_root: np.ndarray
+    activation: float
+    tactile: bool
+
+    def __post_init__(self) -> None:
+        if self.side not in ("right", "left"):
+            raise PPSPointError(f"side must be 'right' or 'left', got {self.side!r}")
+        if self.part not in ("hand", "forearm"):
+            raise PPSPointError(f"part must be 'hand' or 'forearm', got {self.part!r}")
+        if not isinstance(self.link, str) or not self.link:
+            raise PPSPointError(f"link must name a moving link, got {self.link!r}")
+        p = np.array(self.p_root, dtype=float)
+        n = np.array(self.n_root, dtype=float)
+        if p.shape != (3,) or n.shape != (3,) or not (np.isfinite(p).all() and np.isfinite(n).all()):
+            raise PPSPointError(f"p_root and n_root must be finite (3,) vectors, got {p} and {n}")
+        norm = math.sqrt(float(n @ n))
+        if abs(norm - 1.0) > _UNIT_TOL:
+            raise PPSPointError(f"n_root must be a unit vector, its norm is {norm:.6f}")
+        a = float(self.activation)
+        if not 0.0 <= a <= 1.0:
+            raise PPSPointError(f"activation must lie in [0, 1], got {self.activation}")
+        p.setflags(write=False)
+        n.setflags(write=False)
+        object.__setattr__(self, "p_root", p)
+        object.__setattr__(self, "n_root", n)
+        object.__setattr__(self, "activation", a)
+        object.__setattr__(self, "tactile", bool(self.tactile))
+
+
+def trusted_point(side: Side, part: BodyPart, link: str, p_root: np.ndarray, n_root: np.ndarray,
+                  activation: float, tactile: bool) -> PPSPoint:
+    """A :class:`PPSPoint` from values the PPS package computed itself, unchecked.
+
+    The evaluator builds up to four points every period from arrays it has just made
+    finite, unit and in range; re-validating them would cost more than the aggregation.
+    ``p_root`` and ``n_root`` must be read-only (3,) float arrays. Everyone else uses the
+    validating constructor.
+    """
+    point = object.__new__(PPSPoint)
+    point.__dict__.update(side=side, part=part, link=link, p_root=p_root, n_root=n_root,
+                          activation=activation, tactile=tactile)
+    return point

@@ -1,0 +1,107 @@
+"""A visual stimulus for the peripersonal space: a sphere with a valence.
+
+Human body parts and objects enter PPS as spheres (thesis §3.2.2-3.2.3): a centre in the
+robot root frame, a radius that the receptive fields subtract, and the valence θ that
+modulates the activation it causes (Eq. 3.1), together with whether the robot may touch it
+(Eq. 4.2). :mod:`pps_bt.pps.opc_stimuli` builds them from the OPC.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pps_bt.pps.errors import StimulusError
+from pps_bt.pps.modulation import modulation_gain
+
+__all__ = ["Stimulus"]
+
+
+def _vector3(name: str, label: str, value: Any) -> np.ndarray:
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise StimulusError(f"stimulus {name!r}: {label} must be 3 numbers [m], got {value!r}"
+                            ) from exc
+    if v.shape != (3,):
+        raise StimulusError(f"stimulus {name!r}: {label} must have shape (3,), got {v.shape}")
+    if not np.isfinite(v).all():
+        raise StimulusError(f"stimulus {name!r}: {label} must be finite, got {v.tolist()}")
+    v.setflags(write=False)
+    return v
+
+
+@dataclass(frozen=True)
+class Stimulus:
+    """One sphere the robot sees, as the receptive fields read it.
+
+    Every field but ``v_root`` is required: a stimulus whose valence or contactable flag is
+    unknown is rejected rather than guessed harmless.
+
+    Attributes:
+        name: label for logs and plots, e.g. ``"partner/head"`` or ``"octopus"``.
+        p_root: (3,) centre in the robot root frame [m].
+        radius: sphere radius [m], >= 0 (0 for a point).
+        valence: θ in [-1, 1]: negative lets the robot come closer (attenuates the
+            activation), positive keeps it further away (amplifies it).
+        contactable: whether the robot may touch it (a hand taking an object): then the
+            valence can only attenuate (Eq. 4.2 ``min``), otherwise only amplify (``max``).
+        v_root: (3,) velocity in the robot root frame [m/s] if known; enables the
+            time-to-contact input of 2D receptive fields.
+        gain: derived, the factor Eq. 4.2 applies to the raw activation this stimulus
+            causes (:func:`pps_bt.pps.modulation.modulation_gain`).
+        features: derived (20,) row the evaluator stacks: the coefficients, on the taxel
+            features ``[p, n, |p|², n·p, 1]``, of the squared RF distance of this stimulus
+            (9: ``[-2c, -2rc, 1, 2r, |c|² + r²]``) and of its height over the skin
+            (9: ``[0, c, 0, -1, -r]``), then ``1`` and ``gain`` (c = ``p_root``,
+            r = ``radius``). With them every taxel-stimulus distance is one matrix product.
+    """
+
+    name: str
+    p_root: np.ndarray
+    radius: float
+    valence: float
+    contactable: bool
+    v_root: np.ndarray | None = None
+    gain: float = field(init=False, repr=False, compare=False)
+    features: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise StimulusError(f"stimulus name must be a non-empty string, got {self.name!r}")
+        object.__setattr__(self, "p_root", _vector3(self.name, "p_root", self.p_root))
+        for label in ("radius", "valence"):
+            value = getattr(self, label)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+                raise StimulusError(f"stimulus {self.name!r}: {label} must be a number, got {value!r}")
+            if not math.isfinite(float(value)):
+                raise StimulusError(f"stimulus {self.name!r}: {label} must be finite, got {value}")
+            object.__setattr__(self, label, float(value))
+        if self.radius < 0.0:
+            raise StimulusError(
+                f"stimulus {self.name!r}: radius {self.radius} m is negative; use 0 for a point"
+            )
+        if not -1.0 <= self.valence <= 1.0:
+            raise StimulusError(
+                f"stimulus {self.name!r}: valence {self.valence} is outside [-1, 1]; clip it or "
+                "fix its source"
+            )
+        if not isinstance(self.contactable, bool | np.bool_):
+            raise StimulusError(
+                f"stimulus {self.name!r}: contactable must be True or False, got "
+                f"{self.contactable!r}"
+            )
+        object.__setattr__(self, "contactable", bool(self.contactable))
+        if self.v_root is not None:
+            object.__setattr__(self, "v_root", _vector3(self.name, "v_root", self.v_root))
+        gain = float(modulation_gain(self.valence, self.contactable))
+        object.__setattr__(self, "gain", gain)
+        c, r = self.p_root, self.radius
+        row = np.concatenate([-2.0 * c, -2.0 * r * c, [1.0, 2.0 * r, float(c @ c) + r * r],
+                              [0.0, 0.0, 0.0], c, [0.0, -1.0, -r], [1.0, gain]])
+        row.setflags(write=False)
+        object.__setattr__(self, "features", row)
+

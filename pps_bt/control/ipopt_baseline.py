@@ -12,7 +12,10 @@ solves
 with casadi's bundled IPOPT (interior point, exact Hessian), as the iCub's
 ``react-control`` module does every 20 ms. One casadi function is built per problem shape
 (n variables, m residual rows, k coupled rows) and reused with the problem data as
-parameters, so the per-step cost is the solve, not the symbolic build.
+parameters, so the per-step cost is the solve, not the symbolic build. The objective is
+divided by :math:`\\operatorname{tr}(W^\\top W)` (same minimiser): unscaled, its curvature
+is ~1e-4 and IPOPT's tolerance would leave ~1e-3 rad/s of slack in the redundant
+directions.
 """
 
 from __future__ import annotations
@@ -61,10 +64,11 @@ class IpoptStepSolver:
             W = ca.SX.sym("W", m, n)
             b = ca.SX.sym("b", m)
             rho = ca.SX.sym("rho")
+            scale = ca.SX.sym("scale")
             G = ca.SX.sym("G", k, n)
             r = ca.mtimes(W, v) - b
-            f = ca.dot(r, r) + rho * ca.dot(v, v)
-            nlp = {"x": v, "p": ca.vertcat(ca.vec(W), b, rho, ca.vec(G)), "f": f,
+            f = scale * (ca.dot(r, r) + rho * ca.dot(v, v))
+            nlp = {"x": v, "p": ca.vertcat(ca.vec(W), b, rho, scale, ca.vec(G)), "f": f,
                    "g": ca.mtimes(G, v) if k else ca.SX(0, 1)}
             opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                     "ipopt.tol": self.options.tol, "ipopt.max_iter": self.options.max_iter}
@@ -85,7 +89,8 @@ class IpoptStepSolver:
         lo, up = problem.lower, problem.upper
         if v0 is None:
             v0 = np.clip(np.zeros(n), lo, up)
-        p = np.concatenate([problem.W.ravel(order="F"), problem.b, [problem.rho],
+        scale = 1.0 / max(float(np.einsum("ij,ij->", problem.W, problem.W)), 1e-12)
+        p = np.concatenate([problem.W.ravel(order="F"), problem.b, [problem.rho], [scale],
                             problem.G.ravel(order="F")])
         kwargs: dict[str, Any] = {"x0": v0, "p": p, "lbx": lo, "ubx": up}
         if k:

@@ -54,6 +54,11 @@ TABLES: dict[str, TableSpec] = {
 BASKET = {"center": (-0.30, 0.36), "half": (0.075, 0.075, 0.04)}
 """Basket on Table 2: centre (x, y) and outer half sizes (x, y, z) [m]."""
 
+PROBE_RADIUS = 0.01
+"""Radius of the skin probe [m]."""
+PROBE_PARK = (3.0, 3.0, 3.0)
+"""Where the probe waits when unused, root frame [m]."""
+
 EXTERNAL_CAMERAS: dict[str, dict[str, tuple[float, ...]]] = {
     # name: position and a point it looks at, root frame [m]
     "overview": {"pos": (-0.55, 1.55, 0.55), "target": (-0.55, 0.0, -0.05)},
@@ -174,6 +179,18 @@ def build_arena() -> mjcf.RootElement:
         basket.add(
             "geom", name=name, type="box", size=size, pos=pos, rgba=wicker, contype=5, conaffinity=3
         )
+    # A kinematic probe (a 1 cm fingertip) for pressing the skin in tests and experiments;
+    # it waits out of the way until World.set_probe moves it.
+    probe = world.add("body", name="probe", mocap=True, pos=PROBE_PARK)
+    probe.add(
+        "geom",
+        name="probe",
+        type="sphere",
+        size=(PROBE_RADIUS,),
+        rgba=(0.9, 0.1, 0.9, 1),
+        contype=5,
+        conaffinity=3,
+    )
     for name, cam in EXTERNAL_CAMERAS.items():
         world.add(
             "camera",

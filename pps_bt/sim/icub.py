@@ -145,6 +145,7 @@ class ICub(composer.Entity):
         for name in self._servoed:
             kp, torque, armature = SERVO_GAINS[_group(name)]
             joint = root.find("joint", name)
+            joint.range = limits[name]  # full precision (the MJCF text keeps 6 digits)
             joint.armature = armature
             joint.damping = 0.5
             root.actuator.add(
@@ -175,14 +176,21 @@ class ICub(composer.Entity):
         self._taxels: tuple[Taxel, ...] = all_taxels() if skin else ()
         for taxel in self._taxels:
             body = root.find("body", taxel.link)
-            z = taxel.n_link
+            p_body, z = taxel.p_link, taxel.n_link
+            if taxel.part == "hand" and hands:
+                # A touch sensor counts contacts of its own body: the palm geom lives in the
+                # DH-frame child body, so the palm taxels do too.
+                _, T = fixed_frame(f"{taxel.side[0]}_hand_dh_frame")
+                body = root.find("body", f"{taxel.side[0]}_hand_dh")
+                p_body = T[:3, :3].T @ (taxel.p_link - T[:3, 3])
+                z = T[:3, :3].T @ z
             x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
             x = x / np.linalg.norm(x)
             R = np.column_stack([x, np.cross(z, x), z])
             site = body.add(
                 "site",
                 name=taxel.name,
-                pos=taxel.p_link,
+                pos=p_body,
                 quat=_mat_to_quat(R),
                 size=(TAXEL_SITE_RADIUS[taxel.part],),
                 rgba=(0.1, 0.8, 0.3, 0.35),

@@ -26,7 +26,14 @@ from dm_control import mjcf
 
 from pps_bt.errors import ConfigurationError
 from pps_bt.robot import ARM_JOINTS, joint_limits
-from pps_bt.sim.arena import BASKET, FLOOR_Z, TABLE_TOP_Z, TABLES, build_arena
+from pps_bt.sim.arena import (
+    BASKET,
+    FLOOR_Z,
+    PROBE_PARK,
+    TABLE_TOP_Z,
+    TABLES,
+    build_arena,
+)
 from pps_bt.sim.clock import MultiRateClock
 from pps_bt.sim.errors import UnknownNameError, UnknownPropError
 from pps_bt.sim.hand import FINGERS
@@ -44,10 +51,10 @@ HOME_POSTURE: dict[str, float] = {
     "neck_pitch": -0.35,
     "neck_roll": 0.0,
     "neck_yaw": 0.0,
-    **{f"{s}_shoulder_pitch": -0.55 for s in "rl"},
-    **{f"{s}_shoulder_roll": 0.35 for s in "rl"},
+    **{f"{s}_shoulder_pitch": -0.6 for s in "rl"},
+    **{f"{s}_shoulder_roll": 0.3 for s in "rl"},
     **{f"{s}_shoulder_yaw": 0.0 for s in "rl"},
-    **{f"{s}_elbow": 1.3 for s in "rl"},
+    **{f"{s}_elbow": 1.75 for s in "rl"},
     **{f"{s}_wrist_prosup": 0.0 for s in "rl"},
     **{f"{s}_wrist_pitch": 0.0 for s in "rl"},
     **{f"{s}_wrist_yaw": 0.0 for s in "rl"},
@@ -57,9 +64,9 @@ HOME_POSTURE: dict[str, float] = {
 TOUCH_FULL_SCALE_N = 5.0
 """Normal force [N] at which a taxel's pressure reads 1 (the skin's saturation)."""
 
-_PROP_REGION = {"x": (-0.40, -0.22), "y": (-0.05, 0.24)}  # on Table 2, clear of the basket
+_PROP_REGION = {"x": (-0.42, -0.29), "y": (-0.05, 0.24)}  # on Table 2, clear of the basket
 _FINGER_MAX = {"thumb": 3.0, "index": 4.8, "middle": 4.8, "ring": 4.8, "little": 4.8}
-_FINGER_MIN = {"thumb": -1.2, "index": 0.0, "middle": 0.0, "ring": 0.0, "little": 0.0}
+_FINGER_MIN = {"thumb": -0.4, "index": 0.0, "middle": 0.0, "ring": 0.0, "little": 0.0}
 
 
 @dataclass(frozen=True)
@@ -206,6 +213,7 @@ class World:
             for s in ("right", "left")
         }
         self._limits = joint_limits()
+        self._probe = int(m.body_mocapid[m.body("probe").id])
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None) -> dm_env.TimeStep:
@@ -259,7 +267,7 @@ class World:
                         break
                 yaw = float(rng.uniform(-np.pi, np.pi))
             else:
-                xy = np.array([-0.30 + 0.08 * (k % 2), -0.02 + 0.07 * k])
+                xy = np.array([-0.38 + 0.07 * (k % 2), -0.04 + 0.065 * k])
                 yaw = 0.0
             placed.append(xy)
             self.set_prop_pose(
@@ -525,6 +533,13 @@ class World:
         p = np.minimum(self._touch / TOUCH_FULL_SCALE_N, 1.0)
         return dict(zip(self._taxel_names, p.tolist(), strict=True))
 
+    def set_probe(self, p_root: Sequence[float] | None) -> None:
+        """Move the 1 cm skin probe (a mocap sphere) to ``p_root`` [m]; None parks it."""
+        p = np.asarray(PROBE_PARK if p_root is None else p_root, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ConfigurationError(f"probe position must be a finite 3-vector [m], got {p_root}")
+        self.data.mocap_pos[self._probe] = p
+
     def contacts(self, body_a: str, body_b: str) -> int:
         """Number of active contacts between two bodies (full MJCF names, e.g. 'duck/body')."""
         ia, ib = self.model.body(body_a).id, self.model.body(body_b).id
@@ -536,9 +551,17 @@ class World:
 
     # ------------------------------------------------------------------ rendering
     def render(
-        self, camera: str, width: int = 640, height: int = 480, depth: bool = False
+        self,
+        camera: str,
+        width: int = 640,
+        height: int = 480,
+        depth: bool = False,
+        segmentation: bool = False,
     ) -> np.ndarray:
-        """Render a camera: (h, w, 3) uint8 colour, or (h, w) float depth [m] if ``depth``.
+        """Render a camera: (h, w, 3) uint8 colour, (h, w) depth [m], or segmentation.
+
+        With ``segmentation`` the image is (h, w, 2) int32 of (object id, object type):
+        geom ids where the type is ``mjOBJ_GEOM``, -1 for background.
 
         Cameras: ``icub/left_eye``, ``icub/right_eye`` and the external ones of
         :data:`pps_bt.sim.arena.EXTERNAL_CAMERAS` (``overview``, ``top``, ``partner_view``).
@@ -552,10 +575,12 @@ class World:
         if key not in self._renderers:
             self._renderers[key] = mujoco.Renderer(self.model, height, width)
         r = self._renderers[key]
+        r.disable_segmentation_rendering()
+        r.disable_depth_rendering()
         if depth:
             r.enable_depth_rendering()
-        else:
-            r.disable_depth_rendering()
+        elif segmentation:
+            r.enable_segmentation_rendering()
         r.update_scene(self.data, camera=cam)
         return r.render()
 
@@ -582,14 +607,17 @@ class World:
         return r.render()
 
     def render_eye(
-        self, side: Literal["left", "right"] = "left", depth: bool = False
+        self,
+        side: Literal["left", "right"] = "left",
+        depth: bool = False,
+        segmentation: bool = False,
     ) -> np.ndarray:
         """An eye image at the eye's own resolution (320 x 240)."""
         eyes = {e.name: e for e in self.robot.eyes}
         name = f"{side}_eye"
         if name not in eyes:
             raise UnknownNameError(f"no eye camera {name!r}; eyes: {list(eyes)}")
-        return self.render(f"icub/{name}", eyes[name].width, eyes[name].height, depth)
+        return self.render(f"icub/{name}", eyes[name].width, eyes[name].height, depth, segmentation)
 
     def close(self) -> None:
         """Free the renderers' GL contexts."""

@@ -177,7 +177,7 @@ def test_each_taxel_reports_a_probe_press_and_nothing_far_away(world: World) -> 
         n = world.data.site_xmat[site].reshape(3, 3)[:, 2].copy()
         probe = world.model.geom("probe").id
 
-        def robot_body(c: mujoco.MjContact) -> bool:
+        def robot_body(c: mujoco.MjContact, probe: int = probe) -> bool:
             other = c.geom2 if c.geom1 == probe else c.geom1
             return world.model.body(world.model.geom_bodyid[other]).name.startswith("icub/")
 
@@ -230,9 +230,10 @@ def test_eye_cameras_see_the_partner_head_when_it_stands_in_front(world: World) 
 def test_eye_intrinsics_and_baseline(world: World) -> None:
     world.reset()
     cams = {c["name"]: c for c in world.info()["cameras"]}
-    left, right = cams["icub/left_eye"], cams["icub/right_eye"]
-    assert (left["width"], left["height"]) == (320, 240)
-    assert left["K"][0][2] == 160 and left["K"][1][2] == 120
+    for eye in (cams["icub/left_eye"], cams["icub/right_eye"]):
+        assert (eye["width"], eye["height"]) == (320, 240)
+        assert eye["K"][0][2] == 160 and eye["K"][1][2] == 120
+        assert eye["K"][0][0] == pytest.approx(120 / np.tan(np.deg2rad(25)))
     pl = world.data.cam_xpos[world.model.camera("icub/left_eye").id]
     pr = world.data.cam_xpos[world.model.camera("icub/right_eye").id]
     assert np.linalg.norm(pl - pr) == pytest.approx(0.068, abs=1e-3)

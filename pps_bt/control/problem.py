@@ -267,8 +267,10 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
     G = problem.G.copy() if problem.G.shape[0] else None
     h = problem.h.copy() if problem.G.shape[0] else None
     try:
-        x = qpsolvers.solve_qp(problem.P, problem.q, G, h, lb=problem.lower.copy(),
-                               ub=problem.upper.copy(), solver=solver)
+        # scale the objective to unit trace (same minimiser): solvers' tolerances are absolute
+        scale = 1.0 / max(float(np.einsum("ij,ij->", problem.W, problem.W)), 1e-12)
+        x = qpsolvers.solve_qp(scale * problem.P, scale * problem.q, G, h,
+                               lb=problem.lower.copy(), ub=problem.upper.copy(), solver=solver)
     except Exception as exc:  # solver-side failure is a runtime condition, not a bug here
         return QPResult(None, False, f"{solver} raised {type(exc).__name__}: {exc}")
     if x is None or not np.isfinite(x).all():

@@ -57,6 +57,16 @@ _ALL_FIELDS: dict[type, tuple[str, ...]] = {}
 _META_NAMES = ("kind", "id", "stamp", "properties")
 
 
+def _field_set(cls: type[Entity]) -> frozenset[str]:
+    names = _FIELD_SETS.get(cls)
+    if names is None:
+        names = _FIELD_SETS[cls] = frozenset((*cls.field_names(), "id", "stamp"))
+    return names
+
+
+_FIELD_SETS: dict[type, frozenset[str]] = {}
+
+
 def _empty_mapping() -> Mapping[str, Any]:
     return MappingProxyType({})
 
@@ -169,9 +179,9 @@ class Entity:
         if names is None:
             names = _ALL_FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls))
         for name in names:
-            object.__setattr__(self, name, self._normalize(name, getattr(self, name)))
+            object.__setattr__(self, name, self._checked(name, getattr(self, name)))
         clash = (
-            set(self.properties).intersection(self.field_names(), _META_NAMES)
+            set(self.properties).intersection((*self.field_names(), *_META_NAMES))
             if self.properties
             else ()
         )
@@ -196,7 +206,7 @@ class Entity:
 
     def _normalize(self, name: str, value: Any) -> Any:
         """Validate one field value and return its stored (immutable) form."""
-        where = f"{self.kind}.{name}"
+        where = name
         if name == "name":
             return _check_name(value, where)
         if name == "id":
@@ -224,18 +234,31 @@ class Entity:
             return value
         raise EntityValidationError(f"{type(self).__name__} has no field {name!r}")
 
+    def _checked(self, name: str, value: Any) -> Any:
+        """:meth:`_normalize`, with the entity named in the error message."""
+        try:
+            return self._normalize(name, value)
+        except EntityValidationError as exc:
+            raise type(exc)(f"{self.kind} {self.name!r}: {exc}") from None
+
     def evolve(self, changes: Mapping[str, Any]) -> Entity:
         """A copy with some fields or free properties changed; only those are revalidated.
 
         Keys that are typed fields replace them; any other key is a free property, set to
         the value or removed when the value is ``None``.
         """
-        typed = self.field_names()
+        return self._evolve(changes, None)
+
+    def _evolve(self, changes: Mapping[str, Any], stamp: Stamp | None) -> Entity:
+        """:meth:`evolve`, also setting a store-made ``stamp`` without re-checking it."""
+        typed = _field_set(type(self))
         new_props: dict[str, Any] | None = None
         updates: dict[str, Any] = {}
+        if stamp is not None:
+            updates["stamp"] = stamp
         for key, value in changes.items():
-            if key in typed or key in ("id", "stamp"):
-                updates[key] = self._normalize(key, value)
+            if key in typed:
+                updates[key] = self._checked(key, value)
             else:
                 if new_props is None:
                     new_props = dict(self.properties)
@@ -317,7 +340,7 @@ class Object(Entity):
     area: Area | None = None
 
     def _normalize(self, name: str, value: Any) -> Any:
-        where = f"object {self.name!r} {name}" if name != "name" else f"object.{name}"
+        where = name
         if name == "position":
             return None if value is None else finite_vector(value, 3, where + " [m]")
         if name == "orientation":
@@ -388,7 +411,7 @@ class Agent(Entity):
     present: bool = True
 
     def _normalize(self, name: str, value: Any) -> Any:
-        where = f"agent {self.name!r} {name}"
+        where = name
         if name == "body_parts":
             if not isinstance(value, Mapping):
                 raise EntityValidationError(
@@ -465,7 +488,7 @@ class Relation(Entity):
         return (self.subject, self.object) + ((self.place,) if self.place is not None else ())
 
     def _normalize(self, name: str, value: Any) -> Any:
-        where = f"relation.{name}"
+        where = name
         if name in ("subject", "verb", "object"):
             return _check_name(value, where)
         if name in ("place", "manner"):

@@ -173,6 +173,10 @@ class OPC:
         for entity in state.entities:
             self._put(entity)
         self._locks = dict(state.locks)
+        if read_only and clock is None:
+            # the writer's clock is unknown here: "now" is the newest stamp stored
+            latest = max((e.stamp.time_s for e in state.entities if e.stamp is not None), default=0.0)
+            self._clock = lambda: latest
 
     # -- context, size -------------------------------------------------------------------
 
@@ -578,7 +582,7 @@ class OPC:
         entity_id = self._next_id
         self._next_id += 1
         stamp = _stamp(self.now(), source)
-        stored = entity.evolve({"id": entity_id, "stamp": stamp})
+        stored = entity._evolve({"id": entity_id}, stamp)
         self._remember(txn, entity_id)
         self._put(stored)
         txn.ops.append(("added", stored, _NOTHING, stamp))
@@ -633,9 +637,7 @@ class OPC:
                     )
                 )
         stamp = _stamp(self.now(), source)
-        props["stamp"] = stamp
-        new = old.evolve(props)
-        del props["stamp"]
+        new = old._evolve(props, stamp)
         renamed = new.name != old.name
         if renamed:
             self._check_name_free(new.name, entity_id)

@@ -28,6 +28,7 @@ from pps_bt.pps.modulation import modulate, modulation_gain
 from pps_bt.pps.opc_stimuli import (
     BODY_PART_RADII_M,
     DEFAULT_BODY_PART_RADIUS_M,
+    DEFAULT_OBJECT_RADIUS_M,
     body_part_radius,
     object_radius,
     stimuli_from_opc,
@@ -44,6 +45,7 @@ __all__ = [
     "BODY_PART_RADII_M",
     "DEFAULT_ADJACENCY_M",
     "DEFAULT_BODY_PART_RADIUS_M",
+    "DEFAULT_OBJECT_RADIUS_M",
     "UNIFORM_NEGATIVE",
     "UNIFORM_POSITIVE",
     "HistogramFileError",

@@ -17,6 +17,8 @@ of the most active taxel.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pps_bt.pps.pps_point import PPSPoint, trusted_point
@@ -43,26 +45,27 @@ def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
     layout = skin.layout
     a = np.asarray(activation, dtype=float)
     W = layout.part_onehot * (a * (a > threshold))
-    # columns 0:3 sum a p, 3:6 sum a n, 8 sum a (SkinState.features is [p, n, ., ., 1])
-    G = W @ skin.features
-    active = np.flatnonzero(G[:, 8])
-    if active.size == 0:
+    # per part: columns 0:3 sum a p, 3:6 sum a n, 8 sum a (features are [p, n, ., ., 1])
+    rows = (W @ skin.features).tolist()
+    if not any(row[8] > 0.0 for row in rows):
         return ()
-    peak = W.argmax(axis=1)[active]
-    a_max = W[active, peak].tolist()
-    Ga = G[active]
-    P = Ga[:, 0:3] / Ga[:, 8:9]
-    N = Ga[:, 3:6]
-    norms = np.sqrt(np.einsum("ij,ij->i", N, N))
-    flat = norms <= _MIN_NORMAL
-    if flat.any():
-        N[flat] = skin.n_root[peak[flat]]
-        norms[flat] = 1.0
-    N /= norms[:, None]
-    P.setflags(write=False)
-    N.setflags(write=False)
-    return tuple(
-        trusted_point(*layout.parts[part_i], layout.part_links[part_i], P[k], N[k],
-                      a_max[k], tactile)
-        for k, part_i in enumerate(active.tolist())
-    )
+    peaks = W.argmax(axis=1).tolist()
+    out = []
+    for k, row in enumerate(rows):
+        total = row[8]
+        if total <= 0.0:
+            continue
+        p = np.array(row[0:3])
+        p /= total
+        n = np.array(row[3:6])
+        norm = math.sqrt(row[3] ** 2 + row[4] ** 2 + row[5] ** 2)
+        if norm > _MIN_NORMAL:
+            n /= norm
+        else:
+            n = skin.n_root[peaks[k]].copy()
+        p.setflags(write=False)
+        n.setflags(write=False)
+        side, part = layout.parts[k]
+        out.append(trusted_point(side, part, layout.part_links[k], p, n, float(W[k, peaks[k]]),
+                                 tactile))
+    return tuple(out)

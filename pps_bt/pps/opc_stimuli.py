@@ -5,18 +5,22 @@ present object becomes a :class:`Stimulus` sphere with its valence and contactab
 (thesis §3.2.2, §4.2.3-4.2.4). The OPC is read by duck typing, so any store offering the
 same shape works:
 
-* ``opc.agents()``: items with ``name``, ``body_parts`` (part name -> ``(position,
-  confidence)``, position (3,) in the robot root frame [m]) and ``valence`` (one θ for the
-  whole agent, or part name -> θ); optional ``contactable`` (a bool, part name -> bool, or
-  a collection of contactable part names) and ``present``.
+* ``opc.agents()``: items with ``name``, ``body_parts`` (part name -> an item with
+  ``position`` and ``confidence``, as :class:`pps_bt.knowledge.BodyPart`, or a
+  ``(position, confidence)`` pair; position (3,) in the robot root frame [m]) and
+  ``valence`` (one θ for the whole agent, or part name -> θ; in :mod:`pps_bt.knowledge`
+  a free property); optional ``contactable`` (a bool, part name -> bool, or a collection
+  of contactable part names) and ``present``.
 * ``opc.objects()``: items with ``name``, ``position`` (3,) [m], ``dimensions`` (3,) [m],
   ``valence``, ``contactable``, ``present`` (absent reads True) and optionally
   ``velocity`` (3,) [m/s].
 
-A property may also sit in an item's ``properties`` mapping. A missing position or
-valence is an error (:class:`StimulusError`): PPS never treats what it cannot read as
-harmless. A missing ``contactable`` reads False, the safe side of Eq. 4.2 (the valence
-can then only enlarge the margin).
+A property may also sit in an item's ``properties`` mapping. A missing valence is an
+error (:class:`StimulusError`): PPS never treats what it cannot read as harmless (pass
+``default_agent_valence`` to accept agents the perception wrote without one). A missing
+``contactable`` reads False, the safe side of Eq. 4.2 (the valence can then only enlarge
+the margin). An object without a position is not localised yet and gives no stimulus;
+one without dimensions gets :data:`DEFAULT_OBJECT_RADIUS_M`.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from pps_bt.pps.stimulus import Stimulus
 
 __all__ = [
     "DEFAULT_BODY_PART_RADIUS_M",
+    "DEFAULT_OBJECT_RADIUS_M",
     "BODY_PART_RADII_M",
     "body_part_radius",
     "object_radius",
@@ -47,6 +52,10 @@ BODY_PART_RADII_M: Mapping[str, float] = {
     "head": 0.10,
     "hand": DEFAULT_BODY_PART_RADIUS_M,
 }
+
+# Objects of unknown size: a sphere of 5 cm radius encloses the thesis' hand-held toys and
+# bottles seen end-on (octopus, duck, ladybug: ~10 cm across).
+DEFAULT_OBJECT_RADIUS_M = 0.05
 
 _MISSING = object()
 
@@ -100,6 +109,19 @@ def _per_part(value: Any, part: str, agent: str, key: str) -> Any:
     return value
 
 
+def _part_entry(entry: Any, agent: str, part: str) -> tuple[Any, float]:
+    """(position, confidence) of a body-part entry: an item with those attributes or a pair."""
+    if hasattr(entry, "position"):
+        return entry.position, float(getattr(entry, "confidence", 1.0))
+    try:
+        position, confidence = entry
+        return position, float(confidence)
+    except (TypeError, ValueError):
+        raise StimulusError(
+            f"agent {agent!r} part {part!r}: expected (position, confidence), got {entry!r}"
+        ) from None
+
+
 def _contactable(value: Any, part: str) -> bool:
     if isinstance(value, bool | np.bool_):
         return bool(value)
@@ -115,6 +137,7 @@ def stimuli_from_opc(
     radii: Mapping[str, float] | None = None,
     exclude_agents: Collection[str] = ("icub",),
     min_confidence: float = 0.0,
+    default_agent_valence: float | None = None,
 ) -> tuple[Stimulus, ...]:
     """Every human body part and present object of the OPC as a PPS stimulus.
 
@@ -124,6 +147,8 @@ def stimuli_from_opc(
         exclude_agents: agent names that are not stimuli (the robot itself).
         min_confidence: body parts whose detection confidence is below this are skipped
             (perception already drops keypoints under 0.7, so by default all are kept).
+        default_agent_valence: θ for agents that carry no valence; ``None`` (default)
+            rejects them.
 
     Returns:
         Agents' parts first (named ``"agent/part"``), then objects, in the OPC's order.
@@ -139,16 +164,14 @@ def stimuli_from_opc(
         parts = _get(agent, "body_parts")
         if not isinstance(parts, Mapping):
             raise StimulusError(f"agent {name!r}: body_parts must map part -> (position, confidence)")
-        valence = _get(agent, "valence")
+        if default_agent_valence is None:
+            valence = _get(agent, "valence")
+        else:
+            valence = _get(agent, "valence", default_agent_valence)
         contactable = _get(agent, "contactable", False)
         for part, entry in parts.items():
-            try:
-                position, confidence = entry
-            except (TypeError, ValueError):
-                raise StimulusError(
-                    f"agent {name!r} part {part!r}: expected (position, confidence), got {entry!r}"
-                ) from None
-            if float(confidence) < min_confidence:
+            position, confidence = _part_entry(entry, name, part)
+            if confidence < min_confidence:
                 continue
             out.append(Stimulus(
                 name=f"{name}/{part}",
@@ -159,13 +182,15 @@ def stimuli_from_opc(
             ))
     for obj in opc.objects():
         name = str(_get(obj, "name"))
-        if _get(obj, "present", True) is False:
+        position = _get(obj, "position")
+        if _get(obj, "present", True) is False or position is None:
             continue
         velocity = _get(obj, "velocity", None)
+        dimensions = _get(obj, "dimensions", None)
         out.append(Stimulus(
             name=name,
-            p_root=_get(obj, "position"),
-            radius=object_radius(_get(obj, "dimensions")),
+            p_root=position,
+            radius=DEFAULT_OBJECT_RADIUS_M if dimensions is None else object_radius(dimensions),
             valence=_get(obj, "valence"),
             contactable=_contactable(_get(obj, "contactable", False), name),
             v_root=velocity,

@@ -130,6 +130,9 @@ class PeripersonalSpace:
         coeff[18, 2, 8] = scale * sec * h * sin**2
         self._coeff_map = coeff.reshape(19, 27)
         self._sector_offset = (scale * h * sin) ** 2
+        self._table_offset = self.rf.table_offset
+        self._lookup = self.rf.lookup
+        self._has_ttc = self.rf.has_ttc
 
     # ------------------------------------------------------------------ visual
     def pose(self, T_root_link: Mapping[str, np.ndarray]) -> SkinState:
@@ -138,10 +141,12 @@ class PeripersonalSpace:
 
     def pair_activations(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> np.ndarray:
         """(N, S) modulated activation of every taxel by every stimulus, in [0, 1]."""
-        return np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0)
+        if not stimuli:
+            return np.zeros((len(self.layout), 0))
+        return np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0).T
 
     def _pairs(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray) -> np.ndarray:
-        """(N, S) modulated activations, not yet clipped to 1.
+        """(S, N) modulated activations (stimulus-major), not yet clipped to 1.
 
         With c the stimulus centre, r its radius and (p, n) a taxel, the RF measures the
         point ``q = c - r n``: its height over the skin ``zr = n·(c - p) - r`` and its
@@ -150,44 +155,42 @@ class PeripersonalSpace:
         coefficients fixed by the stimulus (:attr:`Stimulus.features`). The sector test
         ``|q - p|² - zr² <= tan²α (zr + h)²`` rearranges to
         ``|q - p|² <= (sec α (zr + h sin²α))² + h² sin²α``, whose inner term is linear
-        too. So one (N, 9) @ (9, 3S) product gives, in table units, the squared distance,
+        too. So one (3S, 9) @ (9, N) product gives, in table units, the squared distance,
         the height and that term for every pair; a few element-wise operations and one
         table gather finish the job.
         """
-        S = rows.shape[0]
-        W = (rows[:, :19] @ self._coeff_map).reshape(S, 3, 9).transpose(2, 1, 0).reshape(9, 3 * S)
-        res = skin.features @ W
-        ds, zs, y = res[:, :S], res[:, S:2 * S], res[:, 2 * S:]
+        res = (rows[:, :19] @ self._coeff_map).reshape(-1, 9) @ skin.features.T
+        ds, zs, y = res[0::3], res[1::3], res[2::3]
         np.maximum(ds, 0.0, out=ds)
         u = np.sqrt(ds)
         np.copysign(u, zs, out=u)
-        u += self.rf.table_offset
+        u += self._table_offset
         y *= y
         y += self._sector_offset
         inside = ds <= y
         u *= inside
-        a = self.rf.lookup(u)
-        if self.rf.has_ttc:
+        a = self._lookup(u)
+        if self._has_ttc:
             self._ttc_activations(a, skin, stimuli, ds, zs, inside)
-        a *= rows[:, 19]
+        a *= rows[:, 19:20]
         return a
 
     def _ttc_activations(self, a: np.ndarray, skin: SkinState, stimuli: Sequence[Stimulus],
                          ds: np.ndarray, zs: np.ndarray, inside: np.ndarray) -> None:
-        """Overwrite, in ``a``, the columns of moving stimuli by the 2D (distance, time to
-        contact) activation; the time is the signed distance over the closing speed."""
-        cols = [k for k, s in enumerate(stimuli) if s.v_root is not None]
-        if not cols:
+        """Overwrite, in ``a`` (S, N), the rows of moving stimuli by the 2D (distance, time
+        to contact) activation; the time is the signed distance over the closing speed."""
+        moving = [k for k, s in enumerate(stimuli) if s.v_root is not None]
+        if not moving:
             return
-        v = np.array([stimuli[k].v_root for k in cols])
-        c = np.array([stimuli[k].p_root for k in cols])
-        rel = c[None, :, :] - skin.p_root[:, None, :]
+        v = np.array([stimuli[k].v_root for k in moving])
+        c = np.array([stimuli[k].p_root for k in moving])
+        rel = c[:, None, :] - skin.p_root[None, :, :]
         # rate at which each centre approaches each taxel [m/s] (> 0 when closing in)
-        closing = -np.einsum("nsk,sk->ns", rel, v) / np.maximum(np.linalg.norm(rel, axis=2), 1e-9)
-        dist = np.copysign(np.sqrt(ds[:, cols]), zs[:, cols]) / self.rf.table_scale
+        closing = -np.einsum("snk,sk->sn", rel, v) / np.maximum(np.linalg.norm(rel, axis=2), 1e-9)
+        dist = np.copysign(np.sqrt(ds[moving]), zs[moving]) / self.rf.table_scale
         with np.errstate(divide="ignore", invalid="ignore"):
             ttc = np.where(closing > 0, np.maximum(dist, 0.0) / closing, np.inf)
-        a[:, cols] = np.where(inside[:, cols], self.rf.activation(dist, ttc), 0.0)
+        a[moving] = np.where(inside[moving], self.rf.activation(dist, ttc), 0.0)
 
     def evaluate(self, T_root_link: Mapping[str, np.ndarray], stimuli: Sequence[Stimulus]) -> PPSState:
         """Visual PPS for one period.
@@ -215,8 +218,8 @@ class PeripersonalSpace:
             none.setflags(write=False)
             return PPSState(skin, zeros, none, names, ())
         a = self._pairs(skin, stimuli, _stimulus_rows(stimuli))
-        best = a.argmax(axis=1)
-        taxel_a = a[self._taxel_range, best]
+        best = a.argmax(axis=0)
+        taxel_a = a[best, self._taxel_range]
         np.minimum(taxel_a, 1.0, out=taxel_a)
         best[taxel_a <= 0.0] = -1
         taxel_a.setflags(write=False)

@@ -9,6 +9,7 @@ joint positions), or straight from the simulator: the MuJoCo body frames of
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,7 +22,13 @@ from pps_bt.pps.skin_layout import SkinLayout
 __all__ = ["SkinState", "pose_skin", "stack_link_poses"]
 
 _ORTHO_TOL = 1e-6
-_EYE = np.eye(3)
+
+
+@functools.cache
+def _block_mask(n_links: int) -> tuple[np.ndarray, np.ndarray]:
+    """(3L, 3L) mask of the diagonal 3x3 blocks and the (3L, 3L) identity."""
+    return np.kron(np.eye(n_links), np.ones((3, 3))), np.eye(3 * n_links)
+
 
 
 def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.ndarray:
@@ -42,8 +49,10 @@ def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ..
         raise LinkPoseError(f"link poses must be (4, 4) arrays: {exc}") from exc
     if T.shape != (len(links), 4, 4):
         raise LinkPoseError(f"link poses must be (4, 4) arrays, got stacked shape {T.shape}")
-    R = T[:, :3, :3]
-    err = (np.matmul(R.transpose(0, 2, 1), R) - _EYE).ravel()
+    # R R^T for all links at once: the diagonal 3x3 blocks of A A^T, A the stacked rows
+    A = T[:, :3, :3].reshape(-1, 3)
+    blocks, eye = _block_mask(T.shape[0])
+    err = ((A @ A.T) * blocks - eye).ravel()
     t = T[:, :3, 3].ravel()
     # one dot product each: NaN or inf anywhere makes them non-finite
     if not (math.isfinite(float(t @ t)) and float(err @ err) <= _ORTHO_TOL**2):
@@ -116,14 +125,18 @@ def pose_skin(T_root_link: Mapping[str, np.ndarray], layout: SkinLayout | None =
     """
     layout = layout or SkinLayout.default()
     T = stack_link_poses(T_root_link, layout.links)
-    t = T[:, :3, 3]
-    Rt_t = np.einsum("lji,lj->li", T[:, :3, :3], t)  # R^T t per link
-    v = np.concatenate([T[:, :3, :].reshape(-1, 12), Rt_t, np.einsum("li,li->l", t, t)[:, None]],
-                       axis=1)
+    T3 = T[:, :3, :]
+    L = T3.shape[0]
+    # t^T [R | t] = [(R^T t)^T, |t|^2] per link
+    v = np.concatenate([T3.reshape(L, 12), (T3[:, None, :, 3] @ T3).reshape(L, 4)], axis=1)
     features = layout.pose_rows @ (v @ _POSE_MAP).reshape(-1, 9)
     features += layout.pose_const
     features.setflags(write=False)
-    return SkinState(layout, features)
+    # built from validated poses: finite and of the right shape by construction
+    state = object.__new__(SkinState)
+    state.__dict__.update(layout=layout, features=features, p_root=features[:, 0:3],
+                          n_root=features[:, 3:6])
+    return state
 
 
 def _pose_map() -> np.ndarray:

@@ -305,7 +305,7 @@ class ColumnIndex:
         if isinstance(value, float):
             num = column.num[:n]
             if op == "!=":
-                return ~(num == value)
+                return column.has[:n] & ~(num == value)
             result: np.ndarray = COMPARISONS[op](num, value)
             return result
         code = self._codes.get(value)

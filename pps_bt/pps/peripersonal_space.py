@@ -210,14 +210,15 @@ class PeripersonalSpace:
 
     def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> PPSState:
         """:meth:`evaluate` for an already posed skin."""
-        names = tuple(s.name for s in stimuli)
         if not stimuli:
             zeros = np.zeros(len(self.layout))
             zeros.setflags(write=False)
             none = np.full(len(self.layout), -1)
             none.setflags(write=False)
-            return PPSState(skin, zeros, none, names, ())
-        a = self._pairs(skin, stimuli, _stimulus_rows(stimuli))
+            return PPSState(skin, zeros, none, (), ())
+        rows = _stimulus_rows(stimuli)
+        names = tuple(s.name for s in stimuli)
+        a = self._pairs(skin, stimuli, rows)
         best = a.argmax(axis=0)
         taxel_a = a[best, self._taxel_range]
         np.minimum(taxel_a, 1.0, out=taxel_a)

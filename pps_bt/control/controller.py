@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import mink
+import mujoco
 import numpy as np
 
 from pps_bt.control.control_model import CONTROL_POINTS, control_model, point_position, point_sites
@@ -88,7 +89,7 @@ class ControllerConfig:
     task_gain: float = 0.3
     position_cost: float = 1.0
     orientation_cost: float = 0.1
-    posture_cost: float = 1e-3
+    posture_cost: float = 1e-2
     damping: float = 1e-6
     position_limit_gain: float = 0.95
     min_jerk_time_s: float | None = 0.1
@@ -226,6 +227,7 @@ class ReactiveController:
         self.band_limit = ToleranceBandLimit(self.model, cfg.side, mask)
         self._hand_sites = point_sites(self.model, cfg.side, "hand")
         self._orientation_cost = cfg.orientation_cost
+        self._target_pose = np.zeros(7)
         self.filter = (MinJerkFilter(len(self.dofs), cfg.dt, cfg.min_jerk_time_s)
                        if cfg.min_jerk_time_s is not None else None)
         self.integrator = PositionIntegrator(self.q_lower, self.q_upper, cfg.dt,
@@ -297,8 +299,6 @@ class ReactiveController:
 
     def _reach(self) -> tuple[float, str]:
         """Upper bound of the hand's distance from the first controlled joint [m]."""
-        import mujoco
-
         data = mujoco.MjData(self.model)
         mujoco.mj_kinematics(self.model, data)
         anchors = [data.xanchor[self.model.joint(n).id].copy() for n in self.joint_names]
@@ -335,10 +335,14 @@ class ReactiveController:
         if orientation_cost != self._orientation_cost:
             self.hand_task.set_orientation_cost(orientation_cost)
             self._orientation_cost = orientation_cost
+        wxyz_xyz = self._target_pose
         if R is None:
-            R = self.configuration.data.site_xmat[self._hand_sites[0]].reshape(3, 3)
-        self.hand_task.set_target(mink.SE3.from_rotation_and_translation(
-            mink.SO3.from_matrix(np.asarray(R)), target.p_root_hand))
+            site_R = self.configuration.data.site_xmat[self._hand_sites[0]]
+            mujoco.mju_mat2Quat(wxyz_xyz[:4], site_R)
+        else:
+            mujoco.mju_mat2Quat(wxyz_xyz[:4], np.ascontiguousarray(R).ravel())
+        wxyz_xyz[4:] = target.p_root_hand
+        self.hand_task.set_target(mink.SE3(wxyz_xyz=wxyz_xyz))
         self.band_limit.set_bands(target.points, target.band_radius_m)
 
     def build(

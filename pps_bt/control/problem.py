@@ -20,6 +20,7 @@ velocity limits, the PPS-reshaped bounds) and :math:`(G, h)` the rows that coupl
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,8 +37,10 @@ _ZERO_TOL = 1e-12
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
+    a = np.asarray(a, dtype=float)
+    if a.flags.writeable:
+        a = a.copy() if a.base is not None or not a.flags.owndata else a
+        a.setflags(write=False)
     return a
 
 
@@ -76,15 +79,21 @@ class ControlProblem:
         """Number of variables (controlled joints)."""
         return len(self.joint_names)
 
-    @property
+    @functools.cached_property
     def P(self) -> np.ndarray:
         """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv``."""
-        return 2.0 * (self.W.T @ self.W + self.rho * np.eye(self.n))
+        P = self.W.T @ self.W
+        P.flat[:: self.n + 1] += self.rho
+        P *= 2.0
+        P.setflags(write=False)
+        return P
 
-    @property
+    @functools.cached_property
     def q(self) -> np.ndarray:
         """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv``."""
-        return -2.0 * (self.W.T @ self.b)
+        q = -2.0 * (self.W.T @ self.b)
+        q.setflags(write=False)
+        return q
 
     def objective(self, v: np.ndarray) -> float:
         """Value of ``‖W v − b‖² + ρ‖v‖²`` at ``v`` [rad/s], shape (n,)."""

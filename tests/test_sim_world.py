@@ -262,7 +262,7 @@ def test_partner_offers_the_held_object_and_collides_for_real() -> None:
 
 
 def test_partner_left_hand_pushes_the_robot_arm() -> None:
-    w = World(WorldConfig(seed=0, randomise=False, props=()))
+    w = World(WorldConfig(seed=0, randomise=False, props=(), partner_seated=False))
     for _ in range(5):
         w.step()
     forearm = w.link_pose("r_forearm")[:3, 3]
@@ -358,3 +358,22 @@ def test_taxel_layout_matches_the_design() -> None:
     assert len(forearm) == 24 and len(palm) == 5
     assert [t.skin_id for t in forearm][:3] == [3, 15, 27]
     assert all(np.isclose(np.linalg.norm(t.n_link), 1.0) for t in forearm + palm)
+
+
+def test_partner_leans_its_head_in_sits_and_stands(world: World) -> None:
+    world.reset()
+    seated_head = world.human.parts()["head"][0].copy()
+    target = np.array([-0.45, 0.0, 0.35])
+    world.human.play(motion.lean_head_in(target, start=0.1, speed=0.3, hold=1.0))
+    closest = np.inf
+    for _ in range(150):
+        world.step()
+        closest = min(closest, float(np.linalg.norm(world.human.parts()["head"][0] - target)))
+    assert closest < 0.6 * np.linalg.norm(seated_head - target)
+    for _ in range(150):  # back upright after the hold
+        world.step()
+    np.testing.assert_allclose(world.human.parts()["head"][0], seated_head, atol=1e-6)
+    world.human.play(motion.stand_up(start=world.time))
+    for _ in range(100):
+        world.step()
+    assert world.human.parts()["head"][0][2] > seated_head[2] + 0.3

@@ -54,6 +54,9 @@ TABLES: dict[str, TableSpec] = {
 BASKET = {"center": (-0.30, 0.36), "half": (0.075, 0.075, 0.04)}
 """Basket on Table 2: centre (x, y) and outer half sizes (x, y, z) [m]."""
 
+CHAIR_XY = (-1.06, 0.0)
+"""Where the partner's chair stands, root frame [m] (behind the default partner seat)."""
+
 PROBE_RADIUS = 0.01
 """Radius of the skin probe [m]."""
 PROBE_PARK = (3.0, 3.0, 3.0)
@@ -155,6 +158,39 @@ def build_arena() -> mjcf.RootElement:
                     contype=5,
                     conaffinity=3,
                 )
+    # The partner's chair by Table 1 (the partner sits next to it in the thesis setup).
+    chair = world.add("body", name="chair", pos=(CHAIR_XY[0], CHAIR_XY[1], FLOOR_Z))
+    seat_h = 0.45
+    chair.add(
+        "geom",
+        name="chair_seat",
+        type="box",
+        size=(0.2, 0.2, 0.02),
+        pos=(0, 0, seat_h - 0.02),
+        rgba=(0.3, 0.3, 0.32, 1),
+        contype=5,
+        conaffinity=3,
+    )
+    chair.add(
+        "geom",
+        name="chair_back",
+        type="box",
+        size=(0.02, 0.2, 0.22),
+        pos=(-0.2, 0, seat_h + 0.2),
+        rgba=(0.3, 0.3, 0.32, 1),
+        contype=5,
+        conaffinity=3,
+    )
+    chair.add(
+        "geom",
+        name="chair_post",
+        type="cylinder",
+        size=(0.03, (seat_h - 0.04) / 2),
+        pos=(0, 0, (seat_h - 0.04) / 2),
+        rgba=(0.2, 0.2, 0.2, 1),
+        contype=5,
+        conaffinity=3,
+    )
     bx, by = BASKET["center"]
     hx, hy, hz = BASKET["half"]
     basket = world.add("body", name="basket", pos=(bx, by, TABLE_TOP_Z))

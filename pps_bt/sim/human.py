@@ -31,6 +31,7 @@ __all__ = ["HumanBody", "HumanPose", "Human", "SEGMENTS", "PART_RADII"]
 REFERENCE_HEIGHT = 1.75
 # Joint heights and lengths [m] for a 1.75 m adult (scaled by height / 1.75).
 _HIP_Z = 0.93
+_SEAT_HIP_Z = 0.50  # hip joints of a person sitting on a 0.45 m chair
 _SHOULDER_Z = 1.43
 _NECK_Z = 1.50
 _HEAD_Z = 1.63
@@ -89,6 +90,7 @@ class HumanPose:
         left_hand: same for the left hand.
         head: target of the head centre in the root frame [m], or None (upright).
         walk_phase: gait phase [rad]; advances with distance walked.
+        seat: 0 standing, 1 seated (thighs horizontal), in between while sitting down.
     """
 
     root: np.ndarray = field(default_factory=lambda: np.array([-2.0, 0.0, 0.0]))
@@ -96,6 +98,7 @@ class HumanPose:
     left_hand: np.ndarray | None = None
     head: np.ndarray | None = None
     walk_phase: float = 0.0
+    seat: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -118,9 +121,9 @@ class HumanBody:
         """Shoulder-to-hand-centre reach with the arm straight [m]."""
         return (_UPPER_ARM + _FOREARM) * self.scale
 
-    def head_height(self) -> float:
-        """Height of the head centre above the floor standing upright [m]."""
-        return _HEAD_Z * self.scale
+    def head_height(self, seat: float = 0.0) -> float:
+        """Height of the head centre above the floor, trunk upright [m] (seat 1: sitting)."""
+        return (_HEAD_Z - seat * (_HIP_Z - _SEAT_HIP_Z)) * self.scale
 
     def shoulder_height(self) -> float:
         """Height of the shoulders above the floor standing upright [m]."""
@@ -144,16 +147,19 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def upright_shoulder(body: HumanBody, root: np.ndarray, side: str, floor_z: float) -> np.ndarray:
-    """Shoulder joint of one arm standing upright at ``root`` (x, y, yaw), root frame [m]."""
+def upright_shoulder(
+    body: HumanBody, root: np.ndarray, side: str, floor_z: float, seat: float = 0.0
+) -> np.ndarray:
+    """Shoulder joint of one arm, trunk upright, at ``root`` (x, y, yaw), root frame [m]."""
     k = body.scale
+    drop = seat * (_HIP_Z - _SEAT_HIP_Z) * k
     c, s = math.cos(root[2]), math.sin(root[2])
     sign = -1.0 if side == "right" else 1.0
     return np.array(
         [
             root[0] - sign * _SHOULDER_Y * k * s,
             root[1] + sign * _SHOULDER_Y * k * c,
-            floor_z + _SHOULDER_Z * k,
+            floor_z + _SHOULDER_Z * k - drop,
         ]
     )
 
@@ -175,7 +181,8 @@ def solve_pose(
         return origin + R @ p_h
 
     fwd, left, up = R[:, 0], R[:, 1], np.array([0.0, 0.0, 1.0])
-    hip_c = to_root(np.array([0.0, 0.0, _HIP_Z * k]))
+    s_seat = float(pose.seat)
+    hip_c = to_root(np.array([0.0, 0.0, ((1 - s_seat) * _HIP_Z + s_seat * _SEAT_HIP_Z) * k]))
     trunk_len = (_SHOULDER_Z - _HIP_Z) * k
     head_len = (_HEAD_Z - _HIP_Z) * k
     trunk_dir = up
@@ -230,10 +237,10 @@ def solve_pose(
         seg[f"{side}_hand"] = (hand, hand)
         hip = hip_c + sign * _HIP_Y * k * left
         swing = 0.35 * np.sin(phase + (0.0 if side == "left" else np.pi))
-        thigh_dir = _unit(-up + swing * fwd)
+        thigh_dir = _unit((1 - s_seat) * (-up + swing * fwd) + s_seat * fwd)
         knee = hip + _THIGH * k * thigh_dir
         bend = max(0.0, -np.sin(phase + (0.0 if side == "left" else np.pi))) * 0.5
-        ankle = knee + _SHANK * k * _unit(-up + (swing - bend) * fwd)
+        ankle = knee + _SHANK * k * _unit(-up + (1 - s_seat) * (swing - bend) * fwd)
         seg[f"{side}_thigh"] = (hip, knee)
         seg[f"{side}_shank"] = (knee, ankle)
     return seg

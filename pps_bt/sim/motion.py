@@ -30,6 +30,8 @@ __all__ = [
     "Schedule",
     "min_jerk",
     "walk_to",
+    "sit_down",
+    "stand_up",
     "move_hand",
     "rest_hand",
     "lean_head",
@@ -45,8 +47,8 @@ __all__ = [
     "jitter",
 ]
 
-Channel = Literal["root", "right_hand", "left_hand", "head"]
-CHANNELS: tuple[str, ...] = ("root", "right_hand", "left_hand", "head")
+Channel = Literal["root", "right_hand", "left_hand", "head", "seat"]
+CHANNELS: tuple[str, ...] = ("root", "right_hand", "left_hand", "head", "seat")
 MIN_DURATION = 0.2  # [s]; shorter moves are stretched to this (no teleporting)
 
 
@@ -84,6 +86,11 @@ class Motion:
                 raise MotionError("a root motion needs a target (x, y, yaw)")
             return
         arr = np.asarray(self.target, dtype=float)
+        if self.channel == "seat":
+            if arr.shape != (1,) or not (np.isfinite(arr).all() and 0.0 <= arr[0] <= 1.0):
+                raise MotionError(f"seat target must be (s,) with s in [0, 1], got {self.target!r}")
+            object.__setattr__(self, "target", (float(arr[0]),))
+            return
         if arr.shape != (3,):
             raise MotionError(f"{self.channel} target must have 3 numbers, got {self.target!r}")
         if not np.isfinite(arr).all():
@@ -116,8 +123,9 @@ class Schedule:
     for a root pose; it comes from the body model so that motions blend to and from rest.
     """
 
-    def __init__(self, initial_root: Sequence[float]) -> None:
+    def __init__(self, initial_root: Sequence[float], initial_seat: float = 0.0) -> None:
         self._initial_root = np.asarray(initial_root, dtype=float)
+        self._initial_seat = float(initial_seat)
         self._motions: dict[str, list[Motion]] = {c: [] for c in CHANNELS}
         self.events: list[PropEvent] = []
 
@@ -152,6 +160,19 @@ class Schedule:
             walked += s * dist
             v = v + s * (target - v)
         return v, walked
+
+    def seat(self, t: float) -> float:
+        """Seat channel at time t: 0 standing, 1 seated."""
+        v = self._initial_seat
+        ms = self._motions["seat"]
+        for i, m in enumerate(ms):
+            if m.start > t:
+                break
+            t_stop = min(t, ms[i + 1].start) if i + 1 < len(ms) else t
+            target = m.target[0] if m.target else 0.0
+            s = min_jerk((t_stop - m.start) / max(abs(target - v) / m.speed, MIN_DURATION))
+            v = v + s * (target - v)
+        return v
 
     def point(
         self, channel: Channel, t: float, rest_at: Callable[[], np.ndarray]
@@ -190,6 +211,16 @@ class Schedule:
 def walk_to(x: float, y: float, yaw: float = 0.0, speed: float = 0.8, start: float = 0.0) -> Motion:
     """Walk to (x, y) [m] in the root frame and face ``yaw`` [rad] (0: facing +x, the robot)."""
     return Motion("root", (x, y, yaw), speed, start)
+
+
+def sit_down(start: float = 0.0, duration: float = 1.5) -> Motion:
+    """Sit down on the chair behind (the partner sits next to Table 1, thesis §4.3)."""
+    return Motion("seat", (1.0,), 1.0 / duration, start)
+
+
+def stand_up(start: float = 0.0, duration: float = 1.2) -> Motion:
+    """Stand up from the chair."""
+    return Motion("seat", (0.0,), 1.0 / duration, start)
 
 
 def move_hand(
@@ -258,10 +289,18 @@ def lean_head_in(
 
 
 def walk_to_table(
-    start: float = 0.0, x: float = -1.05, y: float = 0.0, speed: float = 0.8
+    start: float = 0.0,
+    x: float = -0.95,
+    y: float = 0.0,
+    speed: float = 0.8,
+    sit_at: float | None = None,
 ) -> list[Motion]:
-    """Walk up to the human side of the tables, facing the robot."""
-    return [walk_to(x, y, 0.0, speed, start)]
+    """Walk up to the partner's seat by the tables, facing the robot, and sit down.
+
+    ``sit_at`` [s] defaults to 3 s after the start (enough for ~2 m at 0.8 m/s).
+    """
+    sit = start + 3.0 if sit_at is None else sit_at
+    return [walk_to(x, y, 0.0, speed, start), sit_down(sit)]
 
 
 def walk_away(
@@ -272,7 +311,8 @@ def walk_away(
         rest_hand("right", 0.5, start),
         rest_hand("left", 0.5, start),
         upright(0.3, start),
-        walk_to(x, y, 0.0, speed, start + 0.5),
+        stand_up(start),
+        walk_to(x, y, 0.0, speed, start + 1.5),
     ]
 
 
@@ -288,10 +328,11 @@ def jitter(
     for m in motions:
         target = m.target
         if target is not None:
-            noise = rng.normal(0.0, position_sd, 3)
-            if m.channel == "root":
-                noise[2] = 0.0
-            target = tuple(np.asarray(target) + noise)
+            if m.channel != "seat":
+                noise = rng.normal(0.0, position_sd, 3)
+                if m.channel == "root":
+                    noise[2] = 0.0
+                target = tuple(np.asarray(target) + noise)
         speed = m.speed * float(np.clip(1.0 + rng.normal(0.0, speed_rel_sd), 0.5, 1.5))
         start = max(0.0, m.start + float(rng.normal(0.0, time_sd)))
         out.append(replace(m, target=target, speed=speed, start=start))

@@ -35,12 +35,13 @@ class Partner:
         root: tuple[float, float, float],
         clock: Callable[[], float],
         prop_names: Iterable[str],
+        seated: bool = False,
     ) -> None:
         self._entity = entity
         self._floor_z = floor_z
         self._clock = clock
         self._props = frozenset(prop_names)
-        self.schedule = Schedule(root)
+        self.schedule = Schedule(root, 1.0 if seated else 0.0)
         self._holding: dict[str, str | None] = {"right": None, "left": None}
         self._rest_cache: tuple[object, dict[str, tuple[np.ndarray, np.ndarray]]] = (None, {})
 
@@ -90,9 +91,12 @@ class Partner:
                 f"z {WORKSPACE_BOUNDS[2].tolist()} m (root frame)"
             )
         if item.channel in ("right_hand", "left_hand"):
-            root, _ = self.schedule.root(item.start + 1e3)  # where the partner ends up
+            later = item.start + 1e3  # where (and how) the partner ends up
+            root, _ = self.schedule.root(later)
             side = item.channel.split("_")[0]
-            shoulder = upright_shoulder(self._entity.body, root, side, self._floor_z)
+            shoulder = upright_shoulder(
+                self._entity.body, root, side, self._floor_z, self.schedule.seat(later)
+            )
             dist = float(np.linalg.norm(target - shoulder))
             reach = self._entity.body.arm_reach + _LEAN_REACH
             if dist > reach:
@@ -105,16 +109,16 @@ class Partner:
     def pose_at(self, t: float) -> HumanPose:
         """The partner's posture at time t [s] (pure: does not depend on the past)."""
         root, walked = self.schedule.root(t)
-        pose = HumanPose(root=root, walk_phase=walked / 0.35 * np.pi)
+        pose = HumanPose(root=root, walk_phase=walked / 0.35 * np.pi, seat=self.schedule.seat(t))
 
         def rest_of(part: str) -> np.ndarray:
-            key = (float(root[0]), float(root[1]), float(root[2]), pose.walk_phase)
+            key = (float(root[0]), float(root[1]), float(root[2]), pose.walk_phase, pose.seat)
             if self._rest_cache[0] != key:
                 self._rest_cache = (
                     key,
                     solve_pose(
                         self._entity.body,
-                        HumanPose(root=root, walk_phase=pose.walk_phase),
+                        HumanPose(root=root, walk_phase=pose.walk_phase, seat=pose.seat),
                         self._floor_z,
                     ),
                 )
@@ -134,13 +138,15 @@ class Partner:
             target = getattr(pose, f"{side}_hand")
             if target is None:
                 continue
-            shoulder = upright_shoulder(self._entity.body, pose.root, side, self._floor_z)
+            shoulder = upright_shoulder(
+                self._entity.body, pose.root, side, self._floor_z, pose.seat
+            )
             d = float(np.linalg.norm(np.asarray(target) - shoulder))
             worst = max(worst, d - 0.97 * self._entity.body.arm_reach)
         if worst <= 0.0:
             return None
         head = np.array(
-            [pose.root[0], pose.root[1], self._floor_z + self._entity.body.head_height()]
+            [pose.root[0], pose.root[1], self._floor_z + self._entity.body.head_height(pose.seat)]
         )
         fwd = np.array([np.cos(pose.root[2]), np.sin(pose.root[2]), 0.0])
         return head + min(worst * 1.6, 0.5) * fwd - np.array([0.0, 0.0, min(worst, 0.3)])

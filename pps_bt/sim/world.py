@@ -84,6 +84,7 @@ class WorldConfig:
             height) from the seed; otherwise use the nominal layout.
         human_height: the partner's height [m]; None: 1.75 m, or random in 1.60-1.90 m.
         partner_start: partner root (x, y, yaw) at reset [m, m, rad].
+        partner_seated: the partner starts seated by the tables (thesis §4.3), else standing.
         partner_holds: a prop in the partner's right hand at reset, or None.
         render_eyes: render both eye images into the observation when a frame is due.
         eyes: build the eye cameras; skin: build the touch sensors.
@@ -97,7 +98,8 @@ class WorldConfig:
     props: tuple[str, ...] = tuple(PROPS)
     randomise: bool = True
     human_height: float | None = None
-    partner_start: tuple[float, float, float] = (-1.05, 0.0, 0.0)
+    partner_start: tuple[float, float, float] = (-0.95, 0.0, 0.0)
+    partner_seated: bool = True
     partner_holds: str | None = None
     render_eyes: bool = False
     eyes: bool = True
@@ -230,7 +232,12 @@ class World:
         self.data.eq_active[:] = 0
         self.clock.reset()
         self.human = Partner(
-            self._human_entity, FLOOR_Z, cfg.partner_start, lambda: self.time, cfg.props
+            self._human_entity,
+            FLOOR_Z,
+            cfg.partner_start,
+            lambda: self.time,
+            cfg.props,
+            seated=cfg.partner_seated,
         )
         for name, q in HOME_POSTURE.items():
             self.data.qpos[self._joint_qadr[name]] = q

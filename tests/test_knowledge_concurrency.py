@@ -46,7 +46,9 @@ def _run(workers: list[Callable[[], None]]) -> None:
 
 
 @pytest.mark.parametrize("path", [None, "file"])
-def test_no_lost_update_under_concurrent_read_modify_write(path: str | None, tmp_path: Path) -> None:
+def test_no_lost_update_under_concurrent_read_modify_write(
+    path: str | None, tmp_path: Path
+) -> None:
     opc = OPC(None if path is None else tmp_path / "c.db")
     counter = opc.add(Object(name="counter", properties={"n": 0}))
 

@@ -82,7 +82,9 @@ def test_unknown_property_types_are_refused(value: object) -> None:
         Object(name="duck", properties={"weird": value})
 
 
-@pytest.mark.parametrize("key", ["not an identifier", "2start", "and", "relation", "kind", "valence"])
+@pytest.mark.parametrize(
+    "key", ["not an identifier", "2start", "and", "relation", "kind", "valence"]
+)
 def test_bad_property_names_are_refused(key: str) -> None:
     with pytest.raises(EntityValidationError):
         Object(name="duck", properties={key: 1})
@@ -101,7 +103,10 @@ def test_nested_properties_are_frozen() -> None:
 def test_agent_body_parts_accept_pairs_and_check_them() -> None:
     agent = Agent(
         name="partner",
-        body_parts={"head": ((-0.8, 0.0, 0.5), 0.95), "right_hand": BodyPart((-0.4, 0.2, 0.1), 0.8)},
+        body_parts={
+            "head": ((-0.8, 0.0, 0.5), 0.95),
+            "right_hand": BodyPart((-0.4, 0.2, 0.1), 0.8),
+        },
     )
     assert agent.body_parts["head"] == BodyPart((-0.8, 0.0, 0.5), 0.95)
     with pytest.raises(EntityValidationError):
@@ -113,7 +118,9 @@ def test_agent_body_parts_accept_pairs_and_check_them() -> None:
 
 
 def test_relation_default_name_and_fields() -> None:
-    rel = Relation(subject="robot", verb="gives", object="octopus", place="partner", manner="slowly")
+    rel = Relation(
+        subject="robot", verb="gives", object="octopus", place="partner", manner="slowly"
+    )
     assert rel.name == "robot gives octopus partner"
     assert rel.referenced() == ("robot", "octopus", "partner")
     assert Relation(subject="duck", verb="on", object="table1").name == "duck on table1"
@@ -127,10 +134,19 @@ def test_relation_default_name_and_fields() -> None:
     "entity",
     [
         Entity(name="thing", properties={"a": 1, "b": [1, "x", None], "c": {"d": True}}),
-        Object(name="duck", position=(0.1, 0.2, 0.3), valence=0.5, area="human", lifetime_s=2.0,
-               stamp=Stamp(3.0, "perception")),
-        Agent(name="partner", body_parts={"head": ((0.0, 0.0, 1.0), 0.9)},
-              properties={"emotions": {"happy": 0.5}}),
+        Object(
+            name="duck",
+            position=(0.1, 0.2, 0.3),
+            valence=0.5,
+            area="human",
+            lifetime_s=2.0,
+            stamp=Stamp(3.0, "perception"),
+        ),
+        Agent(
+            name="partner",
+            body_parts={"head": ((0.0, 0.0, 1.0), 0.9)},
+            properties={"emotions": {"happy": 0.5}},
+        ),
         Action(name="give"),
         Relation(subject="partner", verb="holds", object="duck", time_s=1.5),
     ],

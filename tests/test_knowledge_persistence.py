@@ -31,10 +31,23 @@ class FakeClock:
 
 
 def _fill(opc: OPC) -> None:
-    opc.add(Object(name="duck", position=(-0.3, 0.1, 0.05), valence=0.5, lifetime_s=3.0,
-                   properties={"tags": ["toy", "yellow"]}), source="perception")
-    opc.add(Agent(name="partner", body_parts={"head": ((-0.9, 0.0, 0.6), 0.95)},
-                  properties={"emotions": {"happy": 0.6}, "beliefs": ["duck is mine"]}))
+    opc.add(
+        Object(
+            name="duck",
+            position=(-0.3, 0.1, 0.05),
+            valence=0.5,
+            lifetime_s=3.0,
+            properties={"tags": ["toy", "yellow"]},
+        ),
+        source="perception",
+    )
+    opc.add(
+        Agent(
+            name="partner",
+            body_parts={"head": ((-0.9, 0.0, 0.6), 0.95)},
+            properties={"emotions": {"happy": 0.6}, "beliefs": ["duck is mine"]},
+        )
+    )
     opc.add(Relation(subject="partner", verb="holds", object="duck", time_s=0.5, manner="gently"))
     opc.lock("partner", "tree")
 
@@ -89,7 +102,9 @@ def test_history_replays_the_state_at_past_instants(tmp_path: Path) -> None:
         taken[0.0] = opc.snapshot()
         for step in range(1, 30):
             clock.t = step * 0.2
-            opc.set("partner", source="tree", body_parts={"head": ((-0.9, 0.0, 0.6 + step * 0.01), 0.9)})
+            opc.set(
+                "partner", source="tree", body_parts={"head": ((-0.9, 0.0, 0.6 + step * 0.01), 0.9)}
+            )
             if step % 5 == 0:
                 opc.set("duck")  # seen: its lifetime restarts
             if step == 12:
@@ -177,7 +192,9 @@ def test_another_applications_database_and_a_bad_row_are_refused(tmp_path: Path)
     opc.add(Object(name="duck"))
     opc.close()
     conn = sqlite3.connect(db)
-    conn.execute("UPDATE opc_entities SET data = '{\"kind\": \"object\", \"name\": \"duck\", \"valence\": 9}'")
+    conn.execute(
+        'UPDATE opc_entities SET data = \'{"kind": "object", "name": "duck", "valence": 9}\''
+    )
     conn.commit()
     conn.close()
     before = _file_bytes(db)
@@ -230,7 +247,9 @@ def test_restore_from_snapshot_checks_the_format(tmp_path: Path) -> None:
     opc = OPC(clock=lambda: 0.0)
     _fill(opc)
     snap = opc.snapshot()
-    copy = OPC.from_snapshot(json.loads(json.dumps(snap)), path=tmp_path / "copy.db", clock=lambda: 0.0)
+    copy = OPC.from_snapshot(
+        json.loads(json.dumps(snap)), path=tmp_path / "copy.db", clock=lambda: 0.0
+    )
     assert copy.snapshot() == snap
     with pytest.raises(SnapshotFormatError):
         OPC.from_snapshot({"format": "something", "time_s": 0.0, "entities": [], "locks": {}})

@@ -15,15 +15,19 @@ from pps_bt.knowledge.query import SELF, And, Compare, Has, Not, Or, RelationPat
 
 def test_precedence_and_spellings() -> None:
     node = parse("a == 1 or b == 2 and not c != x")
-    assert node == Or((
-        Compare(("a",), "==", 1.0),
-        And((Compare(("b",), "==", 2.0), Not(Compare(("c",), "!=", "x")))),
-    ))
+    assert node == Or(
+        (
+            Compare(("a",), "==", 1.0),
+            And((Compare(("b",), "==", 2.0), Not(Compare(("c",), "!=", "x")))),
+        )
+    )
     assert parse("a == 1 || b == 2 && ! c != x") == node
-    assert parse("(a == 1 or b == 2) and c < -1.5e-1") == And((
-        Or((Compare(("a",), "==", 1.0), Compare(("b",), "==", 2.0))),
-        Compare(("c",), "<", -0.15),
-    ))
+    assert parse("(a == 1 or b == 2) and c < -1.5e-1") == And(
+        (
+            Or((Compare(("a",), "==", 1.0), Compare(("b",), "==", 2.0))),
+            Compare(("c",), "<", -0.15),
+        )
+    )
 
 
 @pytest.mark.parametrize("op", ["<", "<=", ">", ">=", "==", "!="])
@@ -89,13 +93,40 @@ def test_malformed_query_changes_nothing() -> None:
 # -- property-based: the store's indexed ask against an independent reference filter ----
 
 PATHS: list[tuple[Any, ...]] = [
-    ("kind",), ("name",), ("valence",), ("label",), ("present",), ("area",),
-    ("position", 0), ("position", 2), ("score",), ("tags", 0), ("tags", 1),
-    ("emotions", "happy"), ("body_parts", "head", "confidence"), ("body_parts", "head", "position", 2),
-    ("stamp", "time_s"), ("stamp", "source"), ("missing",), ("position",), ("subject",),
+    ("kind",),
+    ("name",),
+    ("valence",),
+    ("label",),
+    ("present",),
+    ("area",),
+    ("position", 0),
+    ("position", 2),
+    ("score",),
+    ("tags", 0),
+    ("tags", 1),
+    ("emotions", "happy"),
+    ("body_parts", "head", "confidence"),
+    ("body_parts", "head", "position", 2),
+    ("stamp", "time_s"),
+    ("stamp", "source"),
+    ("missing",),
+    ("position",),
+    ("subject",),
 ]
 NUMBERS = [-1.0, -0.5, 0.0, 0.25, 0.5, 1.0, 2.0, 3.0]
-WORDS = ["duck", "bottle", "object", "agent", "relation", "shared", "human", "a", "b", "zz", "perception"]
+WORDS = [
+    "duck",
+    "bottle",
+    "object",
+    "agent",
+    "relation",
+    "shared",
+    "human",
+    "a",
+    "b",
+    "zz",
+    "perception",
+]
 NAMES = ["o0", "o1", "o2", "o3", "partner", "robot"]
 
 
@@ -137,7 +168,10 @@ def _ref_eval(node: Any, view: dict[str, Any], triples: list[tuple[str, str, str
         if "self" in terms:
             me = view["name"]
             return any(
-                all(t == "?" or (t == "self" and v == me) or t == v for t, v in zip(terms, tr, strict=True))
+                all(
+                    t == "?" or (t == "self" and v == me) or t == v
+                    for t, v in zip(terms, tr, strict=True)
+                )
                 for tr in triples
             )
         if view["kind"] != "relation":
@@ -156,7 +190,12 @@ def _ref_eval(node: Any, view: dict[str, Any], triples: list[tuple[str, str, str
         return not equal
     if not same or _kind_of(literal) not in ("number", "string"):
         return False
-    return {"<": value < literal, "<=": value <= literal, ">": value > literal, ">=": value >= literal}[op]
+    return {
+        "<": value < literal,
+        "<=": value <= literal,
+        ">": value > literal,
+        ">=": value >= literal,
+    }[op]
 
 
 def _render_path(path: tuple[Any, ...]) -> str:
@@ -201,25 +240,35 @@ def queries(draw: Any, depth: int = 0) -> tuple[Any, str]:
 
 
 entity_specs = st.lists(
-    st.fixed_dictionaries({
-        "kind": st.sampled_from(["object", "object", "agent"]),
-        "valence": st.sampled_from(NUMBERS[:6]),
-        "label": st.sampled_from([None, "duck", "bottle", "a"]),
-        "present": st.booleans(),
-        "area": st.sampled_from([None, "shared", "human"]),
-        "position": st.one_of(st.none(), st.tuples(*[st.sampled_from([-1.0, 0.0, 0.5, 1.0])] * 3)),
-        "score": st.one_of(st.none(), st.sampled_from(NUMBERS), st.integers(-2, 3), st.sampled_from(WORDS),
-                           st.booleans()),
-        "tags": st.one_of(st.none(), st.lists(st.sampled_from(WORDS), max_size=2)),
-        "happy": st.one_of(st.none(), st.sampled_from(NUMBERS)),
-        "confidence": st.sampled_from([0.0, 0.5, 1.0]),
-        "time": st.sampled_from([0.0, 0.5, 1.0, 2.0]),
-    }),
+    st.fixed_dictionaries(
+        {
+            "kind": st.sampled_from(["object", "object", "agent"]),
+            "valence": st.sampled_from(NUMBERS[:6]),
+            "label": st.sampled_from([None, "duck", "bottle", "a"]),
+            "present": st.booleans(),
+            "area": st.sampled_from([None, "shared", "human"]),
+            "position": st.one_of(
+                st.none(), st.tuples(*[st.sampled_from([-1.0, 0.0, 0.5, 1.0])] * 3)
+            ),
+            "score": st.one_of(
+                st.none(),
+                st.sampled_from(NUMBERS),
+                st.integers(-2, 3),
+                st.sampled_from(WORDS),
+                st.booleans(),
+            ),
+            "tags": st.one_of(st.none(), st.lists(st.sampled_from(WORDS), max_size=2)),
+            "happy": st.one_of(st.none(), st.sampled_from(NUMBERS)),
+            "confidence": st.sampled_from([0.0, 0.5, 1.0]),
+            "time": st.sampled_from([0.0, 0.5, 1.0, 2.0]),
+        }
+    ),
     min_size=0,
     max_size=4,
 )
 relation_specs = st.lists(
-    st.tuples(st.sampled_from(NAMES), st.sampled_from(["holds", "on"]), st.sampled_from(NAMES)), max_size=4
+    st.tuples(st.sampled_from(NAMES), st.sampled_from(["holds", "on"]), st.sampled_from(NAMES)),
+    max_size=4,
 )
 
 
@@ -237,11 +286,28 @@ def _build(specs: list[dict[str, Any]], rels: list[tuple[str, str, str]]) -> OPC
         clock[0] = spec["time"]
         name = NAMES[i]
         if spec["kind"] == "object":
-            opc.add(Object(name=name, valence=spec["valence"], label=spec["label"], present=spec["present"],
-                           area=spec["area"], position=spec["position"], properties=props), source="perception")
+            opc.add(
+                Object(
+                    name=name,
+                    valence=spec["valence"],
+                    label=spec["label"],
+                    present=spec["present"],
+                    area=spec["area"],
+                    position=spec["position"],
+                    properties=props,
+                ),
+                source="perception",
+            )
         else:
-            opc.add(Agent(name=name, present=spec["present"], properties=props,
-                          body_parts={"head": ((0.0, 0.5, spec["valence"]), spec["confidence"])}), source="a")
+            opc.add(
+                Agent(
+                    name=name,
+                    present=spec["present"],
+                    properties=props,
+                    body_parts={"head": ((0.0, 0.5, spec["valence"]), spec["confidence"])},
+                ),
+                source="a",
+            )
     for subject, verb, obj in rels:
         if subject in opc and obj in opc and f"{subject} {verb} {obj}" not in opc:
             opc.add(Relation(subject=subject, verb=verb, object=obj))
@@ -257,8 +323,13 @@ def test_ask_matches_the_reference_filter(specs: list, rels: list, query: tuple,
     opc.ask("kind == object")
     for entity in opc.all()[:2]:
         if entity.kind == "object":
-            opc.set(entity.id, valence=data.draw(st.sampled_from(NUMBERS[:6])), score=data.draw(
-                st.one_of(st.none(), st.sampled_from(NUMBERS), st.sampled_from(WORDS))))
+            opc.set(
+                entity.id,
+                valence=data.draw(st.sampled_from(NUMBERS[:6])),
+                score=data.draw(
+                    st.one_of(st.none(), st.sampled_from(NUMBERS), st.sampled_from(WORDS))
+                ),
+            )
     if data.draw(st.booleans()) and len(opc) > 0:
         opc.delete(opc.all()[0].id)
     entities = opc.all()
@@ -267,7 +338,9 @@ def test_ask_matches_the_reference_filter(specs: list, rels: list, query: tuple,
     expected = [e.id for e, v in zip(entities, views, strict=True) if _ref_eval(node, v, triples)]
     assert [e.id for e in opc.ask(text)] == expected, text
     parsed = parse(text)
-    assert [e.id for e, v in zip(entities, views, strict=True) if evaluate(parsed, v, triples)] == expected
+    assert [
+        e.id for e, v in zip(entities, views, strict=True) if evaluate(parsed, v, triples)
+    ] == expected
 
 
 @settings(max_examples=200, deadline=None)

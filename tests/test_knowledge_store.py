@@ -48,16 +48,35 @@ def opc(clock: FakeClock) -> OPC:
 
 def _scene(opc: OPC) -> dict[str, int]:
     ids = {
-        "duck": opc.add(Object(name="duck", position=(-0.3, 0.1, 0.05), valence=0.5, label="duck",
-                               contactable=True, area="shared"), source="perception"),
-        "knife": opc.add(Object(name="knife", position=(-0.4, -0.2, 0.02), valence=-1.0, area="robot"),
-                         source="perception"),
-        "partner": opc.add(Agent(name="partner", body_parts={"right_hand": ((-0.5, 0.2, 0.1), 0.9)},
-                                 properties={"emotions": {"happy": 0.7}}), source="perception"),
+        "duck": opc.add(
+            Object(
+                name="duck",
+                position=(-0.3, 0.1, 0.05),
+                valence=0.5,
+                label="duck",
+                contactable=True,
+                area="shared",
+            ),
+            source="perception",
+        ),
+        "knife": opc.add(
+            Object(name="knife", position=(-0.4, -0.2, 0.02), valence=-1.0, area="robot"),
+            source="perception",
+        ),
+        "partner": opc.add(
+            Agent(
+                name="partner",
+                body_parts={"right_hand": ((-0.5, 0.2, 0.1), 0.9)},
+                properties={"emotions": {"happy": 0.7}},
+            ),
+            source="perception",
+        ),
         "table1": opc.add(Object(name="table1", dimensions=(1.0, 0.6, 0.02)), source="scene"),
         "give": opc.add(Action(name="give"), source="dialogue"),
     }
-    ids["holds"] = opc.add(Relation(subject="partner", verb="holds", object="duck"), source="perception")
+    ids["holds"] = opc.add(
+        Relation(subject="partner", verb="holds", object="duck"), source="perception"
+    )
     ids["on"] = opc.add(Relation(subject="knife", verb="on", object="table1"), source="perception")
     return ids
 
@@ -68,7 +87,10 @@ def test_add_get_by_id_and_name_with_stamp(opc: OPC, clock: FakeClock) -> None:
     stored = opc.get(duck)
     assert stored is opc.get("duck")
     assert stored.id == duck == opc.id_of("duck")
-    assert stored.stamp is not None and (stored.stamp.time_s, stored.stamp.source) == (2.5, "perception")
+    assert stored.stamp is not None and (stored.stamp.time_s, stored.stamp.source) == (
+        2.5,
+        "perception",
+    )
     assert len(opc) == 1 and duck in opc and "duck" in opc and "goose" not in opc
     assert opc.add(Object(name="octopus")) == duck + 1
 
@@ -92,7 +114,9 @@ def test_every_verb_on_a_scene(opc: OPC) -> None:
     assert [e.name for e in opc.actions()] == ["give"]
     assert [r.name for r in opc.relations(verb="holds")] == ["partner holds duck"]
     assert [e.name for e in opc.ask("kind == object and valence < 0")] == ["knife"]
-    assert [e.name for e in opc.ask("kind == object and relation(partner, holds, self)")] == ["duck"]
+    assert [e.name for e in opc.ask("kind == object and relation(partner, holds, self)")] == [
+        "duck"
+    ]
     assert [e.name for e in opc.ask("relation(self, holds, ?)")] == ["partner"]
     assert [e.name for e in opc.ask("relation(?, on, table1)")] == ["knife on table1"]
     assert [e.name for e in opc.ask("emotions.happy >= 0.7")] == ["partner"]
@@ -130,7 +154,9 @@ def test_lifetime_forgets_objects_that_stop_being_seen(opc: OPC, clock: FakeCloc
     assert "partner holds duck" not in opc and "partner" in opc
     removed = [e for e in events if e.type == "removed"]
     assert [e.entity.name for e in removed] == ["partner holds duck", "duck"]
-    assert all(e.stamp.source == LIFETIME_SOURCE and e.stamp.time_s == pytest.approx(1.9) for e in removed)
+    assert all(
+        e.stamp.source == LIFETIME_SOURCE and e.stamp.time_s == pytest.approx(1.9) for e in removed
+    )
 
 
 def test_expire_with_an_explicit_time(opc: OPC) -> None:
@@ -191,7 +217,9 @@ def test_transaction_applies_all_or_nothing(opc: OPC) -> None:
     assert opc.snapshot() == before
     assert events == []
     assert opc.get(ids["duck"]).valence == 0.5
-    assert [e.name for e in opc.ask("kind == object and valence < 0")] == ["knife"]  # index undone too
+    assert [e.name for e in opc.ask("kind == object and valence < 0")] == [
+        "knife"
+    ]  # index undone too
     with opc.transaction():
         opc.set("duck", valence=-0.2)
         opc.delete("knife")
@@ -208,7 +236,11 @@ def test_events_carry_changed_properties_in_commit_order(opc: OPC, clock: FakeCl
     clock.t = 0.1
     opc.set(duck, source="perception", valence=0.5, position=(0.0, 0.0, 0.0), score=3)
     opc.delete(duck, source="tree")
-    assert [(e.type, e.id) for e in events] == [("added", duck), ("changed", duck), ("removed", duck)]
+    assert [(e.type, e.id) for e in events] == [
+        ("added", duck),
+        ("changed", duck),
+        ("removed", duck),
+    ]
     assert events[1].changed == frozenset({"position", "score"})  # valence did not change
     assert events[1].entity.properties["score"] == 3
     assert events[2].stamp.source == "tree" and events[2].entity.name == "duck"
@@ -241,9 +273,16 @@ def test_subscribers_may_write_and_a_failing_one_does_not_stop_others(opc: OPC) 
     "action, error",
     [
         (lambda o: o.add(Object(name="duck")), DuplicateNameError),
-        (lambda o: o.add(Relation(subject="partner", verb="holds", object="ghost")), DanglingReferenceError),
-        (lambda o: o.add(Relation(subject="partner", verb="gives", object="duck", place="nobody")),
-         DanglingReferenceError),
+        (
+            lambda o: o.add(Relation(subject="partner", verb="holds", object="ghost")),
+            DanglingReferenceError,
+        ),
+        (
+            lambda o: o.add(
+                Relation(subject="partner", verb="gives", object="duck", place="nobody")
+            ),
+            DanglingReferenceError,
+        ),
         (lambda o: o.add({"name": "duck"}), PropertyTypeError),
         (lambda o: o.add(o.get("duck")), EntityValidationError),
         (lambda o: o.set("duck", position=(0.0, math.nan, 0.0)), EntityValidationError),
@@ -266,7 +305,9 @@ def test_subscribers_may_write_and_a_failing_one_does_not_stop_others(opc: OPC) 
         (lambda o: o.at(1.0), HistoryDisabledError),
     ],
 )
-def test_bad_input_raises_a_specific_error_and_changes_nothing(opc: OPC, action: Any, error: type) -> None:
+def test_bad_input_raises_a_specific_error_and_changes_nothing(
+    opc: OPC, action: Any, error: type
+) -> None:
     _scene(opc)
     events: list[Event] = []
     opc.subscribe(events.append)

@@ -12,6 +12,7 @@ same entities and updates, for 1k, 10k and 100k entities:
   ``ask_broad`` (~50 %: ``kind == object and position[2] > 0``), warm [us per ask];
 * ``ask_after_set``: one update then one selective ask (the index catches up) [us];
 * ``get`` by id [1/s];
+* ``ask_*_count``: how many entities each query returned (the OPC and the dict must agree);
 * event latency: from the start of ``set`` to the subscriber's callback, median and p99 [us].
 
 Ratios ``*_x``: ``..._set_cost_x`` = dict updates/s over OPC updates/s (how many times
@@ -101,7 +102,8 @@ def _run_opc(path: str | None, n: int, w: dict[str, Any], asks: int) -> dict[str
             for k in range(first, min(first + 100, len(targets))):
                 opc.set(targets[k], source="bench", position=positions[k], valence=valences[k])
     set_txn_s = (time.perf_counter() - start) / len(targets)
-    opc.ask(SELECTIVE)
+    selective_count = len(opc.ask(SELECTIVE))
+    broad_count = len(opc.ask(BROAD))
     selective_s = _time(lambda: opc.ask(SELECTIVE), asks)
     broad_s = _time(lambda: opc.ask(BROAD), max(asks // 4, 5))
     k_box = [0]
@@ -133,6 +135,8 @@ def _run_opc(path: str | None, n: int, w: dict[str, Any], asks: int) -> dict[str
         "set_txn_per_s": 1.0 / set_txn_s,
         "ask_selective_us": selective_s * 1e6,
         "ask_broad_us": broad_s * 1e6,
+        "ask_selective_count": float(selective_count),
+        "ask_broad_count": float(broad_count),
         "ask_after_set_us": after_set_s * 1e6,
         "get_per_s": 1.0 / get_s,
         "event_latency_median_us": latencies[len(latencies) // 2] * 1e6,
@@ -165,6 +169,8 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
         )
     set_s = (time.perf_counter() - start) / len(targets)
     values = store.values()
+    selective_count = sum(1 for e in values if _select_selective(e))
+    broad_count = sum(1 for e in values if _select_broad(e))
     repeat = max(asks // 20, 3)
     selective_s = _time(lambda: [e for e in values if _select_selective(e)], repeat)
     broad_s = _time(lambda: [e for e in values if _select_broad(e)], repeat)
@@ -177,6 +183,8 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
         "set_per_s": 1.0 / set_s,
         "ask_selective_us": selective_s * 1e6,
         "ask_broad_us": broad_s * 1e6,
+        "ask_selective_count": float(selective_count),
+        "ask_broad_count": float(broad_count),
         "get_per_s": 1.0 / get_s,
     }
 

@@ -296,7 +296,9 @@ class ColumnIndex:
                 out |= self._mask(item)
             return out
         if isinstance(node, Not):
-            return (self._ids[:n] != 0) & ~self._mask(node.item)
+            return np.asarray(
+                np.logical_and(self._ids[:n] != 0, ~self._mask(node.item)), dtype=bool
+            )
         return self._relation(node, n)
 
     def _compare(self, node: Compare, n: int) -> np.ndarray:
@@ -305,9 +307,10 @@ class ColumnIndex:
         if isinstance(value, float):
             num = column.num[:n]
             if op == "!=":
-                return column.has[:n] & ~(num == value)
-            result: np.ndarray = COMPARISONS[op](num, value)
-            return result
+                return np.asarray(
+                    np.logical_and(column.has[:n], np.not_equal(num, value)), dtype=bool
+                )
+            return np.asarray(COMPARISONS[op](num, value), dtype=bool)
         code = self._codes.get(value)
         cat = column.cat[:n]
         if op == "==":

@@ -175,7 +175,8 @@ class OPC:
         self._locks = dict(state.locks)
         if read_only and clock is None:
             # the writer's clock is unknown here: "now" is the newest stamp stored
-            latest = max((e.stamp.time_s for e in state.entities if e.stamp is not None), default=0.0)
+            stamps = [e.stamp.time_s for e in state.entities if e.stamp is not None]
+            latest = max(stamps, default=0.0)
             self._clock = lambda: latest
 
     # -- context, size -------------------------------------------------------------------

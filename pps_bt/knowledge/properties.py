@@ -52,7 +52,7 @@ RESERVED_NAMES: frozenset[str] = frozenset(
 """Words of the query grammar (and the ``source`` keyword of the write verbs)."""
 
 _SEQUENCE_TYPES = (tuple, list, np.ndarray)
-_NUMBER_TYPES = (float, int, np.float64, np.float32, np.int64, np.int32)
+_NUMBER_TYPES = frozenset({float, int, np.float64, np.float32, np.int64, np.int32})
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -153,10 +153,10 @@ def finite_vector(value: Any, size: int, where: str) -> tuple[float, ...]:
     if (
         type(value) in _SEQUENCE_TYPES
         and len(value) == size
-        and all(type(x) in _NUMBER_TYPES for x in value)
+        and _NUMBER_TYPES.issuperset(map(type, value))
     ):
         fast = tuple(map(float, value))
-        if all(map(math.isfinite, fast)):
+        if math.isfinite(sum(fast)):  # NaN and inf propagate; an overflow takes the slow path
             return fast
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
         raise EntityValidationError(

@@ -271,7 +271,8 @@ def test_learned_field_changes_the_evaluator(poses):
     nominal = PeripersonalSpace()
     skin = nominal.pose(poses)
     s = [Stimulus("s", on_normal(skin, 0, 0.3), 0.0, 0.0, False)]
-    assert wide.evaluate(poses, s).taxel_activation[0] > nominal.evaluate(poses, s).taxel_activation[0] + 0.1
+    boosted = wide.evaluate(poses, s).taxel_activation[0]
+    assert boosted > nominal.evaluate(poses, s).taxel_activation[0] + 0.1
 
 
 def test_time_to_contact_input(poses):

@@ -181,6 +181,7 @@ def test_time_to_contact_field():
                                field.parzen(np.array([0.1, 0.2]), np.array([0.5, 1.0])), atol=5e-3)
     # no time given: the distance marginal, a valid 1D activation
     assert 0.0 < float(field.activation(0.15)) <= 1.0
-    assert float(field.activation(0.15, np.inf)) == pytest.approx(float(field.activation(0.15, 3.0)))
+    never = float(field.activation(0.15, np.inf))
+    assert never == pytest.approx(float(field.activation(0.15, 3.0)))
     with pytest.raises(ReceptiveFieldError):
         field.activation(0.1, np.nan)

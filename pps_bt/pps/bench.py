@@ -32,7 +32,7 @@ from pps_bt.pps.peripersonal_space import PeripersonalSpace
 from pps_bt.pps.receptive_field import ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.stimulus import Stimulus
-from pps_bt.robot import arm_joint_names, joint_limits
+from pps_bt.robot import BodyPart, Side, arm_joint_names, joint_limits
 
 __all__ = ["GOAL_EVAL_15_US", "loop_evaluate", "random_scene", "run"]
 
@@ -46,7 +46,7 @@ def loop_evaluate(
     rf: ReceptiveField,
     threshold: float = 0.2,
     layout: SkinLayout | None = None,
-) -> tuple[list[float], list[tuple[str, str, list[float], list[float], float]]]:
+) -> tuple[list[float], list[tuple[Side, BodyPart, list[float], list[float], float]]]:
     """PPS written as plain loops: the benchmark's baseline and the tests' reference.
 
     Returns:
@@ -87,7 +87,8 @@ def loop_evaluate(
         acts.append(best)
     points = []
     for k, (side, part) in enumerate(layout.parts):
-        members = [i for i in range(len(layout)) if layout.part_index[i] == k and acts[i] > threshold]
+        members = [i for i in range(len(layout))
+                   if layout.part_index[i] == k and acts[i] > threshold]
         if not members:
             continue
         total = sum(acts[i] for i in members)
@@ -148,11 +149,18 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             state = pps.evaluate(T, stimuli)
             acts, _ = loop_evaluate(T, stimuli, pps.rf, pps.threshold)
             worst_error = max(worst_error, float(np.abs(state.taxel_activation - acts).max()))
-            med, top = _per_call_us(lambda T=T, st=stimuli: pps.evaluate(T, st), calls // scenes + 1, 5)
+            def fast_call(T: Mapping[str, np.ndarray] = T, st: list[Stimulus] = stimuli
+                          ) -> object:
+                return pps.evaluate(T, st)
+
+            def loop_call(T: Mapping[str, np.ndarray] = T, st: list[Stimulus] = stimuli
+                          ) -> object:
+                return loop_evaluate(T, st, pps.rf)
+
+            med, top = _per_call_us(fast_call, calls // scenes + 1, 5)
             fast.append(med)
             best.append(top)
-            lmed, _ = _per_call_us(lambda T=T, st=stimuli: loop_evaluate(T, st, pps.rf),
-                                   loop_calls[S], 1)
+            lmed, _ = _per_call_us(loop_call, loop_calls[S], 1)
             loop.append(lmed)
         metrics[f"eval_{S}_us"] = statistics.median(fast)
         metrics[f"eval_{S}_best_us"] = min(best)

@@ -35,7 +35,8 @@ class LinkKinematics:
         self._pin = pin
         self._model = pinocchio_model()
         self._data = self._model.createData()
-        self.links: tuple[str, ...] = tuple(links) if links is not None else SkinLayout.default().links
+        self.links: tuple[str, ...] = (tuple(links) if links is not None
+                                       else SkinLayout.default().links)
         known = {f.name for f in self._model.frames}
         missing = [name for name in self.links if name not in known]
         if missing:

@@ -40,7 +40,7 @@ def modulation_gain(valence: np.ndarray | float, contactable: np.ndarray | bool)
     if np.isnan(theta).any() or (np.abs(theta) > 1.0).any():
         raise StimulusError(f"valence must lie in [-1, 1], got {theta.tolist()}")
     touch = np.asarray(contactable, dtype=bool)
-    return np.where(touch, 1.0 + np.minimum(theta, 0.0), 1.0 + np.maximum(theta, 0.0))
+    return np.asarray(np.where(touch, 1.0 + np.minimum(theta, 0.0), 1.0 + np.maximum(theta, 0.0)))
 
 
 def modulate(activation: np.ndarray | float, valence: np.ndarray | float,

@@ -78,7 +78,9 @@ def object_radius(dimensions: Any) -> float:
     diagonal (conservative: the whole object stays inside the stimulus)."""
     d = np.asarray(dimensions, dtype=float)
     if d.shape != (3,) or not np.isfinite(d).all() or (d < 0).any():
-        raise StimulusError(f"object dimensions must be 3 finite sizes >= 0 [m], got {dimensions!r}")
+        raise StimulusError(
+            f"object dimensions must be 3 finite sizes >= 0 [m], got {dimensions!r}"
+        )
     return 0.5 * float(np.linalg.norm(d))
 
 
@@ -129,7 +131,9 @@ def _contactable(value: Any, part: str) -> bool:
         return bool(value.get(part, False))
     if isinstance(value, Collection) and not isinstance(value, str):
         return part in value
-    raise StimulusError(f"contactable must be a bool, a part -> bool map or a set of parts, got {value!r}")
+    raise StimulusError(
+        f"contactable must be a bool, a part -> bool map or a set of parts, got {value!r}"
+    )
 
 
 def stimuli_from_opc(
@@ -163,7 +167,9 @@ def stimuli_from_opc(
             continue
         parts = _get(agent, "body_parts")
         if not isinstance(parts, Mapping):
-            raise StimulusError(f"agent {name!r}: body_parts must map part -> (position, confidence)")
+            raise StimulusError(
+                f"agent {name!r}: body_parts must map part -> (position, confidence)"
+            )
         if default_agent_valence is None:
             valence = _get(agent, "valence")
         else:

@@ -102,9 +102,13 @@ class PeripersonalSpace:
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise PPSValueError(f"{name} = {value} must lie in [0, 1)")
         if not (math.isfinite(touch_adjacency_m) and touch_adjacency_m >= 0.0):
-            raise PPSValueError(f"touch_adjacency_m = {touch_adjacency_m} must be a distance >= 0 [m]")
+            raise PPSValueError(
+                f"touch_adjacency_m = {touch_adjacency_m} must be a distance >= 0 [m]"
+            )
         if not (math.isfinite(touch_full_scale) and touch_full_scale > 0):
-            raise PPSValueError(f"touch_full_scale must be a positive pressure, got {touch_full_scale}")
+            raise PPSValueError(
+                f"touch_full_scale must be a positive pressure, got {touch_full_scale}"
+            )
         if rf is not None and not isinstance(rf, ReceptiveField):
             raise PPSValueError(f"rf must be a ReceptiveField, got {type(rf).__name__}")
         self.rf: ReceptiveField = rf if rf is not None else ReceptiveField.uniform()
@@ -143,7 +147,8 @@ class PeripersonalSpace:
         """(N, S) modulated activation of every taxel by every stimulus, in [0, 1]."""
         if not stimuli:
             return np.zeros((len(self.layout), 0))
-        return np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0).T
+        a = np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0)
+        return np.asarray(a.T)
 
     def _pairs(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray) -> np.ndarray:
         """(S, N) modulated activations (stimulus-major), not yet clipped to 1.
@@ -192,7 +197,8 @@ class PeripersonalSpace:
             ttc = np.where(closing > 0, np.maximum(dist, 0.0) / closing, np.inf)
         a[moving] = np.where(inside[moving], self.rf.activation(dist, ttc), 0.0)
 
-    def evaluate(self, T_root_link: Mapping[str, np.ndarray], stimuli: Sequence[Stimulus]) -> PPSState:
+    def evaluate(self, T_root_link: Mapping[str, np.ndarray], stimuli: Sequence[Stimulus]
+                 ) -> PPSState:
         """Visual PPS for one period.
 
         Args:

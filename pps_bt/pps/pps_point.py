@@ -60,7 +60,8 @@ class PPSPoint:
             raise PPSPointError(f"link must name a moving link, got {self.link!r}")
         p = np.array(self.p_root, dtype=float)
         n = np.array(self.n_root, dtype=float)
-        if p.shape != (3,) or n.shape != (3,) or not (np.isfinite(p).all() and np.isfinite(n).all()):
+        finite = bool(np.isfinite(p).all() and np.isfinite(n).all())
+        if p.shape != (3,) or n.shape != (3,) or not finite:
             raise PPSPointError(f"p_root and n_root must be finite (3,) vectors, got {p} and {n}")
         norm = math.sqrt(float(n @ n))
         if abs(norm - 1.0) > _UNIT_TOL:

@@ -65,7 +65,7 @@ def _readonly(a: Any) -> np.ndarray:
 
 def _gaussians(x: np.ndarray, starts: np.ndarray, sigma: float) -> np.ndarray:
     """(..., n_bins) unnormalised Gaussians of ``x`` around each bin start."""
-    return np.exp(-0.5 * ((x[..., None] - starts) / sigma) ** 2)
+    return np.asarray(np.exp(-0.5 * ((x[..., None] - starts) / sigma) ** 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,7 +135,9 @@ class ReceptiveField:
                 f"half_angle_rad must lie in (0, pi/2), got {self.half_angle_rad}"
             )
         if not (math.isfinite(self.apex_offset_m) and self.apex_offset_m >= 0.0):
-            raise ReceptiveFieldError(f"apex_offset_m must be finite and >= 0, got {self.apex_offset_m}")
+            raise ReceptiveFieldError(
+                f"apex_offset_m must be finite and >= 0, got {self.apex_offset_m}"
+            )
         set_ = object.__setattr__
         set_(self, "positive", _readonly(pos))
         set_(self, "negative", _readonly(neg))
@@ -240,10 +242,12 @@ class ReceptiveField:
         distance = np.copysign(np.sqrt(lateral_sq + z * z), z)
         reach = (z + self.apex_offset_m) * math.tan(self.half_angle_rad)
         d0, d1 = self.distance_range_m
-        inside = (reach >= 0.0) & (lateral_sq <= reach * reach) & (distance >= d0) & (distance <= d1)
+        inside = ((reach >= 0.0) & (lateral_sq <= reach * reach)
+                  & (distance >= d0) & (distance <= d1))
         return np.where(inside, distance, np.inf)
 
-    def sector_distance(self, p_taxel: np.ndarray, radius_m: np.ndarray | float = 0.0) -> np.ndarray:
+    def sector_distance(self, p_taxel: np.ndarray, radius_m: np.ndarray | float = 0.0
+                        ) -> np.ndarray:
         """:meth:`signed_distance` of stimulus centres given in the taxel frame.
 
         Args:
@@ -259,7 +263,7 @@ class ReceptiveField:
         if marginal and self.has_ttc:
             pos, neg = pos.sum(axis=1), neg.sum(axis=1)
         total = pos + neg
-        return np.divide(pos, total, out=np.zeros_like(total), where=total > 0)
+        return np.asarray(np.divide(pos, total, out=np.zeros_like(total), where=total > 0))
 
     def _parzen_sum_1d(self, d: np.ndarray) -> np.ndarray:
         g = _gaussians(np.asarray(d, dtype=float), self.bin_starts_m, self.bin_width_m)
@@ -354,7 +358,7 @@ class ReceptiveField:
         t = np.asarray(ttc_s, dtype=float)
         if np.isnan(t).any():
             raise ReceptiveFieldError("time to contact is NaN; pass +inf for a receding stimulus")
-        return np.clip(t, *self.ttc_range_s)
+        return np.asarray(np.clip(t, *self.ttc_range_s))
 
     def crossing_distance(self, level: float = 0.2, gain: float = 1.0) -> float:
         """Farthest RF distance [m] at which ``gain * parzen(d)`` still reaches ``level``.

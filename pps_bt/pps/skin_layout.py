@@ -68,14 +68,17 @@ class SkinLayout:
             raise TaxelNameError("a skin layout needs a non-empty sequence of pps_bt.robot.Taxel")
         names = tuple(t.name for t in taxels)
         if len(set(names)) != len(names):
-            raise TaxelNameError(f"taxel names repeat: {sorted(n for n in names if names.count(n) > 1)}")
+            repeated = sorted(n for n in names if names.count(n) > 1)
+            raise TaxelNameError(f"taxel names repeat: {repeated}")
         links = tuple(dict.fromkeys(t.link for t in taxels))
         parts = tuple(dict.fromkeys((t.side, t.part) for t in taxels))
         part_links = []
         for side, part in parts:
             on = {t.link for t in taxels if (t.side, t.part) == (side, part)}
             if len(on) != 1:
-                raise TaxelNameError(f"body part {side} {part} spans links {sorted(on)}; expected one")
+                raise TaxelNameError(
+                    f"body part {side} {part} spans links {sorted(on)}; expected one"
+                )
             part_links.append(on.pop())
         set_ = object.__setattr__
         set_(self, "taxels", taxels)
@@ -85,7 +88,8 @@ class SkinLayout:
         set_(self, "p_link", _readonly(np.array([t.p_link for t in taxels])))
         set_(self, "n_link", _readonly(np.array([t.n_link for t in taxels])))
         set_(self, "parts", parts)
-        set_(self, "part_index", _readonly(np.array([parts.index((t.side, t.part)) for t in taxels])))
+        part_index = np.array([parts.index((t.side, t.part)) for t in taxels])
+        set_(self, "part_index", _readonly(part_index))
         set_(self, "part_links", tuple(part_links))
         onehot = np.zeros((len(parts), len(taxels)))
         onehot[self.part_index, np.arange(len(taxels))] = 1.0
@@ -144,4 +148,4 @@ class SkinLayout:
         same = self.part_index[:, None] == self.part_index[None, :]
         out = close & same
         np.fill_diagonal(out, False)
-        return out
+        return np.asarray(out)

@@ -75,8 +75,10 @@ class Stimulus:
         object.__setattr__(self, "p_root", _vector3(self.name, "p_root", self.p_root))
         for label in ("radius", "valence"):
             value = getattr(self, label)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-                raise StimulusError(f"stimulus {self.name!r}: {label} must be a number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise StimulusError(
+                    f"stimulus {self.name!r}: {label} must be a number, got {value!r}"
+                )
             if not math.isfinite(float(value)):
                 raise StimulusError(f"stimulus {self.name!r}: {label} must be finite, got {value}")
             object.__setattr__(self, label, float(value))

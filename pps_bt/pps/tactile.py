@@ -44,7 +44,9 @@ def pressure_vector(skin: SkinState, pressures: Mapping[str, float], full_scale:
     for name, value in pressures.items():
         v = float(value)
         if not math.isfinite(v) or v < 0.0:
-            raise PPSValueError(f"pressure of taxel {name!r} is {value}; it must be finite and >= 0")
+            raise PPSValueError(
+                f"pressure of taxel {name!r} is {value}; it must be finite and >= 0"
+            )
         out[skin.layout.index(name)] = v / full_scale
     return np.minimum(out, 1.0)
 

@@ -87,6 +87,9 @@ def build_arena() -> mjcf.RootElement:
     root.option.timestep = 0.002
     root.option.cone = "elliptic"
     root.option.impratio = 5  # stiffer friction cone: grasps slip less numerically
+    # Resting props sleep until something touches them: halves the step time of a scene
+    # whose objects mostly lie on tables (MuJoCo wakes an island on contact).
+    root.option.flag.sleep = "enable"
     root.visual.quality.shadowsize = 0
     root.visual.quality.offsamples = 0  # no multisampling: 3x cheaper eye frames on Mesa
     getattr(root.visual, "global").offwidth = 1280

@@ -201,7 +201,12 @@ class World:
             for i in range(m.nbody)
             if m.body(i).name.startswith("icub/") and m.body(i).name != "icub/"
         }
-        self._mocap = np.array([m.body_mocapid[m.body(f"human_{s}").id] for s in SEGMENTS])
+        ids = [int(m.body_mocapid[m.body(f"human_{s}").id]) for s in SEGMENTS]
+        # The segments are added in order, so their mocap ids are contiguous: use a slice.
+        contiguous = ids == list(range(ids[0], ids[0] + len(ids)))
+        self._mocap: slice | np.ndarray = (
+            slice(ids[0], ids[0] + len(ids)) if contiguous else np.array(ids)
+        )
         self._prop_body = {n: m.body(f"{n}/body").id for n in self.config.props}
         self._prop_qadr = {
             n: int(m.jnt_qposadr[m.joint(f"{n}/{n}_free/").id]) for n in self.config.props
@@ -282,7 +287,7 @@ class World:
             )
 
     def _place_in_partner_hand(self, prop: str, side: Literal["right", "left"]) -> None:
-        hand = self.data.mocap_pos[self._mocap[SEGMENTS.index(f"{side}_hand")]]
+        hand = self.data.mocap_pos[self._mocap][SEGMENTS.index(f"{side}_hand")]
         spec = prop_spec(prop)
         # The object sits on top of the palm, so the partner's fingers do not hide it.
         self.set_prop_pose(prop, hand + np.array([0.0, 0.0, 0.035 + spec.dimensions[2] / 2]))
@@ -323,15 +328,25 @@ class World:
             self._set_targets_array(a)
         m, d = self.model, self.data
         t0 = self.time
+        n = self._n_sub
         p0, q0 = self._mocap_now
         p1, q1 = self.human.mocap_targets(t0 + self.config.control_dt)
+        moving = not (np.array_equal(p0, p1) and np.array_equal(q0, q1))
+        dp, dq = (p1 - p0) / n, (q1 - q0) / n
+        events = self.human.schedule.events
+        next_event = events[self._events_done].time if self._events_done < len(events) else np.inf
+        mocap_pos, mocap_quat, sl = d.mocap_pos, d.mocap_quat, self._mocap
         vision_due = False
-        for k in range(self._n_sub):
-            self._process_events(self.time)
-            alpha = (k + 1) / self._n_sub
-            d.mocap_pos[self._mocap] = p0 + alpha * (p1 - p0)
-            q = q0 + alpha * (q1 - q0)
-            d.mocap_quat[self._mocap] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        for k in range(n):
+            if self.time + 1e-9 >= next_event:
+                self._process_events(self.time)
+                next_event = (
+                    events[self._events_done].time if self._events_done < len(events) else np.inf
+                )
+            if moving:
+                mocap_pos[sl] = p0 + (k + 1) * dp
+                q = q0 + (k + 1) * dq
+                mocap_quat[sl] = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
             mujoco.mj_step(m, d)
             fired = self.clock.advance()
             if "touch" in fired:

@@ -12,6 +12,8 @@ The choices, fixed here and nowhere else:
   with that joint).
 * **Wrist centre** is the origin of the ``r_wrist_pitch`` joint, on the forearm axis.
 * **MP** is the midpoint of elbow centre and wrist centre.
+* **Shoulder centre** is the origin of the ``r_shoulder_roll`` joint: its distance to the
+  elbow centre varies by 0.2 mm over the joint range (the pitch origin: 3 mm).
 
 :class:`ArmGeometry` holds the distances the planner of Algorithm 3 uses to turn an
 (EE, MP) pair into an elbow position (FIND-ELBOW): EE, MP and EB on one line, with the
@@ -46,11 +48,13 @@ class ArmGeometry:
         ee_to_mp_m: distance hand point → forearm midpoint [m].
         ee_to_elbow_m: distance hand point → elbow centre [m].
         forearm_m: elbow centre → wrist centre [m].
+        upper_arm_m: shoulder centre → elbow centre [m].
     """
 
     ee_to_mp_m: float
     ee_to_elbow_m: float
     forearm_m: float
+    upper_arm_m: float
 
     def elbow_from(self, p_ee: FloatArray, p_mp: FloatArray) -> FloatArray:
         """Elbow position on the ray EE → MP at :attr:`ee_to_elbow_m` from EE (FIND-ELBOW).
@@ -89,6 +93,7 @@ class ControlPoints:
         self._elbow_joint = self.model.getJointId(f"{prefix}_elbow")
         self._prosup_joint = self.model.getJointId(f"{prefix}_wrist_prosup")
         self._wrist_joint = self.model.getJointId(f"{prefix}_wrist_pitch")
+        self._shoulder_joint = self.model.getJointId(f"{prefix}_shoulder_roll")
         self._q_index = np.array(
             [self.model.joints[self.model.getJointId(n)].idx_q for n in self.joint_names]
         )
@@ -141,13 +146,15 @@ class ControlPoints:
         ee = d.oMf[self._ee_frame].translation.copy()
         elbow = d.oMi[self._elbow_joint].act(self._p_elbow_in_joint)
         wrist = d.oMi[self._wrist_joint].translation.copy()
-        return {"hand": ee, "mp": 0.5 * (elbow + wrist), "elbow": np.asarray(elbow), "wrist": wrist}
+        shoulder = d.oMi[self._shoulder_joint].translation.copy()
+        return {"hand": ee, "mp": 0.5 * (elbow + wrist), "elbow": np.asarray(elbow), "wrist": wrist,
+                "shoulder": shoulder}
 
     def positions(self, q: Sequence[float] | FloatArray) -> dict[str, FloatArray]:
         """Control point positions in the robot root frame [m] at joints ``q`` [rad].
 
         Returns:
-            ``{"hand", "mp", "elbow", "wrist"} -> (3,)``.
+            ``{"hand", "mp", "elbow", "wrist", "shoulder"} -> (3,)``.
         """
         self._fk(np.asarray(q, dtype=float))
         return self._read()
@@ -187,6 +194,7 @@ class ControlPoints:
             ee_to_mp_m=float(np.linalg.norm(p["mp"] - p["hand"])),
             ee_to_elbow_m=float(np.linalg.norm(p["elbow"] - p["hand"])),
             forearm_m=float(np.linalg.norm(p["wrist"] - p["elbow"])),
+            upper_arm_m=float(np.linalg.norm(p["elbow"] - p["shoulder"])),
         )
 
 

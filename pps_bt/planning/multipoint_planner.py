@@ -180,7 +180,8 @@ class MultiPointPlanner:
         self._lo, self._hi = self.workspace.bounds_m
         self._rrt = PointRRTStar(range_m=config.range_m, refine_ratio=config.refine_ratio,
                                  min_refine_s=config.min_refine_s)
-        self._directions = _sphere_directions(96)
+        self._directions = _sphere_directions(400)
+        self._shoulder: FloatArray | None = None
         self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ entry points
@@ -203,7 +204,11 @@ class MultiPointPlanner:
     def plan_from_points(
         self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray], t0: float | None = None
     ) -> MultiPointPlan:
-        """Plan from given start positions ``{"hand", "mp", "elbow"} -> (3,)`` [m]."""
+        """Plan from given start positions ``{"hand", "mp", "elbow"} -> (3,)`` [m].
+
+        An optional ``"shoulder"`` entry (3,) [m] lets PICK-VIAPOINT prefer elbow positions
+        the upper arm can reach; :meth:`plan` passes it from forward kinematics.
+        """
         t0 = time.perf_counter() if t0 is None else t0
         try:
             return self._plan(scene, start_m, t0)
@@ -233,6 +238,8 @@ class MultiPointPlanner:
                 return fail(PlanStatus.INVALID_INPUT,
                             f"start position of {name!r} must be 3 finite metres, got {v.tolist()}")
             start[name] = (float(v[0]), float(v[1]), float(v[2]))
+        shoulder = start_m.get("shoulder")
+        self._shoulder = None if shoulder is None else np.asarray(shoulder, dtype=float).reshape(3)
         pair = scene.overlapping_pair()
         if pair is not None:
             return fail(PlanStatus.INVALID_INPUT,
@@ -384,25 +391,27 @@ class MultiPointPlanner:
                       margin_boxes: tuple[AABB, ...], explore: int) -> P3 | None:
         """PICK-VIAPOINT: the MP goal for hand via point ``b``.
 
-        The forearm keeps its previous direction when that pose is free; otherwise the free
-        direction closest to it wins (on retries, ``explore`` > 0, with random tie-breaking
-        so a new pose gets tried). Free: MP and elbow outside the dilated boxes and inside
-        their workspace bounds, the forearm line hand → elbow outside the margin boxes.
+        Forearm directions are ranked by how far the elbow would move from its previous
+        position plus how far it would leave the sphere the upper arm allows around the
+        shoulder (so the pose stays one the arm can take); the best free one wins (on
+        retries, ``explore`` > 0, with random noise so another pose gets tried). Free: MP
+        and elbow outside the dilated boxes and inside their workspace bounds, the forearm
+        line hand → elbow outside the margin boxes.
         """
         geo = self.geometry
-        u_prev = np.subtract(mp_a, a)
-        n = np.linalg.norm(u_prev)
-        u_prev = u_prev / n if n > 1e-9 else np.array([0.0, 0.0, 1.0])
-        score = self._directions @ u_prev
+        dirs = self._directions
+        eb_prev = np.asarray(a) + geo.ee_to_elbow_m * _unit(np.subtract(mp_a, a))
+        ebs = np.asarray(b) + geo.ee_to_elbow_m * dirs
+        score = np.linalg.norm(ebs - eb_prev, axis=1)
+        if self._shoulder is not None:
+            score += 2.0 * np.abs(np.linalg.norm(ebs - self._shoulder, axis=1) - geo.upper_arm_m)
         if explore:
-            score = score + self._rng.normal(0.0, 0.5, size=score.shape)
-        candidates = [u_prev, *self._directions[np.argsort(-score)]] if not explore \
-            else list(self._directions[np.argsort(-score)])
-        for u in candidates:
+            score = score + self._rng.normal(0.0, 0.05, size=score.shape)
+        for idx in np.argsort(score):
+            u = dirs[idx]
             mp = (b[0] + geo.ee_to_mp_m * u[0], b[1] + geo.ee_to_mp_m * u[1],
                   b[2] + geo.ee_to_mp_m * u[2])
-            eb = (b[0] + geo.ee_to_elbow_m * u[0], b[1] + geo.ee_to_elbow_m * u[1],
-                  b[2] + geo.ee_to_elbow_m * u[2])
+            eb = (float(ebs[idx, 0]), float(ebs[idx, 1]), float(ebs[idx, 2]))
             if not self._mp_region(*mp) or not _within(eb, self._lo, self._hi):
                 continue
             if any(_inside(mp, box) or _inside(eb, box) for box in boxes):
@@ -456,6 +465,11 @@ def _pad(a: P3, b: P3, mp_inner: FloatArray, d: float) -> list[P3]:
         out.append((float(line[j, 0]), float(line[j, 1]), float(line[j, 2])))
         lo = j
     return out
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 else np.array([0.0, 0.0, 1.0])
 
 
 def _inside(p: P3, b: AABB) -> bool:

@@ -27,6 +27,7 @@ from pps_bt.pps.skin_state import SkinState
 __all__ = ["aggregate"]
 
 _MIN_NORMAL = 1e-9
+_TINY = 1e-300
 
 
 def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
@@ -46,26 +47,21 @@ def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
     a = np.asarray(activation, dtype=float)
     W = layout.part_onehot * (a * (a > threshold))
     # per part: columns 0:3 sum a p, 3:6 sum a n, 8 sum a (features are [p, n, ., ., 1])
-    rows = (W @ skin.features).tolist()
-    if not any(row[8] > 0.0 for row in rows):
+    G = W @ skin.features
+    active = np.flatnonzero(G[:, 8]).tolist()
+    if not active:
         return ()
-    peaks = W.argmax(axis=1).tolist()
-    out = []
-    for k, row in enumerate(rows):
-        total = row[8]
-        if total <= 0.0:
-            continue
-        p = np.array(row[0:3])
-        p /= total
-        n = np.array(row[3:6])
-        norm = math.sqrt(row[3] ** 2 + row[4] ** 2 + row[5] ** 2)
-        if norm > _MIN_NORMAL:
-            n /= norm
-        else:
-            n = skin.n_root[peaks[k]].copy()
-        p.setflags(write=False)
-        n.setflags(write=False)
-        side, part = layout.parts[k]
-        out.append(trusted_point(side, part, layout.part_links[k], p, n, float(W[k, peaks[k]]),
-                                 tactile))
-    return tuple(out)
+    P = G[:, 0:3] / np.maximum(G[:, 8:9], _TINY)
+    N = G[:, 3:6]
+    norms = np.sqrt(np.einsum("ij,ij->i", N, N))
+    peaks = W.argmax(axis=1)
+    if (norms[active] <= _MIN_NORMAL).any():
+        flat = np.flatnonzero(norms <= _MIN_NORMAL)
+        N[flat] = skin.n_root[peaks[flat]]
+        norms[flat] = 1.0
+    N /= np.maximum(norms, _TINY)[:, None]
+    P.setflags(write=False)
+    N.setflags(write=False)
+    a_max = W[layout.part_range, peaks].tolist()
+    parts, links = layout.parts, layout.part_links
+    return tuple(trusted_point(*parts[k], links[k], P[k], N[k], a_max[k], tactile) for k in active)

@@ -10,6 +10,9 @@ valence and contactable flag) scattered up to 0.5 m around the arms. Timed per c
 * ``aggregation``: Eq. 3.3 alone on the 15-stimulus activations;
 * ``link_poses``: pinocchio forward kinematics of the four skin links, for reference.
 
+Times are this process's CPU time per call (the machine is shared; time given to other
+processes does not count), ``eval_S_wall_us`` the wall-clock equivalent.
+
 The baseline is the same computation written the straightforward way, a Python loop
 over taxels and taxel × stimulus pairs (:func:`loop_evaluate`), on the same inputs in the
 same process, reading the same activation table; ``speedup_S_x`` is their ratio. The
@@ -120,14 +123,19 @@ def random_scene(rng: np.random.Generator, kin: LinkKinematics, n_stimuli: int
     return T, stimuli
 
 
-def _per_call_us(fn: Callable[[], object], calls: int, batches: int) -> tuple[float, float]:
-    """(median, best) time per call [µs] over ``batches`` batches of ``calls`` calls."""
+def _per_call_us(fn: Callable[[], object], calls: int, batches: int,
+                 clock: Callable[[], float] = time.process_time) -> tuple[float, float]:
+    """(median, best) time per call [µs] over ``batches`` batches of ``calls`` calls.
+
+    The default clock is this process's CPU time, so time the scheduler gives to other
+    processes on a shared machine is not counted (contention for caches still is).
+    """
     times = []
     for _ in range(batches):
-        start = time.perf_counter()
+        start = clock()
         for _ in range(calls):
             fn()
-        times.append((time.perf_counter() - start) / calls * 1e6)
+        times.append((clock() - start) / calls * 1e6)
     return statistics.median(times), min(times)
 
 
@@ -143,7 +151,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     baseline: dict[str, float] = {}
     worst_error = 0.0
     for S in STIMULUS_COUNTS:
-        fast, loop, best = [], [], []
+        fast: list[float] = []
+        loop: list[float] = []
+        best: list[float] = []
+        wall: list[float] = []
         for _ in range(scenes):
             T, stimuli = random_scene(rng, kin, S)
             state = pps.evaluate(T, stimuli)
@@ -160,10 +171,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             med, top = _per_call_us(fast_call, calls // scenes + 1, 5)
             fast.append(med)
             best.append(top)
+            wall.append(_per_call_us(fast_call, calls // scenes + 1, 3, time.perf_counter)[0])
             lmed, _ = _per_call_us(loop_call, loop_calls[S], 1)
             loop.append(lmed)
         metrics[f"eval_{S}_us"] = statistics.median(fast)
         metrics[f"eval_{S}_best_us"] = min(best)
+        metrics[f"eval_{S}_wall_us"] = statistics.median(wall)
         baseline[f"loop_eval_{S}_us"] = statistics.median(loop)
         metrics[f"speedup_{S}_x"] = baseline[f"loop_eval_{S}_us"] / metrics[f"eval_{S}_us"]
     T, stimuli = random_scene(rng, kin, 15)
@@ -188,6 +201,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "goal_eval_15_us": GOAL_EVAL_15_US,
             "quick": quick,
             "seed": seed,
-            "timer": "time.perf_counter, median of 5 batches per scene, median over scenes",
+            "timer": "process CPU time (time.process_time), median of 5 batches per scene, "
+                     "median over scenes; *_wall_us: the same with time.perf_counter",
         },
     }

@@ -41,6 +41,7 @@ class SkinLayout:
         part_index: (N,) index into ``parts`` of each taxel's body part.
         part_links: the link of each body part (one link per part).
         part_onehot: (P, N) 1 where taxel j belongs to part i, else 0.
+        part_range: (P,) ``0 .. P-1``, for indexing per part.
         pose_rows: (N, 7L) link-frame rows ``[p_link, 1, n_link]`` of each taxel, in the
             7 columns of its link, and ``pose_const`` (N, 9): with them one matrix
             product poses the whole skin (:func:`pps_bt.pps.skin_state.pose_skin`).
@@ -58,6 +59,7 @@ class SkinLayout:
     part_index: np.ndarray = field(init=False, repr=False)
     part_links: tuple[str, ...] = field(init=False)
     part_onehot: np.ndarray = field(init=False, repr=False)
+    part_range: np.ndarray = field(init=False, repr=False)
     pose_rows: np.ndarray = field(init=False, repr=False)
     pose_const: np.ndarray = field(init=False, repr=False)
     _by_name: dict[str, int] = field(init=False, repr=False)
@@ -94,6 +96,7 @@ class SkinLayout:
         onehot = np.zeros((len(parts), len(taxels)))
         onehot[self.part_index, np.arange(len(taxels))] = 1.0
         set_(self, "part_onehot", _readonly(onehot))
+        set_(self, "part_range", _readonly(np.arange(len(parts))))
         rows = np.zeros((len(taxels), 7 * len(links)))
         const = np.zeros((len(taxels), 9))
         for i, t in enumerate(taxels):

@@ -236,16 +236,24 @@ class ReactiveController:
         self._reach_origin_id = self.model.joint(self._reach_origin_joint).id
         self._last = np.zeros(len(self.dofs))
         self._q = self.model.qpos0.copy()
+        self._held = self._q.copy()
         self.configuration.update(self._q)
         self.posture_task.set_target(self._q)
 
     # -- state -------------------------------------------------------------------------
-    def _full_q(self, q: Mapping[str, float]) -> np.ndarray:
-        full = self._q.copy()
-        for name, value in q.items():
-            adr = self._all_joints.get(name)
-            if adr is not None:
-                full[adr] = float(value)
+    def _full_q(self, q: Mapping[str, float], held: np.ndarray | None = None) -> np.ndarray:
+        """Full model configuration from ``q``; with ``held``, only controlled joints are read."""
+        if held is None:
+            full = self._q.copy()
+            for name, value in q.items():
+                adr = self._all_joints.get(name)
+                if adr is not None:
+                    full[adr] = float(value)
+        else:
+            full = held.copy()
+            for name, adr in zip(self.joint_names, self._qpos, strict=True):
+                if name in q:
+                    full[adr] = float(q[name])
         missing = [n for n in self.joint_names if n not in q]
         if missing:
             raise TargetError(f"joint positions lack the controlled joints {missing}")
@@ -262,9 +270,11 @@ class ReactiveController:
             posture: preferred posture for the redundant DoFs; defaults to ``q``.
         """
         self._q = self._full_q(q)
+        self._held = self._q.copy()
         self.configuration.update(self._q)
         self.posture_task.set_target(self._full_q(posture) if posture is not None else self._q)
         self.integrator.reset(self._q[self._qpos])
+        self._measured = self._q[self._qpos].copy()
         if self.filter is not None:
             self.filter.reset()
         self._last = np.zeros(len(self.dofs))
@@ -353,15 +363,27 @@ class ReactiveController:
     ) -> tuple[ControlProblem, VelocityBounds]:
         """Update the state and assemble this period's QP (without solving it).
 
+        The step is computed at the integrator's reference for the controlled joints (the
+        servo's ideal plant) while it stays within ``max_tracking_lag`` of the measurement,
+        and with every other joint held at its :meth:`reset` value. Both choices keep the
+        loop off the servos' compliance: closed through the measured position of a held,
+        compliant torso, the simulated arm oscillated and diverged.
+
         Args:
-            q: joint positions, name -> [rad] (all controlled joints; others optional).
+            q: joint positions, name -> [rad] (all controlled joints; others are ignored).
             target: this period's references.
             points: PPS loci and tactile super-contacts (``pps_bt.pps.PPSPoint``).
 
         Returns:
             The problem and the PPS-reshaped velocity bounds of the controlled joints.
         """
-        self._q = self._full_q(q)
+        self._q = self._full_q(q, self._held)
+        self._measured = self._q[self._qpos].copy()
+        ref = self.integrator.reference
+        if ref is not None and np.max(np.abs(ref - self._measured)) <= self.config.max_tracking_lag:
+            # the servo's reference, not its lagging measurement: a loop closed around the
+            # servo's lag oscillates (seen in sim); the integrator resyncs past max_lag
+            self._q[self._qpos] = ref
         self.configuration.update(self._q)
         self._set_target(target)
         self.pps_limit.set_points(points)
@@ -435,8 +457,7 @@ class ReactiveController:
         if not np.isfinite(v_cmd).all():  # pragma: no cover - guarded upstream
             v_cmd = np.zeros_like(v_cmd)
         self._last = v_cmd
-        q_meas = self._q[self._qpos]
-        q_ref = self.integrator.step(v_cmd, q_meas)
+        q_ref = self.integrator.step(v_cmd, self._measured)
         hand_err = float(np.linalg.norm(self.hand_position() - target.p_root_hand))
         return ControlCommand(
             self.joint_names, q_ref, v_cmd, v_sol, bounds.lower, bounds.upper, status, message,

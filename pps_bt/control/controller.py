@@ -71,7 +71,9 @@ class ControllerConfig:
         orientation_cost: weight of the hand orientation error [1/rad].
         posture_cost: weight pulling every joint toward the reset posture [1/rad]; small,
             it only picks among equally good solutions of the redundant arm.
-        damping: mink Levenberg-Marquardt damping on the step (regularises singularities).
+        damping: mink Levenberg-Marquardt damping on the step: regularises singularities
+            and damps null-space motion (at 1e-6 the minimum-jerk filter and the redundant
+            DoFs sustained a 3 deg/s ripple on the circle; 1e-3 removes it).
         position_limit_gain: fraction of the distance to a joint limit one step may cover.
         min_jerk_time_s: trajectory time of the minimum-jerk filter [s]; None: no filter.
         stop_deceleration: speed change per second of a safe stop [rad/s²].
@@ -90,7 +92,7 @@ class ControllerConfig:
     position_cost: float = 1.0
     orientation_cost: float = 0.1
     posture_cost: float = 1e-2
-    damping: float = 1e-6
+    damping: float = 1e-3
     position_limit_gain: float = 0.95
     min_jerk_time_s: float | None = 0.1
     stop_deceleration: float = float(np.deg2rad(250.0))

@@ -293,6 +293,8 @@ def plot_episode(log: EpisodeLog, path: Path, title: str) -> None:
     for ax, joint in zip(axes[2:4], PLOT_JOINTS, strict=True):
         j = log.joint_names.index(joint)
         ax.fill_between(t, np.rad2deg(lo[:, j]), np.rad2deg(up[:, j]), color="tab:blue", alpha=0.2)
+        ax.plot(t, np.rad2deg(lo[:, j]), color="tab:blue", alpha=0.5, linewidth=0.6)
+        ax.plot(t, np.rad2deg(up[:, j]), color="tab:blue", alpha=0.5, linewidth=0.6)
         ax.plot(t, np.rad2deg(qdot[:, j]), color="tab:blue")
         ax.set_ylabel(f"{joint} [deg/s]")
     axes[4].plot(t, 100 * np.array(log.hand_error_m), color="k")

@@ -17,8 +17,6 @@ of the most active taxel.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pps_bt.pps.pps_point import PPSPoint, trusted_point

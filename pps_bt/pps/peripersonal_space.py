@@ -111,12 +111,12 @@ class PeripersonalSpace:
             )
         if rf is not None and not isinstance(rf, ReceptiveField):
             raise PPSValueError(f"rf must be a ReceptiveField, got {type(rf).__name__}")
-        self.rf: ReceptiveField = rf if rf is not None else ReceptiveField.uniform()
-        self.threshold = float(threshold)
-        self.layout: SkinLayout = layout or SkinLayout.default()
-        self.touch_threshold = float(touch_threshold)
-        self.touch_full_scale = float(touch_full_scale)
-        self.touch_adjacency_m = float(touch_adjacency_m)
+        self._rf: ReceptiveField = rf if rf is not None else ReceptiveField.uniform()
+        self._threshold = float(threshold)
+        self._layout: SkinLayout = layout or SkinLayout.default()
+        self._touch_threshold = float(touch_threshold)
+        self._touch_full_scale = float(touch_full_scale)
+        self._touch_adjacency_m = float(touch_adjacency_m)
         self._neighbours = self.layout.neighbours(self.touch_adjacency_m)
         self._neighbours.setflags(write=False)
         N = len(self.layout)
@@ -137,6 +137,37 @@ class PeripersonalSpace:
         self._table_offset = self.rf.table_offset
         self._lookup = self.rf.lookup
         self._has_ttc = self.rf.has_ttc
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def rf(self) -> ReceptiveField:
+        """The receptive field every taxel uses."""
+        return self._rf
+
+    @property
+    def threshold(self) -> float:
+        """Activation a taxel must exceed to count towards its body part's point."""
+        return self._threshold
+
+    @property
+    def layout(self) -> SkinLayout:
+        """The skin (58 taxels by default)."""
+        return self._layout
+
+    @property
+    def touch_threshold(self) -> float:
+        """Normalised pressure above which a taxel is pressed."""
+        return self._touch_threshold
+
+    @property
+    def touch_full_scale(self) -> float:
+        """Pressure that counts as tactile activation 1."""
+        return self._touch_full_scale
+
+    @property
+    def touch_adjacency_m(self) -> float:
+        """Distance [m] within which pressed taxels of one part merge."""
+        return self._touch_adjacency_m
 
     # ------------------------------------------------------------------ visual
     def pose(self, T_root_link: Mapping[str, np.ndarray]) -> SkinState:

@@ -52,6 +52,7 @@ RESERVED_NAMES: frozenset[str] = frozenset(
 """Words of the query grammar (and the ``source`` keyword of the write verbs)."""
 
 _SEQUENCE_TYPES = (tuple, list, np.ndarray)
+_SCALAR_TYPES = frozenset({type(None), bool, int, float, str})
 _NUMBER_TYPES = frozenset({float, int, np.float64, np.float32, np.int64, np.int32})
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -141,6 +142,15 @@ def freeze_properties(
 
 def thaw_value(value: Any) -> Any:
     """The plain JSON form of a frozen value (tuples -> lists, mappings -> dicts)."""
+    kind = type(value)
+    if kind in _SCALAR_TYPES:
+        return value
+    if kind is tuple:
+        if _SCALAR_TYPES.issuperset(map(type, value)):
+            return list(value)
+        return [thaw_value(item) for item in value]
+    if kind is MappingProxyType:
+        return {key: thaw_value(item) for key, item in value.items()}
     if isinstance(value, Mapping):
         return {key: thaw_value(item) for key, item in value.items()}
     if isinstance(value, tuple | list):

@@ -69,6 +69,15 @@ def _dumps(data: Mapping[str, Any]) -> str:
     return json.dumps(data, separators=(",", ":"), allow_nan=False)
 
 
+def _rollback_quietly(conn: sqlite3.Connection) -> None:
+    """Undo an open SQLite transaction if the connection still allows it."""
+    try:
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
+    except sqlite3.Error:
+        pass  # a closed or broken connection has nothing left to undo
+
+
 def _is_locked(exc: sqlite3.Error) -> bool:
     text = str(exc).lower()
     return "locked" in text or "busy" in text
@@ -194,8 +203,7 @@ class SQLiteBackend:
                 conn.execute("BEGIN IMMEDIATE")
                 conn.execute("COMMIT")
         except sqlite3.Error as exc:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
+            _rollback_quietly(conn)
             raise self._translate(exc, "open") from None
 
     def load(self) -> StoredState:
@@ -290,8 +298,7 @@ class SQLiteBackend:
                 )
             conn.execute("COMMIT")
         except sqlite3.Error as exc:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
+            _rollback_quietly(conn)
             raise self._translate(exc, "write") from None
         self._history_flag = history
 

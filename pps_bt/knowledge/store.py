@@ -87,6 +87,23 @@ def _stamp(time_s: float, source: str) -> Stamp:
     return stamp
 
 
+def _changed_names(spec: Any, new: Entity) -> frozenset[str]:
+    """The names whose value differs, from an op's ``(entity before, names written)``."""
+    if isinstance(spec, frozenset):
+        return spec
+    old, keys = spec
+    typed = old.field_names()
+    return frozenset(
+        key
+        for key in keys
+        if (
+            getattr(old, key) != getattr(new, key)
+            if key in typed
+            else old.properties.get(key) != new.properties.get(key)
+        )
+    )
+
+
 @functools.lru_cache(maxsize=512)
 def _parse_cached(text: str) -> Node:
     return parse(text)
@@ -99,7 +116,8 @@ class _Txn:
 
     def __init__(self, next_id: int) -> None:
         self.undo: list[tuple[int, Entity | None, str | None]] = []
-        self.ops: list[tuple[EventType, Entity, frozenset[str], Stamp]] = []
+        # (op, entity after, changed names or (entity before, names written), stamp)
+        self.ops: list[tuple[EventType, Entity, Any, Stamp]] = []
         self.dirty: set[int] = set()
         self.next_id = next_id
 
@@ -357,7 +375,7 @@ class OPC:
             )
         if self._bus.active:
             self._bus.publish(
-                Event(seq, op, entity.id or 0, entity, changed, stamp)
+                Event(seq, op, entity.id or 0, entity, _changed_names(changed, entity), stamp)
                 for seq, op, entity, changed, stamp in records
             )
 
@@ -650,16 +668,6 @@ class OPC:
                 )
         if is_relation:
             self._check_references(new)  # type: ignore[arg-type]
-        typed = old.field_names()
-        changed = frozenset(
-            key
-            for key in props
-            if (
-                getattr(old, key) != getattr(new, key)
-                if key in typed
-                else old.properties.get(key) != new.properties.get(key)
-            )
-        )
         txn = self._begin()
         self._remember(txn, entity_id)
         if renamed or is_relation:
@@ -668,8 +676,10 @@ class OPC:
         else:
             self._entities[entity_id] = new
             self._index.update(new, props)
-            self._schedule(new)
-        txn.ops.append(("changed", new, changed, stamp))
+            if new.lifetime_s is not None or old.lifetime_s is not None:
+                self._schedule(new)
+        # which names really changed is worked out only if an event needs it
+        txn.ops.append(("changed", new, (old, tuple(props)), stamp))
         return new
 
     def delete(self, ref: Ref, source: str = "unknown") -> Entity:

@@ -245,6 +245,7 @@ class ReactiveController:
     # -- state -------------------------------------------------------------------------
     def _full_q(self, q: Mapping[str, float], held: np.ndarray | None = None) -> np.ndarray:
         """Full model configuration from ``q``; with ``held``, only controlled joints are read."""
+        full: np.ndarray
         if held is None:
             full = self._q.copy()
             for name, value in q.items():
@@ -284,7 +285,7 @@ class ReactiveController:
     @property
     def q(self) -> np.ndarray:
         """Positions of the controlled joints at the last update [rad], shape (n,)."""
-        return self._q[self._qpos].copy()
+        return np.array(self._q[self._qpos], dtype=float)
 
     def hand_position(self) -> np.ndarray:
         """Hand control point in the root frame at the last update [m], shape (3,)."""

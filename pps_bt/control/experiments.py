@@ -214,7 +214,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                          for tx in arm_taxels])
         hand_pts, fore_pts = skin[:5], skin[5:]
         arm_pts = np.vstack([skin, [poses[n][:3, 3] for n in arm_links]])
-        for robot, pts in (("hand", hand_pts), ("forearm", fore_pts)):
+        parts_pts: tuple[tuple[Literal["hand", "forearm"], np.ndarray], ...] = (
+            ("hand", hand_pts), ("forearm", fore_pts))
+        for robot, pts in parts_pts:
             for partner in ("left_hand", "head"):
                 c, r = parts[partner]
                 log.dist_m[f"{robot}/{partner}"].append(_surface_distance(pts, c, r))

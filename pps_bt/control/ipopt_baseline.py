@@ -70,7 +70,7 @@ class IpoptStepSolver:
             f = scale * (ca.dot(r, r) + rho * ca.dot(v, v))
             nlp = {"x": v, "p": ca.vertcat(ca.vec(W), b, rho, scale, ca.vec(G)), "f": f,
                    "g": ca.mtimes(G, v) if k else ca.SX(0, 1)}
-            opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                     "ipopt.tol": self.options.tol, "ipopt.max_iter": self.options.max_iter}
             self._solvers[key] = ca.nlpsol(f"react_step_{n}_{m}_{k}", "ipopt", nlp, opts)
         return self._solvers[key]

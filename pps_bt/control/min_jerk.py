@@ -80,12 +80,12 @@ class MinJerkFilter:
             raise ControllerConfigError(f"min-jerk filter unstable (spectral radius {rho:.3f})")
         self.dt = float(dt)
         self.duration_s = float(duration_s)
-        self._x = np.zeros((3, n))
+        self._x: np.ndarray = np.zeros((3, n))
 
     @property
     def velocity(self) -> np.ndarray:
         """Current filtered velocity [rad/s], shape (n,) (a copy)."""
-        return self._x[0].copy()
+        return np.array(self._x[0], dtype=float)
 
     def reset(self, velocity: np.ndarray | None = None) -> None:
         """Restart at ``velocity`` [rad/s] (zeros if None) with zero rate and jerk."""
@@ -96,7 +96,7 @@ class MinJerkFilter:
     def step(self, command: np.ndarray) -> np.ndarray:
         """Advance one period toward ``command`` [rad/s], shape (n,); return the velocity."""
         self._x = self.A @ self._x + np.outer(self.B, command)
-        return self._x[0].copy()
+        return np.array(self._x[0], dtype=float)
 
     def override(self, velocity: np.ndarray) -> None:
         """Replace the filtered velocity [rad/s], shape (n,); changed joints restart at rest."""
@@ -117,4 +117,4 @@ class MinJerkFilter:
         if clipped.any():
             self._x[0] = np.clip(v, lower, upper)
             self._x[1:, clipped] = 0.0
-        return self._x[0].copy()
+        return np.array(self._x[0], dtype=float)

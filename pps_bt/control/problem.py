@@ -82,7 +82,7 @@ class ControlProblem:
     @functools.cached_property
     def P(self) -> np.ndarray:
         """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv``."""
-        P = self.W.T @ self.W
+        P: np.ndarray = self.W.T @ self.W
         P.flat[:: self.n + 1] += self.rho
         P *= 2.0
         P.setflags(write=False)
@@ -91,7 +91,7 @@ class ControlProblem:
     @functools.cached_property
     def q(self) -> np.ndarray:
         """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv``."""
-        q = -2.0 * (self.W.T @ self.b)
+        q: np.ndarray = -2.0 * (self.W.T @ self.b)
         q.setflags(write=False)
         return q
 

@@ -51,4 +51,5 @@ def safe_stop_velocity(
     lo = np.where(still, np.minimum(range_lower, max_speed), lo)
     up = np.where(still, lo, up)
     v = np.clip(v, lo, up)
-    return np.clip(np.nan_to_num(v, nan=0.0), -max_speed, max_speed)
+    out: np.ndarray = np.clip(np.nan_to_num(v, nan=0.0), -max_speed, max_speed)
+    return out

@@ -50,7 +50,7 @@ def _vec3(name: str, value: Any) -> FloatArray:
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Box:
     """An axis-aligned box in the robot root frame.
 
@@ -76,6 +76,15 @@ class Box:
                 "(a degenerate box encloses nothing; drop it or give its real size)"
             )
         object.__setattr__(self, "size_m", size)
+
+    def _key(self) -> tuple[object, ...]:
+        return (tuple(self.centre_m.tolist()), tuple(self.size_m.tolist()), self.name)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Box) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @classmethod
     def from_bounds(cls, lower_m: Sequence[float] | FloatArray, upper_m: Sequence[float] | FloatArray,

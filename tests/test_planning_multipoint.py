@@ -1,0 +1,167 @@
+"""Algorithm 3: hand, forearm midpoint and elbow plans on seeded tabletop scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pps_bt.planning import (
+    Box,
+    MultiPointConfig,
+    MultiPointPlanner,
+    PlanStatus,
+    Scene,
+    SceneError,
+    control_points,
+    estimate_workspace,
+    seed_ompl,
+    tabletop_scene,
+)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    seed_ompl(0)
+    return MultiPointPlanner(estimate_workspace(), seed=0)
+
+
+def _hits(points, boxes):
+    """Boolean per point (..., 3): inside any box."""
+    out = np.zeros(points.shape[:-1], dtype=bool)
+    for b in boxes:
+        out |= np.all((points >= b.lower_m) & (points <= b.upper_m), axis=-1)
+    return out
+
+
+def _assert_collision_free(plan, scene, step=0.002):
+    """Independent dense check: every control point path and the forearm line, raw boxes."""
+    boxes = scene.obstacles
+    hand, mp, elbow = plan.hand_m, plan.mp_m, plan.elbow_m
+    u = np.linspace(0.0, 1.0, 80)[None, :, None]
+    for k in range(len(hand) - 1):
+        longest = max(np.linalg.norm(p[k + 1] - p[k]) for p in (hand, mp, elbow))
+        s = np.linspace(0.0, 1.0, max(3, int(longest / step)))[:, None]
+        h = hand[k] + s * (hand[k + 1] - hand[k])
+        m = mp[k] + s * (mp[k + 1] - mp[k])
+        e = elbow[k] + s * (elbow[k + 1] - elbow[k])
+        for name, pts in (("hand", h), ("midpoint", m), ("elbow", e)):
+            assert not _hits(pts, boxes).any(), f"{name} in collision on segment {k}"
+        forearm = h[:, None, :] + u * (e - h)[:, None, :]
+        assert not _hits(forearm, boxes).any(), f"forearm in collision on segment {k}"
+
+
+@pytest.mark.parametrize("seed", [0, 3, 7, 11, 19, 23, 42, 77])
+def test_plans_are_collision_free_on_seeded_scenes(planner, seed):
+    scene = tabletop_scene(seed)
+    plan = planner.plan(scene)
+    assert plan.success, plan.message
+    arm = control_points()
+    start = arm.positions(arm.home())
+    assert np.allclose(plan.hand_m[0], start["hand"])
+    assert np.allclose(plan.mp_m[0], start["mp"])
+    assert np.allclose(plan.hand_m[-1], scene.goal.centre_m)
+    assert plan.hand_m.shape == plan.mp_m.shape == plan.elbow_m.shape  # PAD-VIAPOINT
+    _assert_collision_free(plan, scene)
+    # the elbow follows from the forearm geometry (FIND-ELBOW)
+    geo = planner.geometry
+    d = np.linalg.norm(plan.elbow_m - plan.hand_m, axis=1)
+    assert np.allclose(d, geo.ee_to_elbow_m)
+    u_mp = (plan.mp_m - plan.hand_m) / np.linalg.norm(plan.mp_m - plan.hand_m, axis=1, keepdims=True)
+    u_eb = (plan.elbow_m - plan.hand_m) / d[:, None]
+    assert np.allclose(u_mp, u_eb)
+    # Eq. 5.3 costs: at least the straight-line distance, and finite
+    assert plan.cost_hand_m >= np.linalg.norm(scene.goal.centre_m - start["hand"]) - 1e-9
+    assert 0.0 < plan.cost_elbow_m < 3.0
+
+
+def test_elbow_check_rejects_a_forearm_through_an_obstacle(planner):
+    geo = planner.geometry
+    hand = np.array([[-0.3, 0.1, 0.2], [-0.3, 0.1, 0.05]])
+    u = np.array([1.0, 0.0, 0.0])
+    mp = hand + geo.ee_to_mp_m * u
+    elbow = hand + geo.ee_to_elbow_m * u
+    clear = planner._check_elbow(hand, mp, elbow, ())
+    assert clear == (True, "")
+    # a thin post between hand and elbow at the second via point: points are free, the line is not
+    post = (-0.22, 0.09, 0.0, -0.21, 0.11, 0.1)
+    ok, why = planner._check_elbow(hand, mp, elbow, (post,))
+    assert not ok and "forearm" in why
+    # an elbow via point inside a box
+    ok, why = planner._check_elbow(hand, mp, elbow, ((-0.12, 0.05, 0.15, -0.05, 0.15, 0.25),))
+    assert not ok and "elbow" in why
+
+
+def test_goal_outside_workspace(planner):
+    scene = Scene((), Box((-1.5, 0.0, 0.0), (0.15, 0.15, 0.15), name="far"))
+    plan = planner.plan(scene)
+    assert plan.status is PlanStatus.GOAL_UNREACHABLE
+    assert "workspace" in plan.message and len(plan.hand_m) == 0
+
+
+def test_start_in_collision(planner):
+    hand = control_points().positions(control_points().home())["hand"]
+    scene = tabletop_scene(0)
+    on_hand = Box(hand, (0.05, 0.05, 0.05), name="on_hand")
+    plan = planner.plan(Scene((*scene.obstacles[:1], on_hand), scene.goal))
+    assert plan.status is PlanStatus.START_IN_COLLISION
+    assert "on_hand" in plan.message
+
+
+def test_overlapping_boxes_fail_with_names(planner):
+    scene = tabletop_scene(0)
+    a = Box((-0.25, 0.3, -0.02), (0.06, 0.06, 0.16), name="a")
+    b = Box((-0.23, 0.3, -0.02), (0.06, 0.06, 0.16), name="b")
+    plan = planner.plan(Scene((scene.obstacles[0], a, b), scene.goal))
+    assert plan.status is PlanStatus.INVALID_INPUT
+    assert "'a'" in plan.message and "'b'" in plan.message
+    on_target = Box(scene.goal.centre_m, (0.05, 0.05, 0.05), name="on_target")
+    plan = planner.plan(Scene((scene.obstacles[0], on_target), scene.goal))
+    assert plan.status is PlanStatus.INVALID_INPUT and "on_target" in plan.message
+
+
+@pytest.mark.parametrize("q", [np.full(10, np.nan), np.zeros(7), np.array([np.inf] + [0.0] * 9)])
+def test_nan_or_malformed_start_fails(planner, q):
+    plan = planner.plan(tabletop_scene(0), q)
+    assert plan.status is PlanStatus.INVALID_INPUT and "q_start" in plan.message
+
+
+def test_nan_start_point_fails(planner):
+    p = {"hand": (np.nan, 0, 0), "mp": (0, 0, 0), "elbow": (0, 0, 0)}
+    plan = planner.plan_from_points(tabletop_scene(0), p)
+    assert plan.status is PlanStatus.INVALID_INPUT
+
+
+def test_degenerate_box_is_rejected_at_construction():
+    with pytest.raises(SceneError, match="degenerate"):
+        Box((0.0, 0.0, 0.0), (0.1, 0.1, 0.0), name="flat")
+
+
+def test_time_budget_gives_a_clear_timeout():
+    # a goal box walled in on all sides but the top, top closed too: no path exists
+    scene = tabletop_scene(0)
+    g = scene.goal
+    lo, hi = g.lower_m, g.upper_m
+    t = 0.02
+    walls = (
+        Box.from_bounds((lo[0] - t, lo[1] - t, lo[2]), (lo[0], hi[1] + t, hi[2] + t), "w0"),
+        Box.from_bounds((hi[0], lo[1] - t, lo[2]), (hi[0] + t, hi[1] + t, hi[2] + t), "w1"),
+        Box.from_bounds((lo[0], lo[1] - t, lo[2]), (hi[0], lo[1], hi[2] + t), "w2"),
+        Box.from_bounds((lo[0], hi[1], lo[2]), (hi[0], hi[1] + t, hi[2] + t), "w3"),
+        Box.from_bounds((lo[0], lo[1], hi[2]), (hi[0], hi[1], hi[2] + t), "lid"),
+    )
+    cfg = MultiPointConfig(modular_time_s=0.02, total_time_s=0.15)
+    planner = MultiPointPlanner(estimate_workspace(), cfg)
+    plan = planner.plan(Scene((scene.obstacles[0], *walls), g))
+    assert plan.status is PlanStatus.TIMEOUT
+    assert "0.15 s" in plan.message
+    assert plan.plan_time_s < 1.0
+    assert plan.replans >= 1
+
+
+def test_config_is_validated():
+    with pytest.raises(SceneError):
+        MultiPointConfig(total_time_s=0.0)
+    with pytest.raises(SceneError):
+        MultiPointConfig(mp_band=1.5)
+    with pytest.raises(SceneError):
+        MultiPointConfig(margin_m=float("nan"))

@@ -7,6 +7,8 @@ same entities and updates, for 1k, 10k and 100k entities:
 
 * ``add``: bulk insertion inside one transaction [entities/s];
 * ``set``: perception-like partial updates (position + valence), one commit each [1/s];
+  ``set_cpu``: the same, counted in CPU time of this process (on a shared machine it
+  shows the cost without the time spent waiting for a core; ``config`` has the load);
 * ``set_txn``: the same updates, 100 per transaction [1/s];
 * ``ask_selective`` (~5 % of the objects: ``kind == object and valence < -0.9``) and
   ``ask_broad`` (~50 %: ``kind == object and position[2] > 0``), warm [us per ask];
@@ -91,11 +93,12 @@ def _run_opc(path: str | None, n: int, w: dict[str, Any], asks: int) -> dict[str
     opc.ask(BROAD)
     targets = [ids[i] for i in w["targets"]]
     positions, valences = w["new_positions"], w["new_valences"]
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for k, entity_id in enumerate(targets):
         clock[0] += 0.001
         opc.set(entity_id, source="bench", position=positions[k], valence=valences[k])
     set_s = (time.perf_counter() - start) / len(targets)
+    set_cpu_s = (time.process_time() - cpu_start) / len(targets)
     start = time.perf_counter()
     for first in range(0, len(targets), 100):
         with opc.transaction():
@@ -132,6 +135,7 @@ def _run_opc(path: str | None, n: int, w: dict[str, Any], asks: int) -> dict[str
     return {
         "add_per_s": n / add_s,
         "set_per_s": 1.0 / set_s,
+        "set_cpu_per_s": 1.0 / max(set_cpu_s, 1e-9),
         "set_txn_per_s": 1.0 / set_txn_s,
         "ask_selective_us": selective_s * 1e6,
         "ask_broad_us": broad_s * 1e6,
@@ -160,7 +164,7 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
     add_s = time.perf_counter() - start
     targets = [i + 1 for i in w["targets"]]
     positions, valences = w["new_positions"], w["new_valences"]
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for k, entity_id in enumerate(targets):
         store[entity_id].update(
             position=positions[k],
@@ -168,6 +172,7 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
             stamp={"time_s": k * 1e-3, "source": "bench"},
         )
     set_s = (time.perf_counter() - start) / len(targets)
+    set_cpu_s = (time.process_time() - cpu_start) / len(targets)
     values = store.values()
     selective_count = sum(1 for e in values if _select_selective(e))
     broad_count = sum(1 for e in values if _select_broad(e))
@@ -181,6 +186,7 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
     return {
         "add_per_s": n / add_s,
         "set_per_s": 1.0 / set_s,
+        "set_cpu_per_s": 1.0 / max(set_cpu_s, 1e-9),
         "ask_selective_us": selective_s * 1e6,
         "ask_broad_us": broad_s * 1e6,
         "ask_selective_count": float(selective_count),
@@ -192,6 +198,7 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; see the module docstring for what is measured."""
     trials = trials if trials is not None else (1 if quick else 3)
+    load_start = os.getloadavg()[0]
     sizes = (1_000, 10_000, 100_000)
     updates = 2_000 if quick else 10_000
     asks = 100 if quick else 400
@@ -237,5 +244,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "seed": seed,
             "queries": {"selective": SELECTIVE, "broad": BROAD},
             "quick_skips": "SQLite at 100k" if quick else "",
+            "load_average_1min_start": load_start,
+            "load_average_1min_end": os.getloadavg()[0],
+            "cpu_count": os.cpu_count(),
         },
     }

@@ -9,9 +9,9 @@ their adaptive bounds, and the end-effector error.
 
 * ``static-target`` (§3.3.2): hold a static hand target while the partner's left hand and
   then the head approach; all valences 0.
-* ``modulated-target`` (§3.3.3): the same with the hands attenuated (θ = −0.5) and the head
-  expanded (θ = +1). Run over many seeds it gives the safety figures: closest approach of
-  the arm to the head, limits never exceeded, return to the task.
+* ``modulated-target`` (§3.3.3): the same with the hands attenuated (θ = −0.5, contactable,
+  Eq. 4.2) and the head expanded (θ = +1). Run over many seeds it gives the safety
+  figures: closest approach of the arm to the head, limits never exceeded, return to task.
 * ``circle`` (§3.3.4): follow a circle (r = 5 cm, 8 s a lap) while the partner interferes
   from t = 8 s; valences as §3.3.3.
 * ``tactile-push`` (Fig. 4.2): a 1 cm probe presses the top of the forearm; the skin's
@@ -189,6 +189,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                  "r_wrist_1", "r_hand")
     valence = {"head": scenario.head_valence, "left_hand": scenario.hand_valence,
                "right_hand": scenario.hand_valence}
+    # Eq. 4.2: a valence can attenuate only a contactable stimulus; the partner's hands
+    # are (a handover touches them), the head never is
+    contactable = {"left_hand", "right_hand"}
     log = EpisodeLog(ctrl.joint_names)
     for key in ("hand/left_hand", "hand/head", "forearm/left_hand", "forearm/head"):
         log.dist_m[key] = []
@@ -201,7 +204,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         q = dict(zip(names, world.qpos(names).tolist(), strict=True))
         poses = world.link_poses()
         parts = world.human.parts()
-        stimuli = [Stimulus(n, p, r, valence[n], False) for n, (p, r) in parts.items()
+        stimuli = [Stimulus(n, p, r, valence[n], n in contactable) for n, (p, r) in parts.items()
                    if n in valence]
         state = pps.evaluate(poses, stimuli)
         points = [p for p in state.points if p.side == "right"]

@@ -17,6 +17,8 @@ of the most active taxel.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pps_bt.pps.pps_point import PPSPoint, trusted_point
@@ -25,7 +27,6 @@ from pps_bt.pps.skin_state import SkinState
 __all__ = ["aggregate"]
 
 _MIN_NORMAL = 1e-9
-_TINY = 1e-300
 
 
 def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
@@ -44,22 +45,24 @@ def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
     layout = skin.layout
     a = np.asarray(activation, dtype=float)
     W = layout.part_onehot * (a * (a > threshold))
-    # per part: columns 0:3 sum a p, 3:6 sum a n, 8 sum a (features are [p, n, ., ., 1])
-    G = W @ skin.features
-    active = np.flatnonzero(G[:, 8]).tolist()
-    if not active:
-        return ()
-    P = G[:, 0:3] / np.maximum(G[:, 8:9], _TINY)
-    N = G[:, 3:6]
-    norms = np.sqrt(np.einsum("ij,ij->i", N, N))
-    peaks = W.argmax(axis=1)
-    if (norms[active] <= _MIN_NORMAL).any():
-        flat = np.flatnonzero(norms <= _MIN_NORMAL)
-        N[flat] = skin.n_root[peaks[flat]]
-        norms[flat] = 1.0
-    N /= np.maximum(norms, _TINY)[:, None]
-    P.setflags(write=False)
-    N.setflags(write=False)
-    a_max = W[layout.part_range, peaks].tolist()
-    parts, links = layout.parts, layout.part_links
-    return tuple(trusted_point(*parts[k], links[k], P[k], N[k], a_max[k], tactile) for k in active)
+    # per part: columns 0:3 sum a p, 3:6 sum a n, 8 sum a (features are [p, n, ., ., 1]);
+    # the few per-part numbers are finished in plain Python, cheaper than more array calls
+    rows = (W @ skin.features).tolist()
+    a_max = W.max(axis=1).tolist()
+    out = []
+    for k, row in enumerate(rows):
+        total = row[8]
+        if total <= 0.0:
+            continue
+        nx, ny, nz = row[3], row[4], row[5]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm > _MIN_NORMAL:
+            n = np.array((nx / norm, ny / norm, nz / norm))
+        else:
+            n = skin.n_root[int(W[k].argmax())].copy()
+        p = np.array((row[0] / total, row[1] / total, row[2] / total))
+        p.setflags(write=False)
+        n.setflags(write=False)
+        side, part = layout.parts[k]
+        out.append(trusted_point(side, part, layout.part_links[k], p, n, a_max[k], tactile))
+    return tuple(out)

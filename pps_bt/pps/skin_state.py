@@ -38,6 +38,15 @@ def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ..
         LinkPoseError: a link is missing, a pose is not (4, 4), not finite, or its
             rotation part is not orthonormal.
     """
+    T = _stack(T_root_link, links)
+    if not math.isfinite(float(T.sum())):
+        raise _pose_error(T, links)
+    return T
+
+
+def _stack(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.ndarray:
+    """Stacked poses with shape and rotation checked; finiteness of the translation is
+    left to the caller (a NaN rotation fails the rotation check)."""
     try:
         T = np.array([T_root_link[name] for name in links], dtype=float)
     except KeyError as exc:
@@ -53,17 +62,19 @@ def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ..
     A = T[:, :3, :3].reshape(-1, 3)
     blocks, eye = _block_mask(T.shape[0])
     err = ((A @ A.T) * blocks - eye).ravel()
-    t = T[:, :3, 3].ravel()
-    # one dot product each: NaN or inf anywhere makes them non-finite
-    if not (math.isfinite(float(t @ t)) and float(err @ err) <= _ORTHO_TOL**2):
-        bad = [name for name, Ti in zip(links, T, strict=True)
-               if not np.isfinite(Ti).all()
-               or np.abs(Ti[:3, :3].T @ Ti[:3, :3] - np.eye(3)).max() > _ORTHO_TOL]
-        raise LinkPoseError(
-            f"pose of {bad} is not a finite rigid transform (NaN/inf, or a rotation that is "
-            "not orthonormal); check the kinematics feeding PPS"
-        )
+    if not float(err @ err) <= _ORTHO_TOL**2:  # also False for NaN
+        raise _pose_error(T, links)
     return T
+
+
+def _pose_error(T: np.ndarray, links: tuple[str, ...]) -> LinkPoseError:
+    bad = [name for name, Ti in zip(links, T, strict=True)
+           if not np.isfinite(Ti).all()
+           or np.abs(Ti[:3, :3].T @ Ti[:3, :3] - np.eye(3)).max() > _ORTHO_TOL]
+    return LinkPoseError(
+        f"pose of {bad} is not a finite rigid transform (NaN/inf, or a rotation that is "
+        "not orthonormal); check the kinematics feeding PPS"
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,13 +135,15 @@ def pose_skin(T_root_link: Mapping[str, np.ndarray], layout: SkinLayout | None =
         layout: the skin; :meth:`SkinLayout.default` (58 taxels) if ``None``.
     """
     layout = layout or SkinLayout.default()
-    T = stack_link_poses(T_root_link, layout.links)
+    T = _stack(T_root_link, layout.links)
     T3 = T[:, :3, :]
     L = T3.shape[0]
     # t^T [R | t] = [(R^T t)^T, |t|^2] per link
     v = np.concatenate([T3.reshape(L, 12), (T3[:, None, :, 3] @ T3).reshape(L, 4)], axis=1)
     features = layout.pose_rows @ (v @ _POSE_MAP).reshape(-1, 9)
     features += layout.pose_const
+    if not math.isfinite(float(features.sum())):  # a NaN or inf translation
+        raise _pose_error(T, layout.links)
     features.setflags(write=False)
     # built from validated poses: finite and of the right shape by construction
     state = object.__new__(SkinState)

@@ -66,7 +66,9 @@ def test_plans_are_collision_free_on_seeded_scenes(planner, seed):
     geo = planner.geometry
     d = np.linalg.norm(plan.elbow_m - plan.hand_m, axis=1)
     assert np.allclose(d, geo.ee_to_elbow_m)
-    u_mp = (plan.mp_m - plan.hand_m) / np.linalg.norm(plan.mp_m - plan.hand_m, axis=1, keepdims=True)
+    u_mp = (plan.mp_m - plan.hand_m) / np.linalg.norm(
+        plan.mp_m - plan.hand_m, axis=1, keepdims=True
+    )
     u_eb = (plan.elbow_m - plan.hand_m) / d[:, None]
     assert np.allclose(u_mp, u_eb)
     # Eq. 5.3 costs: at least the straight-line distance, and finite

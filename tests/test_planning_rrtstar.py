@@ -17,12 +17,16 @@ def problem():
 
 
 def _dense_free(points, boxes, step=1e-3):
-    for a, b in zip(points[:-1], points[1:]):
+    for a, b in zip(points[:-1], points[1:], strict=True):
         n = max(2, int(np.linalg.norm(b - a) / step))
         for s in np.linspace(0.0, 1.0, n):
             p = a + s * (b - a)
             for box in boxes:
-                if box[0] <= p[0] <= box[3] and box[1] <= p[1] <= box[4] and box[2] <= p[2] <= box[5]:
+                if (
+                    box[0] <= p[0] <= box[3]
+                    and box[1] <= p[1] <= box[4]
+                    and box[2] <= p[2] <= box[5]
+                ):
                     return False
     return True
 
@@ -43,7 +47,9 @@ def test_free_straight_line_is_returned_without_sampling(problem):
     r = PointRRTStar().plan(problem, (-0.4, 0.0, 0.0), (-0.2, 0.1, 0.0), 0.5)
     assert r.success and not r.used_sampling
     assert len(r.path.points_m) == 2
-    forced = PointRRTStar().plan(problem, (-0.4, 0.0, 0.0), (-0.2, 0.1, 0.0), 0.2, straight_first=False)
+    forced = PointRRTStar().plan(
+        problem, (-0.4, 0.0, 0.0), (-0.2, 0.1, 0.0), 0.2, straight_first=False
+    )
     assert forced.success and forced.used_sampling
     assert forced.path.cost_m == pytest.approx(np.linalg.norm([0.2, 0.1, 0.0]), rel=0.05)
 
@@ -67,9 +73,14 @@ def test_bad_input_gives_a_failed_result(problem, start, goal, limit, status):
 
 
 def test_enclosed_goal_times_out_without_hanging():
-    cage = [(0.2, -0.2, -0.2, 0.25, 0.2, 0.2), (0.45, -0.2, -0.2, 0.5, 0.2, 0.2),
-            (0.2, -0.25, -0.2, 0.5, -0.2, 0.2), (0.2, 0.2, -0.2, 0.5, 0.25, 0.2),
-            (0.2, -0.25, -0.25, 0.5, 0.25, -0.2), (0.2, -0.25, 0.2, 0.5, 0.25, 0.25)]
+    cage = [
+        (0.2, -0.2, -0.2, 0.25, 0.2, 0.2),
+        (0.45, -0.2, -0.2, 0.5, 0.2, 0.2),
+        (0.2, -0.25, -0.2, 0.5, -0.2, 0.2),
+        (0.2, 0.2, -0.2, 0.5, 0.25, 0.2),
+        (0.2, -0.25, -0.25, 0.5, 0.25, -0.2),
+        (0.2, -0.25, 0.2, 0.5, 0.25, 0.25),
+    ]
     p = PointProblem(np.full(3, -0.6), np.full(3, 0.6), tuple(cage))
     r = PointRRTStar().plan(p, (-0.4, 0.0, 0.0), (0.35, 0.0, 0.0), 0.05)
     assert r.status is PlanStatus.TIMEOUT

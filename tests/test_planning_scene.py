@@ -7,8 +7,15 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pps_bt.planning import GOAL_BOX_SIZE_M, Box, Scene, SceneError, scene_from_objects, tabletop_scene
 from pps_bt.errors import ConfigurationError
+from pps_bt.planning import (
+    GOAL_BOX_SIZE_M,
+    Box,
+    Scene,
+    SceneError,
+    scene_from_objects,
+    tabletop_scene,
+)
 
 
 @pytest.mark.parametrize(

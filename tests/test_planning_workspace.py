@@ -71,7 +71,9 @@ def test_control_point_geometry_is_rigid(arm):
         p = arm.positions(q)
         assert np.linalg.norm(p["elbow"] - p["wrist"]) == pytest.approx(geo.forearm_m, abs=5e-4)
         assert np.allclose(p["mp"], 0.5 * (p["elbow"] + p["wrist"]))
-        assert np.linalg.norm(p["elbow"] - p["shoulder"]) == pytest.approx(geo.upper_arm_m, abs=1e-3)
+        assert np.linalg.norm(p["elbow"] - p["shoulder"]) == pytest.approx(
+            geo.upper_arm_m, abs=1e-3
+        )
         q[-3:] = 0.0  # straight wrist: EE, MP, elbow distances are the model's
         p = arm.positions(q)
         assert np.linalg.norm(p["mp"] - p["hand"]) == pytest.approx(geo.ee_to_mp_m, abs=1e-9)

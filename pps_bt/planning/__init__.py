@@ -9,12 +9,23 @@ RRTConnect over the 10 torso and arm joints (:class:`CSpacePlanner`). All positi
 the robot root frame, in metres.
 """
 
-from pps_bt.planning.control_points import CONTROL_POINTS, ArmGeometry, ControlPoints, control_points
+from pps_bt.planning.control_points import (
+    CONTROL_POINTS,
+    ArmGeometry,
+    ControlPoints,
+    control_points,
+)
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.cspace import CSPACE_PLANNERS, CSpacePlan, CSpacePlanner, solve_hand_ik
 from pps_bt.planning.errors import PlanningError, SceneError, UnknownPlannerError, WorkspaceError
 from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlan, MultiPointPlanner
-from pps_bt.planning.ompl_rrtstar import PointPath, PointPlanResult, PointProblem, PointRRTStar, seed_ompl
+from pps_bt.planning.ompl_rrtstar import (
+    PointPath,
+    PointPlanResult,
+    PointProblem,
+    PointRRTStar,
+    seed_ompl,
+)
 from pps_bt.planning.scene import (
     GOAL_BOX_SIZE_M,
     Box,

@@ -111,7 +111,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     }
     t_arr = np.asarray(times)
     for lo, hi in zip(_TIME_BINS_S[:-1], _TIME_BINS_S[1:], strict=True):
-        name = f"proposed_time_{int(lo * 1000)}_to_{'inf' if np.isinf(hi) else int(hi * 1000)}ms_pct"
+        name = (
+            f"proposed_time_{int(lo * 1000)}_to_{'inf' if np.isinf(hi) else int(hi * 1000)}ms_pct"
+        )
         metrics[name] = 100.0 * float(np.mean((t_arr >= lo) & (t_arr < hi)))
     metrics["proposed_under_500ms_pct"] = 100.0 * float(np.mean(t_arr < 0.5))
 
@@ -119,7 +121,15 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     baseline: dict[str, float] = dict(_THESIS)
     for name in CSPACE_PLANNERS:
         cs = CSpacePlanner(name, seed=seed)
-        c_times, c_hand, c_elbow, p_hand, p_elbow, p_times, solved_times = [], [], [], [], [], [], []
+        c_times, c_hand, c_elbow, p_hand, p_elbow, p_times, solved_times = (
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+            [],
+        )
         for scene, prop in zip(scenes[:n_cspace], results[:n_cspace], strict=True):
             r = cs.plan(scene, time_limit_s=cspace_limit_s)
             c_times.append(r.plan_time_s)
@@ -145,8 +155,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     sweep_scene = scenes[_sweep_scene_index(results)]
     sweep_rows = []
     for limit in sweep_limits_s:
-        cfg = MultiPointConfig(modular_time_s=limit, total_time_s=max(20 * limit, 2.0),
-                               refine_ratio=1e9)
+        cfg = MultiPointConfig(
+            modular_time_s=limit, total_time_s=max(20 * limit, 2.0), refine_ratio=1e9
+        )
         sp = MultiPointPlanner(ws, cfg, seed=seed)
         sh, se, st = [], [], []
         for _ in range(sweep_trials):
@@ -174,8 +185,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "dilation_m": config.dilation_m,
         "sweep_limits_s": list(sweep_limits_s),
         "sweep_trials": sweep_trials,
-        "workspace": {"samples": ws.samples, "resolution_m": ws.resolution_m,
-                      "with_torso": ws.with_torso, "side": ws.side},
+        "workspace": {
+            "samples": ws.samples,
+            "resolution_m": ws.resolution_m,
+            "with_torso": ws.with_torso,
+            "side": ws.side,
+        },
         "pictures": pictures,
         "failures": [f"{i}: {r.message}" for i, r in enumerate(results) if not r.success][:10],
     }
@@ -190,7 +205,9 @@ def _sweep_scene_index(results: list[Any]) -> int:
     return 0
 
 
-def _pictures(times_s: list[float], sweep_rows: list[tuple[float, list[float], list[float]]]) -> list[str]:
+def _pictures(
+    times_s: list[float], sweep_rows: list[tuple[float, list[float], list[float]]]
+) -> list[str]:
     """Fig. 5.9 (time histogram) and Fig. 5.10 (cost vs modular time) under runs/bench/."""
     try:
         import matplotlib

@@ -18,7 +18,9 @@ __all__ = ["register"]
 
 def register(subparsers: Any) -> None:
     """Add the ``plan`` subcommand to the ``pps-bt`` parser."""
-    parser = subparsers.add_parser("plan", help="multiple-Cartesian-point planner: workspace map, demo plan")
+    parser = subparsers.add_parser(
+        "plan", help="multiple-Cartesian-point planner: workspace map, demo plan"
+    )
     sub = parser.add_subparsers(dest="plan_command", metavar="ACTION", required=True)
     ws = sub.add_parser("workspace", help="estimate (or load) the reachable space; write Fig. 5.4")
     ws.add_argument("--out", type=Path, default=Path("runs/planning"), help="output directory")
@@ -40,9 +42,11 @@ def _workspace(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     path = plot_workspace(ws, args.out / f"workspace_{ws.side}.png")
     lo, hi = ws.bounds_m
-    print(f"workspace {ws.side} arm{' + torso' if ws.with_torso else ''}: {int(ws.hand.sum())} hand "
-          f"voxels, {int(ws.mp.sum())} midpoint voxels of {ws.resolution_m} m, bounds "
-          f"{lo.round(2).tolist()} .. {hi.round(2).tolist()} m; picture {path}")
+    print(
+        f"workspace {ws.side} arm{' + torso' if ws.with_torso else ''}: {int(ws.hand.sum())} hand "
+        f"voxels, {int(ws.mp.sum())} midpoint voxels of {ws.resolution_m} m, bounds "
+        f"{lo.round(2).tolist()} .. {hi.round(2).tolist()} m; picture {path}"
+    )
     return 0
 
 
@@ -72,7 +76,10 @@ def _demo(args: argparse.Namespace) -> int:
         record["cost_elbow_m"] = plan.cost_elbow_m
         record["times_s"] = traj.times_s.tolist()
     (args.out / f"plan_seed{args.seed}.json").write_text(json.dumps(record, indent=1))
-    print(f"seed {args.seed}: {plan.status.value} in {plan.plan_time_s * 1000:.1f} ms, "
-          f"{len(plan.hand_m)} via points, hand cost {plan.cost_hand_m:.3f} m, elbow cost "
-          f"{plan.cost_elbow_m:.3f} m; picture {picture}" + (f" ({plan.message})" if plan.message else ""))
+    print(
+        f"seed {args.seed}: {plan.status.value} in {plan.plan_time_s * 1000:.1f} ms, "
+        f"{len(plan.hand_m)} via points, hand cost {plan.cost_hand_m:.3f} m, elbow cost "
+        f"{plan.cost_elbow_m:.3f} m; picture {picture}"
+        + (f" ({plan.message})" if plan.message else "")
+    )
     return 0 if plan.success else 1

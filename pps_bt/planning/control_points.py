@@ -147,8 +147,13 @@ class ControlPoints:
         elbow = d.oMi[self._elbow_joint].act(self._p_elbow_in_joint)
         wrist = d.oMi[self._wrist_joint].translation.copy()
         shoulder = d.oMi[self._shoulder_joint].translation.copy()
-        return {"hand": ee, "mp": 0.5 * (elbow + wrist), "elbow": np.asarray(elbow), "wrist": wrist,
-                "shoulder": shoulder}
+        return {
+            "hand": ee,
+            "mp": 0.5 * (elbow + wrist),
+            "elbow": np.asarray(elbow),
+            "wrist": wrist,
+            "shoulder": shoulder,
+        }
 
     def positions(self, q: Sequence[float] | FloatArray) -> dict[str, FloatArray]:
         """Control point positions in the robot root frame [m] at joints ``q`` [rad].
@@ -171,7 +176,7 @@ class ControlPoints:
         return np.asarray(J[:3, self._v_index])
 
     def _elbow_offset(self) -> FloatArray:
-        """Elbow centre in the elbow joint frame: the flexion axis point nearest the forearm axis."""
+        """Elbow centre in the elbow joint frame: flexion axis point nearest the forearm axis."""
         self._fk(np.zeros(self.dof))
         d = self._data
         m_el = d.oMi[self._elbow_joint]

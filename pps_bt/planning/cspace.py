@@ -172,7 +172,9 @@ class CSpacePlanner:
         seed: int = 0,
     ) -> None:
         if name not in CSPACE_PLANNERS:
-            raise UnknownPlannerError(f"unknown C-space planner {name!r}; known: {list(CSPACE_PLANNERS)}")
+            raise UnknownPlannerError(
+                f"unknown C-space planner {name!r}; known: {list(CSPACE_PLANNERS)}"
+            )
         if not (margin_m >= 0 and math.isfinite(margin_m)):
             raise SceneError(f"margin_m={margin_m} must be >= 0 [m]")
         self.name = name
@@ -186,14 +188,18 @@ class CSpacePlanner:
 
     # ------------------------------------------------------------------ geometry
 
-    def link_segments(self, q: Sequence[float] | FloatArray) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+    def link_segments(
+        self, q: Sequence[float] | FloatArray
+    ) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
         """Capsule axes (upper arm, forearm, hand) at ``q`` [rad], as point pairs [m]."""
         p = self.arm.positions(q)
         pts = [p["shoulder"], p["elbow"], p["wrist"], p["hand"]]
         tup = [tuple(float(v) for v in x) for x in pts]
         return [(tup[0], tup[1]), (tup[1], tup[2]), (tup[2], tup[3])]
 
-    def in_collision(self, q: Sequence[float] | FloatArray, boxes: Sequence[tuple[float, ...]]) -> bool:
+    def in_collision(
+        self, q: Sequence[float] | FloatArray, boxes: Sequence[tuple[float, ...]]
+    ) -> bool:
         """Whether any link capsule at ``q`` touches a box (boxes already grown by the radius)."""
         for a, b in self.link_segments(q):
             for box in boxes:
@@ -218,10 +224,20 @@ class CSpacePlanner:
         arm = self.arm
 
         def fail(status: PlanStatus, msg: str, ik: float = 0.0) -> CSpacePlan:
-            return CSpacePlan(self.name, status, msg, np.zeros((0, arm.dof)),
-                              plan_time_s=time.perf_counter() - t0, ik_time_s=ik)
+            return CSpacePlan(
+                self.name,
+                status,
+                msg,
+                np.zeros((0, arm.dof)),
+                plan_time_s=time.perf_counter() - t0,
+                ik_time_s=ik,
+            )
 
-        if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s) and time_limit_s > 0):
+        if not (
+            isinstance(time_limit_s, int | float)
+            and math.isfinite(time_limit_s)
+            and time_limit_s > 0
+        ):
             return fail(PlanStatus.INVALID_INPUT, f"time_limit_s={time_limit_s!r} must be > 0 s")
         q0 = arm.home() if q_start is None else np.asarray(q_start, dtype=float).reshape(-1)
         if q0.shape != (arm.dof,) or not np.all(np.isfinite(q0)):
@@ -237,17 +253,24 @@ class CSpacePlanner:
         goals = self._ik_goals(scene, q0, boxes)
         ik_time = time.perf_counter() - t0
         if not goals:
-            return fail(PlanStatus.GOAL_UNREACHABLE,
-                        f"no collision-free IK solution for the goal within {self.ik_time_s} s", ik_time)
+            return fail(
+                PlanStatus.GOAL_UNREACHABLE,
+                f"no collision-free IK solution for the goal within {self.ik_time_s} s",
+                ik_time,
+            )
         remaining = t0 + time_limit_s - time.perf_counter()
         if remaining <= 0:
             return fail(PlanStatus.TIMEOUT, "the time limit was spent on goal IK", ik_time)
         try:
             return self._solve(q0, goals, boxes, remaining, t0, ik_time)
         except Exception as exc:  # noqa: BLE001 - nothing from inside OMPL may escape
-            return fail(PlanStatus.PLANNER_ERROR, f"OMPL failed: {type(exc).__name__}: {exc}", ik_time)
+            return fail(
+                PlanStatus.PLANNER_ERROR, f"OMPL failed: {type(exc).__name__}: {exc}", ik_time
+            )
 
-    def _ik_goals(self, scene: Scene, q0: FloatArray, boxes: list[tuple[float, ...]]) -> list[FloatArray]:
+    def _ik_goals(
+        self, scene: Scene, q0: FloatArray, boxes: list[tuple[float, ...]]
+    ) -> list[FloatArray]:
         target = np.asarray(scene.goal.centre_m)
         goals: list[FloatArray] = []
         deadline = time.perf_counter() + self.ik_time_s
@@ -260,8 +283,15 @@ class CSpacePlanner:
             seed = self._rng.uniform(self.arm.lower, self.arm.upper)
         return goals
 
-    def _solve(self, q0: FloatArray, goals: list[FloatArray], boxes: list[tuple[float, ...]],
-               time_left_s: float, t0: float, ik_time: float) -> CSpacePlan:
+    def _solve(
+        self,
+        q0: FloatArray,
+        goals: list[FloatArray],
+        boxes: list[tuple[float, ...]],
+        time_left_s: float,
+        t0: float,
+        ik_time: float,
+    ) -> CSpacePlan:
         import ompl.base as ob
         import ompl.geometric as og
 
@@ -301,13 +331,20 @@ class CSpacePlanner:
         ss.setup()
         ss.solve(float(time_left_s))
         if not ss.haveExactSolutionPath():
-            return CSpacePlan(self.name, PlanStatus.TIMEOUT,
-                              f"{self.name} found no joint path within the limit",
-                              np.zeros((0, dof)), plan_time_s=time.perf_counter() - t0, ik_time_s=ik_time)
+            return CSpacePlan(
+                self.name,
+                PlanStatus.TIMEOUT,
+                f"{self.name} found no joint path within the limit",
+                np.zeros((0, dof)),
+                plan_time_s=time.perf_counter() - t0,
+                ik_time_s=ik_time,
+            )
         if self.simplify_s > 0:
             ss.simplifySolution(self.simplify_s)
         path = ss.getSolutionPath()
-        qs = np.array([[path.getState(i)[k] for k in range(dof)] for i in range(path.getStateCount())])
+        qs = np.array(
+            [[path.getState(i)[k] for k in range(dof)] for i in range(path.getStateCount())]
+        )
         plan_time = time.perf_counter() - t0
         dense = _densify(qs, self.cost_step_rad)
         hand = np.empty((len(dense), 3))

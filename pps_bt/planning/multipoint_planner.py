@@ -38,7 +38,7 @@ import numpy.typing as npt
 from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError
-from pps_bt.planning.ompl_rrtstar import AABB, PointProblem, PointRRTStar
+from pps_bt.planning.ompl_rrtstar import AABB, PointProblem, PointRRTStar, Region
 from pps_bt.planning.scene import Scene, segment_hits_aabb
 from pps_bt.planning.status import PlanStatus
 from pps_bt.planning.workspace import Workspace, estimate_workspace
@@ -172,21 +172,29 @@ class MultiPointPlanner:
     ) -> None:
         self.workspace = workspace if workspace is not None else estimate_workspace()
         self.config = config
-        self.arm = arm if arm is not None else control_points(self.workspace.side,
-                                                              self.workspace.with_torso)
+        self.arm = (
+            arm
+            if arm is not None
+            else control_points(self.workspace.side, self.workspace.with_torso)
+        )
         self.geometry: ArmGeometry = self.arm.geometry
         self._hand_region = self.workspace.membership("hand")
         self._mp_region = self.workspace.membership("mp")
         self._lo, self._hi = self.workspace.bounds_m
-        self._rrt = PointRRTStar(range_m=config.range_m, refine_ratio=config.refine_ratio,
-                                 min_refine_s=config.min_refine_s)
+        self._rrt = PointRRTStar(
+            range_m=config.range_m,
+            refine_ratio=config.refine_ratio,
+            min_refine_s=config.min_refine_s,
+        )
         self._directions = _sphere_directions(400)
         self._shoulder: FloatArray | None = None
         self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ entry points
 
-    def plan(self, scene: Scene, q_start: Sequence[float] | FloatArray | None = None) -> MultiPointPlan:
+    def plan(
+        self, scene: Scene, q_start: Sequence[float] | FloatArray | None = None
+    ) -> MultiPointPlan:
         """Plan from joint configuration ``q_start`` [rad] (the arm's home if None).
 
         UPDATE-MANIPULATOR-POSE places hand, midpoint and elbow with forward kinematics.
@@ -194,15 +202,20 @@ class MultiPointPlanner:
         t0 = time.perf_counter()
         q = self.arm.home() if q_start is None else np.asarray(q_start, dtype=float)
         if q.shape != (self.arm.dof,) or not np.all(np.isfinite(q)):
-            return MultiPointPlan(PlanStatus.INVALID_INPUT,
-                                  f"q_start must be {self.arm.dof} finite joint angles "
-                                  f"{self.arm.joint_names} [rad], got {np.asarray(q).tolist()}",
-                                  plan_time_s=time.perf_counter() - t0)
+            return MultiPointPlan(
+                PlanStatus.INVALID_INPUT,
+                f"q_start must be {self.arm.dof} finite joint angles "
+                f"{self.arm.joint_names} [rad], got {np.asarray(q).tolist()}",
+                plan_time_s=time.perf_counter() - t0,
+            )
         p = self.arm.positions(q)
         return self.plan_from_points(scene, p, t0=t0)
 
     def plan_from_points(
-        self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray], t0: float | None = None
+        self,
+        scene: Scene,
+        start_m: Mapping[str, Sequence[float] | FloatArray],
+        t0: float | None = None,
     ) -> MultiPointPlan:
         """Plan from given start positions ``{"hand", "mp", "elbow"} -> (3,)`` [m].
 
@@ -213,63 +226,86 @@ class MultiPointPlanner:
         try:
             return self._plan(scene, start_m, t0)
         except SceneError as exc:  # malformed start values reach here
-            return MultiPointPlan(PlanStatus.INVALID_INPUT, str(exc),
-                                  plan_time_s=time.perf_counter() - t0)
+            return MultiPointPlan(
+                PlanStatus.INVALID_INPUT, str(exc), plan_time_s=time.perf_counter() - t0
+            )
 
     # ------------------------------------------------------------------ Algorithm 3
 
-    def _plan(self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray],
-              t0: float) -> MultiPointPlan:
+    def _plan(
+        self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray], t0: float
+    ) -> MultiPointPlan:
         cfg = self.config
         deadline = t0 + cfg.total_time_s
 
         def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
-            return MultiPointPlan(status, msg, plan_time_s=time.perf_counter() - t0,
-                                  replans=replans, modular_calls=calls)
+            return MultiPointPlan(
+                status,
+                msg,
+                plan_time_s=time.perf_counter() - t0,
+                replans=replans,
+                modular_calls=calls,
+            )
 
         if not isinstance(scene, Scene):
-            return fail(PlanStatus.INVALID_INPUT, f"scene must be a Scene, got {type(scene).__name__}")
+            return fail(
+                PlanStatus.INVALID_INPUT, f"scene must be a Scene, got {type(scene).__name__}"
+            )
         start: dict[str, P3] = {}
         for name in ("hand", "mp", "elbow"):
             if name not in start_m:
                 return fail(PlanStatus.INVALID_INPUT, f"start position of {name!r} missing")
             v = np.asarray(start_m[name], dtype=float).reshape(-1)
             if v.shape != (3,) or not np.all(np.isfinite(v)):
-                return fail(PlanStatus.INVALID_INPUT,
-                            f"start position of {name!r} must be 3 finite metres, got {v.tolist()}")
+                return fail(
+                    PlanStatus.INVALID_INPUT,
+                    f"start position of {name!r} must be 3 finite metres, got {v.tolist()}",
+                )
             start[name] = (float(v[0]), float(v[1]), float(v[2]))
         shoulder = start_m.get("shoulder")
         self._shoulder = None if shoulder is None else np.asarray(shoulder, dtype=float).reshape(3)
         pair = scene.overlapping_pair()
         if pair is not None:
-            return fail(PlanStatus.INVALID_INPUT,
-                        f"boxes {pair[0]!r} and {pair[1]!r} overlap: solid objects cannot share "
-                        "volume; fix the perception or merge them into one box")
+            return fail(
+                PlanStatus.INVALID_INPUT,
+                f"boxes {pair[0]!r} and {pair[1]!r} overlap: solid objects cannot share "
+                "volume; fix the perception or merge them into one box",
+            )
         boxes = tuple(scene.aabbs(cfg.margin_m))
         for name, p in start.items():
             for b, box in zip(boxes, scene.obstacles, strict=True):
                 if _inside(p, b):
-                    return fail(PlanStatus.START_IN_COLLISION,
-                                f"start {name} {np.round(p, 3).tolist()} m is within {cfg.margin_m} m "
-                                f"of obstacle {box.name!r}; move the arm clear first")
+                    return fail(
+                        PlanStatus.START_IN_COLLISION,
+                        f"start {name} {np.round(p, 3).tolist()} m is within {cfg.margin_m} m "
+                        f"of obstacle {box.name!r}; move the arm clear first",
+                    )
         for b, box in zip(boxes, scene.obstacles, strict=True):
             if segment_hits_aabb(start["hand"], start["elbow"], b):
-                return fail(PlanStatus.START_IN_COLLISION,
-                            f"start forearm (hand to elbow) passes within {cfg.margin_m} m of "
-                            f"obstacle {box.name!r}; move the arm clear first")
+                return fail(
+                    PlanStatus.START_IN_COLLISION,
+                    f"start forearm (hand to elbow) passes within {cfg.margin_m} m of "
+                    f"obstacle {box.name!r}; move the arm clear first",
+                )
         goal = tuple(float(v) for v in scene.goal.centre_m)
         if not self._hand_region(*goal):
-            return fail(PlanStatus.GOAL_UNREACHABLE,
-                        f"goal {np.round(goal, 3).tolist()} m is outside the {self.workspace.side} "
-                        f"hand's workspace (bounds {np.round(self._lo, 2).tolist()} .. "
-                        f"{np.round(self._hi, 2).tolist()} m); move the target closer")
+            return fail(
+                PlanStatus.GOAL_UNREACHABLE,
+                f"goal {np.round(goal, 3).tolist()} m is outside the {self.workspace.side} "
+                f"hand's workspace (bounds {np.round(self._lo, 2).tolist()} .. "
+                f"{np.round(self._hi, 2).tolist()} m); move the target closer",
+            )
         ee_problem = PointProblem(self._lo, self._hi, boxes, self._hand_region)
         if not ee_problem.valid(*goal):
-            return fail(PlanStatus.GOAL_UNREACHABLE,
-                        f"goal {np.round(goal, 3).tolist()} m is within {cfg.margin_m} m of an obstacle")
+            return fail(
+                PlanStatus.GOAL_UNREACHABLE,
+                f"goal {np.round(goal, 3).tolist()} m is within {cfg.margin_m} m of an obstacle",
+            )
         if not ee_problem.valid(*start["hand"]):
-            return fail(PlanStatus.START_IN_COLLISION,
-                        f"start hand {np.round(start['hand'], 3).tolist()} m is outside its workspace")
+            return fail(
+                PlanStatus.START_IN_COLLISION,
+                f"start hand {np.round(start['hand'], 3).tolist()} m is outside its workspace",
+            )
 
         replans = 0
         calls = 0
@@ -278,11 +314,20 @@ class MultiPointPlanner:
         while True:
             remaining = deadline - time.perf_counter()
             if remaining <= 1e-4:
-                return fail(PlanStatus.TIMEOUT,
-                            f"no collision-free plan within {cfg.total_time_s} s after {replans} "
-                            f"replans (last failure: {reason})", replans, calls)
-            ee = self._rrt.plan(ee_problem, start["hand"], goal, min(cfg.modular_time_s, remaining),
-                                straight_first=replans == 0)
+                return fail(
+                    PlanStatus.TIMEOUT,
+                    f"no collision-free plan within {cfg.total_time_s} s after {replans} "
+                    f"replans (last failure: {reason})",
+                    replans,
+                    calls,
+                )
+            ee = self._rrt.plan(
+                ee_problem,
+                start["hand"],
+                goal,
+                min(cfg.modular_time_s, remaining),
+                straight_first=replans == 0,
+            )
             calls += 1
             if not ee.success or ee.path is None:
                 reason = f"hand: {ee.message}"
@@ -293,8 +338,9 @@ class MultiPointPlanner:
             waypoints = [tuple(map(float, w)) for w in ee.path.points_m]
             dilated = self._dilate(scene, waypoints, start["mp"])
             for _ in range(cfg.mp_attempts):
-                hand, mp, why, n = self._plan_mp(waypoints, start["mp"], dilated, boxes, deadline,
-                                                 explore=attempts)
+                hand, mp, why, n = self._plan_mp(
+                    waypoints, start["mp"], dilated, boxes, deadline, explore=attempts
+                )
                 attempts += 1
                 calls += n
                 if hand is None or mp is None:
@@ -303,9 +349,16 @@ class MultiPointPlanner:
                 elbow = self.geometry.elbow_from(hand, mp)
                 ok, why = self._check_elbow(hand, mp, elbow, boxes)
                 if ok:
-                    return MultiPointPlan(PlanStatus.SOLVED, "", hand, mp, elbow,
-                                          plan_time_s=time.perf_counter() - t0,
-                                          replans=replans, modular_calls=calls)
+                    return MultiPointPlan(
+                        PlanStatus.SOLVED,
+                        "",
+                        hand,
+                        mp,
+                        elbow,
+                        plan_time_s=time.perf_counter() - t0,
+                        replans=replans,
+                        modular_calls=calls,
+                    )
                 reason = why
                 if time.perf_counter() >= deadline:
                     break
@@ -326,8 +379,9 @@ class MultiPointPlanner:
             extra = max(0.0, min(extra, box.signed_distance(mp_start) - cfg.margin_m - 1e-3))
             grow = cfg.margin_m + extra
             lo, hi = box.lower_m - grow, box.upper_m + grow
-            out.append((float(lo[0]), float(lo[1]), float(lo[2]),
-                        float(hi[0]), float(hi[1]), float(hi[2])))
+            out.append(
+                (float(lo[0]), float(lo[1]), float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2]))
+            )
         return tuple(out)
 
     def _plan_mp(
@@ -355,14 +409,25 @@ class MultiPointPlanner:
             a, b = waypoints[i], waypoints[i + 1]
             g_mp = self._pick_mp_goal(a, s_mp, b, boxes, margin_boxes, explore)
             if g_mp is None:
-                return None, None, f"no free forearm pose at hand via point {np.round(b, 3).tolist()}", calls
+                return (
+                    None,
+                    None,
+                    f"no free forearm pose at hand via point {np.round(b, 3).tolist()}",
+                    calls,
+                )
             margin = hi_band + 0.02
             pts = np.array([a, b, s_mp, g_mp])
             lo = np.maximum(pts.min(0) - margin, self._lo)
             hi = np.minimum(pts.max(0) + margin, self._hi)
-            mp_region = self._mp_region
 
-            def region(x: float, y: float, z: float, a: P3 = a, b: P3 = b) -> bool:
+            def region(
+                x: float,
+                y: float,
+                z: float,
+                a: P3 = a,
+                b: P3 = b,
+                mp_region: Region = self._mp_region,
+            ) -> bool:
                 # some hand point on the segment a-b is at an admissible EE-MP distance
                 p = (x, y, z)
                 if _point_segment_distance(p, a, b) > hi_band:
@@ -387,8 +452,15 @@ class MultiPointPlanner:
             s_mp = g_mp
         return np.array(hand_out), np.array(mp_out), "", calls
 
-    def _pick_mp_goal(self, a: P3, mp_a: P3, b: P3, boxes: tuple[AABB, ...],
-                      margin_boxes: tuple[AABB, ...], explore: int) -> P3 | None:
+    def _pick_mp_goal(
+        self,
+        a: P3,
+        mp_a: P3,
+        b: P3,
+        boxes: tuple[AABB, ...],
+        margin_boxes: tuple[AABB, ...],
+        explore: int,
+    ) -> P3 | None:
         """PICK-VIAPOINT: the MP goal for hand via point ``b``.
 
         Forearm directions are ranked by how far the elbow would move from its previous
@@ -409,8 +481,11 @@ class MultiPointPlanner:
             score = score + self._rng.normal(0.0, 0.05, size=score.shape)
         for idx in np.argsort(score):
             u = dirs[idx]
-            mp = (b[0] + geo.ee_to_mp_m * u[0], b[1] + geo.ee_to_mp_m * u[1],
-                  b[2] + geo.ee_to_mp_m * u[2])
+            mp = (
+                b[0] + geo.ee_to_mp_m * u[0],
+                b[1] + geo.ee_to_mp_m * u[1],
+                b[2] + geo.ee_to_mp_m * u[2],
+            )
             eb = (float(ebs[idx, 0]), float(ebs[idx, 1]), float(ebs[idx, 2]))
             if not self._mp_region(*mp) or not _within(eb, self._lo, self._hi):
                 continue
@@ -421,15 +496,19 @@ class MultiPointPlanner:
             return mp
         return None
 
-    def _check_elbow(self, hand: FloatArray, mp: FloatArray, elbow: FloatArray,
-                     boxes: tuple[AABB, ...]) -> tuple[bool, str]:
+    def _check_elbow(
+        self, hand: FloatArray, mp: FloatArray, elbow: FloatArray, boxes: tuple[AABB, ...]
+    ) -> tuple[bool, str]:
         """CHECK-COLLISION-ELBOW, plus the forearm line swept along every segment."""
         cfg, geo = self.config, self.geometry
         d = np.linalg.norm(mp - hand, axis=1)
         lo_b, hi_b = geo.ee_to_mp_m * (1 - cfg.mp_band), geo.ee_to_mp_m * (1 + cfg.mp_band)
         if np.any(d < lo_b - 1e-9) or np.any(d > hi_b + 1e-9):
             k = int(np.argmax(np.abs(d - geo.ee_to_mp_m)))
-            return False, f"forearm length off at via point {k} ({d[k]:.3f} m vs {geo.ee_to_mp_m:.3f} m)"
+            return (
+                False,
+                f"forearm length off at via point {k} ({d[k]:.3f} m vs {geo.ee_to_mp_m:.3f} m)",
+            )
         for k, e in enumerate(elbow):
             p = (float(e[0]), float(e[1]), float(e[2]))
             if not _within(p, self._lo, self._hi) or any(_inside(p, bx) for bx in boxes):
@@ -454,7 +533,7 @@ class MultiPointPlanner:
 
 
 def _pad(a: P3, b: P3, mp_inner: FloatArray, d: float) -> list[P3]:
-    """Hand points on segment ``a → b``, in order, each at the distance nearest ``d`` from its MP."""
+    """Hand points on segment ``a → b``, in order, each at the distance nearest ``d`` to its MP."""
     ts = np.linspace(0.0, 1.0, 101)
     line = np.asarray(a) + ts[:, None] * (np.asarray(b) - np.asarray(a))
     out: list[P3] = []
@@ -484,7 +563,11 @@ def _point_segment_distance(p: P3, a: P3, b: P3) -> float:
     ab = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
     ap = (p[0] - a[0], p[1] - a[1], p[2] - a[2])
     den = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]
-    t = 0.0 if den < 1e-18 else max(0.0, min(1.0, (ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / den))
+    t = (
+        0.0
+        if den < 1e-18
+        else max(0.0, min(1.0, (ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / den))
+    )
     dx, dy, dz = ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 

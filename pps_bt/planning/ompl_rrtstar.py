@@ -84,7 +84,9 @@ class PointProblem:
         if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(np.r_[lo, hi])):
             raise SceneError(f"bounds {lo.tolist()} .. {hi.tolist()} must be finite 3-vectors [m]")
         if np.any(hi - lo <= 0.0):
-            raise SceneError(f"bounds {lo.tolist()} .. {hi.tolist()} are empty: upper must exceed lower")
+            raise SceneError(
+                f"bounds {lo.tolist()} .. {hi.tolist()} are empty: upper must exceed lower"
+            )
         lo.flags.writeable = False
         hi.flags.writeable = False
         object.__setattr__(self, "lower_m", lo)
@@ -94,7 +96,9 @@ class PointProblem:
         boxes = tuple(tuple(float(v) for v in b) for b in self.boxes)
         for b in boxes:
             if len(b) != 6 or not all(math.isfinite(v) for v in b):
-                raise SceneError(f"box {b} must be 6 finite numbers (xlo, ylo, zlo, xhi, yhi, zhi) [m]")
+                raise SceneError(
+                    f"box {b} must be 6 finite numbers (xlo, ylo, zlo, xhi, yhi, zhi) [m]"
+                )
         object.__setattr__(self, "boxes", boxes)
         if not (self.region_step_m > 0.0 and math.isfinite(self.region_step_m)):
             raise SceneError(f"region_step_m={self.region_step_m} must be a positive length [m]")
@@ -124,8 +128,9 @@ class PointProblem:
             n = int(length / self.region_step_m)
             for i in range(1, n + 1):
                 t = i / (n + 1)
-                if not self.region(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]),
-                                   a[2] + t * (b[2] - a[2])):
+                if not self.region(
+                    a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])
+                ):
                     return False
         return True
 
@@ -252,8 +257,11 @@ class PointRRTStar:
         def fail(status: PlanStatus, message: str) -> PointPlanResult:
             return PointPlanResult(status, message, None, time.perf_counter() - t0)
 
-        if not (isinstance(time_limit_s, int | float) and math.isfinite(time_limit_s)
-                and time_limit_s > 0.0):
+        if not (
+            isinstance(time_limit_s, int | float)
+            and math.isfinite(time_limit_s)
+            and time_limit_s > 0.0
+        ):
             return fail(PlanStatus.INVALID_INPUT, f"time_limit_s={time_limit_s!r} must be > 0 s")
         start = _as_point("start_m", start_m)
         goal = _as_point("goal_m", goal_m)
@@ -262,17 +270,26 @@ class PointRRTStar:
         if isinstance(goal, str):
             return fail(PlanStatus.INVALID_INPUT, goal)
         if not problem.valid(*start):
-            return fail(PlanStatus.START_IN_COLLISION,
-                        f"start {np.round(start, 4).tolist()} m is in an obstacle or outside the region "
-                        f"(clearance {problem.clearance(*start):.3f} m)")
+            return fail(
+                PlanStatus.START_IN_COLLISION,
+                f"start {np.round(start, 4).tolist()} m is in an obstacle or outside the region "
+                f"(clearance {problem.clearance(*start):.3f} m)",
+            )
         if not problem.valid(*goal):
-            return fail(PlanStatus.GOAL_UNREACHABLE,
-                        f"goal {np.round(goal, 4).tolist()} m is in an obstacle or outside the region "
-                        f"(clearance {problem.clearance(*goal):.3f} m)")
+            return fail(
+                PlanStatus.GOAL_UNREACHABLE,
+                f"goal {np.round(goal, 4).tolist()} m is in an obstacle or outside the region "
+                f"(clearance {problem.clearance(*goal):.3f} m)",
+            )
         if straight_first and problem.motion_valid(start, goal):
             path = np.array([start, goal])
-            return PointPlanResult(PlanStatus.SOLVED, "", PointPath(path, path_cost(path)),
-                                   time.perf_counter() - t0, used_sampling=False)
+            return PointPlanResult(
+                PlanStatus.SOLVED,
+                "",
+                PointPath(path, path_cost(path)),
+                time.perf_counter() - t0,
+                used_sampling=False,
+            )
         try:
             return self._solve(problem, start, goal, time_limit_s, t0)
         except Exception as exc:  # noqa: BLE001 - nothing from inside OMPL may escape
@@ -334,9 +351,12 @@ class PointRRTStar:
 
         planner.solve(ob.PlannerTerminationCondition(done))
         if not pdef.hasExactSolution():
-            return PointPlanResult(PlanStatus.TIMEOUT,
-                                   f"RRT* found no path within {time_limit_s:.3f} s",
-                                   None, time.perf_counter() - t0)
+            return PointPlanResult(
+                PlanStatus.TIMEOUT,
+                f"RRT* found no path within {time_limit_s:.3f} s",
+                None,
+                time.perf_counter() - t0,
+            )
         path = pdef.getSolutionPath()
         raw = _points(path)
         if self.simplify:
@@ -348,11 +368,15 @@ class PointRRTStar:
             if _path_ok(problem, simplified, start, goal):
                 raw = simplified
         if not _path_ok(problem, raw, start, goal):
-            return PointPlanResult(PlanStatus.PLANNER_ERROR,
-                                   "OMPL returned a path that fails the exact box check",
-                                   None, time.perf_counter() - t0)
-        return PointPlanResult(PlanStatus.SOLVED, "", PointPath(raw, path_cost(raw)),
-                               time.perf_counter() - t0)
+            return PointPlanResult(
+                PlanStatus.PLANNER_ERROR,
+                "OMPL returned a path that fails the exact box check",
+                None,
+                time.perf_counter() - t0,
+            )
+        return PointPlanResult(
+            PlanStatus.SOLVED, "", PointPath(raw, path_cost(raw)), time.perf_counter() - t0
+        )
 
 
 def _points(path: object) -> FloatArray:
@@ -364,8 +388,12 @@ def _points(path: object) -> FloatArray:
     return out
 
 
-def _path_ok(problem: PointProblem, pts: FloatArray, start: tuple[float, float, float],
-             goal: tuple[float, float, float]) -> bool:
+def _path_ok(
+    problem: PointProblem,
+    pts: FloatArray,
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+) -> bool:
     if len(pts) < 2 or not np.allclose(pts[0], start) or not np.allclose(pts[-1], goal, atol=1e-5):
         return False
     tuples = [(float(p[0]), float(p[1]), float(p[2])) for p in pts]
@@ -392,8 +420,7 @@ def _make_checker_classes() -> tuple[type, type]:
             self._problem = problem
 
         def checkMotion(self, s1: object, s2: object, *rest: object) -> bool:  # noqa: N802
-            return self._problem.motion_valid(
-                (s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2]))  # type: ignore[index]
+            return self._problem.motion_valid((s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2]))  # type: ignore[index]
 
     return Checker, Motion
 

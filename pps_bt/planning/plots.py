@@ -75,7 +75,9 @@ def plot_plan(scene: Scene, plan: MultiPointPlan, path: Path) -> Path:
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     for box in scene.obstacles:
-        _draw_box(ax, box, "grey" if box.name == "table" else "red", 0.4 if box.name == "table" else 0.8)
+        _draw_box(
+            ax, box, "grey" if box.name == "table" else "red", 0.4 if box.name == "table" else 0.8
+        )
     _draw_box(ax, scene.goal, "green", 0.9)
     for name, colour in (("hand", "blue"), ("mp", "gold"), ("elbow", "darkviolet")):
         p = plan.via_points[name]
@@ -90,8 +92,10 @@ def plot_plan(scene: Scene, plan: MultiPointPlan, path: Path) -> Path:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"{plan.status.value}, {plan.plan_time_s * 1000:.0f} ms, hand {plan.cost_hand_m:.2f} m, "
-                 f"elbow {plan.cost_elbow_m:.2f} m")
+    ax.set_title(
+        f"{plan.status.value}, {plan.plan_time_s * 1000:.0f} ms, hand {plan.cost_hand_m:.2f} m, "
+        f"elbow {plan.cost_elbow_m:.2f} m"
+    )
     ax.legend(loc="upper left")
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -87,8 +87,12 @@ class Box:
         return hash(self._key())
 
     @classmethod
-    def from_bounds(cls, lower_m: Sequence[float] | FloatArray, upper_m: Sequence[float] | FloatArray,
-                    name: str = "") -> Box:
+    def from_bounds(
+        cls,
+        lower_m: Sequence[float] | FloatArray,
+        upper_m: Sequence[float] | FloatArray,
+        name: str = "",
+    ) -> Box:
         """The box with corners ``lower_m`` and ``upper_m`` [m]."""
         lo = _vec3(f"box {name!r} lower_m", lower_m)
         hi = _vec3(f"box {name!r} upper_m", upper_m)
@@ -105,7 +109,7 @@ class Box:
         return np.asarray(self.centre_m + self.size_m / 2.0)
 
     def inflated(self, margin_m: float) -> Box:
-        """The box grown by ``margin_m`` on every side [m] (shrunk if negative, never below 1 µm)."""
+        """The box grown by ``margin_m`` on every side [m] (shrunk if negative, >= 1 µm)."""
         size = np.maximum(self.size_m + 2.0 * margin_m, 1e-6)
         return Box(self.centre_m, size, self.name)
 
@@ -122,12 +126,16 @@ class Box:
         inside = float(min(np.max(q), 0.0))
         return outside + inside
 
-    def segment_hits(self, a_m: Sequence[float] | FloatArray, b_m: Sequence[float] | FloatArray) -> bool:
+    def segment_hits(
+        self, a_m: Sequence[float] | FloatArray, b_m: Sequence[float] | FloatArray
+    ) -> bool:
         """Whether the straight segment ``a_m → b_m`` [m] touches the box (exact slab test)."""
         lo, hi = self.lower_m, self.upper_m
-        return segment_hits_aabb(tuple(map(float, a_m)), tuple(map(float, b_m)),
-                                 (float(lo[0]), float(lo[1]), float(lo[2]),
-                                  float(hi[0]), float(hi[1]), float(hi[2])))
+        return segment_hits_aabb(
+            tuple(map(float, a_m)),
+            tuple(map(float, b_m)),
+            (float(lo[0]), float(lo[1]), float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2])),
+        )
 
     def overlaps(self, other: Box, tol_m: float = _OVERLAP_TOL_M) -> bool:
         """Whether the two boxes share volume deeper than ``tol_m`` on every axis [m]."""
@@ -206,7 +214,9 @@ class Scene:
         out = []
         for b in self.obstacles:
             lo, hi = b.lower_m - margin_m, b.upper_m + margin_m
-            out.append((float(lo[0]), float(lo[1]), float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2])))
+            out.append(
+                (float(lo[0]), float(lo[1]), float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2]))
+            )
         return out
 
 
@@ -250,10 +260,15 @@ def tabletop_scene(seed: int, config: TabletopConfig = TabletopConfig()) -> Scen
     rng = np.random.default_rng(seed)
     c = config
     top = c.table_top_z_m
-    table = Box.from_bounds((c.table_x_m[0], c.table_y_m[0], top - 0.05),
-                            (c.table_x_m[1], c.table_y_m[1], top), name="table")
+    table = Box.from_bounds(
+        (c.table_x_m[0], c.table_y_m[0], top - 0.05),
+        (c.table_x_m[1], c.table_y_m[1], top),
+        name="table",
+    )
     g = c.goal_size_m
-    goal = Box((c.goal_centre_xy_m[0], c.goal_centre_xy_m[1], top + g / 2.0), (g, g, g), name="goal")
+    goal = Box(
+        (c.goal_centre_xy_m[0], c.goal_centre_xy_m[1], top + g / 2.0), (g, g, g), name="goal"
+    )
     obstacles: list[Box] = []
     for n in range(c.n_obstacles):
         fx, fy = rng.uniform(*c.obstacle_footprint_m, size=2)

@@ -56,7 +56,9 @@ class CartesianTrajectory:
         for name, arr in self.via_points_m.items():
             a = np.array(arr, dtype=float)
             if a.shape != (len(t), 3) or not np.all(np.isfinite(a)):
-                raise SceneError(f"via points of {name!r} have shape {a.shape}; need ({len(t)}, 3) finite")
+                raise SceneError(
+                    f"via points of {name!r} have shape {a.shape}; need ({len(t)}, 3) finite"
+                )
             a.flags.writeable = False
             pts[str(name)] = a
         if not pts:
@@ -139,7 +141,9 @@ def trajectory_from_plan(
     if not (min_segment_s > 0 and math.isfinite(min_segment_s)):
         raise SceneError(f"min_segment_s={min_segment_s} must be a positive duration [s]")
     pts = plan.via_points
-    seg = np.max(np.stack([np.linalg.norm(np.diff(p, axis=0), axis=1) for p in pts.values()]), axis=0)
+    seg = np.max(
+        np.stack([np.linalg.norm(np.diff(p, axis=0), axis=1) for p in pts.values()]), axis=0
+    )
     durations = np.maximum(min_segment_s, 1.875 * seg / peak_speed_m_s)
     times = start_s + np.concatenate([[0.0], np.cumsum(durations)])
     return CartesianTrajectory(times_s=times, via_points_m=pts)

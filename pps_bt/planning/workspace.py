@@ -119,7 +119,9 @@ class Workspace:
             return self.hand
         if point == "mp":
             return self.mp
-        raise WorkspaceError(f"unknown control point {point!r} for the workspace: use 'hand' or 'mp'")
+        raise WorkspaceError(
+            f"unknown control point {point!r} for the workspace: use 'hand' or 'mp'"
+        )
 
     def save(self, path: Path) -> None:
         """Write the map to ``path`` (``.npz``)."""
@@ -163,8 +165,10 @@ class _Membership:
 
 def _cache_path(side: Side, with_torso: bool, samples: int, resolution_m: float, seed: int) -> Path:
     digest = hashlib.sha1(urdf_text(resolve_packages=False).encode()).hexdigest()[:10]
-    name = (f"workspace_v{_FORMAT_VERSION}_{side}_{'torso' if with_torso else 'arm'}_"
-            f"{samples}_{resolution_m * 1000:.0f}mm_s{seed}_{digest}.npz")
+    name = (
+        f"workspace_v{_FORMAT_VERSION}_{side}_{'torso' if with_torso else 'arm'}_"
+        f"{samples}_{resolution_m * 1000:.0f}mm_s{seed}_{digest}.npz"
+    )
     return cache_dir() / name
 
 
@@ -193,7 +197,9 @@ def load_workspace(path: Path) -> Workspace:
                 build_time_s=float(f["build_time_s"]),
             )
     except (OSError, KeyError, ValueError) as exc:
-        raise WorkspaceError(f"cannot read workspace cache {path}: {exc}; delete it to rebuild") from exc
+        raise WorkspaceError(
+            f"cannot read workspace cache {path}: {exc}; delete it to rebuild"
+        ) from exc
 
 
 def estimate_workspace(

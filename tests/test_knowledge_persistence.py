@@ -15,6 +15,7 @@ from pps_bt.knowledge import (
     Agent,
     CorruptDatabaseError,
     DatabaseLockedError,
+    HistoryDisabledError,
     Object,
     ReadOnlyError,
     Relation,
@@ -256,3 +257,43 @@ def test_restore_from_snapshot_checks_the_format(tmp_path: Path) -> None:
     broken = dict(snap, entities=[dict(snap["entities"][0], valence=4.0)])
     with pytest.raises(SnapshotFormatError, match="bad entity"):
         OPC.from_snapshot(broken)
+
+
+def test_a_failed_database_write_rolls_the_memory_back(tmp_path: Path) -> None:
+    from pps_bt.knowledge import DatabaseError, Event
+
+    opc = OPC(tmp_path / "fail.db", history=True, clock=lambda: 0.0)
+    _fill(opc)
+    events: list[Event] = []
+    opc.subscribe(events.append)
+    before = opc.snapshot()
+    assert opc._backend is not None
+    opc._backend._conn.close()  # the disk goes away under the store
+    with pytest.raises(DatabaseError):
+        opc.set("duck", valence=-0.9)
+    with pytest.raises(DatabaseError):
+        with opc.transaction():
+            opc.add(Object(name="cup"))
+            opc.delete("duck", source="tree")
+    assert opc.snapshot() == before
+    assert events == []
+    assert [e.name for e in opc.ask("valence > 0")] == ["duck"]
+
+
+def test_turning_history_on_later_keeps_what_was_stored(tmp_path: Path) -> None:
+    clock = FakeClock()
+    db = tmp_path / "late.db"
+    opc = OPC(db, clock=clock)
+    opc.add(Object(name="duck", valence=0.5))
+    opc.close()
+    clock.t = 5.0
+    opc = OPC(db, history=True, clock=clock)
+    opc.set("duck", valence=-0.5)
+    opc.close()
+    ro = OPC(db, read_only=True)
+    assert ro.keeps_history
+    assert [e["valence"] for e in ro.at(1.0)["entities"]] == [0.5]
+    assert [e["valence"] for e in ro.at(5.0)["entities"]] == [-0.5]
+    ro.close()
+    with pytest.raises(HistoryDisabledError):
+        OPC(tmp_path / "plain.db", history=False).at(1.0)

@@ -185,7 +185,7 @@ class OPC:
             backend.close()
             raise
         self._backend = backend
-        self._history = self._history or state.history
+        self._history = state.history if read_only else (self._history or state.history)
         self._next_id = state.next_id
         self._seq = state.last_seq
         for entity in state.entities:
@@ -196,6 +196,16 @@ class OPC:
             stamps = [e.stamp.time_s for e in state.entities if e.stamp is not None]
             latest = max(stamps, default=0.0)
             self._clock = lambda: latest
+        if self._history and not state.history and state.entities:
+            self._record_baseline(state.entities)
+
+    def _record_baseline(self, entities: list[Entity]) -> None:
+        """Start a history on a database that had none: what it holds counts as added."""
+        with self.transaction():
+            txn = self._begin()
+            for entity in entities:
+                assert entity.stamp is not None
+                txn.ops.append(("added", entity, _NOTHING, entity.stamp))
 
     # -- context, size -------------------------------------------------------------------
 
@@ -327,7 +337,7 @@ class OPC:
                 self._bus.drain()
 
     def _commit(self, txn: _Txn) -> None:
-        if not txn.dirty:
+        if not txn.dirty and not txn.ops:
             return
         records = []
         if self._history or self._bus.active:

@@ -19,6 +19,7 @@ the store clock (simulated time in a run)::
 
 from pps_bt.knowledge.entities import (
     AREAS,
+    BODY_PART_NAMES,
     KINDS,
     Action,
     Agent,
@@ -55,6 +56,7 @@ from pps_bt.knowledge.store import LIFETIME_SOURCE, OPC, Ref
 
 __all__ = [
     "AREAS",
+    "BODY_PART_NAMES",
     "KINDS",
     "LIFETIME_SOURCE",
     "SNAPSHOT_FORMAT",

@@ -32,6 +32,7 @@ from pps_bt.knowledge.properties import (
 
 __all__ = [
     "AREAS",
+    "BODY_PART_NAMES",
     "Area",
     "KINDS",
     "Stamp",
@@ -47,6 +48,28 @@ __all__ = [
 Area = Literal["human", "robot", "shared", "unreachable"]
 AREAS: tuple[str, ...] = ("human", "robot", "shared", "unreachable")
 """Where an object lies with respect to the two partners (thesis §4.2.3)."""
+
+BODY_PART_NAMES: tuple[str, ...] = (
+    "head",
+    "shoulder_center",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_hand",
+    "right_hand",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+    "left_ankle",
+    "right_ankle",
+)
+"""The skeleton keypoints of thesis §3.2.2 (skeleton3D), as Agent body-part names.
+
+Perception writes these; other identifiers are accepted too (an agent may carry extra
+parts), so readers should not assume every agent has all of them.
+"""
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -396,9 +419,9 @@ class Agent(Entity):
     """Something with self-motion: the human partner, the robot itself.
 
     Attributes:
-        body_parts: part name (``head``, ``shoulder_center``, ``left_shoulder``,
-            ``right_hand``, ...) -> :class:`BodyPart` (position [m] robot root frame,
-            confidence in [0, 1]). A ``(position, confidence)`` pair is accepted.
+        body_parts: part name (see :data:`BODY_PART_NAMES`: ``head``, ``shoulder_center``,
+            ``left_shoulder``, ``right_hand``, ...) -> :class:`BodyPart` (position [m]
+            robot root frame, confidence in [0, 1]). A ``(position, confidence)`` pair is accepted.
         present: whether the agent is currently seen.
 
     Emotions, beliefs and the like are free properties

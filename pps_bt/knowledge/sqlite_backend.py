@@ -32,7 +32,7 @@ from pps_bt.knowledge.errors import (
 )
 from pps_bt.knowledge.history import ChangeRecord
 
-__all__ = ["SQLiteBackend", "DB_FORMAT", "StoredState"]
+__all__ = ["SQLiteBackend", "DB_FORMAT", "StoredState", "dumps_entity"]
 
 DB_FORMAT = "pps-bt-opc/1"
 _SQLITE_HEADER = b"SQLite format 3\x00"
@@ -65,8 +65,9 @@ class StoredState:
         self.last_seq = last_seq
 
 
-def _dumps(data: Mapping[str, Any]) -> str:
-    return json.dumps(data, separators=(",", ":"), allow_nan=False)
+def dumps_entity(entity: Entity) -> str:
+    """The compact JSON text of an entity, as the database stores it."""
+    return json.dumps(entity.to_json(), separators=(",", ":"), allow_nan=False)
 
 
 def _rollback_quietly(conn: sqlite3.Connection) -> None:
@@ -251,24 +252,25 @@ class SQLiteBackend:
 
     def write(
         self,
-        upserts: Sequence[tuple[Entity, str | None]],
+        upserts: Sequence[tuple[Entity, str | None, str]],
         deletes: Iterable[int],
         next_id: int | None,
-        records: Sequence[ChangeRecord],
+        records: Sequence[tuple[int, float, str, str, int, str | None]],
         history: bool,
     ) -> None:
         """Apply one commit in one SQLite transaction (all of it or nothing).
 
         Args:
-            upserts: ``(entity, lock owner)`` to insert or replace.
+            upserts: ``(entity, lock owner, its JSON text)`` to insert or replace.
             deletes: ids to delete.
             next_id: the id the store gives next, ``None`` if unchanged.
-            records: history records of the commit (empty unless history is on).
+            records: history rows ``(seq, time_s, source, op, id, entity JSON text or
+                None)`` of the commit (empty unless history is on).
             history: the history flag to store.
         """
         conn = self._conn
         try:
-            rows = [(e.id, e.kind, e.name, owner, _dumps(e.to_json())) for e, owner in upserts]
+            rows = [(e.id, e.kind, e.name, owner, data) for e, owner, data in upserts]
             conn.execute("BEGIN")
             if deletes:
                 conn.executemany("DELETE FROM opc_entities WHERE id = ?", [(i,) for i in deletes])
@@ -282,20 +284,7 @@ class SQLiteBackend:
                     ("1" if history else "0",),
                 )
             if records:
-                conn.executemany(
-                    "INSERT INTO opc_history VALUES (?, ?, ?, ?, ?, ?)",
-                    [
-                        (
-                            r.seq,
-                            r.time_s,
-                            r.source,
-                            r.op,
-                            r.id,
-                            None if r.entity is None else _dumps(r.entity),
-                        )
-                        for r in records
-                    ],
-                )
+                conn.executemany("INSERT INTO opc_history VALUES (?, ?, ?, ?, ?, ?)", records)
             conn.execute("COMMIT")
         except sqlite3.Error as exc:
             _rollback_quietly(conn)

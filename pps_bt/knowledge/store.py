@@ -63,7 +63,7 @@ from pps_bt.knowledge.index import ColumnIndex
 from pps_bt.knowledge.query import Node, parse
 from pps_bt.knowledge.snapshot import diff as _diff
 from pps_bt.knowledge.snapshot import make_snapshot, snapshot_entities
-from pps_bt.knowledge.sqlite_backend import SQLiteBackend
+from pps_bt.knowledge.sqlite_backend import SQLiteBackend, dumps_entity
 
 __all__ = ["OPC", "Ref", "LIFETIME_SOURCE"]
 
@@ -345,15 +345,23 @@ class OPC:
                 self._seq += 1
                 records.append((self._seq, op, entity, changed, stamp))
         if self._backend is not None:
+            texts: dict[int, str] = {}  # JSON text of each entity value, made once per commit
+
+            def text(entity: Entity) -> str:
+                found = texts.get(id(entity))
+                if found is None:
+                    found = texts[id(entity)] = dumps_entity(entity)
+                return found
+
             history = (
                 [
-                    ChangeRecord(
+                    (
                         seq,
                         stamp.time_s,
                         stamp.source,
                         op,
                         entity.id or 0,
-                        None if op == "removed" else entity.to_json(),
+                        None if op == "removed" else text(entity),
                     )
                     for seq, op, entity, _, stamp in records
                 ]
@@ -361,7 +369,9 @@ class OPC:
                 else []
             )
             upserts = [
-                (self._entities[i], self._locks.get(i)) for i in txn.dirty if i in self._entities
+                (self._entities[i], self._locks.get(i), text(self._entities[i]))
+                for i in txn.dirty
+                if i in self._entities
             ]
             deletes = [i for i in txn.dirty if i not in self._entities]
             self._backend.write(

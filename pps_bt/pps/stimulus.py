@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 
 from pps_bt.pps.errors import StimulusError
-from pps_bt.pps.modulation import modulation_gain
 
 __all__ = ["Stimulus"]
 
 
-def _vector3(name: str, label: str, value: Any) -> np.ndarray:
+def _vector3(name: str, label: str, value: Any) -> tuple[np.ndarray, list[float]]:
+    """Validated read-only (3,) array and the same three numbers as Python floats."""
     try:
         v = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -28,10 +28,11 @@ def _vector3(name: str, label: str, value: Any) -> np.ndarray:
                             ) from exc
     if v.shape != (3,):
         raise StimulusError(f"stimulus {name!r}: {label} must have shape (3,), got {v.shape}")
-    if not np.isfinite(v).all():
-        raise StimulusError(f"stimulus {name!r}: {label} must be finite, got {v.tolist()}")
+    xs = v.tolist()
+    if not (math.isfinite(xs[0]) and math.isfinite(xs[1]) and math.isfinite(xs[2])):
+        raise StimulusError(f"stimulus {name!r}: {label} must be finite, got {xs}")
     v.setflags(write=False)
-    return v
+    return v, xs
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class Stimulus:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise StimulusError(f"stimulus name must be a non-empty string, got {self.name!r}")
-        object.__setattr__(self, "p_root", _vector3(self.name, "p_root", self.p_root))
+        p_root, (x, y, z) = _vector3(self.name, "p_root", self.p_root)
+        object.__setattr__(self, "p_root", p_root)
         for label in ("radius", "valence"):
             value = getattr(self, label)
             if isinstance(value, bool) or not isinstance(value, int | float | np.number):
@@ -98,12 +100,16 @@ class Stimulus:
             )
         object.__setattr__(self, "contactable", bool(self.contactable))
         if self.v_root is not None:
-            object.__setattr__(self, "v_root", _vector3(self.name, "v_root", self.v_root))
-        gain = float(modulation_gain(self.valence, self.contactable))
+            object.__setattr__(self, "v_root", _vector3(self.name, "v_root", self.v_root)[0])
+        # Eq. 4.2 as a gain (pps_bt.pps.modulation.modulation_gain), in plain Python
+        theta = self.valence
+        gain = 1.0 + (min(theta, 0.0) if self.contactable else max(theta, 0.0))
         object.__setattr__(self, "gain", gain)
-        c, r = self.p_root, self.radius
-        row = np.concatenate([-2.0 * c, -2.0 * r * c, [1.0, 2.0 * r, float(c @ c) + r * r],
-                              [0.0, 0.0, 0.0], c, [0.0, -1.0, -r], [1.0, gain]])
+        r = self.radius
+        row = np.array([-2.0 * x, -2.0 * y, -2.0 * z, -2.0 * r * x, -2.0 * r * y, -2.0 * r * z,
+                        1.0, 2.0 * r, x * x + y * y + z * z + r * r,
+                        0.0, 0.0, 0.0, x, y, z, 0.0, -1.0, -r,
+                        1.0, gain])
         row.setflags(write=False)
         object.__setattr__(self, "features", row)
 

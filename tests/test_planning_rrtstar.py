@@ -7,7 +7,7 @@ import pytest
 
 from pps_bt.planning import PlanStatus, PointProblem, PointRRTStar, SceneError, seed_ompl
 
-WALL = (-0.05, -0.5, -0.5, 0.05, 0.4, 0.5)  # a wall with a gap at y > 0.4
+WALL = (-0.05, -0.6, -0.6, 0.05, 0.4, 0.6)  # a wall across the bounds but for y > 0.4
 
 
 @pytest.fixture(scope="module")

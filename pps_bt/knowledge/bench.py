@@ -11,7 +11,8 @@ same entities and updates, for 1k, 10k and 100k entities:
   shows the cost without the time spent waiting for a core; ``config`` has the load);
 * ``set_txn``: the same updates, 100 per transaction [1/s];
 * ``ask_selective`` (~5 % of the objects: ``kind == object and valence < -0.9``) and
-  ``ask_broad`` (~50 %: ``kind == object and position[2] > 0``), warm [us per ask];
+  ``ask_broad`` (~50 %: ``kind == object and position[2] > 0``), warm [us per ask]
+  (``ask_selective_per_s``: the same as queries per second);
 * ``ask_after_set``: one update then one selective ask (the index catches up) [us];
 * ``get`` by id [1/s];
 * ``ask_*_count``: how many entities each query returned (the OPC and the dict must agree);
@@ -138,6 +139,7 @@ def _run_opc(path: str | None, n: int, w: dict[str, Any], asks: int) -> dict[str
         "set_cpu_per_s": 1.0 / max(set_cpu_s, 1e-9),
         "set_txn_per_s": 1.0 / set_txn_s,
         "ask_selective_us": selective_s * 1e6,
+        "ask_selective_per_s": 1.0 / selective_s,
         "ask_broad_us": broad_s * 1e6,
         "ask_selective_count": float(selective_count),
         "ask_broad_count": float(broad_count),
@@ -188,6 +190,7 @@ def _run_dict(n: int, w: dict[str, Any], asks: int) -> dict[str, float]:
         "set_per_s": 1.0 / set_s,
         "set_cpu_per_s": 1.0 / max(set_cpu_s, 1e-9),
         "ask_selective_us": selective_s * 1e6,
+        "ask_selective_per_s": 1.0 / selective_s,
         "ask_broad_us": broad_s * 1e6,
         "ask_selective_count": float(selective_count),
         "ask_broad_count": float(broad_count),

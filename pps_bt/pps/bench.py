@@ -8,7 +8,9 @@ valence and contactable flag) scattered up to 0.5 m around the arms. Timed per c
 * ``eval_S``: one full :meth:`PeripersonalSpace.evaluate` (posing, every taxel against
   every stimulus, modulation, max per taxel, aggregation into PPS points);
 * ``aggregation``: Eq. 3.3 alone on the 15-stimulus activations;
-* ``link_poses``: pinocchio forward kinematics of the four skin links, for reference.
+* ``link_poses``: pinocchio forward kinematics of the four skin links, for reference;
+* ``stimulus_build``: constructing one validated :class:`Stimulus`;
+* ``tactile_points``: super-contacts from three pressed taxels (posing included).
 
 Times are this process's CPU time per call (the machine is shared; time given to other
 processes does not count), ``eval_S_wall_us`` the wall-clock equivalent.
@@ -186,6 +188,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["aggregation_us"], _ = _per_call_us(
         lambda: aggregate(skin, state.taxel_activation, pps.threshold), calls, 5)
     metrics["link_poses_us"], _ = _per_call_us(lambda: kin.poses(np.zeros(kin.nq)), calls, 5)
+    centre = stimuli[0].p_root
+    metrics["stimulus_build_us"], _ = _per_call_us(
+        lambda: Stimulus("partner/head", centre, 0.1, 0.5, False), calls, 5)
+    pressed = {"r_forearm_skin_0": 0.4, "r_forearm_skin_1": 0.7, "l_palm_2": 0.3}
+    metrics["tactile_points_us"], _ = _per_call_us(lambda: pps.tactile_points(T, pressed),
+                                                   calls, 5)
     # largest activation difference vs the loop, in percentage points of activation
     metrics["max_abs_error_vs_loop_pct"] = 100.0 * worst_error
     metrics["goal_eval_15_met_count"] = float(metrics["eval_15_us"] <= GOAL_EVAL_15_US)

@@ -23,7 +23,12 @@ from pps_bt.pps.receptive_field import ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
 from pps_bt.pps.stimulus import Stimulus
-from pps_bt.pps.tactile import DEFAULT_ADJACENCY_M, pressure_vector, super_contacts
+from pps_bt.pps.tactile import (
+    DEFAULT_ADJACENCY_M,
+    neighbour_lists,
+    pressure_vector,
+    super_contacts,
+)
 from pps_bt.robot import BodyPart, Side
 
 __all__ = ["PPSState", "PeripersonalSpace"]
@@ -117,8 +122,7 @@ class PeripersonalSpace:
         self._touch_threshold = float(touch_threshold)
         self._touch_full_scale = float(touch_full_scale)
         self._touch_adjacency_m = float(touch_adjacency_m)
-        self._neighbours = self.layout.neighbours(self.touch_adjacency_m)
-        self._neighbours.setflags(write=False)
+        self._neighbours = neighbour_lists(self.layout.neighbours(self.touch_adjacency_m))
         N = len(self.layout)
         self._taxel_range = np.arange(N)
         # Linear map from a stimulus's 19 coefficients (Stimulus.features[:19]) to the

@@ -11,15 +11,15 @@ representative taxels sit 18-19 mm from their nearest neighbours on the forearm 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from pps_bt.pps.errors import PPSValueError
-from pps_bt.pps.pps_point import PPSPoint
+from pps_bt.pps.pps_point import PPSPoint, trusted_point
 from pps_bt.pps.skin_state import SkinState
 
-__all__ = ["DEFAULT_ADJACENCY_M", "pressure_vector", "super_contacts"]
+__all__ = ["DEFAULT_ADJACENCY_M", "neighbour_lists", "pressure_vector", "super_contacts"]
 
 DEFAULT_ADJACENCY_M = 0.025
 
@@ -42,7 +42,10 @@ def pressure_vector(skin: SkinState, pressures: Mapping[str, float], full_scale:
         raise PPSValueError(f"full_scale must be a positive pressure, got {full_scale}")
     out = np.zeros(len(skin.layout))
     for name, value in pressures.items():
-        v = float(value)
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            v = math.nan
         if not math.isfinite(v) or v < 0.0:
             raise PPSValueError(
                 f"pressure of taxel {name!r} is {value}; it must be finite and >= 0"
@@ -51,14 +54,21 @@ def pressure_vector(skin: SkinState, pressures: Mapping[str, float], full_scale:
     return np.minimum(out, 1.0)
 
 
-def super_contacts(skin: SkinState, pressure: np.ndarray, neighbours: np.ndarray,
+def neighbour_lists(neighbours: np.ndarray) -> tuple[tuple[int, ...], ...]:
+    """Adjacency lists (taxel -> neighbour indices) of an (N, N) bool adjacency matrix."""
+    return tuple(tuple(np.flatnonzero(row).tolist()) for row in np.asarray(neighbours, dtype=bool))
+
+
+def super_contacts(skin: SkinState, pressure: np.ndarray,
+                   neighbours: np.ndarray | Sequence[Sequence[int]],
                    threshold: float = 0.0) -> tuple[PPSPoint, ...]:
     """Merge adjacent pressed taxels into tactile PPS points.
 
     Args:
         skin: posed skin.
         pressure: (N,) normalised pressure in [0, 1] (:func:`pressure_vector`).
-        neighbours: (N, N) bool adjacency (:meth:`SkinLayout.neighbours`).
+        neighbours: (N, N) bool adjacency (:meth:`SkinLayout.neighbours`) or its
+            :func:`neighbour_lists`.
         threshold: a taxel is pressed when its pressure exceeds this.
 
     Returns:
@@ -66,31 +76,40 @@ def super_contacts(skin: SkinState, pressure: np.ndarray, neighbours: np.ndarray
         by the group's first taxel.
     """
     layout = skin.layout
-    pressed = pressure > threshold
-    label = np.full(len(layout), -1)
+    adjacency = neighbour_lists(neighbours) if isinstance(neighbours, np.ndarray) else neighbours
+    values = np.asarray(pressure, dtype=float).tolist()
+    pressed = {i for i, v in enumerate(values) if v > threshold}
     groups: list[list[int]] = []
-    for seed in np.flatnonzero(pressed):
-        if label[seed] >= 0:
+    seen: set[int] = set()
+    for seed in sorted(pressed):
+        if seed in seen:
             continue
-        label[seed] = len(groups)
-        members, frontier = [int(seed)], [int(seed)]
+        seen.add(seed)
+        members, frontier = [seed], [seed]
         while frontier:
-            i = frontier.pop()
-            for j in np.flatnonzero(neighbours[i] & pressed & (label < 0)):
-                label[j] = label[seed]
-                members.append(int(j))
-                frontier.append(int(j))
+            for j in adjacency[frontier.pop()]:
+                if j in pressed and j not in seen:
+                    seen.add(j)
+                    members.append(j)
+                    frontier.append(j)
         groups.append(sorted(members))
+    part_index = layout.part_index.tolist()
     out = []
-    for members in sorted(groups, key=lambda m: (layout.part_index[m[0]], m[0])):
-        idx = np.array(members)
-        w = pressure[idx]
-        p = (w @ skin.p_root[idx]) / w.sum()
-        n = w @ skin.n_root[idx]
-        norm = float(np.linalg.norm(n))
-        n = n / norm if norm > 1e-9 else skin.n_root[idx[w.argmax()]]
-        part_i = int(layout.part_index[idx[0]])
+    for members in sorted(groups, key=lambda m: (part_index[m[0]], m[0])):
+        rows = skin.features[members].tolist()  # [p, n, ...] per member
+        w = [values[i] for i in members]
+        total = sum(w)
+        p = np.array([sum(wi * r[k] for wi, r in zip(w, rows, strict=True)) / total
+                      for k in range(3)])
+        n_sum = [sum(wi * r[k] for wi, r in zip(w, rows, strict=True)) for k in range(3, 6)]
+        norm = math.sqrt(sum(x * x for x in n_sum))
+        if norm > 1e-9:
+            n = np.array([x / norm for x in n_sum])
+        else:
+            n = np.array(rows[max(range(len(w)), key=w.__getitem__)][3:6])
+        p.setflags(write=False)
+        n.setflags(write=False)
+        part_i = part_index[members[0]]
         side, part = layout.parts[part_i]
-        out.append(PPSPoint(side, part, layout.part_links[part_i], p, n, float(w.max()), True))
+        out.append(trusted_point(side, part, layout.part_links[part_i], p, n, max(w), True))
     return tuple(out)
-

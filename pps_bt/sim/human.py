@@ -321,15 +321,15 @@ class Human:
     def segment_targets(self, pose: HumanPose, floor_z: float) -> tuple[np.ndarray, np.ndarray]:
         """Mocap positions (n, 3) and quaternions (n, 4) of the segments for a pose."""
         seg = solve_pose(self._body, pose, floor_z)
-        # Capsules run from the body origin along +z; hands point along their forearm.
+        # Capsules run from the body origin along +z. Head and hands stay level: the hands
+        # are flattened ellipsoids, palm up, so that a held object sits on the palm.
         pos = np.array([seg[name][0] for name in SEGMENTS])
-        axis_of = {"right_hand": "right_forearm", "left_hand": "left_forearm"}
         dirs = np.empty((len(SEGMENTS), 3))
         for i, name in enumerate(SEGMENTS):
-            if name == "head":
+            if name in ("head", "right_hand", "left_hand"):
                 dirs[i] = (0.0, 0.0, 1.0)
             else:
-                p0, p1 = seg[axis_of.get(name, name)]
+                p0, p1 = seg[name]
                 dirs[i] = p1 - p0
         return pos, _quats_z_to(dirs)
 

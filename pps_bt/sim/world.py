@@ -37,7 +37,7 @@ from pps_bt.sim.arena import (
 from pps_bt.sim.clock import MultiRateClock
 from pps_bt.sim.errors import UnknownNameError, UnknownPropError
 from pps_bt.sim.hand import FINGERS
-from pps_bt.sim.human import SEGMENTS, Human, HumanBody
+from pps_bt.sim.human import PART_RADII, SEGMENTS, Human, HumanBody
 from pps_bt.sim.icub import ICub
 from pps_bt.sim.partner import Partner
 from pps_bt.sim.props import PROPS, build_prop, prop_spec
@@ -289,8 +289,9 @@ class World:
     def _place_in_partner_hand(self, prop: str, side: Literal["right", "left"]) -> None:
         hand = self.data.mocap_pos[self._mocap][SEGMENTS.index(f"{side}_hand")]
         spec = prop_spec(prop)
-        # The object sits on top of the palm, so the partner's fingers do not hide it.
-        self.set_prop_pose(prop, hand + np.array([0.0, 0.0, 0.035 + spec.dimensions[2] / 2]))
+        # The object sits upright on the (level, palm-up) hand.
+        lift = PART_RADII["hand"] * 0.7 + spec.dimensions[2] / 2 + 0.002
+        self.set_prop_pose(prop, hand + np.array([0.0, 0.0, lift]))
         mujoco.mj_kinematics(self.model, self.data)
         self._grab(prop, side)
 

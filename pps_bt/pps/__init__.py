@@ -39,7 +39,12 @@ from pps_bt.pps.receptive_field import UNIFORM_NEGATIVE, UNIFORM_POSITIVE, Recep
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
 from pps_bt.pps.stimulus import Stimulus
-from pps_bt.pps.tactile import DEFAULT_ADJACENCY_M, pressure_vector, super_contacts
+from pps_bt.pps.tactile import (
+    DEFAULT_ADJACENCY_M,
+    neighbour_lists,
+    pressure_vector,
+    super_contacts,
+)
 
 __all__ = [
     "BODY_PART_RADII_M",
@@ -69,6 +74,7 @@ __all__ = [
     "link_poses",
     "modulate",
     "modulation_gain",
+    "neighbour_lists",
     "object_radius",
     "pose_skin",
     "pressure_vector",

@@ -4,8 +4,10 @@ Each period the evaluator poses the 58 taxels from the link poses, measures ever
 in every taxel's receptive field, modulates by valence (Eq. 4.2), keeps for each taxel its
 most activating stimulus, and aggregates the taxels of each body part into a
 :class:`PPSPoint` (Eq. 3.3). Everything over taxel × stimulus pairs is a handful of array
-operations: positions enter through matrix products (``z = n·c - n·p``,
-``|c - p|² = |c|² - 2 p·c + |p|²``), the Parzen window through a precomputed table.
+operations: each stimulus's squared RF distance and height over each taxel are linear in
+per-taxel features (:class:`SkinState`) with per-stimulus coefficients
+(:attr:`Stimulus.features`), so one matrix product yields them (see
+:meth:`PeripersonalSpace._pairs`); the Parzen window is a precomputed table.
 """
 
 from __future__ import annotations

@@ -30,7 +30,6 @@ def _block_mask(n_links: int) -> tuple[np.ndarray, np.ndarray]:
     return np.kron(np.eye(n_links), np.ones((3, 3))), np.eye(3 * n_links)
 
 
-
 def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.ndarray:
     """(L, 4, 4) array of the poses of ``links``, validated.
 

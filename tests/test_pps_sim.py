@@ -1,0 +1,68 @@
+"""PPS on the simulated world: the sim's link poses, skin pressures and partner feed it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pps_bt.pps import LinkKinematics, PeripersonalSpace, Stimulus
+
+
+@pytest.fixture(scope="module")
+def world():
+    from pps_bt.sim.world import World
+
+    w = World()
+    w.reset(seed=0)
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope="module")
+def pps() -> PeripersonalSpace:
+    return PeripersonalSpace()
+
+
+def test_same_taxels_and_link_frames_as_pinocchio(world, pps):
+    assert set(world.taxel_names) == set(pps.layout.names)
+    kin = LinkKinematics()
+    q = {name: float(world.qpos([name])[0]) for name in kin.joint_names if "hip" not in name
+         and "knee" not in name and "ankle" not in name}
+    expected = kin.poses(q)
+    got = world.link_poses()
+    for link, T in expected.items():
+        np.testing.assert_allclose(got[link], T, atol=1e-5)  # 10 µm, sim float noise
+
+
+def test_probe_press_gives_one_tactile_point_there(world, pps):
+    skin = pps.pose(world.link_poses())
+    i = pps.layout.index("r_forearm_skin_7")
+    world.set_probe(skin.p_root[i] + 0.003 * skin.n_root[i])  # 1 cm probe, 2 mm into the skin
+    for _ in range(3):
+        world.step()
+    pressures = world.taxel_pressures()
+    points = pps.tactile_points(world.link_poses(), pressures)
+    assert len(points) == 1
+    (pt,) = points
+    assert (pt.side, pt.part, pt.link, pt.tactile) == ("right", "forearm", "r_forearm", True)
+    assert np.linalg.norm(pt.p_root - skin.p_root[i]) < 0.025
+    assert pt.activation == pytest.approx(max(pressures.values()))
+    # the same probe, seen, threatens the same body part
+    probe = Stimulus("probe", skin.p_root[i] + 0.003 * skin.n_root[i], 0.005, 0.0, False)
+    state = pps.evaluate(world.link_poses(), [probe])
+    assert state.point("right", "forearm") is not None
+    world.set_probe(None)
+    for _ in range(3):
+        world.step()
+    assert pps.tactile_points(world.link_poses(), world.taxel_pressures()) == ()
+
+
+def test_partner_parts_as_stimuli(world, pps):
+    parts = world.human.parts()
+    stimuli = [Stimulus(f"partner/{name}", c, r, 0.0, False) for name, (c, r) in parts.items()]
+    state = pps.evaluate(world.link_poses(), stimuli)
+    assert state.taxel_activation.shape == (58,)
+    assert len(state.stimulus_names) == len(parts)
+    # every taxel reports the activation of its best stimulus
+    pairs = pps.pair_activations(state.skin, stimuli)
+    np.testing.assert_allclose(state.taxel_activation, pairs.max(axis=1))

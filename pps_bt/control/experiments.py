@@ -151,7 +151,8 @@ def _surface_distance(points: np.ndarray, centre: np.ndarray, radius: float) -> 
     return float(np.min(np.linalg.norm(points - centre, axis=1)) - radius)
 
 
-def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False) -> EpisodeLog:
+def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False,
+                avoidance: bool = True, avoidance_speed: float | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -159,6 +160,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         seed: seeds the partner's motion jitter.
         world: the simulated world (built once, reused across runs).
         with_torso: control 10 DoF instead of 7.
+        avoidance: pass the PPS and tactile points to the controller; False gives the
+            no-avoidance baseline (same partner motions, points only logged).
+        avoidance_speed: :math:`V_C` [rad/s]; None: the published 50 deg/s.
 
     Returns:
         The run's time series.
@@ -171,7 +175,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     rng = np.random.default_rng(seed)
     world.reset(seed)
     names = world.servoed_joints
-    ctrl = ReactiveController(ControllerConfig(with_torso=with_torso))
+    extra = {} if avoidance_speed is None else {"avoidance_speed": avoidance_speed}
+    ctrl = ReactiveController(ControllerConfig(with_torso=with_torso, **extra))
     q = dict(zip(names, world.qpos(names).tolist(), strict=True))
     ctrl.reset(q)
     p_hand = ctrl.hand_position()
@@ -210,7 +215,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         points = [p for p in state.points if p.side == "right"]
         touch = [p for p in pps.tactile_points(poses, world.taxel_pressures()) if p.side == "right"]
         sample = target.sample(t)
-        cmd = ctrl.step(q, sample, points + touch)
+        cmd = ctrl.step(q, sample, points + touch if avoidance else [])
         world.set_position_targets(cmd.position_targets())
         # logging (Fig. 3.8 quantities) on the state the controller saw
         skin = np.array([poses[tx.link][:3, :3] @ tx.p_link + poses[tx.link][:3, 3]
@@ -312,8 +317,12 @@ def plot_episode(log: EpisodeLog, path: Path, title: str) -> None:
 
 
 def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
-                   with_torso: bool = False) -> dict[str, Any]:
+                   with_torso: bool = False, avoidance: bool = True,
+                   avoidance_speed: float | None = None) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
+
+    ``avoidance`` and ``avoidance_speed`` as for :func:`run_episode` (baselines and
+    sensitivity); the file names get ``-no-avoidance`` / ``-vc{deg/s}`` suffixes then.
 
     Writes ``{name}.json`` (per-run figures and their aggregate) and ``{name}.png`` (the
     first run in the layout of Fig. 3.8) into ``out_dir``.
@@ -333,8 +342,10 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     world = World(WorldConfig(seed=seed, eyes=False, props=()))
     per_run = []
     ctrl_limits = None
+    stem = name + ("" if avoidance else "-no-avoidance") + (
+        "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}")
     for k in range(runs):
-        log = run_episode(scenario, seed + k, world, with_torso)
+        log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed)
         if ctrl_limits is None:
             from pps_bt.control.controller import ControllerConfig, ReactiveController
 
@@ -345,7 +356,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
         figures["seed"] = seed + k
         per_run.append(figures)
         if k == 0:
-            plot_episode(log, out / f"{name}.png", f"{name} ({scenario.section}), seed {seed}")
+            plot_episode(log, out / f"{stem}.png", f"{stem} ({scenario.section}), seed {seed}")
     keys = [k for k in per_run[0] if k != "seed"]
     aggregate = {}
     for key in keys:
@@ -358,7 +369,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     aggregate["head_clearance_below_15cm_runs"] = int(sum(
         r["head_clearance_min_m"] < 0.15 for r in per_run))
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
-               "with_torso": with_torso, "scenario": asdict(scenario), "aggregate": aggregate,
-               "per_run": per_run}
-    (out / f"{name}.json").write_text(json.dumps(summary, indent=2))
+               "with_torso": with_torso, "avoidance": avoidance,
+               "avoidance_speed_rad_s": avoidance_speed, "scenario": asdict(scenario),
+               "aggregate": aggregate, "per_run": per_run}
+    (out / f"{stem}.json").write_text(json.dumps(summary, indent=2))
     return summary

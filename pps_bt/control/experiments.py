@@ -24,6 +24,7 @@ of the arm and its link origins) to the surface of the partner's part sphere.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -175,8 +176,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     rng = np.random.default_rng(seed)
     world.reset(seed)
     names = world.servoed_joints
-    extra = {} if avoidance_speed is None else {"avoidance_speed": avoidance_speed}
-    ctrl = ReactiveController(ControllerConfig(with_torso=with_torso, **extra))
+    config = ControllerConfig(with_torso=with_torso)
+    if avoidance_speed is not None:
+        config = dataclasses.replace(config, avoidance_speed=avoidance_speed)
+    ctrl = ReactiveController(config)
     q = dict(zip(names, world.qpos(names).tolist(), strict=True))
     ctrl.reset(q)
     p_hand = ctrl.hand_position()

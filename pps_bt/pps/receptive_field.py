@@ -23,6 +23,7 @@ histogram is then (distance bins, time bins) and the Parzen window a product of 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Sequence
@@ -172,8 +173,12 @@ class ReceptiveField:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
+    @functools.cache
     def uniform(cls) -> ReceptiveField:
-        """The hand-designed uniform field of thesis §3.2.3 (the default of the package)."""
+        """The hand-designed uniform field of thesis §3.2.3 (the default of the package).
+
+        Built once (its tables take a few milliseconds) and shared: fields are immutable.
+        """
         return cls(np.array(UNIFORM_POSITIVE), np.array(UNIFORM_NEGATIVE))
 
     # ------------------------------------------------------------------ geometry

@@ -12,9 +12,10 @@ per-taxel features (:class:`SkinState`) with per-stimulus coefficients
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,18 +43,31 @@ class PPSState:
 
     Attributes:
         skin: the posed taxels (positions, normals, robot root frame).
-        taxel_activation: (N,) modulated activation of each taxel in [0, 1] (N = 58).
-        taxel_stimulus: (N,) index into ``stimulus_names`` of each taxel's most activating
-            stimulus, -1 where no stimulus activates it.
+        taxel_activation: (N,) modulated activation of each taxel in [0, 1] (N = 58): that
+            of its most activating stimulus.
+        pair_activation: (S, N) modulated activation of each taxel by each stimulus,
+            before clipping to 1 (stimulus-major, as computed).
         stimulus_names: names of the stimuli evaluated, in the order given.
         points: one :class:`PPSPoint` per body part with a taxel above the threshold.
     """
 
     skin: SkinState
     taxel_activation: np.ndarray
-    taxel_stimulus: np.ndarray
+    pair_activation: np.ndarray = field(repr=False)
     stimulus_names: tuple[str, ...]
     points: tuple[PPSPoint, ...]
+
+    @functools.cached_property
+    def taxel_stimulus(self) -> np.ndarray:
+        """(N,) index into ``stimulus_names`` of each taxel's most activating stimulus, -1
+        where no stimulus activates it."""
+        if self.pair_activation.shape[0] == 0:
+            best = np.full(self.taxel_activation.shape, -1)
+        else:
+            best = self.pair_activation.argmax(axis=0)
+            best[self.taxel_activation <= 0.0] = -1
+        best.setflags(write=False)
+        return best
 
     def point(self, side: Side, part: BodyPart) -> PPSPoint | None:
         """The aggregated point of one body part, ``None`` if it is below threshold."""
@@ -125,8 +139,6 @@ class PeripersonalSpace:
         self._touch_full_scale = float(touch_full_scale)
         self._touch_adjacency_m = float(touch_adjacency_m)
         self._neighbours = neighbour_lists(self.layout.neighbours(self.touch_adjacency_m))
-        N = len(self.layout)
-        self._taxel_range = np.arange(N)
         # Linear map from a stimulus's 19 coefficients (Stimulus.features[:19]) to the
         # (3, 9) coefficients of [squared distance, height, sector term], in table units.
         scale = self.rf.table_scale
@@ -256,19 +268,15 @@ class PeripersonalSpace:
         if not stimuli:
             zeros = np.zeros(len(self.layout))
             zeros.setflags(write=False)
-            none = np.full(len(self.layout), -1)
-            none.setflags(write=False)
-            return PPSState(skin, zeros, none, (), ())
+            return PPSState(skin, zeros, np.zeros((0, len(self.layout))), (), ())
         rows = _stimulus_rows(stimuli)
         names = tuple(s.name for s in stimuli)
         a = self._pairs(skin, stimuli, rows)
-        best = a.argmax(axis=0)
-        taxel_a = a[best, self._taxel_range]
+        taxel_a = a.max(axis=0)
         np.minimum(taxel_a, 1.0, out=taxel_a)
-        best[taxel_a <= 0.0] = -1
         taxel_a.setflags(write=False)
-        best.setflags(write=False)
-        return PPSState(skin, taxel_a, best, names, aggregate(skin, taxel_a, self.threshold))
+        a.setflags(write=False)
+        return PPSState(skin, taxel_a, a, names, aggregate(skin, taxel_a, self.threshold))
 
     # ------------------------------------------------------------------ touch
     def tactile_points(self, T_root_link: Mapping[str, np.ndarray],

@@ -290,3 +290,11 @@ def test_time_to_contact_input(poses):
     assert a[0] > a[1] + 0.1  # 0.15 s to contact vs never
     assert a[2] == pytest.approx(float(rf.activation(0.15)), abs=1e-4)
     assert float(rf.activation(0.15, 0.15)) == pytest.approx(a[0], abs=2e-3)
+
+
+def test_points_compare_by_value():
+    n = np.array([0.0, 0.0, 1.0])
+    a = PPSPoint("right", "hand", "r_hand", np.zeros(3), n, 0.5, False)
+    assert a == PPSPoint("right", "hand", "r_hand", np.zeros(3), n.copy(), 0.5, False)
+    assert a != PPSPoint("right", "hand", "r_hand", np.zeros(3), n, 0.5, True)
+    assert len({a, a}) == 1

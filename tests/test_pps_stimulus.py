@@ -80,3 +80,10 @@ def test_modulation_rejects_bad_valence():
         modulation_gain(2.0, False)
     with pytest.raises(StimulusError):
         modulate(0.5, np.nan)
+
+
+def test_stimuli_compare_by_value():
+    assert make() == make() and hash(make()) == hash(make())
+    assert make(valence=0.5) != make()
+    assert make(v_root=(0, 0, 1.0)) != make()
+    assert len({make(), make(), make(name="other")}) == 2

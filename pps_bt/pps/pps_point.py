@@ -25,7 +25,7 @@ class PPSPointError(PPSError, ValueError):
     """A PPS point was built with a bad side, part, position, normal or activation."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PPSPoint:
     """A threatened point of one body part.
 
@@ -75,6 +75,18 @@ class PPSPoint:
         object.__setattr__(self, "n_root", n)
         object.__setattr__(self, "activation", a)
         object.__setattr__(self, "tactile", bool(self.tactile))
+
+    def _key(self) -> tuple[object, ...]:
+        return (self.side, self.part, self.link, tuple(self.p_root.tolist()),
+                tuple(self.n_root.tolist()), self.activation, self.tactile)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, PPSPoint):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
 
 def trusted_point(side: Side, part: BodyPart, link: str, p_root: np.ndarray, n_root: np.ndarray,

@@ -35,7 +35,7 @@ def _vector3(name: str, label: str, value: Any) -> tuple[np.ndarray, list[float]
     return v, xs
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Stimulus:
     """One sphere the robot sees, as the receptive fields read it.
 
@@ -113,3 +113,15 @@ class Stimulus:
         row.setflags(write=False)
         object.__setattr__(self, "features", row)
 
+    def _key(self) -> tuple[object, ...]:
+        v = None if self.v_root is None else tuple(self.v_root.tolist())
+        return (self.name, tuple(self.p_root.tolist()), self.radius, self.valence,
+                self.contactable, v)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Stimulus):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())

@@ -9,8 +9,8 @@ as weights and the part's activation is their maximum:
     n_C = \frac{\sum_i a_i n_i}{\lVert \sum_i a_i n_i \rVert}, \quad
     a_{PPS} = \max_i a_i .
 
-(The thesis prints the means with a factor 1/k; normalising by the summed activation is
-what keeps P_C on the skin, as the robotology implementation does.) Should the weighted
+(The thesis prints the means with a factor 1/k; DESIGN.md §3 asks for activation-weighted
+means, which keep P_C on the skin whatever the activations' size.) Should the weighted
 normals cancel (threats from opposite sides of a forearm), n_C falls back to the normal
 of the most active taxel.
 """

@@ -17,7 +17,7 @@ It reads as the probability that the stimulus will touch this taxel.
 The default is the hand-designed uniform ("perfect") histogram of the thesis; a learned
 one can be saved and loaded (:meth:`ReceptiveField.save`, :meth:`ReceptiveField.load`)
 or grown from events (:meth:`ReceptiveField.with_samples`). A field may carry a second
-input, the time to contact [s], as in the 2D taxel representation of Roncone et al.: the
+input, the time to contact [s] (DESIGN.md §3: "an optional second input dimension"): the
 histogram is then (distance bins, time bins) and the Parzen window a product of Gaussians.
 """
 
@@ -42,7 +42,7 @@ __all__ = [
     "ReceptiveField",
 ]
 
-# The "perfect" histogram of the thesis (robotology/peripersonal-space, taxelPWE defaults):
+# The "perfect" histogram of the thesis (robotology/peripersonal-space defaults, DESIGN.md §3):
 # positive counts per 2.5 cm bin from -5 cm to +45 cm, 100 negative counts in every bin.
 UNIFORM_POSITIVE: tuple[float, ...] = (
     480, 555, 480, 160, 80, 60, 50, 40, 35, 25, 15, 10, 6, 3, 1, 0, 0, 0, 0, 0,

@@ -9,7 +9,6 @@ joint positions), or straight from the simulator: the MuJoCo body frames of
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -22,12 +21,7 @@ from pps_bt.pps.skin_layout import SkinLayout
 __all__ = ["SkinState", "pose_skin", "stack_link_poses"]
 
 _ORTHO_TOL = 1e-6
-
-
-@functools.cache
-def _block_mask(n_links: int) -> tuple[np.ndarray, np.ndarray]:
-    """(3L, 3L) mask of the diagonal 3x3 blocks and the (3L, 3L) identity."""
-    return np.kron(np.eye(n_links), np.ones((3, 3))), np.eye(3 * n_links)
+_EYE = np.eye(3)
 
 
 def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.ndarray:
@@ -57,10 +51,8 @@ def _stack(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.
         raise LinkPoseError(f"link poses must be (4, 4) arrays: {exc}") from exc
     if T.shape != (len(links), 4, 4):
         raise LinkPoseError(f"link poses must be (4, 4) arrays, got stacked shape {T.shape}")
-    # R R^T for all links at once: the diagonal 3x3 blocks of A A^T, A the stacked rows
-    A = T[:, :3, :3].reshape(-1, 3)
-    blocks, eye = _block_mask(T.shape[0])
-    err = ((A @ A.T) * blocks - eye).ravel()
+    R = T[:, :3, :3]
+    err = (R @ R.transpose(0, 2, 1) - _EYE).ravel()
     if not float(err @ err) <= _ORTHO_TOL**2:  # also False for NaN
         raise _pose_error(T, links)
     return T
@@ -135,10 +127,10 @@ def pose_skin(T_root_link: Mapping[str, np.ndarray], layout: SkinLayout | None =
     """
     layout = layout or SkinLayout.default()
     T = _stack(T_root_link, layout.links)
-    T3 = T[:, :3, :]
-    L = T3.shape[0]
-    # t^T [R | t] = [(R^T t)^T, |t|^2] per link
-    v = np.concatenate([T3.reshape(L, 12), (T3[:, None, :, 3] @ T3).reshape(L, 4)], axis=1)
+    L = T.shape[0]
+    # per link [T (16, row-major), R^T t, |t|²]; t^T [R | t] = [(R^T t)^T, |t|²]
+    v = np.concatenate([T.reshape(L, 16), (T[:, None, :3, 3] @ T[:, :3, :]).reshape(L, 4)],
+                       axis=1)
     features = layout.pose_rows @ (v @ _POSE_MAP).reshape(-1, 9)
     features += layout.pose_const
     if not math.isfinite(float(features.sum())):  # a NaN or inf translation
@@ -152,19 +144,19 @@ def pose_skin(T_root_link: Mapping[str, np.ndarray], layout: SkinLayout | None =
 
 
 def _pose_map() -> np.ndarray:
-    """(16, 63) linear map from ``[T[:3, :] (12, row-major), R^T t (3), |t|² (1)]`` of a link
-    to its (7, 9) block of :func:`pose_skin`'s product (rows ``[p_l, 1, n_l]``, columns
-    ``[p, n, |p|² - |p_l|², n·p - n_l·p_l, 1]``)."""
-    m = np.zeros((16, 7, 9))
+    """(20, 63) linear map from ``[T (16, row-major), R^T t (3), |t|² (1)]`` of a link to
+    its (7, 9) block of :func:`pose_skin`'s product (rows ``[p_l, 1, n_l]``, columns
+    ``[p, n, |p|² - |p_l|², n·p - n_l·p_l, 1]``); T's last row is not used."""
+    m = np.zeros((20, 7, 9))
     for i in range(3):
         for j in range(3):
             m[4 * i + j, j, i] = 1.0  # p_i += R_ij p_l,j
             m[4 * i + j, 4 + j, 3 + i] = 1.0  # n_i += R_ij n_l,j
         m[4 * i + 3, 3, i] = 1.0  # p_i += t_i
-        m[12 + i, i, 6] = 2.0  # |p|² += 2 p_l·R^T t
-        m[12 + i, 4 + i, 7] = 1.0  # n·p += n_l·R^T t
-    m[15, 3, 6] = 1.0  # |p|² += |t|²
-    return m.reshape(16, 63)
+        m[16 + i, i, 6] = 2.0  # |p|² += 2 p_l·R^T t
+        m[16 + i, 4 + i, 7] = 1.0  # n·p += n_l·R^T t
+    m[19, 3, 6] = 1.0  # |p|² += |t|²
+    return m.reshape(20, 63)
 
 
 _POSE_MAP = _pose_map()

@@ -217,7 +217,8 @@ def solve_pose(
             swing = 0.25 * np.sin(phase + (np.pi if side == "left" else 0.0))
             hang = _unit(-trunk_dir + 0.12 * sign * side_axis + swing * fwd)
             elbow = shoulder + a * hang
-            hand = elbow + b * _unit(hang + 0.25 * fwd)
+            # Seated, the forearms rest forward on the lap instead of hanging.
+            hand = elbow + b * _unit(hang + (0.25 + 1.6 * s_seat) * fwd)
         else:
             target = np.asarray(target, dtype=float)
             d_vec = target - shoulder

@@ -165,6 +165,10 @@ def test_learning_raises_activation_where_touches_happen(rf):
     # more negatives at the skin lower the skin bin's weight relative to the others
     assert misses.negative[2] == rf.negative[2] + 500
     assert float(misses.parzen(0.0)) < float(rf.parzen(0.0))
+    with pytest.raises(ReceptiveFieldError):
+        rf.with_samples([0.1], [True], ttc_s=[1.0])
+    with pytest.raises(ReceptiveFieldError):
+        rf.with_samples([0.1, 0.2], [True])
 
 
 def test_time_to_contact_field():

@@ -428,6 +428,10 @@ class ReceptiveField:
             np.add.at(pos, (i[hit[keep]], j[hit[keep]]), 1.0)
             np.add.at(neg, (i[~hit[keep]], j[~hit[keep]]), 1.0)
         else:
+            if ttc_s is not None:
+                raise ReceptiveFieldError(
+                    "this receptive field has no time-to-contact dimension: pass ttc_s=None"
+                )
             np.add.at(pos, i[hit[keep]], 1.0)
             np.add.at(neg, i[~hit[keep]], 1.0)
         return ReceptiveField(pos, neg, self.distance_range_m, self.half_angle_rad,

@@ -189,3 +189,10 @@ def test_time_to_contact_field():
     assert never == pytest.approx(float(field.activation(0.15, 3.0)))
     with pytest.raises(ReceptiveFieldError):
         field.activation(0.1, np.nan)
+    # learning in 2D: misses late in time lower the late response, not the early one
+    learned = field.with_samples(np.full(400, 0.15), np.zeros(400, dtype=bool), np.full(400, 2.8))
+    assert float(learned.parzen(0.15, 2.8)) < 0.9 * float(field.parzen(0.15, 2.8))
+    assert float(learned.parzen(0.15, 0.2)) == pytest.approx(float(field.parzen(0.15, 0.2)))
+    assert learned.negative[:, -1].sum() == field.negative[:, -1].sum() + 400
+    with pytest.raises(ReceptiveFieldError, match="ttc_s"):
+        field.with_samples([0.1], [True])

@@ -109,12 +109,22 @@ class EpisodeLog:
     tactile_points: list[int] = field(default_factory=list)
 
 
-def _partner_script(scenario: Scenario, p_hand: np.ndarray, rng: np.random.Generator) -> list[Any]:
+def _partner_script(scenario: Scenario, p_hand: np.ndarray, n_palm: np.ndarray,
+                    rng: np.random.Generator) -> list[Any]:
+    """The partner's motions: left hand toward the robot's hand, then the head leans in.
+
+    Both come from where the robot's skin can see them: the hand from in front and
+    inside, the head from the palm side (along the palm normal, tilted up), because the
+    receptive fields cover the palm and the forearm's circumference, not the fingertips.
+    The head's goal puts its surface 14 cm from the hand point: the arm must retreat to
+    keep 15 cm.
+    """
     from pps_bt.sim import motion
 
     t0 = 8.0 if scenario.target == "circle" else 2.0
     hand_goal = p_hand + 0.08 * IN_FRONT_INSIDE
-    head_goal = p_hand + 0.20 * IN_FRONT_INSIDE + np.array([0.0, 0.0, 0.08])
+    up = n_palm + np.array([0.0, 0.0, 0.3])
+    head_goal = p_hand + 0.24 * up / np.linalg.norm(up)
     plan = [
         motion.move_hand("left", hand_goal, speed=0.25, start=t0),
         motion.rest_hand("left", speed=0.3, start=t0 + 5.0),
@@ -190,7 +200,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     if scenario.probe:
         probe = _probe_path(scenario, world)
     else:
-        world.human.play(_partner_script(scenario, p_hand, rng))
+        world.human.play(_partner_script(scenario, p_hand, R_hand[:, 2], rng))
     pps = PeripersonalSpace()
     arm_taxels = taxels("right", "hand") + taxels("right", "forearm")
     arm_links = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_elbow_1", "r_forearm",

@@ -19,6 +19,7 @@ from pps_bt.knowledge import (
     Event,
     HistoryDisabledError,
     ImmutablePropertyError,
+    KnowledgeError,
     Object,
     PropertyTypeError,
     Relation,
@@ -267,6 +268,8 @@ def test_subscribers_may_write_and_a_failing_one_does_not_stop_others(opc: OPC) 
     opc.subscribe(reactor)
     opc.add(Object(name="duck"))
     assert seen == [("added", "duck"), ("added", "duck on table1")]
+    with pytest.raises(KnowledgeError, match="not callable"):
+        opc.subscribe(3)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(

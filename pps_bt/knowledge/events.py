@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from pps_bt.knowledge.entities import Entity, Stamp
+from pps_bt.knowledge.errors import KnowledgeError
 
 __all__ = ["EventType", "Event", "EventBus", "Subscriber"]
 
@@ -84,8 +85,6 @@ class EventBus:
     def subscribe(self, callback: Subscriber) -> Callable[[], None]:
         """Register ``callback``; returns a function that unregisters it."""
         if not callable(callback):
-            from pps_bt.knowledge.errors import KnowledgeError
-
             raise KnowledgeError(f"subscriber {callback!r} is not callable; pass f(event) -> None")
         with self._edit:
             self._subscribers = (*self._subscribers, callback)

@@ -131,13 +131,13 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             [],
         )
         for scene, prop in zip(scenes[:n_cspace], results[:n_cspace], strict=True):
-            r = cs.plan(scene, time_limit_s=cspace_limit_s)
-            c_times.append(r.plan_time_s)
+            c = cs.plan(scene, time_limit_s=cspace_limit_s)
+            c_times.append(c.plan_time_s)
             p_times.append(prop.plan_time_s)
-            if r.success:
-                solved_times.append(r.plan_time_s)
-                c_hand.append(r.cost_hand_m)
-                c_elbow.append(r.cost_elbow_m)
+            if c.success:
+                solved_times.append(c.plan_time_s)
+                c_hand.append(c.cost_hand_m)
+                c_elbow.append(c.cost_elbow_m)
                 if prop.success:
                     p_hand.append(prop.cost_hand_m)
                     p_elbow.append(prop.cost_elbow_m)
@@ -149,7 +149,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         if p_hand:
             metrics[f"proposed_cost_hand_on_{name}_solved_m"] = float(np.mean(p_hand))
             metrics[f"proposed_cost_elbow_on_{name}_solved_m"] = float(np.mean(p_elbow))
-        metrics[f"speedup_vs_{name}_x"] = float(np.mean(c_times) / max(np.mean(p_times), 1e-9))
+        metrics[f"speedup_vs_{name}_x"] = float(np.mean(c_times)) / max(
+            float(np.mean(p_times)), 1e-9
+        )
 
     # -- timeout sweep on one fixed scene (§5.3.2)
     sweep_scene = scenes[_sweep_scene_index(results)]

@@ -269,7 +269,7 @@ class CSpacePlanner:
             )
 
     def _ik_goals(
-        self, scene: Scene, q0: FloatArray, boxes: list[tuple[float, ...]]
+        self, scene: Scene, q0: FloatArray, boxes: Sequence[tuple[float, ...]]
     ) -> list[FloatArray]:
         target = np.asarray(scene.goal.centre_m)
         goals: list[FloatArray] = []
@@ -287,7 +287,7 @@ class CSpacePlanner:
         self,
         q0: FloatArray,
         goals: list[FloatArray],
-        boxes: list[tuple[float, ...]],
+        boxes: Sequence[tuple[float, ...]],
         time_left_s: float,
         t0: float,
         ik_time: float,

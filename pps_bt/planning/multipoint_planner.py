@@ -187,7 +187,6 @@ class MultiPointPlanner:
             min_refine_s=config.min_refine_s,
         )
         self._directions = _sphere_directions(400)
-        self._shoulder: FloatArray | None = None
         self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ entry points
@@ -263,7 +262,7 @@ class MultiPointPlanner:
                 )
             start[name] = (float(v[0]), float(v[1]), float(v[2]))
         shoulder = start_m.get("shoulder")
-        self._shoulder = None if shoulder is None else np.asarray(shoulder, dtype=float).reshape(3)
+        p_shoulder = None if shoulder is None else np.asarray(shoulder, dtype=float).reshape(3)
         pair = scene.overlapping_pair()
         if pair is not None:
             return fail(
@@ -335,11 +334,13 @@ class MultiPointPlanner:
                     replans += 1
                     continue
                 return fail(ee.status, reason, replans, calls)
-            waypoints = [tuple(map(float, w)) for w in ee.path.points_m]
+            waypoints: list[P3] = [
+                (float(w[0]), float(w[1]), float(w[2])) for w in ee.path.points_m
+            ]
             dilated = self._dilate(scene, waypoints, start["mp"])
             for _ in range(cfg.mp_attempts):
                 hand, mp, why, n = self._plan_mp(
-                    waypoints, start["mp"], dilated, boxes, deadline, explore=attempts
+                    waypoints, start["mp"], dilated, boxes, deadline, attempts, p_shoulder
                 )
                 attempts += 1
                 calls += n
@@ -392,6 +393,7 @@ class MultiPointPlanner:
         margin_boxes: tuple[AABB, ...],
         deadline: float,
         explore: int = 0,
+        p_shoulder: FloatArray | None = None,
     ) -> tuple[FloatArray | None, FloatArray | None, str, int]:
         """Local MP plans for every EE segment, with PAD-VIAPOINT; returns (hand, mp, why, calls).
 
@@ -407,7 +409,7 @@ class MultiPointPlanner:
         calls = 0
         for i in range(len(waypoints) - 1):
             a, b = waypoints[i], waypoints[i + 1]
-            g_mp = self._pick_mp_goal(a, s_mp, b, boxes, margin_boxes, explore)
+            g_mp = self._pick_mp_goal(a, s_mp, b, boxes, margin_boxes, explore, p_shoulder)
             if g_mp is None:
                 return (
                     None,
@@ -460,6 +462,7 @@ class MultiPointPlanner:
         boxes: tuple[AABB, ...],
         margin_boxes: tuple[AABB, ...],
         explore: int,
+        p_shoulder: FloatArray | None = None,
     ) -> P3 | None:
         """PICK-VIAPOINT: the MP goal for hand via point ``b``.
 
@@ -475,8 +478,8 @@ class MultiPointPlanner:
         eb_prev = np.asarray(a) + geo.ee_to_elbow_m * _unit(np.subtract(mp_a, a))
         ebs = np.asarray(b) + geo.ee_to_elbow_m * dirs
         score = np.linalg.norm(ebs - eb_prev, axis=1)
-        if self._shoulder is not None:
-            score += 2.0 * np.abs(np.linalg.norm(ebs - self._shoulder, axis=1) - geo.upper_arm_m)
+        if p_shoulder is not None:
+            score += 2.0 * np.abs(np.linalg.norm(ebs - p_shoulder, axis=1) - geo.upper_arm_m)
         if explore:
             score = score + self._rng.normal(0.0, 0.05, size=score.shape)
         for idx in np.argsort(score):

@@ -131,9 +131,11 @@ class Box:
     ) -> bool:
         """Whether the straight segment ``a_m → b_m`` [m] touches the box (exact slab test)."""
         lo, hi = self.lower_m, self.upper_m
+        a = np.asarray(a_m, dtype=float)
+        b = np.asarray(b_m, dtype=float)
         return segment_hits_aabb(
-            tuple(map(float, a_m)),
-            tuple(map(float, b_m)),
+            (float(a[0]), float(a[1]), float(a[2])),
+            (float(b[0]), float(b[1]), float(b[2])),
             (float(lo[0]), float(lo[1]), float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2])),
         )
 

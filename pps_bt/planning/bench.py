@@ -106,6 +106,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         **_stats("proposed", times),
         **_costs("proposed", hand, elbow),
         "proposed_replans_mean_count": float(np.mean(replans)),
+        "proposed_straight_hand_pct": 100.0 * float(np.mean([_straight(r) for r in results])),
+        "proposed_via_points_mean_count": float(np.mean([len(r.hand_m) for r in results])),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
     }
@@ -197,6 +199,14 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "failures": [f"{i}: {r.message}" for i, r in enumerate(results) if not r.success][:10],
     }
     return {"bench": "planner", "metrics": metrics, "baseline": baseline, "config": config_out}
+
+
+def _straight(plan: Any) -> bool:
+    """Whether the hand's path is the straight start-goal segment (no sampling was needed)."""
+    if not plan.success:
+        return False
+    direct = float(np.linalg.norm(plan.hand_m[-1] - plan.hand_m[0]))
+    return bool(plan.cost_hand_m - direct < 1e-6)
 
 
 def _sweep_scene_index(results: list[Any]) -> int:

@@ -109,6 +109,8 @@ def test_agent_body_parts_accept_pairs_and_check_them() -> None:
         },
     )
     assert agent.body_parts["head"] == BodyPart((-0.8, 0.0, 0.5), 0.95)
+    position, confidence = agent.body_parts["right_hand"]
+    assert position == (-0.4, 0.2, 0.1) and confidence == 0.8
     with pytest.raises(EntityValidationError):
         Agent(name="partner", body_parts={"head": ((0.0, math.nan, 0.0), 0.9)})
     with pytest.raises(EntityValidationError):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, ClassVar, Literal
@@ -172,6 +172,10 @@ class BodyPart:
             "confidence",
             _check_unit_interval(self.confidence, 0.0, 1.0, "body part confidence"),
         )
+
+    def __iter__(self) -> Iterator[Any]:
+        """``position, confidence = part`` works as with the pair it may be built from."""
+        return iter((self.position, self.confidence))
 
 
 @dataclass(frozen=True, kw_only=True)

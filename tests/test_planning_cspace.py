@@ -88,3 +88,18 @@ def test_bad_inputs_give_failed_results(easy_scene):
     far = Scene(easy_scene.obstacles, Box((-1.5, 0.0, 0.0), (0.15, 0.15, 0.15)))
     r = planner.plan(far, time_limit_s=0.5)
     assert r.status is PlanStatus.GOAL_UNREACHABLE and "IK" in r.message
+
+
+def test_rrtconnect_path_is_collision_free_in_clutter():
+    scene = tabletop_scene(1)
+    planner = CSpacePlanner("rrtconnect", seed=2)
+    r = planner.plan(scene, time_limit_s=5.0)
+    assert r.success, r.message
+    from pps_bt.planning.cspace import _densify
+
+    lo = np.array([b.lower_m for b in scene.obstacles])
+    hi = np.array([b.upper_m for b in scene.obstacles])
+    for q in _densify(r.path_q, 0.01):
+        pts = _link_points(planner, q)[:, None, :]
+        inside = np.all((pts >= lo) & (pts <= hi), axis=2)
+        assert not inside.any()

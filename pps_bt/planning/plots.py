@@ -26,13 +26,13 @@ def _pyplot() -> Any:
 def plot_workspace(ws: Workspace, path: Path, max_points: int = 6000) -> Path:
     """Reachable hand voxels coloured by manipulability, 3D view and top view (cf. Fig. 5.4)."""
     plt = _pyplot()
-    idx = np.argwhere(ws.hand)
+    idx = np.argwhere(ws.hand & (ws.manipulability > 0))  # sampled voxels, not closing fill
     centres = ws.origin_m + (idx + 0.5) * ws.resolution_m
     manip = ws.manipulability[tuple(idx.T)]
     if len(centres) > max_points:
         pick = np.random.default_rng(0).choice(len(centres), max_points, replace=False)
         centres, manip = centres[pick], manip[pick]
-    fig = plt.figure(figsize=(11, 5))
+    fig = plt.figure(figsize=(13, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     sc = ax.scatter(centres[:, 0], centres[:, 1], centres[:, 2], c=manip, s=2, cmap="jet")
     ax.scatter([0], [0], [0], c="k", s=40, marker="x")
@@ -48,7 +48,8 @@ def plot_workspace(ws: Workspace, path: Path, max_points: int = 6000) -> Path:
     ax2.invert_yaxis()
     ax2.set_aspect("equal")
     ax2.set_title("top view")
-    fig.colorbar(sc, ax=[ax, ax2], label="manipulability sqrt(det(J J^T))", shrink=0.7)
+    fig.colorbar(sc, ax=ax2, label="manipulability sqrt(det(J J^T))", shrink=0.8)
+    fig.subplots_adjust(left=0.02, right=0.95, wspace=0.25)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -120,4 +120,4 @@ def all_taxels() -> tuple[Taxel, ...]:
     """All 58 taxels: right hand, right forearm, left hand, left forearm."""
     return tuple(
         t for side in ("right", "left") for part in ("hand", "forearm") for t in taxels(side, part)
-    )  # type: ignore[arg-type]
+    )

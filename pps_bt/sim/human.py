@@ -178,7 +178,7 @@ def solve_pose(
     origin = np.array([x, y, floor_z])
 
     def to_root(p_h: np.ndarray) -> np.ndarray:
-        return origin + R @ p_h
+        return np.asarray(origin + R @ p_h, dtype=float)
 
     fwd, left, up = R[:, 0], R[:, 1], np.array([0.0, 0.0, 1.0])
     s_seat = float(pose.seat)
@@ -253,7 +253,7 @@ def _quats_z_to(v: np.ndarray) -> np.ndarray:
     q = np.column_stack([1.0 + v[:, 2], -v[:, 1], v[:, 0], np.zeros(len(v))])
     flipped = q[:, 0] < 1e-6
     q[flipped] = (0.0, 1.0, 0.0, 0.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+    return np.asarray(q / np.linalg.norm(q, axis=1, keepdims=True), dtype=float)
 
 
 class Human:

@@ -119,7 +119,7 @@ def _mat_to_quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-class ICub(composer.Entity):
+class ICub(composer.Entity):  # type: ignore[misc]  # dm_control is untyped
     """The iCub robot entity (fixed base, legs frozen)."""
 
     def _build(self, eyes: bool = True, skin: bool = True, hands: bool = True) -> None:
@@ -167,7 +167,7 @@ class ICub(composer.Entity):
                 for geom in hand.find_all("geom", immediate_children_only=True):
                     geom.remove()  # the rigid mitten mesh, replaced by the articulated hand
                 _, T = fixed_frame(f"{side[0]}_hand_dh_frame")
-                made = build_hand(hand, T, side)  # type: ignore[arg-type]
+                made = build_hand(hand, T, side)
                 self._hand_joints[side] = made["joints"]
                 self._hand_actuators[side] = made["actuators"]
         self._eyes = EYE_CAMERAS if eyes else ()

@@ -47,6 +47,9 @@ __all__ = [
     "jitter",
 ]
 
+Point = Sequence[float] | np.ndarray
+"""A 3D point [m] given as a sequence or an array."""
+
 Channel = Literal["root", "right_hand", "left_hand", "head", "seat"]
 CHANNELS: tuple[str, ...] = ("root", "right_hand", "left_hand", "head", "seat")
 MIN_DURATION = 0.2  # [s]; shorter moves are stretched to this (no teleporting)
@@ -224,7 +227,7 @@ def stand_up(start: float = 0.0, duration: float = 1.2) -> Motion:
 
 
 def move_hand(
-    side: Literal["right", "left"], target: Sequence[float], speed: float = 0.4, start: float = 0.0
+    side: Literal["right", "left"], target: Point, speed: float = 0.4, start: float = 0.0
 ) -> Motion:
     """Move one hand's centre to ``target`` [m]."""
     if side not in ("right", "left"):
@@ -239,7 +242,7 @@ def rest_hand(side: Literal["right", "left"], speed: float = 0.4, start: float =
     return Motion(f"{side}_hand", None, speed, start)  # type: ignore[arg-type]
 
 
-def lean_head(target: Sequence[float], speed: float = 0.3, start: float = 0.0) -> Motion:
+def lean_head(target: Point, speed: float = 0.3, start: float = 0.0) -> Motion:
     """Lean the trunk so that the head centre moves towards ``target`` [m]."""
     return Motion("head", tuple(target), speed, start)
 
@@ -259,13 +262,13 @@ def release(prop: str, side: Literal["right", "left"] = "right", time: float = 0
     return PropEvent("release", prop, side, time)
 
 
-def offer(target: Sequence[float], start: float = 0.0, speed: float = 0.35) -> list[Motion]:
+def offer(target: Point, start: float = 0.0, speed: float = 0.35) -> list[Motion]:
     """Offer the object held in the right hand at ``target`` [m] (the handover point)."""
     return [move_hand("right", target, speed, start)]
 
 
 def reach_out(
-    target: Sequence[float],
+    target: Point,
     start: float = 0.0,
     speed: float = 0.35,
     side: Literal["right", "left"] = "right",
@@ -275,14 +278,14 @@ def reach_out(
 
 
 def block_with_left_hand(
-    target: Sequence[float], start: float = 0.0, speed: float = 0.5, hold: float = 2.0
+    target: Point, start: float = 0.0, speed: float = 0.5, hold: float = 2.0
 ) -> list[Motion]:
     """Put the left hand in the robot's way at ``target`` for ``hold`` s, then withdraw."""
     return [move_hand("left", target, speed, start), rest_hand("left", speed, start + hold + 1.0)]
 
 
 def lean_head_in(
-    target: Sequence[float], start: float = 0.0, speed: float = 0.25, hold: float = 2.0
+    target: Point, start: float = 0.0, speed: float = 0.25, hold: float = 2.0
 ) -> list[Motion]:
     """Lean the head towards ``target`` for ``hold`` s, then stand up again."""
     return [lean_head(target, speed, start), upright(speed, start + hold + 1.5)]

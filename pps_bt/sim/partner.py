@@ -44,6 +44,10 @@ class Partner:
         self.schedule = Schedule(root, 1.0 if seated else 0.0)
         self._holding: dict[str, str | None] = {"right": None, "left": None}
         self._rest_cache: tuple[object, dict[str, tuple[np.ndarray, np.ndarray]]] = (None, {})
+        self._pose_cache: tuple[object, tuple[np.ndarray, np.ndarray]] = (
+            None,
+            (np.zeros((0, 3)), np.zeros((0, 4))),
+        )
 
     @property
     def height(self) -> float:
@@ -149,11 +153,24 @@ class Partner:
             [pose.root[0], pose.root[1], self._floor_z + self._entity.body.head_height(pose.seat)]
         )
         fwd = np.array([np.cos(pose.root[2]), np.sin(pose.root[2]), 0.0])
-        return head + min(worst * 1.6, 0.5) * fwd - np.array([0.0, 0.0, min(worst, 0.3)])
+        lean = min(worst * 1.6, 0.5) * fwd - np.array([0.0, 0.0, min(worst, 0.3)])
+        return np.asarray(head + lean, dtype=float)
 
     def mocap_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Mocap positions (n, 3) and quaternions (n, 4) of the segments at time t."""
-        return self._entity.segment_targets(self.pose_at(t), self._floor_z)
+        """Mocap positions (n, 3) and quaternions (n, 4) of the segments at time t.
+
+        The partner is still most of the time: a pose equal to the last one reuses its
+        segments instead of solving the body again.
+        """
+        pose = self.pose_at(t)
+        key = tuple(
+            None if v is None else tuple(np.asarray(v).tolist())
+            for v in (pose.root, pose.right_hand, pose.left_hand, pose.head)
+        ) + (pose.walk_phase, pose.seat)
+        if self._pose_cache[0] != key:
+            self._pose_cache = (key, self._entity.segment_targets(pose, self._floor_z))
+        pos, quat = self._pose_cache[1]
+        return pos.copy(), quat.copy()
 
     def parts(self, t: float | None = None) -> dict[str, tuple[np.ndarray, float]]:
         """Ground-truth body parts ``name -> (centre [m], radius [m])`` at time t (default now)."""

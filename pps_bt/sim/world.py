@@ -503,7 +503,7 @@ class World:
     def _prop(self, name: str) -> int:
         if name not in self._prop_body:
             raise UnknownPropError(f"unknown prop {name!r}; this world has {list(self._prop_body)}")
-        return self._prop_body[name]
+        return int(self._prop_body[name])
 
     def prop_pose(self, name: str) -> np.ndarray:
         """(4, 4) pose of a prop (its bounding-box centre) in the root frame."""
@@ -517,7 +517,7 @@ class World:
         """(6,) linear [m/s] and angular [rad/s] velocity of a prop (free-joint dofs)."""
         self._prop(name)
         v = self._prop_vadr[name]
-        return self.data.qvel[v : v + 6].copy()
+        return np.array(self.data.qvel[v : v + 6], dtype=float)
 
     def set_prop_pose(
         self, name: str, p_root: Sequence[float], quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0)
@@ -605,11 +605,12 @@ class World:
         elif segmentation:
             r.enable_segmentation_rendering()
         r.update_scene(self.data, camera=cam)
-        return r.render()
+        image: np.ndarray = r.render()
+        return image
 
     def render_free(
         self,
-        lookat: Sequence[float],
+        lookat: Sequence[float] | np.ndarray,
         distance: float = 0.6,
         azimuth: float = 90.0,
         elevation: float = -25.0,
@@ -627,7 +628,8 @@ class World:
         r = self._renderers[key]
         r.disable_depth_rendering()
         r.update_scene(self.data, camera=cam)
-        return r.render()
+        image: np.ndarray = r.render()
+        return image
 
     def render_eye(
         self,

@@ -353,3 +353,20 @@ def test_snapshot_diff_and_restore(opc: OPC, clock: FakeClock) -> None:
     assert copy.snapshot() == b
     assert [e.name for e in copy.ask("kind == object and valence < 0")] == ["duck", "knife"]
     assert copy.add(Object(name="new")) == max(e["id"] for e in b["entities"]) + 1
+
+
+def test_rename_and_place_references(opc: OPC) -> None:
+    duck = opc.add(Object(name="duck"))
+    opc.add(Agent(name="robot"))
+    opc.add(Agent(name="partner"))
+    opc.ask("name == duck")  # build the name column before the rename
+    opc.set(duck, name="rubber_duck")
+    assert opc.id_of("rubber_duck") == duck and "duck" not in opc
+    assert [e.id for e in opc.ask("name == rubber_duck")] == [duck] and opc.ask(
+        "name == duck"
+    ) == []
+    opc.add(Relation(subject="robot", verb="gives", object="rubber_duck", place="partner"))
+    opc.add(Relation(subject="robot", verb="likes", object="robot"))
+    assert [e.name for e in opc.ask("relation(self, likes, self)")] == ["robot"]
+    opc.delete("partner")  # the place of a relation: the relation goes with it
+    assert [e.name for e in opc.all()] == ["rubber_duck", "robot", "robot likes robot"]

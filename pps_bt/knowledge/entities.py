@@ -283,9 +283,13 @@ class Entity:
         updates: dict[str, Any] = {}
         if stamp is not None:
             updates["stamp"] = stamp
+        normalize = self._normalize
         for key, value in changes.items():
             if key in typed:
-                updates[key] = self._checked(key, value)
+                try:
+                    updates[key] = normalize(key, value)
+                except EntityValidationError as exc:
+                    raise type(exc)(f"{self.kind} {self.name!r}: {exc}") from None
             else:
                 if new_props is None:
                     new_props = dict(self.properties)

@@ -248,6 +248,8 @@ class OPC:
     def now(self) -> float:
         """The store clock [s]."""
         now = self._clock()
+        if type(now) is float and now - now == 0.0:  # finite float: the usual case
+            return now
         if isinstance(now, bool) or not isinstance(now, int | float) or not math.isfinite(now):
             raise EntityValidationError(
                 f"the OPC clock returned {now!r}; it must return finite seconds"

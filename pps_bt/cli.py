@@ -17,15 +17,16 @@ from pps_bt.errors import PPSBTError
 
 __all__ = ["main", "SUBCOMMANDS"]
 
-SUBCOMMANDS: tuple[str, ...] = (
-    "pps_bt.doctor",
-    "pps_bt.demo",
-    "pps_bt.sim.cli",
-    "pps_bt.knowledge.cli",
-    "pps_bt.pps.cli",
-    "pps_bt.control.cli",
-    "pps_bt.planning.cli",
-)
+SUBCOMMANDS: dict[str, tuple[str, ...]] = {
+    # module -> the subcommands it registers
+    "pps_bt.doctor": ("doctor",),
+    "pps_bt.demo": ("demo",),
+    "pps_bt.sim.cli": ("sim",),
+    "pps_bt.knowledge.cli": ("opc",),
+    "pps_bt.pps.cli": ("pps",),
+    "pps_bt.control.cli": ("experiment",),
+    "pps_bt.planning.cli": ("plan",),
+}
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -53,15 +54,40 @@ def build_parser() -> argparse.ArgumentParser:
         "--trials", type=int, default=None, help="trials for benchmarks that take them"
     )
     bench.set_defaults(func=_bench)
-    for name in SUBCOMMANDS:
+    for name, commands in SUBCOMMANDS.items():
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
             if exc.name is not None and name.startswith(exc.name):
                 continue  # that package is not built yet
-            raise
+            _register_broken(sub, commands, exc)
+            continue
+        except Exception as exc:  # noqa: BLE001 - one broken package must not take all down
+            _register_broken(sub, commands, exc)
+            continue
         module.register(sub)
     return parser
+
+
+def _register_broken(
+    sub: argparse._SubParsersAction,
+    commands: tuple[str, ...],  # type: ignore[type-arg]
+    exc: BaseException,
+) -> None:
+    """Keep a subcommand whose module fails to import visible, failing with the reason."""
+    message = f"{type(exc).__name__}: {exc}"
+
+    def fail(args: argparse.Namespace) -> int:
+        print(
+            f"pps-bt: {args.command} is unavailable, its module failed to import: {message}",
+            file=sys.stderr,
+        )
+        return 1
+
+    for command in commands:
+        p = sub.add_parser(command, help=f"UNAVAILABLE ({message[:60]})")
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(func=fail)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -73,3 +73,22 @@ def test_sim_info_json_and_render(tmp_path: Path, capsys: pytest.CaptureFixture[
     img = iio.imread(out)
     assert img.shape == (480, 640 + 320, 3)
     assert img.std() > 10  # a real picture, not a blank frame
+
+
+def test_a_broken_subcommand_module_does_not_take_the_others_down(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = cli.importlib.import_module
+
+    def flaky(name: str) -> object:
+        if name == "pps_bt.planning.cli":
+            raise RuntimeError("simulated import failure")
+        return real(name)
+
+    monkeypatch.setattr(cli.importlib, "import_module", flaky)
+    assert cli.main(["plan", "demo"]) == 1
+    assert "simulated import failure" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    assert "sim" in capsys.readouterr().out

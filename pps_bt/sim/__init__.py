@@ -7,11 +7,18 @@ partner are in :mod:`pps_bt.sim.motion`. Nothing outside ``sim`` imports it exce
 CLI, tests and campaigns: trees and controllers see it through a small backend protocol.
 """
 
-from pps_bt.sim import motion
-from pps_bt.sim.arena import BASKET, FLOOR_Z, TABLE_TOP_Z, TABLES
-from pps_bt.sim.errors import MotionError, SimError, UnknownNameError, UnknownPropError
-from pps_bt.sim.props import PROPS, PropSpec
-from pps_bt.sim.world import HOME_POSTURE, TOUCH_FULL_SCALE_N, World, WorldConfig
+import os
+
+# Headless by default: dm_control picks its GL backend when first imported, and without a
+# display GLFW only warns and fails. An explicit MUJOCO_GL from the user wins.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+from pps_bt.sim import motion  # noqa: E402
+from pps_bt.sim.arena import BASKET, FLOOR_Z, TABLE_TOP_Z, TABLES  # noqa: E402
+from pps_bt.sim.errors import MotionError, SimError, UnknownNameError, UnknownPropError  # noqa: E402
+from pps_bt.sim.props import PROPS, PropSpec  # noqa: E402
+from pps_bt.sim.world import HOME_POSTURE, TOUCH_FULL_SCALE_N, World, WorldConfig  # noqa: E402
 
 __all__ = [
     "BASKET",

@@ -326,6 +326,7 @@ class MultiPointPlanner:
                 goal,
                 min(cfg.modular_time_s, remaining),
                 straight_first=replans == 0,
+                taut=replans == 0,
             )
             calls += 1
             if not ee.success or ee.path is None:
@@ -442,7 +443,7 @@ class MultiPointPlanner:
             remaining = deadline - time.perf_counter()
             if remaining <= 1e-4:
                 return None, None, "time budget spent in the forearm planners", calls
-            r = self._rrt.plan(local, s_mp, g_mp, min(cfg.modular_time_s, remaining))
+            r = self._rrt.plan(local, s_mp, g_mp, min(cfg.modular_time_s, remaining), taut=False)
             calls += int(r.used_sampling)
             if not r.success or r.path is None:
                 return None, None, f"forearm midpoint on segment {i}: {r.message}", calls

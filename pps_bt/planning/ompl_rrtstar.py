@@ -16,7 +16,8 @@ Two choices keep plans fast without giving up RRT*'s optimality target:
   it is returned without sampling;
 * RRT* refines its first solution for ``refine_ratio`` times the time it took to find it
   (at least ``min_refine_s``, never beyond the time limit), then OMPL's path simplifier
-  removes redundant via points (each shortcut re-checked exactly).
+  removes redundant via points and pulls the path taut around the boxes (rope
+  shortcutting); the result is re-checked exactly and discarded if it fails.
 """
 
 from __future__ import annotations
@@ -243,11 +244,14 @@ class PointRRTStar:
         goal_m: Sequence[float] | FloatArray,
         time_limit_s: float,
         straight_first: bool = True,
+        taut: bool = True,
     ) -> PointPlanResult:
         """Plan a collision-free path from ``start_m`` to ``goal_m`` (each (3,) [m]).
 
         ``straight_first`` returns a valid straight segment without sampling; turn it off to
         get a fresh RRT* path (replanning after the lower levels rejected the straight one).
+        ``taut`` pulls the path tight around the boxes (shortest, but with little room to
+        spare for the rest of the arm); off, the simplified RRT* path keeps its slack.
 
         Returns a failed result (never raises) for NaN input, a start or goal that is
         invalid, a non-positive time limit, a timeout, or an OMPL error.
@@ -291,7 +295,7 @@ class PointRRTStar:
                 used_sampling=False,
             )
         try:
-            return self._solve(problem, start, goal, time_limit_s, t0)
+            return self._solve(problem, start, goal, time_limit_s, t0, taut)
         except Exception as exc:  # noqa: BLE001 - nothing from inside OMPL may escape
             return fail(PlanStatus.PLANNER_ERROR, f"OMPL failed: {type(exc).__name__}: {exc}")
 
@@ -302,6 +306,7 @@ class PointRRTStar:
         goal: tuple[float, float, float],
         time_limit_s: float,
         t0: float,
+        taut: bool,
     ) -> PointPlanResult:
         import ompl.base as ob
         import ompl.geometric as og
@@ -364,6 +369,10 @@ class PointRRTStar:
             simplifier.reduceVertices(path)
             simplifier.collapseCloseVertices(path)
             simplifier.reduceVertices(path)
+            # pull the path taut around the boxes (1 cm steps), then drop redundant points
+            if taut:
+                simplifier.ropeShortcutPath(path, 0.01, 0.05)
+                simplifier.reduceVertices(path)
             simplified = _points(path)
             if _path_ok(problem, simplified, start, goal):
                 raw = simplified

@@ -34,7 +34,7 @@ import numpy as np
 from pps_bt.pps.aggregation import aggregate
 from pps_bt.pps.link_poses import LinkKinematics
 from pps_bt.pps.peripersonal_space import PeripersonalSpace
-from pps_bt.pps.receptive_field import ReceptiveField
+from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.stimulus import Stimulus
 from pps_bt.robot import BodyPart, Side, arm_joint_names, joint_limits
@@ -62,7 +62,6 @@ def loop_evaluate(
     table = rf._table_1d.tolist()
     scale, offset, last = rf.table_scale, rf.table_offset, len(table) - 1
     tan_a, h = math.tan(rf.half_angle_rad), rf.apex_offset_m
-    d0, d1 = rf.distance_range_m
     poses = {link: np.asarray(T_root_link[link]).tolist() for link in layout.links}
     spheres = [(s.p_root.tolist(), s.radius, s.valence, s.contactable) for s in stimuli]
     acts: list[float] = []
@@ -82,9 +81,7 @@ def loop_evaluate(
             reach = (zr + h) * tan_a
             if reach < 0.0 or lateral_sq > reach * reach:
                 continue
-            dist = math.copysign(math.sqrt(lateral_sq + zr * zr), zr)
-            if not d0 <= dist < d1:
-                continue
+            dist = math.copysign(math.sqrt(lateral_sq + zr * zr), zr + SKIN_PLANE_TOL_M)
             u = min(max(dist * scale + offset, 0.0), last)
             a = table[int(u)]
             a = min(a, a * (1 + theta)) if contactable else max(a, a * (1 + theta))

@@ -8,6 +8,11 @@ operations: each stimulus's squared RF distance and height over each taxel are l
 per-taxel features (:class:`SkinState`) with per-stimulus coefficients
 (:attr:`Stimulus.features`), so one matrix product yields them (see
 :meth:`PeripersonalSpace._pairs`); the Parzen window is a precomputed table.
+
+That NumPy path is the reference (``backend="numpy"``). The default backend,
+``"numba"``, runs the same computation as compiled loops (:mod:`pps_bt.pps.kernel`): on a
+small machine the NumPy path's ~75 array calls cost more in call overhead than in
+arithmetic. The two agree to rounding (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -16,13 +21,14 @@ import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pps_bt.pps.aggregation import aggregate
 from pps_bt.pps.errors import PPSValueError, StimulusError
 from pps_bt.pps.pps_point import PPSPoint
-from pps_bt.pps.receptive_field import ReceptiveField
+from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
 from pps_bt.pps.stimulus import Stimulus
@@ -34,7 +40,13 @@ from pps_bt.pps.tactile import (
 )
 from pps_bt.robot import BodyPart, Side
 
-__all__ = ["PPSState", "PeripersonalSpace"]
+if TYPE_CHECKING:
+    from pps_bt.pps.kernel import CompiledPPS
+
+__all__ = ["BACKENDS", "DEFAULT_BACKEND", "PPSState", "PeripersonalSpace"]
+
+BACKENDS = ("numba", "numpy")
+DEFAULT_BACKEND = "numba"
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,15 +95,16 @@ class PPSState:
 
 
 def _stimulus_rows(stimuli: Sequence[Stimulus]) -> np.ndarray:
-    """(S, 20) stacked :attr:`Stimulus.features` rows."""
+    """(S, 20) stacked :attr:`Stimulus.features` rows (read-only)."""
     try:
-        return np.array([s.features for s in stimuli]).reshape(len(stimuli), 20)
+        raw = b"".join([s._feature_bytes for s in stimuli])
     except AttributeError:
         bad = next(s for s in stimuli if not isinstance(s, Stimulus))
         raise StimulusError(
             f"stimuli must be pps_bt.pps.Stimulus values, got {type(bad).__name__}; build them "
             "with Stimulus(...) or stimuli_from_opc(opc)"
         ) from None
+    return np.frombuffer(raw, dtype=np.float64).reshape(len(stimuli), 20)
 
 
 class PeripersonalSpace:
@@ -108,6 +121,9 @@ class PeripersonalSpace:
             divided by it, then clipped to 1); 1.0 for pressures already in [0, 1].
         touch_adjacency_m: taxels of one body part at most this far apart [m] merge into
             one super-contact.
+        backend: ``"numba"`` (default): compiled loops, compiled (or loaded from the
+            on-disk cache) here, at construction, so no period pays JIT time;
+            ``"numpy"``: the vectorised reference. Both give the same results.
     """
 
     def __init__(
@@ -118,7 +134,13 @@ class PeripersonalSpace:
         touch_threshold: float = 0.01,
         touch_full_scale: float = 1.0,
         touch_adjacency_m: float = DEFAULT_ADJACENCY_M,
+        backend: str = DEFAULT_BACKEND,
     ) -> None:
+        if backend not in BACKENDS:
+            raise PPSValueError(
+                f"backend = {backend!r} is not one of {list(BACKENDS)}; use 'numba' (compiled, "
+                "the default) or 'numpy' (the reference)"
+            )
         for name, value in (("threshold", threshold), ("touch_threshold", touch_threshold)):
             if not (math.isfinite(value) and 0.0 <= value < 1.0):
                 raise PPSValueError(f"{name} = {value} must lie in [0, 1)")
@@ -150,17 +172,36 @@ class PeripersonalSpace:
         coeff[9:18, 1, :] = np.eye(9) * scale
         coeff[9:18, 2, :] = np.eye(9) * scale * sec
         coeff[18, 2, 8] = scale * sec * h * sin**2
+        # the height row carries + SKIN_PLANE_TOL_M: it only signs the distance, and a
+        # point less than 1 nm behind the skin counts as in front (see receptive_field)
+        coeff[18, 1, 8] = scale * SKIN_PLANE_TOL_M
         self._coeff_map = coeff.reshape(19, 27)
         self._sector_offset = (scale * h * sin) ** 2
         self._table_offset = self.rf.table_offset
         self._lookup = self.rf.lookup
         self._has_ttc = self.rf.has_ttc
+        self._backend = backend
+        self._compiled: CompiledPPS | None = None
+        if backend == "numba":
+            try:
+                from pps_bt.pps.kernel import CompiledPPS
+            except ImportError as exc:
+                raise PPSValueError(
+                    f"backend 'numba' needs the numba package ({exc}); pip install "
+                    "'numba>=0.60,<1' or pass backend='numpy'"
+                ) from exc
+            self._compiled = CompiledPPS(self.rf, self.layout, self.threshold)
 
     # ------------------------------------------------------------------ configuration
     @property
     def rf(self) -> ReceptiveField:
         """The receptive field every taxel uses."""
         return self._rf
+
+    @property
+    def backend(self) -> str:
+        """``"numba"`` (compiled loops) or ``"numpy"`` (the vectorised reference)."""
+        return self._backend
 
     @property
     def threshold(self) -> float:
@@ -190,14 +231,20 @@ class PeripersonalSpace:
     # ------------------------------------------------------------------ visual
     def pose(self, T_root_link: Mapping[str, np.ndarray]) -> SkinState:
         """Taxels in the root frame for these link poses (see :func:`pose_skin`)."""
+        if self._compiled is not None:
+            return self._compiled.pose(T_root_link)
         return pose_skin(T_root_link, self.layout)
 
     def pair_activations(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> np.ndarray:
         """(N, S) modulated activation of every taxel by every stimulus, in [0, 1]."""
         if not stimuli:
             return np.zeros((len(self.layout), 0))
-        a = np.minimum(self._pairs(skin, stimuli, _stimulus_rows(stimuli)), 1.0)
-        return np.asarray(a.T)
+        rows = _stimulus_rows(stimuli)
+        if self._compiled is not None:
+            pair = self._compiled.evaluate_skin(skin, stimuli, rows)[0]
+        else:
+            pair = self._pairs(skin, stimuli, rows)
+        return np.asarray(np.minimum(pair, 1.0).T)
 
     def _pairs(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray) -> np.ndarray:
         """(S, N) modulated activations (stimulus-major), not yet clipped to 1.
@@ -260,6 +307,10 @@ class PeripersonalSpace:
             Per-taxel activations (each taxel takes its most activating stimulus) and the
             aggregated point of each body part above ``threshold``.
         """
+        if self._compiled is not None:
+            rows = _stimulus_rows(stimuli)
+            skin, a, taxel_a, points = self._compiled.evaluate(T_root_link, stimuli, rows)
+            return PPSState(skin, taxel_a, a, tuple(s.name for s in stimuli), points)
         skin = self.pose(T_root_link)
         return self.evaluate_skin(skin, stimuli)
 
@@ -271,6 +322,9 @@ class PeripersonalSpace:
             return PPSState(skin, zeros, np.zeros((0, len(self.layout))), (), ())
         rows = _stimulus_rows(stimuli)
         names = tuple(s.name for s in stimuli)
+        if self._compiled is not None:
+            a, taxel_a, points = self._compiled.evaluate_skin(skin, stimuli, rows)
+            return PPSState(skin, taxel_a, a, names, points)
         a = self._pairs(skin, stimuli, rows)
         taxel_a = a.max(axis=0)
         np.minimum(taxel_a, 1.0, out=taxel_a)

@@ -52,9 +52,16 @@ UNIFORM_NEGATIVE: tuple[float, ...] = (100,) * 20
 FILE_FORMAT = "pps-bt-receptive-field"
 _FILE_VERSION = 1
 # Resolution of the activation tables of the fast path (exact Parzen sums are evaluated
-# on them once, at construction). The 1D table holds the value at the middle of each
-# 0.01 mm cell (nearest lookup, error below 1e-4), with a 0 cell on either side.
+# on them once, at construction). The 1D table holds the value at every 0.01 mm grid
+# point from the range start (nearest lookup, error below 1e-4), with a 0 cell on either
+# side. Grid points, not cell edges, sit at round distances, so a stimulus at a round
+# distance (on a taxel, at 0.1 m, behind the skin by a round radius) reads its own grid
+# value whatever the rounding of its computed distance: both backends agree there.
 _TABLE_STEP_1D_M = 1e-5
+# The signed distance flips sign across the skin plane (z = 0): a point less than this far
+# behind it [m] counts as in front, so a stimulus constructed in a taxel's skin plane (the
+# neighbours of a stimulus on a flat palm) is not signed by rounding noise (~1e-16 m).
+SKIN_PLANE_TOL_M = 1e-9
 _TABLE_POINTS_2D = (501, 301)
 
 
@@ -146,19 +153,21 @@ class ReceptiveField:
         set_(self, "ttc_range_s", (t0, t1))
         set_(self, "half_angle_rad", float(self.half_angle_rad))
         set_(self, "apex_offset_m", float(self.apex_offset_m))
-        # Tables of the exact Parzen sums, for fast lookup: the value at the middle of each
-        # cell, with a zero cell on either side for distances out of range.
+        # Tables of the exact Parzen sums, for fast lookup: the value at each grid point
+        # d0 + k step (k = 0 .. n_cells), read for distances within half a step of it, and
+        # a zero cell on either side for distances out of range. Table index of distance d:
+        # int(d / step + offset) with offset = pad + 1/2 - d0 / step (rounding to nearest).
         n_cells = int(round((d1 - d0) / _TABLE_STEP_1D_M))
         step = (d1 - d0) / n_cells
         pad = 1
-        norm_grid = np.linspace(d0, d1, n_cells + 1)
-        set_(self, "_norm_1d", float(self._parzen_sum_1d(norm_grid).max()))
-        mids = d0 + step * (np.arange(n_cells) + 0.5)
-        table = np.zeros(pad + n_cells + 1)
-        table[pad:pad + n_cells] = self._parzen_sum_1d(mids) / self._norm_1d
+        grid = np.linspace(d0, d1, n_cells + 1)
+        raw = self._parzen_sum_1d(grid)
+        set_(self, "_norm_1d", float(raw.max()))
+        table = np.zeros(pad + n_cells + 2)
+        table[pad:pad + n_cells + 1] = raw / self._norm_1d
         set_(self, "_table_1d", _readonly(table))
         set_(self, "_table_scale", 1.0 / step)
-        set_(self, "_table_offset", pad - d0 / step)
+        set_(self, "_table_offset", pad + 0.5 - d0 / step)
         if self.has_ttc:
             grid_d2 = np.linspace(d0, d1, _TABLE_POINTS_2D[0])
             grid_t = np.linspace(t0, t1, _TABLE_POINTS_2D[1])
@@ -239,12 +248,12 @@ class ReceptiveField:
 
         Returns:
             (...) signed norm of the shifted point in the taxel frame [m] (negative behind
-            the skin); ``inf`` outside the sector or the distance range, where the
-            activation is 0.
+            the skin by more than ``SKIN_PLANE_TOL_M``, 1 nm); ``inf`` outside the sector
+            or the distance range, where the activation is 0.
         """
         z = np.asarray(z_m, dtype=float) - radius_m
         lateral_sq = np.maximum(np.asarray(lateral_sq_m2, dtype=float), 0.0)
-        distance = np.copysign(np.sqrt(lateral_sq + z * z), z)
+        distance = np.copysign(np.sqrt(lateral_sq + z * z), z + SKIN_PLANE_TOL_M)
         reach = (z + self.apex_offset_m) * math.tan(self.half_angle_rad)
         d0, d1 = self.distance_range_m
         inside = ((reach >= 0.0) & (lateral_sq <= reach * reach)
@@ -304,8 +313,9 @@ class ReceptiveField:
                    ) -> np.ndarray:
         """Activation in [0, 1] looked up in tables of :meth:`parzen` (the fast path).
 
-        The distance table has a 0.01 mm step (nearest cell centre: within 1e-4 of
-        :meth:`parzen`); the 2D one 1 mm × ``ttc_range_s / 300``, bilinear.
+        The distance table has a 0.01 mm step (nearest grid point: within 1e-4 of
+        :meth:`parzen`; the range ends are read half a step, 5 µm, beyond
+        ``distance_range_m``); the 2D one 1 mm × ``ttc_range_s / 300``, bilinear.
 
         Args:
             distance_m: (...) signed RF distance [m]; ``inf``, NaN or anything outside

@@ -20,7 +20,7 @@ from pps_bt.pps.skin_layout import SkinLayout
 
 __all__ = ["SkinState", "pose_skin", "stack_link_poses"]
 
-_ORTHO_TOL = 1e-6
+ORTHO_TOL = 1e-6  # largest |R Rᵀ - I| (Frobenius, all links together) of a rigid pose
 _EYE = np.eye(3)
 
 
@@ -40,6 +40,18 @@ def stack_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ..
 def _stack(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.ndarray:
     """Stacked poses with shape and rotation checked; finiteness of the translation is
     left to the caller (a NaN rotation fails the rotation check)."""
+    T = gather_link_poses(T_root_link, links)
+    R = T[:, :3, :3]
+    err = (R @ R.transpose(0, 2, 1) - _EYE).ravel()
+    if not float(err @ err) <= ORTHO_TOL**2:  # also False for NaN
+        raise _pose_error(T, links)
+    return T
+
+
+def gather_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]
+                      ) -> np.ndarray:
+    """(L, 4, 4) float array of the poses of ``links``, shape checked only (the compiled
+    backend checks finiteness and rotations itself, see :mod:`pps_bt.pps.kernel`)."""
     try:
         T = np.array([T_root_link[name] for name in links], dtype=float)
     except KeyError as exc:
@@ -51,17 +63,18 @@ def _stack(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.
         raise LinkPoseError(f"link poses must be (4, 4) arrays: {exc}") from exc
     if T.shape != (len(links), 4, 4):
         raise LinkPoseError(f"link poses must be (4, 4) arrays, got stacked shape {T.shape}")
-    R = T[:, :3, :3]
-    err = (R @ R.transpose(0, 2, 1) - _EYE).ravel()
-    if not float(err @ err) <= _ORTHO_TOL**2:  # also False for NaN
-        raise _pose_error(T, links)
     return T
+
+
+def pose_error(T: np.ndarray, links: tuple[str, ...]) -> LinkPoseError:
+    """The error naming the links of ``T`` (L, 4, 4) that are not finite rigid transforms."""
+    return _pose_error(T, links)
 
 
 def _pose_error(T: np.ndarray, links: tuple[str, ...]) -> LinkPoseError:
     bad = [name for name, Ti in zip(links, T, strict=True)
            if not np.isfinite(Ti).all()
-           or np.abs(Ti[:3, :3].T @ Ti[:3, :3] - np.eye(3)).max() > _ORTHO_TOL]
+           or np.abs(Ti[:3, :3].T @ Ti[:3, :3] - np.eye(3)).max() > ORTHO_TOL]
     return LinkPoseError(
         f"pose of {bad} is not a finite rigid transform (NaN/inf, or a rotation that is "
         "not orthonormal); check the kinematics feeding PPS"

@@ -69,6 +69,9 @@ class Stimulus:
     v_root: np.ndarray | None = None
     gain: float = field(init=False, repr=False, compare=False)
     features: np.ndarray = field(init=False, repr=False, compare=False)
+    # ``features`` as raw float64 bytes: the evaluator joins these to stack many stimuli
+    # in one step (np.array over a list of arrays costs ~0.3 µs per stimulus)
+    _feature_bytes: bytes = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -112,6 +115,7 @@ class Stimulus:
                         1.0, gain])
         row.setflags(write=False)
         object.__setattr__(self, "features", row)
+        object.__setattr__(self, "_feature_bytes", row.tobytes())
 
     def _key(self) -> tuple[object, ...]:
         v = None if self.v_root is None else tuple(self.v_root.tolist())

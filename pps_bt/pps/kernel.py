@@ -1,0 +1,531 @@
+"""The compiled backend of :class:`pps_bt.pps.PeripersonalSpace` (numba, plain loops).
+
+The NumPy evaluator (the reference) needs about 75 array calls per period; on a small
+machine each costs 1-2 µs whatever its size, so call overhead, not arithmetic, sets its
+floor. Here the same computation runs as three loops compiled once:
+
+1. posing (:func:`_pose_into`): ``p = R p_link + t``, ``n = R n_link`` per taxel, and the
+   rotation check of every link pose;
+2. every taxel × stimulus pair (:func:`_pairs_into`): the stimulus point nearest the skin
+   along the taxel normal, ``q = c - r n``, its height ``z = n·(c - p) - r`` and squared
+   distance ``|q - p|²``; the sector test ``|q - p|² <= (sec α (z + h sin²α))² + h² sin²α``
+   (the rearranged ``lateral <= tan α (z + h)``, as in the NumPy path); the Parzen
+   activation from the receptive field's own table (nearest 0.01 mm grid point; 0 out of
+   range) or, for a
+   moving stimulus in a field with a time-to-contact axis, its bilinear 2D table; the
+   Eq. 4.2 gain; the maximum per taxel, clipped to 1;
+3. Eq. 3.3 per body part (:func:`_aggregate_into`), exactly as
+   :func:`pps_bt.pps.aggregation.aggregate`.
+
+The geometry here is written with explicit differences ``c - p`` while the NumPy path
+expands them into one matrix product; the two agree to rounding (1e-12 is tested), and
+the table lookup reads grid points at round distances, so rounding cannot move a
+stimulus on a taxel or at a round height to a neighbouring cell.
+
+Everything a kernel needs besides the per-period inputs is packed once into one float
+vector, the *model* (:func:`pack_model`): numba charges about half a microsecond per
+array argument, more than the arithmetic of a whole scene.
+
+Compilation: the kernels are compiled for fixed argument types when this module is first
+imported (:class:`PeripersonalSpace` imports it at construction), so no control period
+pays JIT time, and a call with other types raises ``TypeError`` instead of compiling.
+Compiled code is cached on disk (numba ``cache=True``) under ``$PPS_BT_CACHE/numba`` or
+``~/.cache/pps-bt/numba`` unless ``NUMBA_CACHE_DIR`` is set; if no cache directory is
+writable or the cache cannot be read or written, the kernels are compiled without it
+(a few seconds at start-up, nothing else changes). :data:`CACHE_DIR` says which.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numba import types
+
+from pps_bt.pps.pps_point import PPSPoint, trusted_point
+from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
+from pps_bt.pps.skin_layout import SkinLayout
+from pps_bt.pps.skin_state import ORTHO_TOL, SkinState, gather_link_poses, pose_error
+from pps_bt.pps.stimulus import Stimulus
+
+__all__ = ["CACHE_DIR", "CompiledPPS", "pack_model", "project_cache_dir"]
+
+# ------------------------------------------------------------------ model layout
+# Header slots of the packed model vector (see pack_model).
+_N = 0  # number of taxels
+_P = 1  # number of body parts
+_THRESHOLD = 2  # Eq. 3.3 threshold
+_SEC = 3  # sec α
+_H_SIN2 = 4  # h sin²α [m]
+_SECTOR_OFF = 5  # (h sin α)² [m²]
+_SCALE = 6  # 1D table cells per metre
+_OFFSET = 7  # 1D table index of distance 0, plus 1/2 (nearest grid point)
+_N_TABLE = 8  # length of the 1D table
+_HAS_TTC = 9  # 1 if the field has a time-to-contact axis
+_D0 = 10  # distance range start [m]
+_D1 = 11  # distance range end [m]
+_T0 = 12  # time-to-contact range start [s]
+_T1 = 13  # time-to-contact range end [s]
+_ND = 14  # 2D table rows (distance)
+_NT = 15  # 2D table columns (time)
+_AT_TAXELS = 16  # start of the taxel block: 8 numbers per taxel
+_AT_TABLE = 17  # start of the 1D table
+_AT_TABLE_2D = 18  # start of the 2D table (row-major)
+_HEADER = 19
+# taxel block columns: p_link (3), n_link (3), link index, body-part index
+_TAXEL_WIDTH = 8
+# stimulus rows: Stimulus.features (20: centre at 12:15, -radius at 17, gain at 19), and
+# for fields with a time axis 4 more: velocity [m/s] (3) and 1 if it is known.
+_ROW_CENTRE = 12
+_ROW_MINUS_RADIUS = 17
+_ROW_GAIN = 19
+_ROW_VELOCITY = 20
+_ROW_MOVING = 23
+_ROW_WIDTH_TTC = 24
+# parts output columns: P_C (3), n_C (3), a_PPS, summed activation (0: no point)
+_PART_WIDTH = 8
+_MIN_NORMAL = 1e-9  # as pps_bt.pps.aggregation
+
+
+def pack_model(rf: ReceptiveField, layout: SkinLayout, threshold: float) -> np.ndarray:
+    """The read-only float vector holding everything the kernels read besides the inputs.
+
+    Args:
+        rf: the receptive field (geometry and activation tables).
+        layout: the skin (link-frame taxels, link and body-part indices).
+        threshold: Eq. 3.3 threshold.
+
+    Returns:
+        (19 + 8 N + len(table) [+ n_d n_t],) float64: header, taxel block, the 1D table
+        and, for a time-to-contact field, the 2D table.
+    """
+    n = len(layout)
+    alpha, h = rf.half_angle_rad, rf.apex_offset_m
+    taxels = np.column_stack([layout.p_link, layout.n_link, layout.link_index,
+                              layout.part_index]).astype(float)
+    table = np.asarray(rf._table_1d, dtype=float)
+    table_2d = (np.asarray(rf._table_2d, dtype=float) if rf.has_ttc and rf._table_2d is not None
+                else np.zeros((0, 0)))
+    header = np.zeros(_HEADER)
+    header[_N] = n
+    header[_P] = len(layout.parts)
+    header[_THRESHOLD] = threshold
+    header[_SEC] = 1.0 / math.cos(alpha)
+    header[_H_SIN2] = h * math.sin(alpha) ** 2
+    header[_SECTOR_OFF] = (h * math.sin(alpha)) ** 2
+    header[_SCALE] = rf.table_scale
+    header[_OFFSET] = rf.table_offset
+    header[_N_TABLE] = table.size
+    header[_HAS_TTC] = 1.0 if rf.has_ttc else 0.0
+    header[_D0], header[_D1] = rf.distance_range_m
+    header[_T0], header[_T1] = rf.ttc_range_s
+    header[_ND], header[_NT] = table_2d.shape
+    header[_AT_TAXELS] = _HEADER
+    header[_AT_TABLE] = _HEADER + taxels.size
+    header[_AT_TABLE_2D] = _HEADER + taxels.size + table.size
+    model = np.concatenate([header, taxels.ravel(), table, table_2d.ravel()])
+    model.setflags(write=False)
+    return model
+
+
+# ------------------------------------------------------------------ loops
+@numba.njit(fastmath=False)
+def _pose_into(T: np.ndarray, model: np.ndarray, features: np.ndarray) -> float:
+    """Write the (N, 9) taxel features ``[p, n, |p|², n·p, 1]`` for link poses ``T``
+    (L, 4, 4); return the summed squared error of ``R Rᵀ = I`` over the links."""
+    err = 0.0
+    for link in range(T.shape[0]):
+        for a in range(3):
+            for b in range(3):
+                dot = 0.0
+                for c in range(3):
+                    dot += T[link, a, c] * T[link, b, c]
+                e = dot - (1.0 if a == b else 0.0)
+                err += e * e
+    n_taxels = int(model[_N])
+    at = int(model[_AT_TAXELS])
+    for i in range(n_taxels):
+        row = at + _TAXEL_WIDTH * i
+        link = int(model[row + 6])
+        pp = 0.0
+        np_ = 0.0
+        for a in range(3):
+            p = T[link, a, 3]
+            n = 0.0
+            for b in range(3):
+                p += T[link, a, b] * model[row + b]
+                n += T[link, a, b] * model[row + 3 + b]
+            features[i, a] = p
+            features[i, 3 + a] = n
+            pp += p * p
+            np_ += n * p
+        features[i, 6] = pp
+        features[i, 7] = np_
+        features[i, 8] = 1.0
+    return err
+
+
+@numba.njit(fastmath=False)
+def _activation_2d(model: np.ndarray, distance: float, ttc: float) -> float:
+    """Bilinear 2D (distance [m], time to contact [s]) activation, as
+    :meth:`ReceptiveField.activation` with ``ttc_s``; 0 out of the distance range."""
+    d0, d1 = model[_D0], model[_D1]
+    if not (d0 <= distance <= d1):
+        return 0.0
+    t0, t1 = model[_T0], model[_T1]
+    nd, nt = int(model[_ND]), int(model[_NT])
+    t = min(max(ttc, t0), t1)
+    u = (distance - d0) / (d1 - d0) * (nd - 1)
+    v = (t - t0) / (t1 - t0) * (nt - 1)
+    i = min(int(u), nd - 2)
+    j = min(int(v), nt - 2)
+    fu = u - i
+    fv = v - j
+    at = int(model[_AT_TABLE_2D])
+    t00 = model[at + i * nt + j]
+    t10 = model[at + (i + 1) * nt + j]
+    t01 = model[at + i * nt + j + 1]
+    t11 = model[at + (i + 1) * nt + j + 1]
+    return ((1 - fu) * (1 - fv) * t00 + fu * (1 - fv) * t10
+            + (1 - fu) * fv * t01 + fu * fv * t11)
+
+
+@numba.njit(fastmath=False)
+def _pairs_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
+                pair: np.ndarray, taxel: np.ndarray) -> None:
+    """Fill ``pair`` (S, N) with the modulated (unclipped) activation of every taxel by
+    every stimulus and ``taxel`` (N,) with each taxel's maximum, clipped to 1."""
+    n_taxels = features.shape[0]
+    sec, h_sin2, sector_off = model[_SEC], model[_H_SIN2], model[_SECTOR_OFF]
+    scale, offset, last = model[_SCALE], model[_OFFSET], model[_N_TABLE] - 1.0
+    at_table = int(model[_AT_TABLE])
+    ttc_field = model[_HAS_TTC] > 0.0 and rows.shape[1] >= _ROW_WIDTH_TTC
+    for i in range(n_taxels):
+        taxel[i] = 0.0
+    for k in range(rows.shape[0]):
+        cx, cy, cz = rows[k, _ROW_CENTRE], rows[k, _ROW_CENTRE + 1], rows[k, _ROW_CENTRE + 2]
+        r = -rows[k, _ROW_MINUS_RADIUS]
+        gain = rows[k, _ROW_GAIN]
+        moving = ttc_field and rows[k, _ROW_MOVING] != 0.0
+        for i in range(n_taxels):
+            nx, ny, nz = features[i, 3], features[i, 4], features[i, 5]
+            dx, dy, dz = cx - features[i, 0], cy - features[i, 1], cz - features[i, 2]
+            z = nx * dx + ny * dy + nz * dz - r  # height of q over the skin [m]
+            qx, qy, qz = dx - r * nx, dy - r * ny, dz - r * nz
+            dist_sq = qx * qx + qy * qy + qz * qz
+            y = sec * (z + h_sin2)
+            a = 0.0
+            if dist_sq <= y * y + sector_off:
+                distance = math.copysign(math.sqrt(dist_sq), z + SKIN_PLANE_TOL_M)
+                if moving:
+                    vx, vy, vz = (rows[k, _ROW_VELOCITY], rows[k, _ROW_VELOCITY + 1],
+                                  rows[k, _ROW_VELOCITY + 2])
+                    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    closing = -(dx * vx + dy * vy + dz * vz) / max(norm, 1e-9)
+                    ttc = max(distance, 0.0) / closing if closing > 0 else math.inf
+                    a = _activation_2d(model, distance, ttc)
+                else:  # the nearest grid point, as ReceptiveField.lookup
+                    u = min(max(distance * scale + offset, 0.0), last)
+                    a = model[at_table + int(u)]
+            a *= gain
+            pair[k, i] = a
+            if a > taxel[i]:
+                taxel[i] = a
+    for i in range(n_taxels):
+        taxel[i] = min(taxel[i], 1.0)
+
+
+@numba.njit(fastmath=False)
+def _aggregate_into(features: np.ndarray, activation: np.ndarray, model: np.ndarray,
+                    parts: np.ndarray) -> None:
+    """Eq. 3.3 per body part into ``parts`` (P, 8): ``[P_C, n_C, a_PPS, Σa]`` over the
+    taxels above the threshold; ``Σa = 0`` where a part has none."""
+    n_parts = int(model[_P])
+    threshold = model[_THRESHOLD]
+    at = int(model[_AT_TAXELS])
+    best = np.full(n_parts, -1)
+    for k in range(n_parts):
+        for c in range(_PART_WIDTH):
+            parts[k, c] = 0.0
+    for i in range(activation.shape[0]):
+        a = activation[i]
+        if not a > threshold:
+            continue
+        k = int(model[at + _TAXEL_WIDTH * i + 7])
+        for c in range(6):
+            parts[k, c] += a * features[i, c]
+        parts[k, 7] += a
+        if a > parts[k, 6]:  # first taxel of the highest activation, as argmax
+            parts[k, 6] = a
+            best[k] = i
+    for k in range(n_parts):
+        total = parts[k, 7]
+        if total <= 0.0:
+            continue
+        for c in range(3):
+            parts[k, c] /= total
+        nx, ny, nz = parts[k, 3], parts[k, 4], parts[k, 5]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm > _MIN_NORMAL:
+            for c in range(3):
+                parts[k, 3 + c] /= norm
+        else:
+            for c in range(3):
+                parts[k, 3 + c] = features[best[k], 3 + c]
+
+
+# ------------------------------------------------------------------ entry points
+# Each entry point returns one flat float64 buffer (one allocation, one array handed
+# back to Python: returning several arrays costs ~1 µs each). Its layout, for N taxels,
+# P parts and S stimuli: [rotation error, features (N*9), taxel (N), parts (P*8),
+# pair (S*N)]; the pieces a kernel does not compute are absent from the end or unused.
+@numba.njit(fastmath=False)
+def _out_size(n: int, p: int, s: int) -> int:
+    return 1 + 9 * n + n + _PART_WIDTH * p + s * n
+
+
+@numba.njit(fastmath=False)
+def _evaluate_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
+                   out: np.ndarray) -> None:
+    n, p, s = features.shape[0], int(model[_P]), rows.shape[0]
+    at_parts = 1 + 10 * n
+    at_pair = at_parts + _PART_WIDTH * p
+    taxel = out[1 + 9 * n:at_parts]
+    _pairs_into(features, rows, model, out[at_pair:at_pair + s * n].reshape((s, n)), taxel)
+    _aggregate_into(features, taxel, model, out[at_parts:at_pair].reshape((p, _PART_WIDTH)))
+
+
+def _pose_kernel(T: np.ndarray, model: np.ndarray) -> np.ndarray:
+    n = int(model[_N])
+    out = np.zeros(1 + 9 * n)
+    out[0] = _pose_into(T, model, out[1:].reshape((n, 9)))
+    return out
+
+
+def _evaluate_kernel(T: np.ndarray, rows: np.ndarray, model: np.ndarray) -> np.ndarray:
+    n, p = int(model[_N]), int(model[_P])
+    out = np.zeros(_out_size(n, p, rows.shape[0]))
+    features = out[1:1 + 9 * n].reshape((n, 9))
+    out[0] = _pose_into(T, model, features)
+    if out[0] <= ORTHO_TOL**2:  # NaN: also not; the caller raises
+        _evaluate_into(features, rows, model, out)
+    return out
+
+
+def _evaluate_posed_kernel(features: np.ndarray, rows: np.ndarray, model: np.ndarray
+                           ) -> np.ndarray:
+    out = np.zeros(_out_size(features.shape[0], int(model[_P]), rows.shape[0]))
+    _evaluate_into(features, rows, model, out)
+    return out
+
+
+def _aggregate_kernel(features: np.ndarray, activation: np.ndarray, model: np.ndarray
+                      ) -> np.ndarray:
+    parts = np.empty(int(model[_P]) * _PART_WIDTH)
+    _aggregate_into(features, activation, model, parts.reshape((int(model[_P]), _PART_WIDTH)))
+    return parts
+
+
+def project_cache_dir() -> Path | None:
+    """Writable directory for compiled code, ``$PPS_BT_CACHE/numba`` or
+    ``~/.cache/pps-bt/numba``; ``None`` if it cannot be created or written."""
+    root = os.environ.get("PPS_BT_CACHE") or str(Path.home() / ".cache" / "pps-bt")
+    path = Path(root) / "numba"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return None
+    return path
+
+
+@contextlib.contextmanager
+def _numba_cache_dir(path: Path | None) -> Iterator[None]:
+    """Point numba's cache at ``path`` while kernels are decorated (numba fixes a
+    function's cache location then), unless the user set ``NUMBA_CACHE_DIR``."""
+    if path is None or numba.config.CACHE_DIR:
+        yield
+        return
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(path)
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+def compile_kernel(py_func: Callable[..., Any], signatures: list[tuple[Any, ...]],
+                   cache_dir: Path | None) -> tuple[Any, bool]:
+    """``numba.njit`` of ``py_func`` for ``signatures`` (compiled now), cached on disk
+    when possible.
+
+    Returns:
+        ``(dispatcher, cached)``; ``cached`` is False when caching was impossible (no
+        writable location for this source file, an unreadable or unwritable cache) and
+        the function was compiled without it.
+    """
+    try:
+        with _numba_cache_dir(cache_dir):
+            return numba.njit(signatures, cache=True, fastmath=False)(py_func), True
+    except Exception:  # noqa: BLE001 - any cache failure: the same compile, uncached
+        return numba.njit(signatures, cache=False, fastmath=False)(py_func), False
+
+
+_F3 = types.Array(types.float64, 3, "C", readonly=True)
+_F2 = types.Array(types.float64, 2, "C", readonly=True)
+_F1 = types.Array(types.float64, 1, "C", readonly=True)
+_MODEL = types.Array(types.float64, 1, "C", readonly=True)
+
+_CACHE_PATH = project_cache_dir()
+_pose, _c1 = compile_kernel(_pose_kernel, [(_F3, _MODEL)], _CACHE_PATH)
+_evaluate, _c2 = compile_kernel(_evaluate_kernel, [(_F3, _F2, _MODEL)], _CACHE_PATH)
+_evaluate_posed, _c3 = compile_kernel(_evaluate_posed_kernel, [(_F2, _F2, _MODEL)], _CACHE_PATH)
+_aggregate, _c4 = compile_kernel(_aggregate_kernel, [(_F2, _F1, _MODEL)], _CACHE_PATH)
+
+
+def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
+    cache = getattr(dispatcher, "_cache", None)
+    path = getattr(cache, "_cache_path", None)
+    return str(path) if path else None
+
+
+CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate) if _c1 and _c2 and _c3 and _c4
+                         else None)
+"""Directory the compiled kernels are cached in, ``None`` if they are not cached."""
+
+
+# ------------------------------------------------------------------ wrapper
+class CompiledPPS:
+    """The compiled evaluation for one receptive field, skin and threshold.
+
+    Inputs are validated as in the NumPy path before they reach a kernel: stimuli are
+    :class:`Stimulus` values (finite by construction), link poses are stacked, shaped and
+    checked finite here; rotations are checked inside the posing loop.
+
+    Args:
+        rf: receptive field.
+        layout: the skin.
+        threshold: Eq. 3.3 threshold.
+    """
+
+    def __init__(self, rf: ReceptiveField, layout: SkinLayout, threshold: float) -> None:
+        self._layout = layout
+        self._links = layout.links
+        self._has_ttc = rf.has_ttc
+        self._n = len(layout)
+        self._n_parts = len(layout.parts)
+        self._model = pack_model(rf, layout, threshold)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Run every kernel once so the first control period pays no first-call cost."""
+        eye = {link: np.eye(4) for link in self._links}
+        probe = [Stimulus("warm-up", (0.0, 0.0, 0.1), 0.05, 0.0, False, v_root=(0.0, 0.0, -1.0))]
+        rows = np.array([s.features for s in probe])
+        skin, *_ = self.evaluate(eye, probe, rows)
+        self.evaluate_skin(skin, probe, rows)
+        self.pose(eye)
+        self.aggregate(skin, np.zeros(len(self._layout)))
+
+    def stimulus_rows(self, stimuli: Sequence[Stimulus], rows: np.ndarray) -> np.ndarray:
+        """(S, 20) rows for a distance-only field; (S, 24) with velocity and a known flag
+        for a time-to-contact field."""
+        if not self._has_ttc:
+            return rows
+        extra = np.zeros((len(stimuli), 4))
+        for k, s in enumerate(stimuli):
+            if s.v_root is not None:
+                extra[k, :3] = s.v_root
+                extra[k, 3] = 1.0
+        return np.hstack([rows, extra])
+
+    def _link_poses(self, T_root_link: Mapping[str, np.ndarray]) -> np.ndarray:
+        T = gather_link_poses(T_root_link, self._links)
+        if not math.isfinite(float(T.sum())):  # NaN or inf never reaches a kernel
+            raise pose_error(T, self._links)
+        return T
+
+    def _skin(self, features: np.ndarray) -> SkinState:
+        state = object.__new__(SkinState)
+        state.__dict__.update(layout=self._layout, features=features,
+                              p_root=features[:, 0:3], n_root=features[:, 3:6])
+        return state
+
+    def _unpack(self, out: np.ndarray, n_stimuli: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[PPSPoint, ...]]:
+        """Read-only views (features, pair, taxel) of a kernel's flat output, and points."""
+        out.setflags(write=False)
+        n, p = self._n, self._n_parts
+        at_parts = 1 + 10 * n
+        at_pair = at_parts + 8 * p
+        features = out[1:1 + 9 * n].reshape(n, 9)
+        taxel = out[1 + 9 * n:at_parts]
+        pair = out[at_pair:].reshape(n_stimuli, n)
+        return features, pair, taxel, self._points(out, at_parts)
+
+    def pose(self, T_root_link: Mapping[str, np.ndarray]) -> SkinState:
+        """Posed skin (as :func:`pps_bt.pps.pose_skin`)."""
+        T = self._link_poses(T_root_link)
+        out = _pose(T, self._model)
+        if not out[0] <= ORTHO_TOL**2:
+            raise pose_error(T, self._links)
+        out.setflags(write=False)
+        return self._skin(out[1:].reshape(self._n, 9))
+
+    def evaluate(self, T_root_link: Mapping[str, np.ndarray], stimuli: Sequence[Stimulus],
+                 rows: np.ndarray) -> tuple[SkinState, np.ndarray, np.ndarray,
+                                            tuple[PPSPoint, ...]]:
+        """Pose, every pair, max per taxel and Eq. 3.3 in one kernel call.
+
+        Args:
+            T_root_link: link poses (see :meth:`PeripersonalSpace.evaluate`).
+            stimuli: the stimuli.
+            rows: their (S, 20) stacked :attr:`Stimulus.features`.
+
+        Returns:
+            ``(skin, pair (S, N) unclipped, taxel (N,) clipped, points)``; arrays read-only.
+        """
+        T = self._link_poses(T_root_link)
+        out = _evaluate(T, self.stimulus_rows(stimuli, rows), self._model)
+        if not out[0] <= ORTHO_TOL**2:
+            raise pose_error(T, self._links)
+        features, pair, taxel, points = self._unpack(out, len(stimuli))
+        return self._skin(features), pair, taxel, points
+
+    def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, tuple[PPSPoint, ...]]:
+        """:meth:`evaluate` for a posed skin: ``(pair, taxel, points)``."""
+        features = np.ascontiguousarray(skin.features)
+        out = _evaluate_posed(features, self.stimulus_rows(stimuli, rows), self._model)
+        _, pair, taxel, points = self._unpack(out, len(stimuli))
+        return pair, taxel, points
+
+    def aggregate(self, skin: SkinState, activation: np.ndarray) -> tuple[PPSPoint, ...]:
+        """Eq. 3.3 (as :func:`pps_bt.pps.aggregate`, visual points)."""
+        a = np.ascontiguousarray(activation, dtype=float)
+        parts = _aggregate(np.ascontiguousarray(skin.features), a, self._model)
+        parts.setflags(write=False)
+        return self._points(parts, 0)
+
+    def _points(self, flat: np.ndarray, at: int) -> tuple[PPSPoint, ...]:
+        """Points of the parts whose summed activation is > 0, from the (P, 8) part rows
+        stored in the read-only 1D array ``flat`` from index ``at``; p_root and n_root are
+        read-only views of it."""
+        layout = self._layout
+        rows = flat[at:at + 8 * self._n_parts].tolist()
+        out = []
+        for k in range(self._n_parts):
+            if rows[8 * k + 7] <= 0.0:
+                continue
+            side, part = layout.parts[k]
+            start = at + 8 * k
+            out.append(trusted_point(side, part, layout.part_links[k], flat[start:start + 3],
+                                     flat[start + 3:start + 6], rows[8 * k + 6], False))
+        return tuple(out)

@@ -42,11 +42,16 @@ def test_crossings_command(capsys, tmp_path):
 def test_bench_result_form():
     result = validate_result(bench.run(quick=True, seed=1, trials=1))
     metrics = result["metrics"]
-    for key in ("eval_1_us", "eval_15_us", "eval_100_us", "aggregation_us", "pose_us",
-                "speedup_15_x"):
+    for S in (1, 15, 100):
+        for key in (f"eval_{S}_us", f"eval_{S}_numpy_us", f"eval_{S}_wall_us",
+                    f"eval_{S}_numpy_wall_us", f"numba_vs_numpy_{S}_x", f"numba_vs_loop_{S}_x"):
+            assert metrics[key] > 0
+        assert result["baseline"][f"loop_eval_{S}_us"] > 0
+    for key in ("aggregation_us", "aggregation_numpy_us", "pose_us", "pose_numpy_us"):
         assert metrics[key] > 0
-    for key in ("loop_eval_1_us", "loop_eval_15_us", "loop_eval_100_us"):
-        assert result["baseline"][key] > 0
-    # the vectorised evaluator and the per-pair loop read the same table: identical results
+    # both backends and the per-pair loop read the same table: identical results
     assert metrics["max_abs_error_vs_loop_pct"] < 1e-7
-    assert result["config"]["taxels"] == 58
+    assert metrics["max_abs_diff_numba_vs_numpy_pct"] < 1e-10
+    config = result["config"]
+    assert config["taxels"] == 58 and config["default_backend"] == "numba"
+    assert len(config["load_average_1min_start_end"]) == 2

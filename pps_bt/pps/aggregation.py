@@ -26,7 +26,7 @@ from pps_bt.pps.skin_state import SkinState
 
 __all__ = ["aggregate"]
 
-_MIN_NORMAL = 1e-9
+MIN_NORMAL = 1e-9  # below this norm of the weighted normals, n_C falls back
 
 
 def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
@@ -56,7 +56,7 @@ def aggregate(skin: SkinState, activation: np.ndarray, threshold: float = 0.2,
             continue
         nx, ny, nz = row[3], row[4], row[5]
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if norm > _MIN_NORMAL:
+        if norm > MIN_NORMAL:
             n = np.array((nx / norm, ny / norm, nz / norm))
         else:
             n = skin.n_root[int(W[k].argmax())].copy()

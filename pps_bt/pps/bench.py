@@ -1,29 +1,35 @@
-"""``pps-bt bench pps``: cost of one PPS evaluation, vectorised vs a per-pair loop.
+"""``pps-bt bench pps``: cost of one PPS evaluation, both backends vs a per-pair loop.
 
 Scenes: the two arms at random postures inside the URDF limits (pinocchio link poses,
 computed beforehand) and 1, 15 or 100 spheres (human-part and object sized, random
-valence and contactable flag) scattered up to 0.5 m around the arms. Timed per call:
+valence and contactable flag) scattered up to 0.5 m around the arms. Timed per call, on
+the same scenes and in turns for the two backends of :class:`PeripersonalSpace`
+(``numba``, the default, compiled loops; ``numpy``, the vectorised reference):
 
-* ``pose``: placing the 58 taxels from the link poses;
-* ``eval_S``: one full :meth:`PeripersonalSpace.evaluate` (posing, every taxel against
-  every stimulus, modulation, max per taxel, aggregation into PPS points);
-* ``aggregation``: Eq. 3.3 alone on the 15-stimulus activations;
+* ``eval_S`` / ``eval_S_numpy``: one full :meth:`PeripersonalSpace.evaluate` (posing,
+  every taxel against every stimulus, modulation, max per taxel, aggregation into PPS
+  points);
+* ``pose`` / ``pose_numpy``: placing the 58 taxels from the link poses;
+* ``aggregation`` / ``aggregation_numpy``: Eq. 3.3 alone on 15-stimulus activations;
 * ``link_poses``: pinocchio forward kinematics of the four skin links, for reference;
 * ``stimulus_build``: constructing one validated :class:`Stimulus`;
 * ``tactile_points``: super-contacts from three pressed taxels (posing included).
 
 Times are this process's CPU time per call (the machine is shared; time given to other
-processes does not count), ``eval_S_wall_us`` the wall-clock equivalent.
+processes does not count), ``*_wall_us`` the wall-clock equivalent; the config records
+the load average at the start and end of the run.
 
 The baseline is the same computation written the straightforward way, a Python loop
 over taxels and taxel × stimulus pairs (:func:`loop_evaluate`), on the same inputs in the
-same process, reading the same activation table; ``speedup_S_x`` is their ratio. The
-loop is also the reference the tests hold the vectorised evaluator to.
+same process, reading the same activation table; ``numba_vs_loop_S_x``,
+``numba_vs_numpy_S_x`` and ``numpy_vs_loop_S_x`` are the ratios of the times. The loop
+is also a reference the tests hold both backends to.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import statistics
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -33,7 +39,7 @@ import numpy as np
 
 from pps_bt.pps.aggregation import aggregate
 from pps_bt.pps.link_poses import LinkKinematics
-from pps_bt.pps.peripersonal_space import PeripersonalSpace
+from pps_bt.pps.peripersonal_space import DEFAULT_BACKEND, PeripersonalSpace, PPSState
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.stimulus import Stimulus
@@ -140,73 +146,127 @@ def _per_call_us(fn: Callable[[], object], calls: int, batches: int,
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Benchmark entry point (see the module docstring)."""
+    load_start = os.getloadavg()[0]
     rng = np.random.default_rng(seed)
     kin = LinkKinematics()
-    pps = PeripersonalSpace()
+    fast = PeripersonalSpace(backend="numba")
+    ref = PeripersonalSpace(backend="numpy")
     scenes = trials or (4 if quick else 16)
     calls = 200 if quick else 1000
+    per_scene = calls // scenes + 1
     loop_calls = {1: 20, 15: 5, 100: 1} if quick else {1: 100, 15: 20, 100: 4}
     metrics: dict[str, float] = {}
     baseline: dict[str, float] = {}
-    worst_error = 0.0
+    error_vs_loop = 0.0
+    error_backends = 0.0
     for S in STIMULUS_COUNTS:
-        fast: list[float] = []
-        loop: list[float] = []
-        best: list[float] = []
-        wall: list[float] = []
+        times: dict[str, list[float]] = {k: [] for k in (
+            "numba", "numba_best", "numba_wall", "numpy", "numpy_best", "numpy_wall", "loop")}
         for _ in range(scenes):
             T, stimuli = random_scene(rng, kin, S)
-            state = pps.evaluate(T, stimuli)
-            acts, _ = loop_evaluate(T, stimuli, pps.rf, pps.threshold)
-            worst_error = max(worst_error, float(np.abs(state.taxel_activation - acts).max()))
-            def fast_call(T: Mapping[str, np.ndarray] = T, st: list[Stimulus] = stimuli
-                          ) -> object:
-                return pps.evaluate(T, st)
+            a, b = fast.evaluate(T, stimuli), ref.evaluate(T, stimuli)
+            acts, _ = loop_evaluate(T, stimuli, fast.rf, fast.threshold)
+            error_vs_loop = max(error_vs_loop, float(np.abs(a.taxel_activation - acts).max()),
+                                float(np.abs(b.taxel_activation - acts).max()))
+            error_backends = max(error_backends, _state_difference(a, b))
+            # the backends take turns on the same scene, so load changes hit both alike
+            for name, pps in (("numba", fast), ("numpy", ref)):
+                def call(pps: PeripersonalSpace = pps, T: Mapping[str, np.ndarray] = T,
+                         st: list[Stimulus] = stimuli) -> object:
+                    return pps.evaluate(T, st)
+
+                med, top = _per_call_us(call, per_scene, 5)
+                times[name].append(med)
+                times[f"{name}_best"].append(top)
+                times[f"{name}_wall"].append(
+                    _per_call_us(call, per_scene, 3, time.perf_counter)[0])
 
             def loop_call(T: Mapping[str, np.ndarray] = T, st: list[Stimulus] = stimuli
                           ) -> object:
-                return loop_evaluate(T, st, pps.rf)
+                return loop_evaluate(T, st, fast.rf)
 
-            med, top = _per_call_us(fast_call, calls // scenes + 1, 5)
-            fast.append(med)
-            best.append(top)
-            wall.append(_per_call_us(fast_call, calls // scenes + 1, 3, time.perf_counter)[0])
-            lmed, _ = _per_call_us(loop_call, loop_calls[S], 1)
-            loop.append(lmed)
-        metrics[f"eval_{S}_us"] = statistics.median(fast)
-        metrics[f"eval_{S}_best_us"] = min(best)
-        metrics[f"eval_{S}_wall_us"] = statistics.median(wall)
-        baseline[f"loop_eval_{S}_us"] = statistics.median(loop)
-        metrics[f"speedup_{S}_x"] = baseline[f"loop_eval_{S}_us"] / metrics[f"eval_{S}_us"]
+            times["loop"].append(_per_call_us(loop_call, loop_calls[S], 1)[0])
+        metrics[f"eval_{S}_us"] = statistics.median(times["numba"])
+        metrics[f"eval_{S}_best_us"] = min(times["numba_best"])
+        metrics[f"eval_{S}_wall_us"] = statistics.median(times["numba_wall"])
+        metrics[f"eval_{S}_numpy_us"] = statistics.median(times["numpy"])
+        metrics[f"eval_{S}_numpy_best_us"] = min(times["numpy_best"])
+        metrics[f"eval_{S}_numpy_wall_us"] = statistics.median(times["numpy_wall"])
+        baseline[f"loop_eval_{S}_us"] = statistics.median(times["loop"])
+        metrics[f"numba_vs_numpy_{S}_x"] = metrics[f"eval_{S}_numpy_us"] / metrics[f"eval_{S}_us"]
+        metrics[f"numba_vs_loop_{S}_x"] = baseline[f"loop_eval_{S}_us"] / metrics[f"eval_{S}_us"]
+        metrics[f"numpy_vs_loop_{S}_x"] = (baseline[f"loop_eval_{S}_us"]
+                                           / metrics[f"eval_{S}_numpy_us"])
     T, stimuli = random_scene(rng, kin, 15)
-    skin = pps.pose(T)
-    state = pps.evaluate_skin(skin, stimuli)
-    metrics["pose_us"], _ = _per_call_us(lambda: pps.pose(T), calls, 5)
+    skin = ref.pose(T)
+    state = ref.evaluate_skin(skin, stimuli)
+    compiled = fast._compiled
+    assert compiled is not None
+    metrics["pose_us"], _ = _per_call_us(lambda: fast.pose(T), calls, 5)
+    metrics["pose_numpy_us"], _ = _per_call_us(lambda: ref.pose(T), calls, 5)
     metrics["aggregation_us"], _ = _per_call_us(
-        lambda: aggregate(skin, state.taxel_activation, pps.threshold), calls, 5)
+        lambda: compiled.aggregate(skin, state.taxel_activation), calls, 5)
+    metrics["aggregation_numpy_us"], _ = _per_call_us(
+        lambda: aggregate(skin, state.taxel_activation, ref.threshold), calls, 5)
+    metrics["numba_vs_numpy_aggregation_x"] = (metrics["aggregation_numpy_us"]
+                                               / metrics["aggregation_us"])
     metrics["link_poses_us"], _ = _per_call_us(lambda: kin.poses(np.zeros(kin.nq)), calls, 5)
     centre = stimuli[0].p_root
     metrics["stimulus_build_us"], _ = _per_call_us(
         lambda: Stimulus("partner/head", centre, 0.1, 0.5, False), calls, 5)
     pressed = {"r_forearm_skin_0": 0.4, "r_forearm_skin_1": 0.7, "l_palm_2": 0.3}
-    metrics["tactile_points_us"], _ = _per_call_us(lambda: pps.tactile_points(T, pressed),
+    metrics["tactile_points_us"], _ = _per_call_us(lambda: fast.tactile_points(T, pressed),
                                                    calls, 5)
-    # largest activation difference vs the loop, in percentage points of activation
-    metrics["max_abs_error_vs_loop_pct"] = 100.0 * worst_error
+    # largest activation difference vs the loop (either backend), and between the
+    # backends (activations, pair activations, skin, points), in percentage points
+    metrics["max_abs_error_vs_loop_pct"] = 100.0 * error_vs_loop
+    metrics["max_abs_diff_numba_vs_numpy_pct"] = 100.0 * error_backends
     metrics["goal_eval_15_met_count"] = float(metrics["eval_15_us"] <= GOAL_EVAL_15_US)
+    from pps_bt.pps import kernel
+
     return {
         "bench": "pps",
         "metrics": metrics,
         "baseline": baseline,
         "config": {
-            "taxels": len(pps.layout),
+            "taxels": len(fast.layout),
             "stimulus_counts": list(STIMULUS_COUNTS),
             "scenes_per_count": scenes,
-            "calls_per_scene": calls // scenes + 1,
+            "calls_per_scene": per_scene,
             "goal_eval_15_us": GOAL_EVAL_15_US,
+            "default_backend": DEFAULT_BACKEND,
+            "metrics_backend": "eval_*_us, pose_us, aggregation_us: numba (the default); "
+                               "*_numpy_*: the NumPy reference; baseline: per-pair Python loop",
+            "numba_version": numba_version(),
+            "numba_cache_dir": kernel.CACHE_DIR,
+            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+            "load_average_1min_start_end": [round(load_start, 2), round(os.getloadavg()[0], 2)],
+            "cpu_count": os.cpu_count(),
             "quick": quick,
             "seed": seed,
             "timer": "process CPU time (time.process_time), median of 5 batches per scene, "
                      "median over scenes; *_wall_us: the same with time.perf_counter",
         },
     }
+
+
+def numba_version() -> str:
+    """Installed numba version (for the benchmark's config)."""
+    import numba
+
+    return str(numba.__version__)
+
+
+def _state_difference(a: PPSState, b: PPSState) -> float:
+    """Largest absolute difference between two states' arrays and points (inf if their
+    points are not for the same body parts)."""
+    if [(p.side, p.part) for p in a.points] != [(p.side, p.part) for p in b.points]:
+        return math.inf
+    diffs = [float(np.abs(a.taxel_activation - b.taxel_activation).max()),
+             float(np.abs(a.skin.features - b.skin.features).max())]
+    if a.pair_activation.size:
+        diffs.append(float(np.abs(a.pair_activation - b.pair_activation).max()))
+    for p, q in zip(a.points, b.points, strict=True):
+        diffs += [float(np.abs(p.p_root - q.p_root).max()),
+                  float(np.abs(p.n_root - q.n_root).max()), abs(p.activation - q.activation)]
+    return max(diffs)

@@ -49,6 +49,7 @@ import numba
 import numpy as np
 from numba import types
 
+from pps_bt.pps.aggregation import MIN_NORMAL
 from pps_bt.pps.pps_point import PPSPoint, trusted_point
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
@@ -78,7 +79,12 @@ _NT = 15  # 2D table columns (time)
 _AT_TAXELS = 16  # start of the taxel block: 8 numbers per taxel
 _AT_TABLE = 17  # start of the 1D table
 _AT_TABLE_2D = 18  # start of the 2D table (row-major)
-_HEADER = 19
+_PLANE_TOL = 19  # receptive_field.SKIN_PLANE_TOL_M [m]
+_ORTHO_TOL_SQ = 20  # skin_state.ORTHO_TOL squared
+_MIN_NORMAL = 21  # aggregation's smallest weighted normal before the fallback
+_HEADER = 22
+# (Constants of other modules travel in the model rather than as compiled-in globals:
+# numba's on-disk cache is invalidated by changes to this file only.)
 # taxel block columns: p_link (3), n_link (3), link index, body-part index
 _TAXEL_WIDTH = 8
 # stimulus rows: Stimulus.features (20: centre at 12:15, -radius at 17, gain at 19), and
@@ -91,7 +97,6 @@ _ROW_MOVING = 23
 _ROW_WIDTH_TTC = 24
 # parts output columns: P_C (3), n_C (3), a_PPS, summed activation (0: no point)
 _PART_WIDTH = 8
-_MIN_NORMAL = 1e-9  # as pps_bt.pps.aggregation
 
 
 def pack_model(rf: ReceptiveField, layout: SkinLayout, threshold: float) -> np.ndarray:
@@ -103,7 +108,7 @@ def pack_model(rf: ReceptiveField, layout: SkinLayout, threshold: float) -> np.n
         threshold: Eq. 3.3 threshold.
 
     Returns:
-        (19 + 8 N + len(table) [+ n_d n_t],) float64: header, taxel block, the 1D table
+        (22 + 8 N + len(table) [+ n_d n_t],) float64: header, taxel block, the 1D table
         and, for a time-to-contact field, the 2D table.
     """
     n = len(layout)
@@ -130,6 +135,9 @@ def pack_model(rf: ReceptiveField, layout: SkinLayout, threshold: float) -> np.n
     header[_AT_TAXELS] = _HEADER
     header[_AT_TABLE] = _HEADER + taxels.size
     header[_AT_TABLE_2D] = _HEADER + taxels.size + table.size
+    header[_PLANE_TOL] = SKIN_PLANE_TOL_M
+    header[_ORTHO_TOL_SQ] = ORTHO_TOL**2
+    header[_MIN_NORMAL] = MIN_NORMAL
     model = np.concatenate([header, taxels.ravel(), table, table_2d.ravel()])
     model.setflags(write=False)
     return model
@@ -205,6 +213,7 @@ def _pairs_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
     n_taxels = features.shape[0]
     sec, h_sin2, sector_off = model[_SEC], model[_H_SIN2], model[_SECTOR_OFF]
     scale, offset, last = model[_SCALE], model[_OFFSET], model[_N_TABLE] - 1.0
+    plane_tol = model[_PLANE_TOL]
     at_table = int(model[_AT_TABLE])
     ttc_field = model[_HAS_TTC] > 0.0 and rows.shape[1] >= _ROW_WIDTH_TTC
     for i in range(n_taxels):
@@ -223,7 +232,7 @@ def _pairs_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
             y = sec * (z + h_sin2)
             a = 0.0
             if dist_sq <= y * y + sector_off:
-                distance = math.copysign(math.sqrt(dist_sq), z + SKIN_PLANE_TOL_M)
+                distance = math.copysign(math.sqrt(dist_sq), z + plane_tol)
                 if moving:
                     vx, vy, vz = (rows[k, _ROW_VELOCITY], rows[k, _ROW_VELOCITY + 1],
                                   rows[k, _ROW_VELOCITY + 2])
@@ -273,7 +282,7 @@ def _aggregate_into(features: np.ndarray, activation: np.ndarray, model: np.ndar
             parts[k, c] /= total
         nx, ny, nz = parts[k, 3], parts[k, 4], parts[k, 5]
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if norm > _MIN_NORMAL:
+        if norm > model[_MIN_NORMAL]:
             for c in range(3):
                 parts[k, 3 + c] /= norm
         else:
@@ -314,7 +323,7 @@ def _evaluate_kernel(T: np.ndarray, rows: np.ndarray, model: np.ndarray) -> np.n
     out = np.zeros(_out_size(n, p, rows.shape[0]))
     features = out[1:1 + 9 * n].reshape((n, 9))
     out[0] = _pose_into(T, model, features)
-    if out[0] <= ORTHO_TOL**2:  # NaN: also not; the caller raises
+    if out[0] <= model[_ORTHO_TOL_SQ]:  # NaN: also not; the caller raises
         _evaluate_into(features, rows, model, out)
     return out
 

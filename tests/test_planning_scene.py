@@ -124,7 +124,34 @@ def test_scene_from_duck_typed_objects():
     assert scene.goal.name == "ball"
     assert np.allclose(scene.goal.centre_m, (-0.4, 0.0, 0.0))
     assert np.allclose(scene.goal.size_m, GOAL_BOX_SIZE_M)
-    with pytest.raises(SceneError, match="no present object named 'gone'"):
+    with pytest.raises(SceneError, match="no present, localised object named 'gone'"):
         scene_from_objects(objects, target="gone")
     with pytest.raises(SceneError, match="size_m"):
         scene_from_objects([_Obj("flat", (0, 0, 0), (0.1, 0.1, 0.0)), objects[1]], target="ball")
+
+
+@dataclass
+class _OpcObj:
+    name: str
+    position: tuple[float, float, float] | None
+    dimensions: tuple[float, float, float] | None
+    orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    present: bool = True
+
+
+def test_from_opc_bounds_rotated_objects_and_skips_unlocalised():
+    c, s = np.cos(np.pi / 8), np.sin(np.pi / 8)  # 45 deg about z
+    objects = [
+        _OpcObj("target", (-0.4, 0.0, 0.0), (0.05, 0.05, 0.05)),
+        _OpcObj("book", (-0.3, 0.2, 0.0), (0.2, 0.0 + 0.02, 0.1), orientation=(c, 0.0, 0.0, s)),
+        _OpcObj("lost", None, (0.1, 0.1, 0.1)),
+        _OpcObj("blob", (-0.2, 0.3, 0.0), None),
+    ]
+    scene = Scene.from_opc(objects, target="target", default_size_m=0.05)
+    book = next(b for b in scene.obstacles if b.name == "book")
+    expected = (0.2 + 0.02) / np.sqrt(2)
+    assert np.allclose(book.size_m, (expected, expected, 0.1))
+    assert [b.name for b in scene.obstacles] == ["book", "blob"]
+    assert np.allclose(scene.obstacles[1].size_m, 0.05)
+    with pytest.raises(SceneError, match="unknown dimensions"):
+        Scene.from_opc(objects, target="target")

@@ -195,6 +195,18 @@ class Scene:
                 raise SceneError(f"scene entries must be Box, got {type(b).__name__}")
         object.__setattr__(self, "obstacles", obstacles)
 
+    @classmethod
+    def from_opc(
+        cls,
+        objects: Iterable[Any],
+        target: str,
+        goal_size_m: float = GOAL_BOX_SIZE_M,
+        table: Box | None = None,
+        default_size_m: float | None = None,
+    ) -> Scene:
+        """OBTAIN-SCENE from OPC objects; see :func:`scene_from_objects`."""
+        return scene_from_objects(objects, target, goal_size_m, table, default_size_m)
+
     def overlapping_pair(self) -> tuple[str, str] | None:
         """Names of the first two boxes (obstacles or obstacle and goal) that interpenetrate.
 
@@ -289,33 +301,66 @@ def scene_from_objects(
     target: str,
     goal_size_m: float = GOAL_BOX_SIZE_M,
     table: Box | None = None,
+    default_size_m: float | None = None,
 ) -> Scene:
     """OBTAIN-SCENE: boxes from OPC objects (duck-typed).
 
     Args:
-        objects: items with ``name`` (str), ``position`` (3,) [m] and ``dimensions`` (3,) [m],
-            in the robot root frame, e.g. :class:`pps_bt.knowledge` ``Object`` entities. Objects
-            whose ``present`` attribute is false are skipped.
+        objects: items with ``name`` (str), ``position`` (3,) [m] and ``dimensions`` (3,)
+            [m] in the robot root frame, and optionally ``orientation`` (w, x, y, z) and
+            ``present``, e.g. :class:`pps_bt.knowledge.Object` entities. Objects not present
+            or not localised (``position is None``) are skipped. A rotated object becomes
+            the axis-aligned box that bounds it.
         target: name of the object to reach; it becomes the goal box (a cube of
             ``goal_size_m`` centred on it) and is not an obstacle.
         goal_size_m: edge of the goal box [m].
         table: the table as a box, if it is not among the objects.
+        default_size_m: edge of the cube used for an obstacle whose ``dimensions`` are
+            unknown (``None``); if this is None too, such an object raises.
 
     Raises:
-        SceneError: no object is named ``target``, or an object's geometry is malformed.
+        SceneError: no object is named ``target``, an obstacle has no dimensions and no
+            default is given, or an object's geometry is malformed (NaN, zero extent).
     """
     obstacles: list[Box] = [] if table is None else [table]
     goal: Box | None = None
     names = []
     for obj in objects:
-        if not getattr(obj, "present", True):
+        position = getattr(obj, "position", None)
+        if not getattr(obj, "present", True) or position is None:
             continue
         name = str(getattr(obj, "name", ""))
         names.append(name)
         if name == target:
-            goal = Box(getattr(obj, "position"), (goal_size_m,) * 3, name=name)  # noqa: B009
+            goal = Box(position, (goal_size_m,) * 3, name=name)
             continue
-        obstacles.append(Box(getattr(obj, "position"), getattr(obj, "dimensions"), name=name))  # noqa: B009
+        dims = getattr(obj, "dimensions", None)
+        if dims is None:
+            if default_size_m is None:
+                raise SceneError(
+                    f"object {name!r} has unknown dimensions; measure it or pass default_size_m"
+                )
+            dims = (default_size_m,) * 3
+        size = _vec3(f"object {name!r} dimensions", dims)
+        quat = getattr(obj, "orientation", None)
+        if quat is not None:
+            size = np.abs(_rotation(quat)) @ size  # extent of the rotated box along root axes
+        obstacles.append(Box(position, size, name=name))
     if goal is None:
-        raise SceneError(f"no present object named {target!r} to reach; objects are {names}")
+        raise SceneError(f"no present, localised object named {target!r}; objects are {names}")
     return Scene(obstacles=tuple(obstacles), goal=goal)
+
+
+def _rotation(quat: Any) -> FloatArray:
+    """Rotation matrix of a (w, x, y, z) quaternion (normalised here)."""
+    q = np.asarray(quat, dtype=float).reshape(-1)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-9:
+        raise SceneError(f"orientation {q.tolist()} is not a (w, x, y, z) quaternion")
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )

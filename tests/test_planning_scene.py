@@ -59,8 +59,12 @@ def test_segment_test_agrees_with_dense_sampling():
         a, b = rng.uniform(-0.4, 0.4, size=(2, 3))
         s = np.linspace(0.0, 1.0, 4001)[:, None]
         pts = a + s * (b - a)
-        depth = min(box.signed_distance(p) for p in pts[::20])
-        sampled = any(box.contains(p) for p in pts)
+        inside = np.all((pts >= box.lower_m) & (pts <= box.upper_m), axis=1)
+        q = np.abs(pts - box.centre_m) - box.size_m / 2.0
+        depth = float(
+            np.min(np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(1), 0.0))
+        )
+        sampled = bool(inside.any())
         exact = box.segment_hits(a, b)
         if sampled:
             assert exact

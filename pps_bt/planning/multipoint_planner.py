@@ -19,8 +19,9 @@ Control points, planned top-down, each with OMPL's RRT* (:class:`PointRRTStar`):
    ``sweep_step_m`` of the hand's motion) are checked against the grown obstacles
    (CHECK-COLLISION-ELBOW).
 
-A failure of the MP planners (``mp_attempts`` times) or of the elbow check replans from
-the top with a fresh EE tree; everything stops when ``total_time_s`` is spent and the
+A failed elbow check re-runs the MP planners on the same hand path with other forearm
+poses (up to ``mp_attempts`` times); a failed MP planner, or the last failed elbow check,
+replans from the top with a fresh EE tree; everything stops when ``total_time_s`` is spent and the
 result says why. Bad input (NaN, inconsistent boxes, start in collision, goal outside
 the workspace) gives a failed result at once.
 """

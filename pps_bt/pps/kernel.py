@@ -11,9 +11,8 @@ floor. Here the same computation runs as three loops compiled once:
    distance ``|q - p|²``; the sector test ``|q - p|² <= (sec α (z + h sin²α))² + h² sin²α``
    (the rearranged ``lateral <= tan α (z + h)``, as in the NumPy path); the Parzen
    activation from the receptive field's own table (nearest 0.01 mm grid point; 0 out of
-   range) or, for a
-   moving stimulus in a field with a time-to-contact axis, its bilinear 2D table; the
-   Eq. 4.2 gain; the maximum per taxel, clipped to 1;
+   range) or, for a moving stimulus in a field with a time-to-contact axis, its bilinear
+   2D table; the Eq. 4.2 gain; the maximum per taxel, clipped to 1;
 3. Eq. 3.3 per body part (:func:`_aggregate_into`), exactly as
    :func:`pps_bt.pps.aggregation.aggregate`.
 
@@ -201,8 +200,9 @@ def _activation_2d(model: np.ndarray, distance: float, ttc: float) -> float:
     t10 = model[at + (i + 1) * nt + j]
     t01 = model[at + i * nt + j + 1]
     t11 = model[at + (i + 1) * nt + j + 1]
-    return ((1 - fu) * (1 - fv) * t00 + fu * (1 - fv) * t10
-            + (1 - fu) * fv * t01 + fu * fv * t11)
+    value: float = ((1 - fu) * (1 - fv) * t00 + fu * (1 - fv) * t10
+                    + (1 - fu) * fv * t01 + fu * fv * t11)
+    return value
 
 
 @numba.njit(fastmath=False)
@@ -359,15 +359,16 @@ def project_cache_dir() -> Path | None:
 def _numba_cache_dir(path: Path | None) -> Iterator[None]:
     """Point numba's cache at ``path`` while kernels are decorated (numba fixes a
     function's cache location then), unless the user set ``NUMBA_CACHE_DIR``."""
-    if path is None or numba.config.CACHE_DIR:
+    config: Any = numba.config
+    if path is None or config.CACHE_DIR:
         yield
         return
-    previous = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(path)
+    previous = config.CACHE_DIR
+    config.CACHE_DIR = str(path)
     try:
         yield
     finally:
-        numba.config.CACHE_DIR = previous
+        config.CACHE_DIR = previous
 
 
 def compile_kernel(py_func: Callable[..., Any], signatures: list[tuple[Any, ...]],
@@ -436,7 +437,8 @@ class CompiledPPS:
     def _warm_up(self) -> None:
         """Run every kernel once so the first control period pays no first-call cost."""
         eye = {link: np.eye(4) for link in self._links}
-        probe = [Stimulus("warm-up", (0.0, 0.0, 0.1), 0.05, 0.0, False, v_root=(0.0, 0.0, -1.0))]
+        probe = [Stimulus("warm-up", np.array([0.0, 0.0, 0.1]), 0.05, 0.0, False,
+                          v_root=np.array([0.0, 0.0, -1.0]))]
         rows = np.array([s.features for s in probe])
         skin, *_ = self.evaluate(eye, probe, rows)
         self.evaluate_skin(skin, probe, rows)

@@ -16,6 +16,7 @@ friction, not by a weld. Sizes follow the iCub hand (palm about 7 x 6 cm, finger
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from dm_control import mjcf
@@ -82,7 +83,6 @@ def build_hand(
     # A hinge axis is a pseudo-vector: under the mirror M it maps to det(M) * M @ a.
     flex_axis = np.linalg.det(np.diag(M)) * (M * np.array([0.0, -1.0, 0.0]))
     thumb_axis = np.linalg.det(np.diag(M)) * (M * np.array([0.0, 1.0, 0.0]))
-    mjcf_root = hand_body.root
     quat = _mat_to_quat(T_link_dh[:3, :3])
     dh = hand_body.add("body", name=f"{s}_hand_dh", pos=T_link_dh[:3, 3], quat=quat)
     common = dict(
@@ -107,59 +107,59 @@ def build_hand(
     names["geoms"].append(palm.name)
     for finger, y in zip(FINGERS[1:], g.finger_y, strict=True):
         scale = 0.85 if finger == "little" else 1.0
-        parent = dh
-        pos = M * np.array([g.finger_base_x, y, -0.5 * g.palm_half[2]])
-        tendon = mjcf_root.tendon.add("fixed", name=f"{s}_{finger}_tendon")
-        for k, length in enumerate(g.finger_lengths):
-            body = parent.add("body", name=f"{s}_{finger}_{k}", pos=pos)
-            joint = body.add(
-                "joint",
-                name=f"{s}_{finger}_{k}",
-                type="hinge",
-                axis=flex_axis,
-                range=_FINGER_RANGE,
-                limited=True,
-                damping=0.004,
-                armature=2e-4,
-                stiffness=0.01,
-            )
-            geom = body.add(
-                "geom",
-                name=f"{s}_{finger}_{k}",
-                type="capsule",
-                fromto=(0, 0, 0, scale * length, 0, 0),
-                size=(g.finger_radius,),
-                **common,
-            )
-            tendon.add("joint", joint=joint, coef=1.0)
-            names["joints"].append(joint.name)
-            names["geoms"].append(geom.name)
-            parent = body
-            pos = np.array([scale * length, 0.0, 0.0])
-        act = mjcf_root.actuator.add(
-            "position",
-            name=f"{s}_{finger}",
-            tendon=tendon,
-            kp=_TENDON_KP,
-            forcerange=(-_TENDON_FORCE, _TENDON_FORCE),
-            forcelimited=True,
-            ctrlrange=(0.0, 3 * _FINGER_RANGE[1]),
-            ctrllimited=True,
+        _add_digit(
+            dh,
+            f"{s}_{finger}",
+            M * np.array([g.finger_base_x, y, -0.5 * g.palm_half[2]]),
+            np.array([1.0, 0.0, 0.0]),
+            [scale * length for length in g.finger_lengths],
+            g.finger_radius,
+            flex_axis,
+            _FINGER_RANGE,
+            common,
+            names,
         )
-        names["actuators"].append(act.name)
     # The thumb stands out of the palm near the wrist and curls towards the fingertips.
-    direction = M * np.array([-0.25, 0.0, 1.0]) / np.hypot(0.25, 1.0)
-    parent = dh
-    pos = M * np.array(g.thumb_base)
-    tendon = mjcf_root.tendon.add("fixed", name=f"{s}_thumb_tendon")
-    for k, length in enumerate(g.thumb_lengths):
-        body = parent.add("body", name=f"{s}_thumb_{k}", pos=pos)
+    _add_digit(
+        dh,
+        f"{s}_thumb",
+        M * np.array(g.thumb_base),
+        M * np.array([-0.25, 0.0, 1.0]) / np.hypot(0.25, 1.0),
+        list(g.thumb_lengths),
+        g.thumb_radius,
+        thumb_axis,
+        _THUMB_RANGE,
+        common,
+        names,
+    )
+    return names
+
+
+def _add_digit(
+    base: mjcf.Element,
+    name: str,
+    p_base: np.ndarray,
+    direction: np.ndarray,
+    lengths: list[float],
+    radius: float,
+    axis: np.ndarray,
+    joint_range: tuple[float, float],
+    geom_attrs: dict[str, Any],
+    names: dict[str, list[str]],
+) -> None:
+    """A chain of capsule phalanges along ``direction`` with one hinge each, all flexed by
+    one position actuator on a fixed tendon summing the hinge angles [rad]."""
+    mjcf_root = base.root
+    tendon = mjcf_root.tendon.add("fixed", name=f"{name}_tendon")
+    parent, pos = base, p_base
+    for k, length in enumerate(lengths):
+        body = parent.add("body", name=f"{name}_{k}", pos=pos)
         joint = body.add(
             "joint",
-            name=f"{s}_thumb_{k}",
+            name=f"{name}_{k}",
             type="hinge",
-            axis=thumb_axis,
-            range=_THUMB_RANGE,
+            axis=axis,
+            range=joint_range,
             limited=True,
             damping=0.004,
             armature=2e-4,
@@ -167,29 +167,27 @@ def build_hand(
         )
         geom = body.add(
             "geom",
-            name=f"{s}_thumb_{k}",
+            name=f"{name}_{k}",
             type="capsule",
             fromto=(0, 0, 0, *(length * direction)),
-            size=(g.thumb_radius,),
-            **common,
+            size=(radius,),
+            **geom_attrs,
         )
         tendon.add("joint", joint=joint, coef=1.0)
         names["joints"].append(joint.name)
         names["geoms"].append(geom.name)
-        parent = body
-        pos = length * direction
+        parent, pos = body, length * direction
     act = mjcf_root.actuator.add(
         "position",
-        name=f"{s}_thumb",
+        name=name,
         tendon=tendon,
         kp=_TENDON_KP,
         forcerange=(-_TENDON_FORCE, _TENDON_FORCE),
         forcelimited=True,
-        ctrlrange=(2 * _THUMB_RANGE[0], 2 * _THUMB_RANGE[1]),
+        ctrlrange=(len(lengths) * joint_range[0], len(lengths) * joint_range[1]),
         ctrllimited=True,
     )
     names["actuators"].append(act.name)
-    return names
 
 
 def _mat_to_quat(R: np.ndarray) -> np.ndarray:

@@ -594,19 +594,7 @@ class World:
         except KeyError:
             names = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise UnknownNameError(f"unknown camera {camera!r}; cameras: {names}") from None
-        key = (width, height)
-        if key not in self._renderers:
-            self._renderers[key] = mujoco.Renderer(self.model, height, width)
-        r = self._renderers[key]
-        r.disable_segmentation_rendering()
-        r.disable_depth_rendering()
-        if depth:
-            r.enable_depth_rendering()
-        elif segmentation:
-            r.enable_segmentation_rendering()
-        r.update_scene(self.data, camera=cam)
-        image: np.ndarray = r.render()
-        return image
+        return self._draw(cam, width, height, depth, segmentation)
 
     def render_free(
         self,
@@ -622,12 +610,28 @@ class World:
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = np.asarray(lookat, dtype=float)
         cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+        return self._draw(cam, width, height)
+
+    def _draw(
+        self,
+        camera: int | mujoco.MjvCamera,
+        width: int,
+        height: int,
+        depth: bool = False,
+        segmentation: bool = False,
+    ) -> np.ndarray:
+        """Render one image with a renderer cached per image size."""
         key = (width, height)
         if key not in self._renderers:
             self._renderers[key] = mujoco.Renderer(self.model, height, width)
         r = self._renderers[key]
+        r.disable_segmentation_rendering()
         r.disable_depth_rendering()
-        r.update_scene(self.data, camera=cam)
+        if depth:
+            r.enable_depth_rendering()
+        elif segmentation:
+            r.enable_segmentation_rendering()
+        r.update_scene(self.data, camera=camera)
         image: np.ndarray = r.render()
         return image
 

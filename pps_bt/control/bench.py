@@ -36,6 +36,15 @@ def _pct(x: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(x), q))
 
 
+def _load() -> float:
+    try:
+        import os
+
+        return float(os.getloadavg()[0])
+    except OSError:  # pragma: no cover - platform without getloadavg
+        return float("nan")
+
+
 def _separated_taxels(pps: Any, k: int) -> list[str]:
     """Names of ``k`` right-arm taxels no two of which are adjacent (one super-contact each)."""
     layout = pps.layout
@@ -94,6 +103,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         c.reset(HOME)
         for k in (0, 2, 10):
             t_pps, t_build, t_solve, t_step, t_ip, t_ip_step, counts = [], [], [], [], [], [], []
+            cpu_step: list[float] = []
+            cpu_ip: list[float] = []
+            cpu_ip_step: list[float] = []
             gc.collect()
             gc.disable()
             try:
@@ -111,6 +123,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                                    Stimulus("head", mp + [0.0, 0.0, 0.14], 0.1, 1.0, False)]
                     pressures = {name: 0.5 for name in taxels} if k == 10 else {}
                     target = StaticTarget(hand + rng.normal(0.0, 0.03, 3)).sample(0.0)
+                    c0 = time.thread_time()
                     t0 = time.perf_counter()
                     c.configuration.update(c._full_q(q))
                     poses = c.link_poses()
@@ -122,10 +135,13 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     t1 = time.perf_counter()
                     problem, _ = c.build(q, target, points)
                     t2 = time.perf_counter()
+                    c2 = time.thread_time()
                     result = solve_qp(problem, c.config.solver)
                     t3 = time.perf_counter()
+                    c3 = time.thread_time()
                     ip = ipopt.solve(problem)
                     t4 = time.perf_counter()
+                    c4 = time.thread_time()
                     counts.append(len(c.pps_limit.points))
                     t_pps.append(t1 - t0)
                     t_build.append(t2 - t1)
@@ -133,6 +149,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     t_step.append(t3 - t0)
                     t_ip.append(t4 - t3)
                     t_ip_step.append((t2 - t0) + (t4 - t3))
+                    cpu_step.append(c3 - c0)
+                    cpu_ip.append(c4 - c3)
+                    cpu_ip_step.append((c2 - c0) + (c4 - c3))
                     if result.found and ip.found:
                         assert result.velocity is not None and ip.velocity is not None
                         diff = float(np.abs(result.velocity - ip.velocity).max())
@@ -146,6 +165,11 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             metrics[f"step_p90_{case}_us"] = _pct(t_step, 90) * us
             metrics[f"step_p99_{case}_us"] = _pct(t_step, 99) * us
             metrics[f"step_max_{case}_us"] = float(np.max(t_step)) * us
+            metrics[f"step_cpu_p50_{case}_us"] = _pct(cpu_step, 50) * us
+            metrics[f"step_cpu_p99_{case}_us"] = _pct(cpu_step, 99) * us
+            baseline[f"ipopt_solve_cpu_p50_{case}_us"] = _pct(cpu_ip, 50) * us
+            baseline[f"ipopt_step_cpu_p50_{case}_us"] = _pct(cpu_ip_step, 50) * us
+            metrics[f"speedup_step_cpu_p50_{case}_x"] = _pct(cpu_ip_step, 50) / _pct(cpu_step, 50)
             metrics[f"pps_eval_p50_{case}_us"] = _pct(t_pps, 50) * us
             metrics[f"qp_build_p50_{case}_us"] = _pct(t_build, 50) * us
             metrics[f"qp_solve_p50_{case}_us"] = _pct(t_solve, 50) * us
@@ -156,6 +180,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             metrics[f"speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
             metrics[f"speedup_solve_p50_{case}_x"] = _pct(t_ip, 50) / _pct(t_solve, 50)
     metrics["step_p99_worst_us"] = max(v for n, v in metrics.items() if n.startswith("step_p99_"))
+    metrics["step_cpu_p99_worst_us"] = max(
+        v for n, v in metrics.items() if n.startswith("step_cpu_p99_"))
     metrics["speedup_step_p50_min_x"] = min(
         v for n, v in metrics.items() if n.startswith("speedup_step_p50_"))
     metrics["qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff
@@ -173,6 +199,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "max_joint_speed_deg_s": 25.0, "avoidance_speed_deg_s": 50.0,
             "step": "FK of skin links + PPS evaluate (+ tactile) + mink QP build + solve",
             "gc": "disabled during the timed loops (as a real-time loop would)",
+            "timing": "wall clock (perf_counter) and this thread's CPU time (thread_time; "
+                      "excludes time the OS ran other processes on a shared machine)",
+            "load_average_1min": _load(),
             "circle": "r = 5 cm, 8 s period, kinematic integration (ideal servos), RMS after 2 s",
         },
     }

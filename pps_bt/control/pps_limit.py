@@ -138,25 +138,46 @@ class PPSLimit(mink.Limit):
         self.visual_gain = float(visual_gain)
         self.tactile_gain = float(tactile_gain)
         self._points: tuple[AvoidancePoint, ...] = ()
-        n = len(self.dofs)
-        self.last_bounds = VelocityBounds(self.v_lower, self.v_upper, np.zeros(n, dtype=bool))
+        self._nominal = VelocityBounds(self.v_lower, self.v_upper,
+                                       np.zeros(len(self.dofs), dtype=bool))
+        self.last_bounds = self._nominal
         """The bounds of the last :meth:`bounds` call (nominal after :meth:`set_points`)."""
         self._proximal: dict[str, np.ndarray] = {}
+        self._bodies: dict[str, int] = {}
+        self._P: np.ndarray = np.zeros((0, 3))
+        self._N: np.ndarray = np.zeros((0, 3))
+        self._scale: np.ndarray = np.zeros(0)
+        self._prox: np.ndarray = np.zeros((0, len(self.dofs)), dtype=bool)
+        self._body_ids: list[int] = []
         self._jac = np.zeros((3, model.nv))
 
     def set_points(self, points: Iterable[AvoidancePoint]) -> None:
-        """Replace the PPS / tactile points that shape the bounds (those with a > 0 count)."""
+        """Replace the PPS / tactile points that shape the bounds (those with a > 0 count).
+
+        Raises:
+            UnknownFrameError: a point's link is not a body of the model.
+            ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
+        """
         pts = tuple(p for p in points if float(p.activation) > 0.0)
-        for p in pts:
-            self._proximal_mask(p.link)
-            a = float(p.activation)
-            if not (np.isfinite(a) and a <= 1.0):
-                raise ControllerConfigError(f"PPS point on {p.link}: activation {a} not in [0, 1]")
-            if not (np.isfinite(p.p_root).all() and np.isfinite(p.n_root).all()):
-                raise ControllerConfigError(f"PPS point on {p.link}: p_root/n_root not finite")
+        self.last_bounds = self._nominal
+        if not pts:
+            self._points = pts
+            return
+        body_ids = [self._body_id(p.link) for p in pts]
+        P = np.array([p.p_root for p in pts], dtype=float)
+        N = np.array([p.n_root for p in pts], dtype=float)
+        a = np.array([p.activation for p in pts], dtype=float)
+        if not (np.isfinite(P).all() and np.isfinite(N).all()):
+            links = [p.link for p in pts]
+            raise ControllerConfigError(f"PPS points on {links}: p_root/n_root not finite")
+        if not (np.isfinite(a).all() and (a <= 1.0).all()):
+            raise ControllerConfigError(f"PPS point activations {a.tolist()} not in [0, 1]")
+        gain = np.array([self.tactile_gain if p.tactile else self.visual_gain for p in pts])
+        self._P, self._N = P, N
+        self._scale = -self.avoidance_speed * gain * a
+        self._body_ids = body_ids
+        self._prox = np.array([self._proximal[p.link] for p in pts])
         self._points = pts
-        n = len(self.dofs)
-        self.last_bounds = VelocityBounds(self.v_lower, self.v_upper, np.zeros(n, dtype=bool))
 
     @property
     def points(self) -> tuple[AvoidancePoint, ...]:
@@ -177,13 +198,21 @@ class PPSLimit(mink.Limit):
 
         Needs kinematics (``mj_kinematics`` + ``mj_comPos``) up to date on ``data``.
         """
-        body = self.model.body(point.link).id
+        body = self._body_id(point.link)
         mujoco.mj_jac(self.model, data, self._jac, None,
                       np.asarray(point.p_root, dtype=float), body)
         gain = self.tactile_gain if point.tactile else self.visual_gain
-        J_C = self._jac[:, self.dofs]
-        return np.asarray(-(J_C.T @ np.asarray(point.n_root, dtype=float))
-                          * self.avoidance_speed * gain * float(point.activation))
+        n_C = np.asarray(point.n_root, dtype=float)
+        s: np.ndarray = (n_C @ self._jac[:, self.dofs]) * (
+            -self.avoidance_speed * gain * float(point.activation))
+        return s
+
+    def _body_id(self, link: str) -> int:
+        bid = self._bodies.get(link)
+        if bid is None:
+            self._proximal_mask(link)  # validates the name
+            bid = self._bodies[link] = int(self.model.body(link).id)
+        return bid
 
     def bounds(self, data: mujoco.MjData) -> VelocityBounds:
         """Velocity bounds of the controlled joints under the current points.
@@ -194,17 +223,24 @@ class PPSLimit(mink.Limit):
         Returns:
             The reshaped bounds; the nominal :math:`[V_L, V_U]` where no point acts.
         """
-        lower = self.v_lower.copy()
-        upper = self.v_upper.copy()
-        active = np.zeros(len(self.dofs), dtype=bool)
-        for point in self._points:
-            s = self.repulsion(data, point)
-            prox = self._proximal_mask(point.link)
-            up = prox & (s >= 0.0)
-            down = prox & (s < 0.0)
-            lower[up] = np.maximum(lower[up], np.minimum(self.v_upper[up], s[up]))
-            upper[down] = np.minimum(upper[down], np.maximum(self.v_lower[down], s[down]))
-            active |= prox
+        k = len(self._points)
+        if k == 0:
+            self.last_bounds = self._nominal
+            return self._nominal
+        S = np.empty((k, len(self.dofs)))
+        jac = self._jac
+        for i in range(k):
+            mujoco.mj_jac(self.model, data, jac, None, self._P[i], self._body_ids[i])
+            S[i] = self._N[i] @ jac[:, self.dofs]
+        S *= self._scale[:, None]
+        prox = self._prox
+        # each point only tightens: a raised lower bound min(V_U, s_j) where s_j >= 0, a
+        # lowered upper bound max(V_L, s_j) where s_j < 0, on its proximal joints
+        raise_to = np.where(prox & (S >= 0.0), np.minimum(self.v_upper, S), -np.inf)
+        lower_to = np.where(prox & (S < 0.0), np.maximum(self.v_lower, S), np.inf)
+        lower = np.maximum(self.v_lower, raise_to.max(axis=0))
+        upper = np.minimum(self.v_upper, lower_to.min(axis=0))
+        active = np.asarray(prox.any(axis=0), dtype=bool)
         crossed = lower > upper
         if crossed.any():
             mid = 0.5 * (lower[crossed] + upper[crossed])

@@ -20,7 +20,6 @@ velocity limits, the PPS-reshaped bounds) and :math:`(G, h)` the rows that coupl
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -70,30 +69,29 @@ class ControlProblem:
     G: np.ndarray = field(repr=False)
     h: np.ndarray = field(repr=False)
 
+    P: np.ndarray = field(init=False, repr=False)
+    """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv`` (derived)."""
+    q: np.ndarray = field(init=False, repr=False)
+    """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv`` (derived)."""
+
     def __post_init__(self) -> None:
         for name in ("W", "b", "lower", "upper", "G", "h"):
             object.__setattr__(self, name, _ro(getattr(self, name)))
+        W = self.W
+        P = W.T @ W
+        idx = np.arange(P.shape[0])
+        P[idx, idx] += self.rho
+        P *= 2.0
+        P.setflags(write=False)
+        q = (W.T @ self.b) * -2.0
+        q.setflags(write=False)
+        object.__setattr__(self, "P", P)
+        object.__setattr__(self, "q", q)
 
     @property
     def n(self) -> int:
         """Number of variables (controlled joints)."""
         return len(self.joint_names)
-
-    @functools.cached_property
-    def P(self) -> np.ndarray:
-        """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv``."""
-        P: np.ndarray = self.W.T @ self.W
-        P.flat[:: self.n + 1] += self.rho
-        P *= 2.0
-        P.setflags(write=False)
-        return P
-
-    @functools.cached_property
-    def q(self) -> np.ndarray:
-        """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv``."""
-        q: np.ndarray = -2.0 * (self.W.T @ self.b)
-        q.setflags(write=False)
-        return q
 
     def objective(self, v: np.ndarray) -> float:
         """Value of ``‖W v − b‖² + ρ‖v‖²`` at ``v`` [rad/s], shape (n,)."""
@@ -106,10 +104,9 @@ class ControlProblem:
 
     def violation(self, v: np.ndarray) -> float:
         """Largest constraint violation of ``v`` [rad/s] (0 when feasible)."""
-        worst = max(float(np.max(self.lower - v, initial=0.0)),
-                    float(np.max(v - self.upper, initial=0.0)))
+        worst = max(0.0, float((self.lower - v).max()), float((v - self.upper).max()))
         if self.G.shape[0]:
-            worst = max(worst, float(np.max(self.G @ v - self.h, initial=0.0)))
+            worst = max(worst, float((self.G @ v - self.h).max()))
         return worst
 
     def without_coupled_rows(self) -> ControlProblem:
@@ -277,7 +274,7 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
     h = problem.h.copy() if problem.G.shape[0] else None
     try:
         # scale the objective to unit trace (same minimiser): solvers' tolerances are absolute
-        scale = 1.0 / max(float(np.einsum("ij,ij->", problem.W, problem.W)), 1e-12)
+        scale = 2.0 / max(float(np.trace(problem.P)), 1e-12)
         x = qpsolvers.solve_qp(scale * problem.P, scale * problem.q, G, h,
                                lb=problem.lower.copy(), ub=problem.upper.copy(), solver=solver)
     except Exception as exc:  # solver-side failure is a runtime condition, not a bug here

@@ -122,7 +122,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                         stimuli = [Stimulus("hand", hand + 0.12 * R[:, 2], 0.035, 0.0, False),
                                    Stimulus("head", mp + [0.0, 0.0, 0.14], 0.1, 1.0, False)]
                     pressures = {name: 0.5 for name in taxels} if k == 10 else {}
-                    target = StaticTarget(hand + rng.normal(0.0, 0.03, 3)).sample(0.0)
+                    goal = hand + rng.normal(0.0, 0.03, 3)
+                    origin = c.configuration.data.xanchor[c._reach_origin_id]
+                    d = goal - origin
+                    if np.linalg.norm(d) > 0.98 * c.reach_m:  # keep it reachable
+                        goal = origin + d * (0.98 * c.reach_m / np.linalg.norm(d))
+                    target = StaticTarget(goal).sample(0.0)
                     c0 = time.thread_time()
                     t0 = time.perf_counter()
                     c.configuration.update(c._full_q(q))

@@ -116,7 +116,7 @@ class ControlPoints:
 
     def clip(self, q: Sequence[float] | FloatArray) -> FloatArray:
         """``q`` clipped into the joint limits [rad], shape (dof,)."""
-        return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+        return np.asarray(np.clip(np.asarray(q, dtype=float), self.lower, self.upper), dtype=float)
 
     def home(self) -> FloatArray:
         """The start posture of the benchmark [rad], shape (dof,): hand raised above the table.
@@ -208,9 +208,9 @@ def _axis_of(model: object, joint_id: int) -> FloatArray:
     joint = model.joints[joint_id]  # type: ignore[attr-defined]
     short = joint.shortname()
     if short in ("JointModelRX", "JointModelRY", "JointModelRZ"):
-        return np.eye(3)["XYZ".index(short[-1])].astype(float)
+        return np.asarray(np.eye(3)["XYZ".index(short[-1])], dtype=float)
     axis = np.asarray(joint.extract().axis, dtype=float)
-    return axis / np.linalg.norm(axis)
+    return np.asarray(axis / np.linalg.norm(axis), dtype=float)
 
 
 @functools.cache

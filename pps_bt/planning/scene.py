@@ -281,7 +281,9 @@ def tabletop_scene(seed: int, config: TabletopConfig = TabletopConfig()) -> Scen
     )
     g = c.goal_size_m
     goal = Box(
-        (c.goal_centre_xy_m[0], c.goal_centre_xy_m[1], top + g / 2.0), (g, g, g), name="goal"
+        np.array([c.goal_centre_xy_m[0], c.goal_centre_xy_m[1], top + g / 2.0]),
+        np.full(3, g),
+        name="goal",
     )
     obstacles: list[Box] = []
     for n in range(c.n_obstacles):
@@ -289,7 +291,7 @@ def tabletop_scene(seed: int, config: TabletopConfig = TabletopConfig()) -> Scen
         h = g + rng.uniform(*c.obstacle_extra_height_m)
         x = rng.uniform(*c.obstacle_region_x_m)
         y = rng.uniform(*c.obstacle_region_y_m)
-        box = Box((x, y, top + h / 2.0), (fx, fy, h), name=f"obstacle_{n}")
+        box = Box(np.array([x, y, top + h / 2.0]), np.array([fx, fy, h]), name=f"obstacle_{n}")
         if box.overlaps(goal, 0.0) or any(box.overlaps(o, 0.0) for o in obstacles):
             continue
         obstacles.append(box)
@@ -332,7 +334,7 @@ def scene_from_objects(
         name = str(getattr(obj, "name", ""))
         names.append(name)
         if name == target:
-            goal = Box(position, (goal_size_m,) * 3, name=name)
+            goal = Box(position, np.full(3, goal_size_m), name=name)
             continue
         dims = getattr(obj, "dimensions", None)
         if dims is None:

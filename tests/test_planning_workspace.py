@@ -102,3 +102,12 @@ def test_hand_jacobian_matches_finite_differences(arm):
         dq[k] = eps
         fd = (arm.positions(q + dq)["hand"] - arm.positions(q - dq)["hand"]) / (2 * eps)
         assert np.allclose(J[:, k], fd, atol=1e-6)
+
+
+def test_unwritable_cache_only_warns(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("PPS_BT_CACHE", str(blocker / "cache"))
+    with pytest.warns(UserWarning, match="PPS_BT_CACHE"):
+        ws = estimate_workspace(samples=2000, resolution_m=0.05, seed=1)
+    assert ws.hand.any()

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -232,7 +233,14 @@ def estimate_workspace(
         return load_workspace(path)
     ws = _build(control_points(side, with_torso), samples, resolution_m, seed)
     if use_cache:
-        ws.save(path)
+        try:
+            ws.save(path)
+        except OSError as exc:  # a read-only home must not stop planning
+            warnings.warn(
+                f"cannot cache the workspace map at {path} ({exc}); set PPS_BT_CACHE to a "
+                "writable directory to avoid rebuilding it",
+                stacklevel=2,
+            )
     return ws
 
 

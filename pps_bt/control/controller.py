@@ -146,7 +146,8 @@ class ControlCommand:
         status: ``"ok"``, ``"bands_relaxed"`` (the Eq. 5.2 bands were dropped to stay
             feasible) or ``"safe_stop"`` (no feasible step: controlled stop).
         message: why, when the status is not ``"ok"``.
-        hand_error_m: distance of the hand from its reference [m].
+        hand_error_m: distance of the hand from its reference [m], on the model at the
+            step's configuration (the servo reference; the robot's hand may lag it).
         band_errors_m: distance of each banded point from its reference [m].
         active_points: number of PPS / tactile points that shaped the bounds.
     """

@@ -87,6 +87,9 @@ class WorldConfig:
         partner_seated: the partner starts seated by the tables (thesis §4.3), else standing.
         partner_holds: a prop in the partner's right hand at reset, or None.
         render_eyes: render both eye images into the observation when a frame is due.
+        eyes_see_robot_meshes: draw the robot's own body meshes (273k faces) in the eye
+            images. Off by default: eye frames then cost 2.5x less on a software renderer,
+            the hands (primitives) still show, and perception masks the robot anyway.
         eyes: build the eye cameras; skin: build the touch sensors.
     """
 
@@ -102,6 +105,7 @@ class WorldConfig:
     partner_seated: bool = True
     partner_holds: str | None = None
     render_eyes: bool = False
+    eyes_see_robot_meshes: bool = False
     eyes: bool = True
     skin: bool = True
     extra: Mapping[str, Any] = field(default_factory=dict)
@@ -168,6 +172,9 @@ class World:
             cfg.physics_dt, {"touch": cfg.touch_dt, "vision": cfg.vision_dt}
         )
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._eye_option = mujoco.MjvOption()
+        if not cfg.eyes_see_robot_meshes:
+            self._eye_option.geomgroup[1] = 0  # the robot's meshes are geom group 1
         self._episode_rng = rng
         self.human: Partner
         self.reset()
@@ -594,7 +601,8 @@ class World:
         except KeyError:
             names = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise UnknownNameError(f"unknown camera {camera!r}; cameras: {names}") from None
-        return self._draw(cam, width, height, depth, segmentation)
+        option = self._eye_option if camera.endswith("_eye") else None
+        return self._draw(cam, width, height, depth, segmentation, option)
 
     def render_free(
         self,
@@ -619,6 +627,7 @@ class World:
         height: int,
         depth: bool = False,
         segmentation: bool = False,
+        option: mujoco.MjvOption | None = None,
     ) -> np.ndarray:
         """Render one image with a renderer cached per image size."""
         key = (width, height)
@@ -631,7 +640,7 @@ class World:
             r.enable_depth_rendering()
         elif segmentation:
             r.enable_segmentation_rendering()
-        r.update_scene(self.data, camera=camera)
+        r.update_scene(self.data, camera=camera, scene_option=option)
         image: np.ndarray = r.render()
         return image
 

@@ -260,13 +260,19 @@ class PPSLimit(mink.Limit):
         Returns:
             ``(lower, upper)``, each of shape ``(len(dofs),)``.
         """
+        if not self._points:
+            self.last_bounds = self._nominal
+            inf = np.full(len(dofs), np.inf)
+            return -inf, inf
+        b = self.bounds(configuration.data)
+        lo_own = np.where(b.active, b.lower, -np.inf)
+        up_own = np.where(b.active, b.upper, np.inf)
+        if np.array_equal(dofs, self.dofs):
+            return lo_own, up_own
         lo = np.full(self.model.nv, -np.inf)
         up = np.full(self.model.nv, np.inf)
-        if self._points:
-            b = self.bounds(configuration.data)
-            act = self.dofs[b.active]
-            lo[act] = b.lower[b.active]
-            up[act] = b.upper[b.active]
+        lo[self.dofs] = lo_own
+        up[self.dofs] = up_own
         return lo[dofs], up[dofs]
 
     def compute_qp_inequalities(

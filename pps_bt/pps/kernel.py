@@ -49,13 +49,15 @@ import numpy as np
 from numba import types
 
 from pps_bt.pps.aggregation import MIN_NORMAL
+from pps_bt.pps.errors import PPSValueError
 from pps_bt.pps.pps_point import PPSPoint, trusted_point
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import ORTHO_TOL, SkinState, gather_link_poses, pose_error
 from pps_bt.pps.stimulus import Stimulus
 
-__all__ = ["CACHE_DIR", "CompiledPPS", "pack_model", "project_cache_dir"]
+__all__ = ["CACHE_DIR", "CompiledPPS", "CompiledTouch", "pack_model", "project_cache_dir",
+           "touch_graph"]
 
 # ------------------------------------------------------------------ model layout
 # Header slots of the packed model vector (see pack_model).
@@ -342,6 +344,114 @@ def _aggregate_kernel(features: np.ndarray, activation: np.ndarray, model: np.nd
     return parts
 
 
+# ------------------------------------------------------------------ touch
+# The adjacency graph of the skin for the tactile kernel, one int64 vector:
+# [N, part index (N), CSR row starts (N + 1), neighbour indices (...)].
+@numba.njit(fastmath=False)
+def _touch_into(features: np.ndarray, pressure: np.ndarray, graph: np.ndarray,
+                threshold: float, min_normal: float, out: np.ndarray) -> None:
+    """Super-contacts into ``out``: ``out[0]`` = number of groups G, then G rows of 8
+    ``[p (3), n (3), activation, body-part index]`` ordered by body part and then by the
+    group's first taxel, as :func:`pps_bt.pps.tactile.super_contacts`.
+
+    A group is a connected set of pressed taxels (pressure > threshold) of the graph;
+    its point is the pressure-weighted mean position, the normalised weighted normal
+    (the normal of its most pressed taxel if that sum is not longer than
+    ``min_normal``) and the
+    highest pressure. Sums run over members in taxel order, starting at 0, as the
+    reference does, so the two agree to rounding.
+    """
+    n = int(graph[0])
+    at_part, at_ptr = 1, 1 + n
+    at_idx = at_ptr + n + 1
+    label = np.full(n, -1, dtype=np.int64)
+    stack = np.empty(n, dtype=np.int64)
+    n_groups = 0
+    for seed in range(n):
+        if not pressure[seed] > threshold or label[seed] >= 0:
+            continue
+        label[seed] = n_groups
+        stack[0] = seed
+        top = 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            for e in range(graph[at_ptr + i], graph[at_ptr + i + 1]):
+                j = graph[at_idx + e]
+                if pressure[j] > threshold and label[j] < 0:
+                    label[j] = n_groups
+                    stack[top] = j
+                    top += 1
+        n_groups += 1
+    acc = np.zeros((n_groups, 6))
+    total = np.zeros(n_groups)
+    best = np.full(n_groups, -1.0)
+    best_i = np.zeros(n_groups, dtype=np.int64)
+    first = np.full(n_groups, -1, dtype=np.int64)
+    for i in range(n):
+        g = label[i]
+        if g < 0:
+            continue
+        w = pressure[i]
+        if first[g] < 0:
+            first[g] = i
+        for c in range(6):
+            acc[g, c] += w * features[i, c]
+        total[g] += w
+        if w > best[g]:  # the first taxel of the highest pressure, as max(key=...)
+            best[g] = w
+            best_i[g] = i
+    # stable order by body part (groups are already in order of their first taxel)
+    order = np.arange(n_groups)
+    for a in range(1, n_groups):
+        g = order[a]
+        key = graph[at_part + first[g]]
+        b = a - 1
+        while b >= 0 and graph[at_part + first[order[b]]] > key:
+            order[b + 1] = order[b]
+            b -= 1
+        order[b + 1] = g
+    out[0] = n_groups
+    for r in range(n_groups):
+        g = order[r]
+        row = 1 + 8 * r
+        for c in range(3):
+            out[row + c] = acc[g, c] / total[g]
+        norm = math.sqrt(0.0 + acc[g, 3] * acc[g, 3] + acc[g, 4] * acc[g, 4]
+                         + acc[g, 5] * acc[g, 5])
+        for c in range(3):
+            if norm > min_normal:
+                out[row + 3 + c] = acc[g, 3 + c] / norm
+            else:
+                out[row + 3 + c] = features[best_i[g], 3 + c]
+        out[row + 6] = best[g]
+        out[row + 7] = graph[at_part + first[g]]
+
+
+def _touch_kernel(features: np.ndarray, pressure: np.ndarray, graph: np.ndarray,
+                  threshold: float, min_normal: float) -> np.ndarray:
+    out = np.zeros(1 + 8 * features.shape[0])
+    _touch_into(features, pressure, graph, threshold, min_normal, out)
+    return out
+
+
+def touch_graph(layout: SkinLayout, neighbours: Sequence[Sequence[int]]) -> np.ndarray:
+    """The read-only int64 vector the tactile kernel reads: ``[N, part index (N), CSR row
+    starts (N + 1), neighbour indices]`` of the adjacency lists ``neighbours``."""
+    n = len(layout)
+    if len(neighbours) != n:
+        raise PPSValueError(
+            f"neighbour lists for {len(neighbours)} taxels, the skin has {n}: build them "
+            "with neighbour_lists(layout.neighbours(adjacency_m))")
+    starts = np.zeros(n + 1, dtype=np.int64)
+    starts[1:] = np.cumsum([len(row) for row in neighbours])
+    flat = np.array([j for row in neighbours for j in row], dtype=np.int64)
+    graph = np.concatenate([[n], np.asarray(layout.part_index, dtype=np.int64), starts, flat])
+    graph = graph.astype(np.int64)
+    graph.setflags(write=False)
+    return graph
+
+
 def project_cache_dir() -> Path | None:
     """Writable directory for compiled code, ``$PPS_BT_CACHE/numba`` or
     ``~/.cache/pps-bt/numba``; ``None`` if it cannot be created or written."""
@@ -392,12 +502,15 @@ _F3 = types.Array(types.float64, 3, "C", readonly=True)
 _F2 = types.Array(types.float64, 2, "C", readonly=True)
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _MODEL = types.Array(types.float64, 1, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
 
 _CACHE_PATH = project_cache_dir()
 _pose, _c1 = compile_kernel(_pose_kernel, [(_F3, _MODEL)], _CACHE_PATH)
 _evaluate, _c2 = compile_kernel(_evaluate_kernel, [(_F3, _F2, _MODEL)], _CACHE_PATH)
 _evaluate_posed, _c3 = compile_kernel(_evaluate_posed_kernel, [(_F2, _F2, _MODEL)], _CACHE_PATH)
 _aggregate, _c4 = compile_kernel(_aggregate_kernel, [(_F2, _F1, _MODEL)], _CACHE_PATH)
+_touch, _c5 = compile_kernel(_touch_kernel, [(_F2, _F1, _I1, types.float64, types.float64)],
+                             _CACHE_PATH)
 
 
 def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
@@ -406,7 +519,7 @@ def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
     return str(path) if path else None
 
 
-CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate) if _c1 and _c2 and _c3 and _c4
+CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate) if _c1 and _c2 and _c3 and _c4 and _c5
                          else None)
 """Directory the compiled kernels are cached in, ``None`` if they are not cached."""
 
@@ -540,3 +653,57 @@ class CompiledPPS:
             out.append(trusted_point(side, part, layout.part_links[k], flat[start:start + 3],
                                      flat[start + 3:start + 6], rows[8 * k + 6], False))
         return tuple(out)
+
+
+class CompiledTouch:
+    """The compiled tactile super-contacts for one skin and adjacency (see
+    :func:`pps_bt.pps.tactile.super_contacts`, the reference it agrees with to rounding).
+
+    Args:
+        layout: the skin.
+        neighbours: adjacency lists, taxel -> neighbour indices
+            (:func:`pps_bt.pps.tactile.neighbour_lists`).
+        min_normal: shortest weighted normal sum that is normalised; a group whose sum
+            is not longer takes its most pressed taxel's normal
+            (:data:`pps_bt.pps.tactile.MIN_NORMAL_SUM`).
+    """
+
+    def __init__(self, layout: SkinLayout, neighbours: Sequence[Sequence[int]],
+                 min_normal: float) -> None:
+        self._layout = layout
+        self._min_normal = float(min_normal)
+        self._graph = touch_graph(layout, neighbours)
+        self._n = len(layout)
+        self.super_contacts(np.zeros((self._n, 9)), np.zeros(self._n), 0.0)  # warm up
+
+    def super_contacts(self, features: np.ndarray, pressure: np.ndarray, threshold: float
+                       ) -> tuple[PPSPoint, ...]:
+        """Tactile points of the pressed taxels.
+
+        Args:
+            features: (N, 9) posed skin features (:attr:`SkinState.features`).
+            pressure: (N,) normalised pressure in [0, 1].
+            threshold: a taxel is pressed above it.
+        """
+        out = _touch(_readonly(features), _readonly(pressure), self._graph, float(threshold),
+                     self._min_normal)
+        out.setflags(write=False)
+        layout = self._layout
+        head = out[:1 + 8 * int(out[0])].tolist()
+        points = []
+        for r in range(int(head[0])):
+            row = 1 + 8 * r
+            k = int(head[row + 7])
+            side, part = layout.parts[k]
+            points.append(trusted_point(side, part, layout.part_links[k], out[row:row + 3],
+                                        out[row + 3:row + 6], head[row + 6], True))
+        return tuple(points)
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` as a read-only C-contiguous float64 array (the kernels' argument type)."""
+    arr = np.ascontiguousarray(a, dtype=float)
+    if arr.flags.writeable:
+        arr = arr.view()
+        arr.setflags(write=False)
+    return arr

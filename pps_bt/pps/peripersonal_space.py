@@ -34,6 +34,7 @@ from pps_bt.pps.skin_state import SkinState, pose_skin
 from pps_bt.pps.stimulus import Stimulus
 from pps_bt.pps.tactile import (
     DEFAULT_ADJACENCY_M,
+    MIN_NORMAL_SUM,
     neighbour_lists,
     pressure_vector,
     super_contacts,
@@ -41,7 +42,7 @@ from pps_bt.pps.tactile import (
 from pps_bt.robot import BodyPart, Side
 
 if TYPE_CHECKING:
-    from pps_bt.pps.kernel import CompiledPPS
+    from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "PPSState", "PeripersonalSpace"]
 
@@ -182,15 +183,17 @@ class PeripersonalSpace:
         self._has_ttc = self.rf.has_ttc
         self._backend = backend
         self._compiled: CompiledPPS | None = None
+        self._compiled_touch: CompiledTouch | None = None
         if backend == "numba":
             try:
-                from pps_bt.pps.kernel import CompiledPPS
+                from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
             except ImportError as exc:
                 raise PPSValueError(
                     f"backend 'numba' needs the numba package ({exc}); pip install "
                     "'numba>=0.60,<1' or pass backend='numpy'"
                 ) from exc
             self._compiled = CompiledPPS(self.rf, self.layout, self.threshold)
+            self._compiled_touch = CompiledTouch(self.layout, self._neighbours, MIN_NORMAL_SUM)
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -342,6 +345,19 @@ class PeripersonalSpace:
             pressures: taxel name (``"r_forearm_skin_7"``, ``"l_palm_2"``, ...) ->
                 pressure in units of ``touch_full_scale``; absent taxels read 0.
         """
-        skin = self.pose(T_root_link)
+        return self.tactile_points_skin(self.pose(T_root_link), pressures)
+
+    def tactile_points_skin(self, skin: SkinState, pressures: Mapping[str, float]
+                            ) -> tuple[PPSPoint, ...]:
+        """:meth:`tactile_points` for an already posed skin (e.g. ``PPSState.skin`` of this
+        period's :meth:`evaluate`, which saves posing the taxels twice).
+
+        The numba backend merges the pressed taxels in one compiled call
+        (:class:`pps_bt.pps.kernel.CompiledTouch`); the numpy backend runs the reference
+        :func:`pps_bt.pps.tactile.super_contacts`. Both give the same points (to rounding).
+        """
         pressure = pressure_vector(skin, pressures, self.touch_full_scale)
+        if self._compiled_touch is not None:
+            return self._compiled_touch.super_contacts(skin.features, pressure,
+                                                       self.touch_threshold)
         return super_contacts(skin, pressure, self._neighbours, self.touch_threshold)

@@ -19,9 +19,14 @@ from pps_bt.pps.errors import PPSValueError
 from pps_bt.pps.pps_point import PPSPoint, trusted_point
 from pps_bt.pps.skin_state import SkinState
 
-__all__ = ["DEFAULT_ADJACENCY_M", "neighbour_lists", "pressure_vector", "super_contacts"]
+__all__ = ["DEFAULT_ADJACENCY_M", "MIN_NORMAL_SUM", "neighbour_lists", "pressure_vector",
+           "super_contacts"]
 
 DEFAULT_ADJACENCY_M = 0.025
+
+MIN_NORMAL_SUM = 1e-9
+"""Shortest pressure-weighted normal sum that is normalised; a group whose normals cancel
+takes the normal of its most pressed taxel instead."""
 
 
 def pressure_vector(skin: SkinState, pressures: Mapping[str, float], full_scale: float = 1.0
@@ -103,7 +108,7 @@ def super_contacts(skin: SkinState, pressure: np.ndarray,
                       for k in range(3)])
         n_sum = [sum(wi * r[k] for wi, r in zip(w, rows, strict=True)) for k in range(3, 6)]
         norm = math.sqrt(sum(x * x for x in n_sum))
-        if norm > 1e-9:
+        if norm > MIN_NORMAL_SUM:
             n = np.array([x / norm for x in n_sum])
         else:
             n = np.array(rows[max(range(len(w)), key=w.__getitem__)][3:6])

@@ -8,15 +8,45 @@ import json
 __all__ = ["register"]
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    return tuple(float(x) for x in text.split(",") if x.strip())
+
+
 def _experiment(args: argparse.Namespace) -> int:
     import math
 
-    from pps_bt.control.experiments import run_experiment
+    from pps_bt.control.experiments import (
+        run_experiment,
+        run_head_speed_sweep,
+        run_planner_tracking,
+    )
 
-    vc = None if args.avoidance_speed is None else math.radians(args.avoidance_speed)
-    summary = run_experiment(args.name, args.out, seed=args.seed, runs=args.runs,
-                             with_torso=args.torso, avoidance=not args.no_avoidance,
-                             avoidance_speed=vc)
+    if args.name == "head-speed-sweep":
+        speeds = _floats(args.speeds)
+        counts = tuple(int(n) for n in _floats(args.speed_runs)) if args.speed_runs else ()
+        if counts and len(counts) != len(speeds):
+            raise SystemExit(f"--speed-runs needs one count per speed ({len(speeds)}), "
+                             f"got {args.speed_runs!r}")
+        runs_at = dict(zip(speeds, counts, strict=True)) if counts else None
+        sweep = run_head_speed_sweep(args.out, seed=args.seed, runs=args.runs, speeds_m_s=speeds,
+                                     runs_at=runs_at, with_torso=args.torso)
+        table = {f"{e['head_speed_m_s']}_m_s": {
+            "runs": e["runs"],
+            **{f"{mode}_min_mean_cm": [round(100 * e[mode]["head_clearance_min_m"], 1),
+                                       round(100 * e[mode]["head_clearance_mean_m"], 1)]
+               for mode in ("avoidance", "no_avoidance")},
+            "avoidance_runs_below_15cm": e["avoidance"]["runs_below_15cm"]}
+            for e in sweep["per_speed"]}
+        print(json.dumps({"experiment": "head-speed-sweep", "out": str(args.out), **table}))
+        return 0
+    if args.name == "planner-tracking":
+        summary = run_planner_tracking(args.out, seed=args.seed, runs=args.runs,
+                                       band_radius_m=args.band)
+    else:
+        vc = None if args.avoidance_speed is None else math.radians(args.avoidance_speed)
+        summary = run_experiment(args.name, args.out, seed=args.seed, runs=args.runs,
+                                 with_torso=args.torso, avoidance=not args.no_avoidance,
+                                 avoidance_speed=vc)
     print(json.dumps({"experiment": summary["experiment"], "runs": summary["runs"],
                       "out": str(args.out), **summary["aggregate"]}))
     return 0
@@ -24,11 +54,11 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``experiment`` subcommand."""
-    from pps_bt.control.experiments import SCENARIOS
+    from pps_bt.control.experiments import EXPERIMENTS
 
     p = subparsers.add_parser(
         "experiment", help="run a reactive-controller experiment in sim (plots + JSON summary)")
-    p.add_argument("name", choices=sorted(SCENARIOS))
+    p.add_argument("name", choices=sorted(EXPERIMENTS))
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--runs", type=int, default=1, help="seeded runs (seed, seed+1, ...)")
@@ -37,4 +67,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="baseline: the controller ignores PPS and touch (points only logged)")
     p.add_argument("--avoidance-speed", type=float, default=None, metavar="DEG_S",
                    help="V_C of Eq. 3.4 [deg/s] (default: the published 50)")
+    p.add_argument("--speeds", default="0.05,0.1,0.2", metavar="M_S,...",
+                   help="head-speed-sweep: head approach speeds [m/s]")
+    p.add_argument("--speed-runs", default="", metavar="N,...",
+                   help="head-speed-sweep: runs per speed (default: --runs for each)")
+    p.add_argument("--band", type=float, default=0.02, metavar="M",
+                   help="planner-tracking: tolerance band of elbow and forearm midpoint [m]")
     p.set_defaults(func=_experiment)

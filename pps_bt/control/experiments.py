@@ -17,9 +17,18 @@ their adaptive bounds, and the end-effector error.
 * ``tactile-push`` (Fig. 4.2): a 1 cm probe presses the top of the forearm; the skin's
   super-contact (gain 3x visual) pushes the elbow away.
 
+* ``head-speed-sweep``: ``modulated-target`` at several head approach speeds, with and
+  without avoidance on the same seeds (:func:`run_head_speed_sweep`).
+* ``planner-tracking`` (§5.3.4): the controller tracks the multiple-Cartesian-point
+  planner's trajectories for hand, forearm midpoint and elbow on seeded tabletop scenes
+  (:func:`run_planner_tracking`).
+
 The partner's motions are jittered by the seed (targets ±2 cm, speeds ±10 %, start times
-±0.2 s). Distances to the partner are measured from the arm's surface (the 29 skin taxels
-of the arm and its link origins) to the surface of the partner's part sphere.
+±0.2 s). The head clearance is the closest distance between the robot's collision geometry
+(the convex hulls of torso, chest and right-arm links, the palm box and the finger
+capsules of the simulated world) and the surface of the partner's head sphere, computed
+by MuJoCo (:func:`min_geom_distance`). The per-body-part distances of Fig. 3.8 are from
+the skin taxels (what the PPS sees) to the surface of the partner's part sphere.
 """
 
 from __future__ import annotations
@@ -35,7 +44,9 @@ import numpy as np
 
 from pps_bt.control.errors import ControllerConfigError
 
-__all__ = ["Scenario", "SCENARIOS", "EpisodeLog", "run_episode", "run_experiment"]
+__all__ = ["Scenario", "SCENARIOS", "EXPERIMENTS", "EpisodeLog", "robot_geoms",
+           "min_geom_distance", "run_episode", "run_experiment", "run_head_speed_sweep",
+           "run_planner_tracking"]
 
 IN_FRONT_INSIDE = np.array([-1.0, -1.0, 0.0]) / np.sqrt(2.0)
 """Unit direction in front of the robot and toward its midline (where the palm faces)."""
@@ -54,6 +65,8 @@ class Scenario:
         target: ``"static"`` (hold the start pose) or ``"circle"``.
         probe: a skin probe presses the forearm (Fig. 4.2) instead of the partner moving.
         leave_s: when the partner has withdrawn; error after it measures return to task [s].
+        head_speed_m_s: speed of the partner's head leaning in [m/s].
+        head_hold_s: how long the head stays at its closest before leaning back [s].
     """
 
     name: str
@@ -64,6 +77,28 @@ class Scenario:
     target: Literal["static", "circle"] = "static"
     probe: bool = False
     leave_s: float = 17.0
+    head_speed_m_s: float = 0.2
+    head_hold_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.head_speed_m_s) and self.head_speed_m_s > 0):
+            raise ControllerConfigError(
+                f"head_speed_m_s={self.head_speed_m_s} must be a positive speed [m/s]")
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ControllerConfigError(f"duration_s={self.duration_s} must be > 0 [s]")
+
+    def with_head_speed(self, speed_m_s: float, lean_distance_m: float) -> Scenario:
+        """This scenario with the head leaning in at ``speed_m_s`` [m/s].
+
+        The head stands upright again ``head_hold_s`` after it can have covered
+        ``lean_distance_m`` [m] (never earlier than the 4.5 s of the default script), and
+        the run lasts until 5 s after the partner has withdrawn.
+        """
+        scen = dataclasses.replace(self, head_speed_m_s=speed_m_s)
+        lean = _lean_time_s(scen, lean_distance_m)
+        leave = 2.0 + 7.0 + lean + 3.5
+        return dataclasses.replace(scen, leave_s=max(self.leave_s, leave),
+                                   duration_s=max(self.duration_s, leave + 5.0))
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -72,6 +107,12 @@ SCENARIOS: dict[str, Scenario] = {
     "circle": Scenario("circle", "§3.3.4", 26.0, -0.5, 1.0, target="circle", leave_s=22.0),
     "tactile-push": Scenario("tactile-push", "Fig. 4.2", 8.0, 0.0, 0.0, probe=True, leave_s=6.0),
 }
+
+EXPERIMENTS: tuple[str, ...] = (*SCENARIOS, "head-speed-sweep", "planner-tracking")
+"""Every name ``pps-bt experiment`` accepts."""
+
+HEAD_SPEEDS_M_S: tuple[float, ...] = (0.05, 0.1, 0.2)
+"""Head approach speeds of ``head-speed-sweep`` [m/s] (the default script leans at 0.2)."""
 
 PLOT_JOINTS: tuple[str, ...] = ("r_shoulder_pitch", "r_elbow")
 """The two joints drawn in the velocity panels (Fig. 3.8 shows two of seven)."""
@@ -90,7 +131,11 @@ class EpisodeLog:
         qdot: commanded joint velocity [rad/s]; lower, upper: its bounds [rad/s].
         qvel: measured joint velocity [rad/s]; q: measured joint position [rad].
         status: per step ``ok``/``bands_relaxed``/``safe_stop``.
-        head_clearance_m: arm surface to head surface [m].
+        head_clearance_m: closest distance of the robot's arm and torso collision geometry
+            to the partner's head sphere, surface to surface (:func:`min_geom_distance`) [m].
+        head_clearance_skin_m: the same from the skin taxels and link origins of the arm
+            (the sampled points the first version measured) [m].
+        head_closest_body: robot body of the geom closest to the head, per step.
         tactile_points: number of tactile points per step.
     """
 
@@ -106,32 +151,45 @@ class EpisodeLog:
     q: list[np.ndarray] = field(default_factory=list)
     status: list[str] = field(default_factory=list)
     head_clearance_m: list[float] = field(default_factory=list)
+    head_clearance_skin_m: list[float] = field(default_factory=list)
+    head_closest_body: list[str] = field(default_factory=list)
     tactile_points: list[int] = field(default_factory=list)
 
 
 def _partner_script(scenario: Scenario, p_hand: np.ndarray, n_palm: np.ndarray,
-                    rng: np.random.Generator) -> list[Any]:
+                    rng: np.random.Generator, lean_m: float = 0.0) -> list[Any]:
     """The partner's motions: left hand toward the robot's hand, then the head leans in.
 
     Both come from where the robot's skin can see them: the hand from in front and
     inside, the head from the palm side (along the palm normal, tilted up), because the
     receptive fields cover the palm and the forearm's circumference, not the fingertips.
     The head's goal puts its surface 14 cm from the hand point: the arm must retreat to
-    keep 15 cm.
+    keep 15 cm. It leans in at ``scenario.head_speed_m_s`` and goes back upright after
+    covering ``lean_m`` [m] (its start-to-goal distance) and holding ``head_hold_s``.
     """
     from pps_bt.sim import motion
 
     t0 = 8.0 if scenario.target == "circle" else 2.0
     hand_goal = p_hand + 0.08 * IN_FRONT_INSIDE
-    up = n_palm + np.array([0.0, 0.0, 0.3])
-    head_goal = p_hand + 0.24 * up / np.linalg.norm(up)
     plan = [
         motion.move_hand("left", hand_goal, speed=0.25, start=t0),
         motion.rest_hand("left", speed=0.3, start=t0 + 5.0),
-        motion.lean_head(head_goal, speed=0.2, start=t0 + 7.0),
-        motion.upright(speed=0.3, start=t0 + 11.5),
+        motion.lean_head(_head_goal(p_hand, n_palm), speed=scenario.head_speed_m_s,
+                         start=t0 + 7.0),
+        motion.upright(speed=0.3, start=t0 + 7.0 + _lean_time_s(scenario, lean_m)),
     ]
     return motion.jitter(plan, rng)
+
+
+def _head_goal(p_hand: np.ndarray, n_palm: np.ndarray) -> np.ndarray:
+    """Head centre goal: 0.24 m from the hand point along the palm normal tilted up [m]."""
+    up = n_palm + np.array([0.0, 0.0, 0.3])
+    return np.asarray(p_hand + 0.24 * up / np.linalg.norm(up))
+
+
+def _lean_time_s(scenario: Scenario, lean_distance_m: float) -> float:
+    """From the start of the head's lean to its start back upright [s] (4.5 s at least)."""
+    return max(4.5, lean_distance_m / scenario.head_speed_m_s + scenario.head_hold_s)
 
 
 def _probe_path(scenario: Scenario, world: Any, start_s: float = 1.0) -> Callable[[float], Any]:
@@ -160,6 +218,77 @@ def _probe_path(scenario: Scenario, world: Any, start_s: float = 1.0) -> Callabl
 
 def _surface_distance(points: np.ndarray, centre: np.ndarray, radius: float) -> float:
     return float(np.min(np.linalg.norm(points - centre, axis=1)) - radius)
+
+
+ARM_BODIES: tuple[str, ...] = ("torso_1", "torso_2", "chest")
+"""Robot bodies besides the arm's subtree whose collision geometry counts for clearance."""
+
+
+def robot_geoms(model: Any, side: Literal["right", "left"] = "right",
+                prefix: str = "icub/") -> tuple[int, ...]:
+    """Ids of the robot geoms the head clearance is measured from.
+
+    Every geom of the bodies in the subtree of ``{r,l}_shoulder_1`` (upper arm, forearm,
+    wrist, palm, fingers and thumb) and of the torso and chest bodies
+    (:data:`ARM_BODIES`), whatever their collision flags: the convex-hull meshes, the palm
+    box and the phalanx capsules of the simulated iCub.
+
+    Args:
+        model: the world's ``mujoco.MjModel``.
+        side: which arm.
+        prefix: name prefix of the robot's bodies in the composed model.
+
+    Raises:
+        ControllerConfigError: the model has no such arm.
+    """
+    import mujoco
+
+    s = "r" if side == "right" else "l"
+    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{prefix}{s}_shoulder_1")
+    if root < 0:
+        raise ControllerConfigError(
+            f"model has no body {prefix}{s}_shoulder_1; pass the robot's name prefix")
+    extra = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + b) for b in ARM_BODIES}
+    bodies = set(extra) - {-1}
+    for b in range(model.nbody):
+        k = b
+        while k > 0 and k != root:
+            k = int(model.body_parentid[k])
+        if k == root:
+            bodies.add(b)
+    return tuple(g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in bodies)
+
+
+def min_geom_distance(model: Any, data: Any, geom: int, others: tuple[int, ...],
+                      distmax_m: float = 2.0) -> tuple[float, int]:
+    """Closest surface-to-surface distance from ``geom`` to any of ``others`` [m].
+
+    MuJoCo's ``mj_geomDistance`` (exact for primitives, GJK/EPA on the convex hull of a
+    mesh) on the poses in ``data`` (``geom_xpos``/``geom_xmat`` of the last kinematics
+    pass); negative when the geoms interpenetrate.
+
+    Returns:
+        (distance [m], id of the closest geom of ``others``); (``distmax_m``, -1) when all
+        are farther than ``distmax_m``.
+    """
+    import mujoco
+
+    # bounding spheres give a lower bound per geom; only geoms that can beat the best
+    # so far get the exact (GJK on meshes, ~0.1-0.5 ms) query
+    idx = np.asarray(others, dtype=int)
+    centre = data.geom_xpos[geom]
+    lower = (np.linalg.norm(data.geom_xpos[idx] - centre, axis=1)
+             - model.geom_rbound[idx] - model.geom_rbound[geom])
+    best, arg = distmax_m, -1
+    fromto = np.zeros(6)
+    for k in np.argsort(lower):
+        if lower[k] >= best:
+            break
+        g = int(idx[k])
+        d = mujoco.mj_geomDistance(model, data, geom, g, best, fromto)
+        if d < best:
+            best, arg = float(d), g
+    return best, arg
 
 
 def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False,
@@ -200,7 +329,13 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     if scenario.probe:
         probe = _probe_path(scenario, world)
     else:
-        world.human.play(_partner_script(scenario, p_hand, R_hand[:, 2], rng))
+        head0 = world.human.parts()["head"][0]
+        lean_m = float(np.linalg.norm(_head_goal(p_hand, R_hand[:, 2]) - head0))
+        world.human.play(_partner_script(scenario, p_hand, R_hand[:, 2], rng, lean_m))
+    import mujoco
+
+    head_geom = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "human_head")
+    arm_geoms = robot_geoms(world.model, "right")
     pps = PeripersonalSpace()
     arm_taxels = taxels("right", "hand") + taxels("right", "forearm")
     arm_links = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_elbow_1", "r_forearm",
@@ -235,6 +370,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                          for tx in arm_taxels])
         hand_pts, fore_pts = skin[:5], skin[5:]
         arm_pts = np.vstack([skin, [poses[n][:3, 3] for n in arm_links]])
+        log.head_clearance_skin_m.append(_surface_distance(arm_pts, *parts["head"]))
         parts_pts: tuple[tuple[Literal["hand", "forearm"], np.ndarray], ...] = (
             ("hand", hand_pts), ("forearm", fore_pts))
         for robot, pts in parts_pts:
@@ -242,7 +378,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 c, r = parts[partner]
                 log.dist_m[f"{robot}/{partner}"].append(_surface_distance(pts, c, r))
             log.activation[robot].append(state.activation_of("right", robot))
-        log.head_clearance_m.append(_surface_distance(arm_pts, *parts["head"]))
+        d_head, g_head = min_geom_distance(world.model, world.data, head_geom, arm_geoms)
+        log.head_clearance_m.append(d_head)
+        log.head_closest_body.append(
+            world.model.body(int(world.model.geom_bodyid[g_head])).name if g_head >= 0 else "")
         log.t.append(t)
         # the real hand (sim), not the controller's model at its reference
         p_sim = poses["r_hand_dh"][:3, 3]
@@ -272,6 +411,7 @@ def summarise(scenario: Scenario, log: EpisodeLog, q_lower: np.ndarray, q_upper:
     after = t >= scenario.leave_s
     out = {
         "head_clearance_min_m": float(np.min(log.head_clearance_m)),
+        "head_clearance_skin_points_min_m": float(np.min(log.head_clearance_skin_m)),
         "hand_to_partner_hand_min_m": float(np.min(log.dist_m["hand/left_hand"])),
         "hand_error_max_m": float(err.max()),
         "hand_error_after_leave_m": float(err[after].mean()) if after.any() else float("nan"),
@@ -387,3 +527,302 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                "aggregate": aggregate, "per_run": per_run}
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def run_head_speed_sweep(out_dir: str | Path, seed: int = 0, runs: int = 20,
+                         speeds_m_s: tuple[float, ...] = HEAD_SPEEDS_M_S,
+                         runs_at: dict[float, int] | None = None,
+                         with_torso: bool = False) -> dict[str, Any]:
+    """``modulated-target`` (§3.3.3) at several head approach speeds, avoidance vs none.
+
+    For each speed, seeds ``seed .. seed + n - 1`` run twice on the same partner motions:
+    with avoidance and with the controller ignoring PPS and touch (the baseline). The head
+    leans in at the given speed to the same goal (its surface 14 cm from the hand point),
+    holds 2 s and leans back; the closest approach is :func:`min_geom_distance` from the
+    arm and torso to the head sphere.
+
+    Args:
+        out_dir: where ``head-speed-sweep.json`` and ``head-speed-sweep.png`` go.
+        seed: first seed.
+        runs: seeded runs per speed (per mode).
+        speeds_m_s: head speeds [m/s].
+        runs_at: per-speed run counts overriding ``runs`` (e.g. ``{0.05: 50}``).
+        with_torso: control 10 DoF.
+
+    Returns:
+        The JSON summary (``per_speed``: one entry per speed with both modes' figures).
+    """
+    if runs < 1:
+        raise ControllerConfigError(f"runs must be >= 1, got {runs}")
+    if not speeds_m_s or any(not (np.isfinite(v) and v > 0) for v in speeds_m_s):
+        raise ControllerConfigError(f"speeds_m_s must be positive speeds [m/s], got {speeds_m_s}")
+    from pps_bt.sim import World, WorldConfig
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    world = World(WorldConfig(seed=seed, eyes=False, props=()))
+    base = SCENARIOS["modulated-target"]
+    per_speed = []
+    for v in speeds_m_s:
+        n = (runs_at or {}).get(v, runs)
+        entry: dict[str, Any] = {"head_speed_m_s": v, "runs": n}
+        for mode, avoid in (("avoidance", True), ("no_avoidance", False)):
+            mins, skin, closest = [], [], []
+            for k in range(n):
+                world.reset(seed + k)
+                head0 = world.human.parts()["head"][0]
+                scen = base.with_head_speed(v, _lean_distance_m(world, head0))
+                log = run_episode(scen, seed + k, world, with_torso, avoid)
+                mins.append(float(np.min(log.head_clearance_m)))
+                closest.append(log.head_closest_body[int(np.argmin(log.head_clearance_m))])
+                skin.append(float(np.min(log.head_clearance_skin_m)))
+            a = np.array(mins)
+            entry[mode] = {
+                "head_clearance_min_m": float(a.min()),
+                "head_clearance_mean_m": float(a.mean()),
+                "head_clearance_max_m": float(a.max()),
+                "runs_below_15cm": int(np.sum(a < 0.15)),
+                "head_clearance_skin_points_min_m": float(np.min(skin)),
+                "per_run_min_m": mins,
+                "closest_body_at_min": {b: closest.count(b) for b in sorted(set(closest))},
+            }
+        entry["avoidance_gain_mean_m"] = (entry["avoidance"]["head_clearance_mean_m"]
+                                          - entry["no_avoidance"]["head_clearance_mean_m"])
+        per_speed.append(entry)
+    summary = {"experiment": "head-speed-sweep", "section": "§3.3.3", "seed": seed,
+               "with_torso": with_torso, "goal_m": 0.15,
+               "head_goal": "head surface 14 cm from the hand point (palm side)",
+               "distance": "closest distance, robot arm+torso collision geometry to head "
+                           "sphere surface (mujoco.mj_geomDistance)",
+               "per_speed": per_speed}
+    (out / "head-speed-sweep.json").write_text(json.dumps(summary, indent=2))
+    _plot_sweep(per_speed, out / "head-speed-sweep.png")
+    return summary
+
+
+def _lean_distance_m(world: Any, head0: np.ndarray) -> float:
+    """Start-to-goal distance of the head centre for the arm's current posture [m]."""
+    from pps_bt.control.controller import ControllerConfig, ReactiveController
+
+    ctrl = ReactiveController(ControllerConfig())
+    names = world.servoed_joints
+    ctrl.reset(dict(zip(names, world.qpos(names).tolist(), strict=True)))
+    R = ctrl.configuration.data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3)
+    return float(np.linalg.norm(_head_goal(ctrl.hand_position(), R[:, 2]) - head0))
+
+
+def _plot_sweep(per_speed: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, (mode, colour) in enumerate((("avoidance", "tab:blue"), ("no_avoidance", "tab:gray"))):
+        for e in per_speed:
+            x = np.full(len(e[mode]["per_run_min_m"]), e["head_speed_m_s"]) * (1 + 0.04 * (k - 0.5))
+            ax.scatter(x, 100 * np.array(e[mode]["per_run_min_m"]), s=8, color=colour, alpha=0.5)
+        v = [e["head_speed_m_s"] for e in per_speed]
+        ax.plot(v, [100 * e[mode]["head_clearance_mean_m"] for e in per_speed], "-o",
+                color=colour, label=f"{mode.replace('_', ' ')}: mean (dots: runs' minima)")
+    ax.axhline(15.0, color="tab:red", linestyle=":", label="goal 15 cm")
+    ax.set_xscale("log")
+    ax.set_xlabel("head approach speed [m/s]")
+    ax.set_ylabel("closest approach to the head [cm]")
+    ax.set_title("modulated-target (§3.3.3): head speed sweep")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+THESIS_TRACKING_M: dict[str, float] = {"hand": 0.0132, "elbow": 0.0174}
+"""§5.3.4: mean tracking error of end-effector and elbow over 20 trials [m]."""
+
+
+@dataclass
+class TrackingLog:
+    """Time series of one planner-tracking run (positions (T, 3) [m], root frame)."""
+
+    t: list[float] = field(default_factory=list)
+    ref: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    actual: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    status: list[str] = field(default_factory=list)
+
+
+def _settle(world: Any, q: dict[str, float], seconds: float = 1.5) -> None:
+    """Drive the servos to ``q`` [rad] and let the arm come to rest."""
+    world.set_position_targets(q)
+    for _ in range(int(round(seconds / world.control_dt))):
+        world.step()
+
+
+def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
+                         band_radius_m: float = 0.02, peak_speed_m_s: float = 0.15,
+                         settle_s: float = 1.0,
+                         lookahead_s: float | None = None) -> dict[str, Any]:
+    """§5.3.4: the controller tracks the multiple-Cartesian-point planner's trajectories.
+
+    For each seed ``seed .. seed + runs - 1``: the sim's right arm (with torso) is driven
+    to the planner's home posture, a seeded :func:`~pps_bt.planning.tabletop_scene` is
+    planned from the measured joints with :class:`~pps_bt.planning.MultiPointPlanner`,
+    :func:`~pps_bt.planning.trajectory_from_plan` times it, and the 10-DoF
+    :class:`~pps_bt.control.controller.ReactiveController` tracks the hand reference while
+    the forearm midpoint and the elbow are held within ``band_radius_m`` of theirs
+    (Eq. 5.2, :class:`~pps_bt.control.targets.PlannerPathTarget`). The scene's boxes exist
+    only for the planner (the sim has no such obstacles): the run measures tracking, not
+    collisions. Errors are distances of the simulated control points (hand = origin of
+    ``r_hand_dh``; elbow and midpoint from the sim's link poses with the controller
+    model's site offsets) from their references, from the trajectory's start to
+    ``settle_s`` after its end.
+
+    Args:
+        out_dir: where ``planner-tracking.json`` and ``planner-tracking.png`` go.
+        seed: first scene seed.
+        runs: scenes.
+        band_radius_m: tolerance ``e_U`` of midpoint and elbow [m].
+        peak_speed_m_s: the supervisor's speed limit per control point [m/s].
+        settle_s: time tracked after the trajectory's end [s].
+        lookahead_s: the references handed to the controller at time t are those of
+            ``t + lookahead_s`` [s]; None: one control period (Eq. 5.2 bounds the
+            one-step prediction, i.e. the point at t + T_S).
+
+    Returns:
+        The JSON summary: per run and aggregated RMS / mean / max errors [m], with the
+        thesis' figures beside them.
+    """
+    if runs < 1:
+        raise ControllerConfigError(f"runs must be >= 1, got {runs}")
+    if not (np.isfinite(band_radius_m) and band_radius_m > 0):
+        raise ControllerConfigError(f"band_radius_m={band_radius_m} must be > 0 [m]")
+    from pps_bt.control.controller import ControllerConfig, ReactiveController
+    from pps_bt.control.targets import PlannerPathTarget
+    from pps_bt.planning import MultiPointPlanner, tabletop_scene, trajectory_from_plan
+    from pps_bt.sim import World, WorldConfig
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    world = World(WorldConfig(seed=seed, eyes=False, props=()))
+    if lookahead_s is None:
+        lookahead_s = world.control_dt
+    planner = MultiPointPlanner(seed=seed)
+    arm = planner.arm
+    home = dict(zip(arm.joint_names, arm.home().tolist(), strict=True))
+    ctrl = ReactiveController(ControllerConfig(side="right", with_torso=True))
+    model = ctrl.model
+    sites = {p: [(int(model.site_bodyid[s]), np.array(model.site_pos[s]))
+                 for s in point_sites_of(model, p)] for p in ("hand", "mp", "elbow")}
+    body_names = {b: model.body(b).name for p in sites.values() for b, _ in p}
+    per_run: list[dict[str, Any]] = []
+    first: tuple[TrackingLog, Any] | None = None
+    for k in range(runs):
+        world.reset(seed + k)
+        _settle(world, home)
+        names = world.servoed_joints
+        q_all = dict(zip(names, world.qpos(names).tolist(), strict=True))
+        scene = tabletop_scene(seed + k)
+        plan = planner.plan(scene, np.array([q_all[n] for n in arm.joint_names]))
+        if not plan.success:
+            per_run.append({"seed": seed + k, "planned": False, "status": plan.status.value,
+                            "message": plan.message})
+            continue
+        t0 = world.time + world.control_dt
+        traj = trajectory_from_plan(plan, peak_speed_m_s=peak_speed_m_s, start_s=t0)
+        target = PlannerPathTarget(traj, {"elbow": band_radius_m, "mp": band_radius_m})
+        ctrl.reset(q_all)
+        log = TrackingLog(ref={p: [] for p in sites}, actual={p: [] for p in sites})
+        while world.time < traj.end_s + settle_s:
+            t = world.time
+            q = dict(zip(names, world.qpos(names).tolist(), strict=True))
+            # Eq. 5.2 compares the one-step prediction x + T_S J q̇ (the point at t + T_S)
+            # with the reference: sample it there
+            sample = target.sample(t + lookahead_s)
+            cmd = ctrl.step(q, sample, [])
+            world.set_position_targets(cmd.position_targets())
+            world.step()
+            poses = world.link_poses()
+            t_ref = world.time
+            ref = traj.sample(t_ref)
+            for p, sl in sites.items():
+                pts = [poses[body_names[b]][:3, :3] @ off + poses[body_names[b]][:3, 3]
+                       for b, off in sl]
+                log.actual[p].append(np.mean(pts, axis=0))
+                log.ref[p].append(np.asarray(ref[p]))
+            log.t.append(t_ref)
+            log.status.append(cmd.status)
+        figures: dict[str, Any] = {"seed": seed + k, "planned": True,
+                                   "via_points": int(len(plan.hand_m)),
+                                   "duration_s": traj.duration_s,
+                                   "hand_path_m": plan.cost_hand_m,
+                                   "elbow_path_m": plan.cost_elbow_m,
+                                   "non_ok_steps": int(sum(s != "ok" for s in log.status))}
+        for p in sites:
+            e = np.linalg.norm(np.array(log.actual[p]) - np.array(log.ref[p]), axis=1)
+            figures[f"{p}_error_rms_m"] = float(np.sqrt(np.mean(e ** 2)))
+            figures[f"{p}_error_mean_m"] = float(e.mean())
+            figures[f"{p}_error_max_m"] = float(e.max())
+            figures[f"{p}_error_final_m"] = float(e[-1])
+        per_run.append(figures)
+        if first is None:
+            first = (log, scene)
+    ok = [r for r in per_run if r["planned"]]
+    aggregate: dict[str, Any] = {"planned": len(ok), "runs": runs}
+    for key in (ok[0] if ok else {}):
+        if key.endswith("_m") or key.endswith("_s") or key == "non_ok_steps":
+            vals = np.array([r[key] for r in ok], dtype=float)
+            aggregate[f"{key}_mean"] = float(vals.mean())
+            aggregate[f"{key}_std"] = float(vals.std())
+            aggregate[f"{key}_max"] = float(vals.max())
+    summary = {"experiment": "planner-tracking", "section": "§5.3.4", "seed": seed,
+               "runs": runs, "band_radius_m": band_radius_m, "peak_speed_m_s": peak_speed_m_s,
+               "thesis_mean_error_m": THESIS_TRACKING_M,
+               "obstacles_in_sim": False, "aggregate": aggregate, "per_run": per_run}
+    (out / "planner-tracking.json").write_text(json.dumps(summary, indent=2))
+    if first is not None:
+        _plot_tracking(*first, out / "planner-tracking.png", seed)
+    return summary
+
+
+def point_sites_of(model: Any, point: str) -> tuple[int, ...]:
+    """The controller model's site ids of a right-arm control point."""
+    from pps_bt.control.control_model import point_sites
+
+    return point_sites(model, "right", point)
+
+
+def _plot_tracking(log: TrackingLog, scene: Any, path: Path, seed: int) -> None:
+    """Fig. 5.11-like: reference (red) vs actual (blue) paths of hand and elbow, and errors."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    fig, axes = plt.subplots(3, 2, figsize=(9, 10))
+    for row, p in enumerate(("hand", "elbow")):
+        ref, act = np.array(log.ref[p]), np.array(log.actual[p])
+        for col, (i, j, lab) in enumerate(((0, 1, "top view: x, y"), (0, 2, "side view: x, z"))):
+            ax = axes[row, col]
+            for b in scene.obstacles:
+                lo = np.asarray(b.centre_m) - np.asarray(b.size_m) / 2
+                ax.add_patch(Rectangle((lo[i], lo[j]), b.size_m[i], b.size_m[j],
+                                       color="0.8", zorder=0))
+            g = scene.goal
+            lo = np.asarray(g.centre_m) - np.asarray(g.size_m) / 2
+            ax.add_patch(Rectangle((lo[i], lo[j]), g.size_m[i], g.size_m[j], fill=False,
+                                   edgecolor="tab:green", zorder=0))
+            ax.plot(ref[:, i], ref[:, j], color="tab:red", label="reference")
+            ax.plot(act[:, i], act[:, j], color="tab:blue", label="actual (sim)")
+            ax.set_title(f"{p}, {lab} [m]", fontsize=9)
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.legend(fontsize=7)
+    t = np.array(log.t)
+    for col, p in enumerate(("hand", "elbow")):
+        e = np.linalg.norm(np.array(log.actual[p]) - np.array(log.ref[p]), axis=1)
+        axes[2, col].plot(t - t[0], 100 * e, color="k")
+        axes[2, col].set_xlabel("time [s]")
+        axes[2, col].set_ylabel(f"{p} tracking error [cm]")
+    fig.suptitle(f"planner-tracking (§5.3.4), scene seed {seed}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from pps_bt.control import ControllerConfigError
-from pps_bt.control.experiments import SCENARIOS, Scenario, run_episode, run_experiment, summarise
+from pps_bt.control.experiments import (
+    EXPERIMENTS,
+    SCENARIOS,
+    Scenario,
+    run_episode,
+    run_experiment,
+    summarise,
+)
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +55,99 @@ def test_experiment_names_and_cli():
     args = parser.parse_args(["experiment", "modulated-target", "--out", "x", "--runs", "3"])
     assert args.runs == 3 and args.name == "modulated-target"
     assert set(SCENARIOS) == {"static-target", "modulated-target", "circle", "tactile-push"}
+    assert set(EXPERIMENTS) == {*SCENARIOS, "head-speed-sweep", "planner-tracking"}
     assert SCENARIOS["modulated-target"].hand_valence == -0.5  # thesis §3.3.3
     assert SCENARIOS["modulated-target"].head_valence == 1.0
     with pytest.raises(ControllerConfigError, match="static-target"):
         run_experiment("nope", "/tmp")
+
+
+def _two_geom_model(extra: str = ""):
+    import mujoco
+
+    xml = f"""<mujoco><worldbody>
+      <geom name="head" type="sphere" size="0.1" pos="0.3 0 0.2"/>
+      <geom name="cap" type="capsule" size="0.03" fromto="-0.1 0 0 0.1 0 0"/>
+      {extra}
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return m, d
+
+
+def test_min_geom_distance_sphere_to_capsule_by_hand():
+    from pps_bt.control.experiments import min_geom_distance
+
+    m, d = _two_geom_model('<geom name="far" type="box" size="0.05 0.05 0.05" pos="0 0 -1"/>')
+    head, cap, far = (m.geom(n).id for n in ("head", "cap", "far"))
+    # closest capsule axis point (0.1, 0, 0); centre distance sqrt(0.2² + 0.2²); minus both radii
+    expected = np.hypot(0.2, 0.2) - 0.1 - 0.03
+    dist, g = min_geom_distance(m, d, head, (far, cap))
+    assert dist == pytest.approx(expected, abs=1e-6)
+    assert g == cap
+    # the far box: nearest box point (0.05, 0, -0.95), minus the sphere radius
+    dist_far, g_far = min_geom_distance(m, d, head, (far,))
+    assert g_far == far
+    assert dist_far == pytest.approx(np.linalg.norm([0.25, 0.0, 1.15]) - 0.1, abs=1e-6)
+    assert dist_far > dist
+    # nothing within distmax -> (distmax, -1)
+    assert min_geom_distance(m, d, head, (far,), distmax_m=0.5) == (0.5, -1)
+
+
+def test_robot_geoms_are_the_right_arm_and_torso(world):
+    import mujoco
+
+    from pps_bt.control.experiments import robot_geoms
+
+    geoms = robot_geoms(world.model, "right")
+    bodies = {world.model.body(int(world.model.geom_bodyid[g])).name for g in geoms}
+    assert {"icub/r_forearm", "icub/r_hand_dh", "icub/r_index_2", "icub/chest"} <= bodies
+    assert not any("l_" in b.split("/")[-1][:2] or "leg" in b for b in bodies)
+    head = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "human_head")
+    assert head >= 0 and head not in geoms
+    with pytest.raises(ControllerConfigError, match="shoulder_1"):
+        robot_geoms(world.model, "right", prefix="nobody/")
+
+
+def test_head_speed_changes_the_script_timing():
+    base = SCENARIOS["modulated-target"]
+    slow = base.with_head_speed(0.05, 0.6)
+    assert slow.head_speed_m_s == 0.05
+    # 0.6 m at 0.05 m/s + 2 s hold: the head leans back at 2 + 7 + 14 s, partner gone 3.5 s later
+    assert slow.leave_s == pytest.approx(26.5)
+    assert slow.duration_s == pytest.approx(31.5)
+    fast = base.with_head_speed(0.2, 0.5)
+    assert (fast.leave_s, fast.duration_s) == (base.leave_s, base.duration_s)
+    with pytest.raises(ControllerConfigError, match="head_speed_m_s"):
+        base.with_head_speed(0.0, 0.5)
+
+
+def test_planner_tracking_follows_the_hand_path(tmp_path):
+    from pps_bt.control.experiments import THESIS_TRACKING_M, run_planner_tracking
+
+    summary = run_planner_tracking(tmp_path, seed=0, runs=1)
+    run = summary["per_run"][0]
+    assert run["planned"] and run["non_ok_steps"] == 0
+    # the hand within the thesis' mean tracking error (§5.3.4: 0.0132 m), at rest at the goal
+    assert run["hand_error_mean_m"] < THESIS_TRACKING_M["hand"]
+    assert run["hand_error_max_m"] < 0.05
+    assert run["hand_error_final_m"] < 0.01
+    assert (tmp_path / "planner-tracking.json").exists()
+    assert (tmp_path / "planner-tracking.png").exists()
+    with pytest.raises(ControllerConfigError, match="band_radius_m"):
+        run_planner_tracking(tmp_path, band_radius_m=0.0)
+
+
+def test_new_experiment_names_in_the_cli():
+    import argparse
+
+    from pps_bt.control.cli import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["experiment", "head-speed-sweep", "--out", "x", "--speeds",
+                              "0.05,0.2", "--speed-runs", "50,20"])
+    assert args.name == "head-speed-sweep" and args.speeds == "0.05,0.2"
+    args = parser.parse_args(["experiment", "planner-tracking", "--out", "x", "--band", "0.03"])
+    assert args.band == 0.03

@@ -730,6 +730,8 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
         traj = trajectory_from_plan(plan, peak_speed_m_s=peak_speed_m_s, start_s=t0)
         target = PlannerPathTarget(traj, {"elbow": band_radius_m, "mp": band_radius_m})
         ctrl.reset(q_all)
+        # the plan's elbow start (FIND-ELBOW, geometric) vs the arm's own elbow centre
+        elbow_start_offset = float(np.linalg.norm(plan.elbow_m[0] - ctrl.point_position("elbow")))
         log = TrackingLog(ref={p: [] for p in sites}, actual={p: [] for p in sites})
         while world.time < traj.end_s + settle_s:
             t = world.time
@@ -755,7 +757,8 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
                                    "duration_s": traj.duration_s,
                                    "hand_path_m": plan.cost_hand_m,
                                    "elbow_path_m": plan.cost_elbow_m,
-                                   "non_ok_steps": int(sum(s != "ok" for s in log.status))}
+                                   "non_ok_steps": int(sum(s != "ok" for s in log.status)),
+                                   "elbow_start_offset_m": elbow_start_offset}
         for p in sites:
             e = np.linalg.norm(np.array(log.actual[p]) - np.array(log.ref[p]), axis=1)
             figures[f"{p}_error_rms_m"] = float(np.sqrt(np.mean(e ** 2)))

@@ -167,3 +167,16 @@ def test_bounds_stay_consistent_and_inside_the_nominal_box(points, q):
     v = np.deg2rad(25.0)
     assert (b.lower <= b.upper).all()
     assert (b.lower >= -v - 1e-12).all() and (b.upper <= v + 1e-12).all()
+
+
+def test_a_joint_with_no_lever_arm_on_the_point_keeps_its_bounds(planar):
+    """A point on joint 2's axis, (1, 0, 0): J_2 = z × 0 = 0, so s_2 = 0 and joint 2 keeps
+    its nominal bounds (not half of them closed on the sign of a rounding error), while
+    joint 1 (lever 1 m) gets s_1 = -1 * 1 * 0.5 * 0.8 = -0.4."""
+    model, cfg = planar
+    lim = limit_for(model)
+    lim.set_points([Point("link2", np.array([1.0, 0, 0]), Y, 0.8)])
+    np.testing.assert_allclose(lim.repulsion(cfg.data, lim.points[0]), [-0.4, 0.0], atol=1e-12)
+    for b in (lim.bounds(cfg.data), lim.reference_bounds(cfg.data)):
+        np.testing.assert_allclose(b.upper, [-0.4, 1.0], atol=1e-12)
+        np.testing.assert_allclose(b.lower, [-1.0, -1.0], atol=1e-12)

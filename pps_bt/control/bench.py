@@ -89,6 +89,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     from pps_bt.pps import PeripersonalSpace, Stimulus
 
     n_states = trials if trials is not None else (200 if quick else 1000)
+    load_start = _load()
     rng = np.random.default_rng(seed)
     pps = PeripersonalSpace()
     ipopt = IpoptStepSolver()
@@ -134,8 +135,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     poses = c.link_poses()
                     state = pps.evaluate(poses, stimuli)
                     points = [p for p in state.points if p.side == c.config.side]
-                    if pressures:
-                        points += [p for p in pps.tactile_points(poses, pressures)
+                    if pressures:  # on the skin the visual evaluation just posed
+                        points += [p for p in pps.tactile_points_skin(state.skin, pressures)
                                    if p.side == c.config.side]
                     t1 = time.perf_counter()
                     problem, _ = c.build(q, target, points)
@@ -184,11 +185,19 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             baseline[f"ipopt_step_p99_{case}_us"] = _pct(t_ip_step, 99) * us
             metrics[f"speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
             metrics[f"speedup_solve_p50_{case}_x"] = _pct(t_ip, 50) / _pct(t_solve, 50)
+            metrics[f"speedup_step_p99_{case}_x"] = _pct(t_ip_step, 99) / _pct(t_step, 99)
     metrics["step_p99_worst_us"] = max(v for n, v in metrics.items() if n.startswith("step_p99_"))
     metrics["step_cpu_p99_worst_us"] = max(
         v for n, v in metrics.items() if n.startswith("step_cpu_p99_"))
     metrics["speedup_step_p50_min_x"] = min(
         v for n, v in metrics.items() if n.startswith("speedup_step_p50_"))
+    metrics["speedup_solve_p50_min_x"] = min(
+        v for n, v in metrics.items() if n.startswith("speedup_solve_p50_"))
+    metrics["step_p99_goal_us"] = 1000.0
+    metrics["speedup_goal_x"] = 20.0
+    metrics["step_p99_cases_meeting_goal_count"] = float(sum(
+        v <= 1000.0 for n, v in metrics.items()
+        if n.startswith("step_p99_") and n[len("step_p99_"):-len("_us")][0].isdigit()))
     metrics["qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff
     metrics["qp_vs_ipopt_compared_count"] = float(compared)
     circle_s = 12.0 if quick else 24.0
@@ -202,11 +211,20 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "states_per_case": n_states, "seed": seed, "quick": quick, "dt_s": 0.02,
             "qp_solver": "daqp via qpsolvers", "baseline_solver": "IPOPT (casadi), tol 1e-9",
             "max_joint_speed_deg_s": 25.0, "avoidance_speed_deg_s": 50.0,
-            "step": "FK of skin links + PPS evaluate (+ tactile) + mink QP build + solve",
+            "step": "FK of skin links + PPS evaluate (+ tactile super-contacts on the skin "
+                    "the evaluation posed) + mink QP build + DAQP solve",
             "gc": "disabled during the timed loops (as a real-time loop would)",
             "timing": "wall clock (perf_counter) and this thread's CPU time (thread_time; "
                       "excludes time the OS ran other processes on a shared machine)",
             "load_average_1min": _load(),
+            "load_average_1min_start": load_start,
+            "ipopt_comparison": (
+                "two ratios, both in the same run on the same states: 'solve' = IPOPT solve "
+                "time / QP solve time (speedup_solve_*); 'step' = the whole IPOPT step / the "
+                "whole QP step (speedup_step_*), where the IPOPT step is the same FK + PPS "
+                "evaluation + problem build as the QP step (shared, measured once) plus "
+                "IpoptStepSolver.solve (its own NLP build from the problem + IPOPT solve). "
+                "Goal: >= 20x for the step."),
             "circle": "r = 5 cm, 8 s period, kinematic integration (ideal servos), RMS after 2 s",
         },
     }

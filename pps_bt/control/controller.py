@@ -238,6 +238,7 @@ class ReactiveController:
         self.reach_m, self._reach_origin_joint = self._reach()
         self._reach_origin_id = self.model.joint(self._reach_origin_joint).id
         self._last = np.zeros(len(self.dofs))
+        self._body_ids: dict[tuple[str, ...], np.ndarray] = {}
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self.configuration.update(self._q)
@@ -302,14 +303,15 @@ class ReactiveController:
     ) -> dict[str, np.ndarray]:
         """Poses ``T_root_link`` (4, 4) of links at the last update [m] (what PPS needs)."""
         data = self.configuration.data
-        out: dict[str, np.ndarray] = {}
-        for name in links:
-            bid = self.model.body(name).id
-            T = np.eye(4)
-            T[:3, :3] = data.xmat[bid].reshape(3, 3)
-            T[:3, 3] = data.xpos[bid]
-            out[name] = T
-        return out
+        ids = self._body_ids.get(tuple(links))
+        if ids is None:
+            ids = self._body_ids[tuple(links)] = np.array(
+                [self.model.body(name).id for name in links], dtype=int)
+        T = np.zeros((len(ids), 4, 4))
+        T[:, :3, :3] = data.xmat[ids].reshape(-1, 3, 3)
+        T[:, :3, 3] = data.xpos[ids]
+        T[:, 3, 3] = 1.0
+        return dict(zip(links, T, strict=True))
 
     def _reach(self) -> tuple[float, str]:
         """Upper bound of the hand's distance from the first controlled joint [m]."""

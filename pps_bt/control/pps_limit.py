@@ -18,7 +18,10 @@ lower bound of a joint above zero (or lowering the upper bound below zero) makes
 joint move so that the point recedes along :math:`-n_C`: active avoidance, proportional to
 the threat and to how much each joint can move the point. Joints distal to the point's
 link cannot move it and keep their bounds (their :math:`s_j` would be 0 and would
-otherwise freeze them).
+otherwise freeze them); so do proximal joints whose lever arm on the point is zero
+(:math:`|s_j| \\le` :data:`ZERO_REPULSION`, 1e-12 rad/s: a point on the joint's axis, or
+a normal along it), where the rule would otherwise close half of the joint's range on the
+sign of a rounding error.
 
 Several points reshape the same joint in turn, each only tightening. When two points
 disagree (one asks joint j to move up at least :math:`s_j > 0`, another down at least
@@ -31,18 +34,25 @@ that misses both requests by the same amount. So lower <= upper always holds.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import mink
 import mujoco
+import numba
 import numpy as np
 
 from pps_bt.control.control_model import chain_dofs
 from pps_bt.control.errors import ControllerConfigError, UnknownFrameError
 
-__all__ = ["AvoidancePoint", "VelocityBounds", "PPSLimit"]
+__all__ = ["AvoidancePoint", "VelocityBounds", "PPSLimit", "ZERO_REPULSION"]
+
+ZERO_REPULSION = 1e-12
+"""|s_j| [rad/s] at or below which a point leaves joint j's bounds alone: the joint cannot
+move the point along its normal (a zero lever arm, e.g. a point on the joint's axis), and
+the sign of a rounding-level s_j would otherwise decide which half of the joint's range
+is closed (see the module docstring)."""
 
 
 class AvoidancePoint(Protocol):
@@ -92,6 +102,93 @@ class VelocityBounds:
         object.__setattr__(self, "lower", _ro(self.lower))
         object.__setattr__(self, "upper", _ro(self.upper))
         object.__setattr__(self, "active", _ro(self.active, bool))
+
+
+def _levi_civita() -> np.ndarray:
+    eps = np.zeros((3, 3, 3))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        eps[i, j, k], eps[j, i, k] = 1.0, -1.0
+    eps.setflags(write=False)
+    return eps.reshape(9, 3)
+
+
+_EPS = _levi_civita()
+"""(9, 3) Levi-Civita symbol, rows (i, j), column k: ``(a × b)_k = Σ ε_ijk a_i b_j``."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (k, 3) arrays (as ``np.cross``, in three array calls:
+    ``np.cross`` costs ~40 µs of Python on this machine for 10 rows)."""
+    out: np.ndarray = (a[:, :, None] * b[:, None, :]).reshape(-1, 9) @ _EPS
+    return out
+
+
+def _trusted_bounds(lower: np.ndarray, upper: np.ndarray, active: np.ndarray) -> VelocityBounds:
+    """A :class:`VelocityBounds` of fresh arrays the limit just computed (no copies)."""
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    b = object.__new__(VelocityBounds)
+    object.__setattr__(b, "lower", lower)
+    object.__setattr__(b, "upper", upper)
+    object.__setattr__(b, "active", active)
+    return b
+
+
+def _bounds_loop(points: np.ndarray, joints: np.ndarray, xaxis: np.ndarray,
+                 xanchor: np.ndarray) -> np.ndarray:
+    """The reshaped bounds of hinge joints, compiled (see :meth:`PPSLimit.bounds`).
+
+    Args:
+        points: (k, 7 + n) rows ``[P × n (3), n (3), -V_C K a, proximal mask (n, 0/1)]``.
+        joints: (3, n) rows ``[joint id, V_L, V_U]`` of the controlled joints.
+        xaxis: (njnt, 3) joint axes, root frame (``MjData.xaxis``).
+        xanchor: (njnt, 3) joint anchors [m], root frame (``MjData.xanchor``).
+
+    Returns:
+        (2, n): lower and upper bounds [rad/s].
+    """
+    k, n = points.shape[0], joints.shape[1]
+    out = np.empty((2, n))
+    for j in range(n):
+        jid = int(joints[0, j])
+        ax, ay, az = xaxis[jid, 0], xaxis[jid, 1], xaxis[jid, 2]
+        px, py, pz = xanchor[jid, 0], xanchor[jid, 1], xanchor[jid, 2]
+        mx, my, mz = ay * pz - az * py, az * px - ax * pz, ax * py - ay * px  # a × x
+        hi, lo = -np.inf, np.inf
+        for i in range(k):
+            if points[i, 7 + j] == 0.0:
+                continue
+            # n · (a × (P - x)) = a · (P × n) - (a × x) · n
+            s = points[i, 6] * ((ax * points[i, 0] + ay * points[i, 1] + az * points[i, 2])
+                                - (mx * points[i, 3] + my * points[i, 4] + mz * points[i, 5]))
+            if abs(s) <= ZERO_REPULSION:
+                continue
+            hi = max(hi, s)
+            lo = min(lo, s)
+        v_lower, v_upper = joints[1, j], joints[2, j]
+        lower = min(v_upper, hi) if hi >= 0.0 else v_lower
+        upper = max(v_lower, lo) if lo < 0.0 else v_upper
+        if lower > upper:  # two points disagree: both meet at the midpoint
+            lower = upper = 0.5 * (lower + upper)
+        out[0, j] = lower
+        out[1, j] = upper
+    return out
+
+
+def _compile_bounds_loop() -> Callable[..., np.ndarray]:
+    """``_bounds_loop`` compiled for its one argument signature, cached on disk when
+    numba can (else compiled in memory: a second at start-up, nothing else changes)."""
+    ro2 = numba.types.Array(numba.types.float64, 2, "C", readonly=True)
+    rw2 = numba.types.Array(numba.types.float64, 2, "C")
+    sig = [(ro2, ro2, rw2, rw2)]
+    try:
+        fn: Callable[..., np.ndarray] = numba.njit(sig, cache=True)(_bounds_loop)
+    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
+        fn = numba.njit(sig, cache=False)(_bounds_loop)
+    return fn
+
+
+_bounds_compiled = _compile_bounds_loop()
 
 
 class PPSLimit(mink.Limit):
@@ -150,6 +247,16 @@ class PPSLimit(mink.Limit):
         self._prox: np.ndarray = np.zeros((0, len(self.dofs)), dtype=bool)
         self._body_ids: list[int] = []
         self._jac = np.zeros((3, model.nv))
+        # Every controlled joint a hinge: a point's Jacobian column is axis × (P - anchor)
+        # and the whole (k, n) repulsion matrix is two small products (see _lever_arms).
+        jnt = model.dof_jntid[self.dofs]
+        self._jnt_ids = np.asarray(jnt, dtype=int)
+        self._hinges = bool((model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_HINGE).all())
+        self._packed: np.ndarray = np.zeros((0, 7 + len(self.dofs)))
+        joints = np.array([self._jnt_ids, self.v_lower, self.v_upper], dtype=float)
+        joints.setflags(write=False)
+        self._joints = joints
+        self._active: np.ndarray = np.zeros(len(self.dofs), dtype=bool)
 
     def set_points(self, points: Iterable[AvoidancePoint]) -> None:
         """Replace the PPS / tactile points that shape the bounds (those with a > 0 count).
@@ -177,6 +284,15 @@ class PPSLimit(mink.Limit):
         self._scale = -self.avoidance_speed * gain * a
         self._body_ids = body_ids
         self._prox = np.array([self._proximal[p.link] for p in pts])
+        self._active = self._prox.any(axis=0)
+        self._active.setflags(write=False)
+        packed = np.empty((len(pts), 7 + len(self.dofs)))
+        packed[:, 0:3] = _cross(P, N)
+        packed[:, 3:6] = N
+        packed[:, 6] = self._scale
+        packed[:, 7:] = self._prox
+        packed.setflags(write=False)
+        self._packed = packed
         self._points = pts
 
     @property
@@ -223,31 +339,37 @@ class PPSLimit(mink.Limit):
         Returns:
             The reshaped bounds; the nominal :math:`[V_L, V_U]` where no point acts.
         """
-        k = len(self._points)
-        if k == 0:
+        if not self._points:
             self.last_bounds = self._nominal
             return self._nominal
-        S = np.empty((k, len(self.dofs)))
-        jac = self._jac
-        for i in range(k):
-            mujoco.mj_jac(self.model, data, jac, None, self._P[i], self._body_ids[i])
-            S[i] = self._N[i] @ jac[:, self.dofs]
-        S *= self._scale[:, None]
-        prox = self._prox
-        # each point only tightens: a raised lower bound min(V_U, s_j) where s_j >= 0, a
-        # lowered upper bound max(V_L, s_j) where s_j < 0, on its proximal joints
-        raise_to = np.where(prox & (S >= 0.0), np.minimum(self.v_upper, S), -np.inf)
-        lower_to = np.where(prox & (S < 0.0), np.maximum(self.v_lower, S), np.inf)
-        lower = np.maximum(self.v_lower, raise_to.max(axis=0))
-        upper = np.minimum(self.v_upper, lower_to.min(axis=0))
-        active = np.asarray(prox.any(axis=0), dtype=bool)
-        crossed = lower > upper
-        if crossed.any():
-            mid = 0.5 * (lower[crossed] + upper[crossed])
-            lower[crossed] = mid
-            upper[crossed] = mid
-        self.last_bounds = VelocityBounds(lower, upper, active)
+        if not self._hinges:
+            self.last_bounds = self.reference_bounds(data)
+            return self.last_bounds
+        out = _bounds_compiled(self._packed, self._joints, data.xaxis, data.xanchor)
+        self.last_bounds = _trusted_bounds(out[0], out[1], self._active)
         return self.last_bounds
+
+    def reference_bounds(self, data: mujoco.MjData) -> VelocityBounds:
+        """:meth:`bounds` written out plainly: one ``mj_jac`` per point and the rule of
+        the module docstring applied point by point. The fast :meth:`bounds` is tested
+        against it (same bounds to 1e-12); it does not touch :attr:`last_bounds`."""
+        n = len(self.dofs)
+        lower, upper = self.v_lower.copy(), self.v_upper.copy()
+        active = np.zeros(n, dtype=bool)
+        for point in self._points:
+            s = self.repulsion(data, point)
+            for j in np.flatnonzero(self._proximal_mask(point.link)):
+                active[j] = True
+                if abs(s[j]) <= ZERO_REPULSION:
+                    continue
+                if s[j] >= 0.0:
+                    lower[j] = max(lower[j], min(self.v_upper[j], s[j]))
+                else:
+                    upper[j] = min(upper[j], max(self.v_lower[j], s[j]))
+        crossed = lower > upper
+        mid = 0.5 * (lower + upper)
+        return VelocityBounds(np.where(crossed, mid, lower), np.where(crossed, mid, upper),
+                              active)
 
     def velocity_box(
         self, configuration: mink.Configuration, dofs: np.ndarray

@@ -275,8 +275,13 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
     try:
         # scale the objective to unit trace (same minimiser): solvers' tolerances are absolute
         scale = 2.0 / max(float(np.trace(problem.P)), 1e-12)
-        x = qpsolvers.solve_qp(scale * problem.P, scale * problem.q, G, h,
-                               lb=problem.lower.copy(), ub=problem.upper.copy(), solver=solver)
+        if solver == "daqp":
+            x = _solve_daqp(scale * problem.P, scale * problem.q, G, h, problem.lower,
+                            problem.upper)
+        else:
+            x = qpsolvers.solve_qp(scale * problem.P, scale * problem.q, G, h,
+                                   lb=problem.lower.copy(), ub=problem.upper.copy(),
+                                   solver=solver)
     except Exception as exc:  # solver-side failure is a runtime condition, not a bug here
         return QPResult(None, False, f"{solver} raised {type(exc).__name__}: {exc}")
     if x is None or not np.isfinite(x).all():
@@ -285,3 +290,31 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
         return QPResult(None, False, f"{solver} solution violates the constraints by "
                         f"{problem.violation(x):.2e} rad/s")
     return QPResult(np.asarray(x, dtype=float), True)
+
+
+def _solve_daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None,
+                lb: np.ndarray, ub: np.ndarray) -> np.ndarray | None:
+    """DAQP called directly with the arrays qpsolvers would hand it (box rows first, then
+    ``G x <= h`` with lower -1e30, sense 0), without qpsolvers' per-call bookkeeping: the
+    same solve, bit for bit (tested against ``qpsolvers.solve_qp(..., solver="daqp")``).
+
+    Returns:
+        The minimiser, or None when DAQP reports no solution (exit flag <= 0).
+    """
+    import daqp  # installed with qpsolvers' daqp extra; check_solver has vetted it
+
+    n = q.size
+    m = 0 if G is None else G.shape[0]
+    bupper = np.empty(n + m)
+    blower = np.full(n + m, -1e30)
+    bupper[:n] = ub
+    blower[:n] = lb
+    if m:
+        assert G is not None and h is not None
+        bupper[n:] = h
+        A = G
+    else:
+        A = np.zeros((0, n))
+    sense = np.zeros(n + m, dtype=np.intc)
+    x, _, exitflag, _ = daqp.solve(P, q, A, bupper, blower, sense)
+    return np.asarray(x, dtype=float) if exitflag > 0 else None

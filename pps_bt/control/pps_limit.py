@@ -34,6 +34,7 @@ that misses both requests by the same amount. So lower <= upper always holds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -265,25 +266,38 @@ class PPSLimit(mink.Limit):
             UnknownFrameError: a point's link is not a body of the model.
             ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
         """
-        pts = tuple(p for p in points if float(p.activation) > 0.0)
+        pts_list: list[AvoidancePoint] = []
+        acts: list[float] = []
+        gains: list[float] = []
+        body_ids: list[int] = []
+        prox: list[np.ndarray] = []
+        for p in points:
+            a = float(p.activation)
+            if not a > 0.0:
+                if a != a:  # NaN
+                    raise ControllerConfigError(f"PPS point activation on {p.link} is NaN")
+                continue
+            if a > 1.0:
+                raise ControllerConfigError(f"PPS point activation {a} on {p.link} not in [0, 1]")
+            pts_list.append(p)
+            acts.append(a)
+            gains.append(self.tactile_gain if p.tactile else self.visual_gain)
+            body_ids.append(self._body_id(p.link))
+            prox.append(self._proximal[p.link])
+        pts = tuple(pts_list)
         self.last_bounds = self._nominal
         if not pts:
             self._points = pts
             return
-        body_ids = [self._body_id(p.link) for p in pts]
         P = np.array([p.p_root for p in pts], dtype=float)
         N = np.array([p.n_root for p in pts], dtype=float)
-        a = np.array([p.activation for p in pts], dtype=float)
-        if not (np.isfinite(P).all() and np.isfinite(N).all()):
+        if not math.isfinite(float(P.sum() + N.sum())):
             links = [p.link for p in pts]
             raise ControllerConfigError(f"PPS points on {links}: p_root/n_root not finite")
-        if not (np.isfinite(a).all() and (a <= 1.0).all()):
-            raise ControllerConfigError(f"PPS point activations {a.tolist()} not in [0, 1]")
-        gain = np.array([self.tactile_gain if p.tactile else self.visual_gain for p in pts])
         self._P, self._N = P, N
-        self._scale = -self.avoidance_speed * gain * a
+        self._scale = (-self.avoidance_speed * np.array(gains)) * np.array(acts)
         self._body_ids = body_ids
-        self._prox = np.array([self._proximal[p.link] for p in pts])
+        self._prox = np.array(prox)
         self._active = self._prox.any(axis=0)
         self._active.setflags(write=False)
         packed = np.empty((len(pts), 7 + len(self.dofs)))

@@ -79,8 +79,7 @@ class ControlProblem:
             object.__setattr__(self, name, _ro(getattr(self, name)))
         W = self.W
         P = W.T @ W
-        idx = np.arange(P.shape[0])
-        P[idx, idx] += self.rho
+        P.flat[:: P.shape[0] + 1] += self.rho  # the diagonal
         P *= 2.0
         P.setflags(write=False)
         q = (W.T @ self.b) * -2.0
@@ -203,10 +202,10 @@ def _box_of(
     if hasattr(limit, "velocity_box"):
         box: tuple[np.ndarray, np.ndarray] = limit.velocity_box(configuration, dofs)
         return box
-    key = (id(limit), dofs.tobytes())
-    cached = _BOX_CACHE.get(key)
-    if cached is not None and cached[0] is limit:
-        _, qadr, lo_q, up_q, v = cached
+    cached = _BOX_CACHE.get(id(limit))
+    if cached is not None and cached[0] is limit and (
+            cached[1] is dofs or np.array_equal(cached[1], dofs)):
+        _, _, qadr, lo_q, up_q, v = cached
     elif isinstance(limit, mink.ConfigurationLimit) and not len(limit._ball_qposadr):
         model = configuration.model
         qadr = model.jnt_qposadr[model.dof_jntid[dofs]]
@@ -215,13 +214,13 @@ def _box_of(
         lo_q = np.where(mask[dofs], limit.lower[qadr], -np.inf)
         up_q = np.where(mask[dofs], limit.upper[qadr], np.inf)
         v = None
-        _BOX_CACHE[key] = (limit, qadr, lo_q, up_q, v)
+        _BOX_CACHE[id(limit)] = (limit, dofs, qadr, lo_q, up_q, v)
     elif type(limit) is mink.VelocityLimit:
         full = np.full(configuration.model.nv, np.inf)
         if len(limit.indices):
             full[limit.indices] = limit.limit
         qadr, lo_q, up_q, v = None, None, None, full[dofs]
-        _BOX_CACHE[key] = (limit, qadr, lo_q, up_q, v)
+        _BOX_CACHE[id(limit)] = (limit, dofs, qadr, lo_q, up_q, v)
     else:
         return None
     if v is not None:
@@ -232,8 +231,10 @@ def _box_of(
     return gain * (lo_q - q) / dt, gain * (up_q - q) / dt
 
 
-# Per-(limit, dofs) index data of the box shortcut; the limit is kept to check identity.
-_BOX_CACHE: dict[tuple[int, bytes], tuple[object, Any, Any, Any, Any]] = {}
+# Per-limit index data of the box shortcut for the last dofs it was asked about; the limit
+# is kept in the entry to check identity (a recycled id never matches), the dofs array to
+# skip comparing contents when the caller passes the same array every period.
+_BOX_CACHE: dict[int, tuple[object, Any, Any, Any, Any, Any]] = {}
 
 
 @dataclass(frozen=True)

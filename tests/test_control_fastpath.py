@@ -165,3 +165,27 @@ def test_tactile_points_on_the_evaluated_skin_equal_posing_again(ctrl, pps):
         pressures = {n: float(rng.uniform(0.0, 1.0)) for n in names}
         a, b = pps.tactile_points(poses, pressures), pps.tactile_points_skin(skin, pressures)
         assert a == b and len(a) > 0
+
+
+def test_controller_problem_equals_the_generic_build(ctrl):
+    """The controller's own assembly (no bands) gives build_problem's W, b, rho and box."""
+    from pps_bt.control import build_problem
+
+    rng = np.random.default_rng(16)
+    for trial in range(30):
+        q = random_q(ctrl, rng)
+        ctrl.configuration.update(ctrl._full_q(q))
+        goal = ctrl.hand_position() + rng.normal(0, 0.03, 3)
+        R = None if trial % 3 == 0 else ctrl.configuration.data.site_xmat[
+            ctrl._hand_sites[0]].reshape(3, 3)
+        problem, _ = ctrl.build(q, StaticTarget(goal, R).sample(0.0),
+                                random_points(ctrl, rng, int(rng.integers(0, 8))))
+        generic = build_problem(
+            ctrl.configuration, [ctrl.hand_task, ctrl.posture_task],
+            [ctrl.position_limit, ctrl.velocity_limit, ctrl.pps_limit, ctrl.band_limit],
+            ctrl.dofs, ctrl.joint_names, ctrl.config.dt, ctrl.config.damping)
+        for name in ("W", "b", "lower", "upper", "P", "q", "G", "h"):
+            a, b = getattr(problem, name), getattr(generic, name)
+            assert a.shape == b.shape, name
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
+        assert problem.rho == pytest.approx(generic.rho, rel=1e-15)

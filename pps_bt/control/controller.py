@@ -40,7 +40,14 @@ from pps_bt.control.integrator import PositionIntegrator
 from pps_bt.control.min_jerk import MinJerkFilter
 from pps_bt.control.multi_target import ToleranceBandLimit
 from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
-from pps_bt.control.problem import ControlProblem, QPResult, build_problem, check_solver, solve_qp
+from pps_bt.control.problem import (
+    ControlProblem,
+    QPResult,
+    build_problem,
+    check_solver,
+    limit_box,
+    solve_qp,
+)
 from pps_bt.control.safe_stop import safe_stop_velocity
 from pps_bt.control.targets import TargetSample
 from pps_bt.robot import Side, arm_joint_names
@@ -228,6 +235,21 @@ class ReactiveController:
         mask = np.zeros(self.model.nv, dtype=bool)
         mask[self.dofs] = True
         self.band_limit = ToleranceBandLimit(self.model, cfg.side, mask)
+        # fixed parts of the problem for _assemble_without_bands (the tasks' costs and the
+        # limits are set here once; only targets change afterwards)
+        self._posture_W = (self.posture_task.cost[:, None] * np.eye(self.model.nv))[:, self.dofs]
+        self._posture_W.setflags(write=False)
+        self._no_rows = np.zeros((0, len(self.dofs)))
+        self._no_h = np.zeros(0)
+        self._no_rows.setflags(write=False)
+        self._no_h.setflags(write=False)
+        v_box = limit_box(self.velocity_limit, self.configuration, cfg.dt, self.dofs)
+        if v_box is None or not np.array_equal(v_box[1], self.pps_limit.v_upper):
+            raise ControllerConfigError(  # pragma: no cover - both come from max_joint_speed
+                "the velocity limit and the PPS limit's nominal box differ")
+        if not (self.model.jnt_type[self.model.dof_jntid[self.dofs]]
+                == mujoco.mjtJoint.mjJNT_HINGE).all():  # pragma: no cover - iCub: hinges
+            raise ControllerConfigError("the controlled joints must all be hinges")
         self._hand_sites = point_sites(self.model, cfg.side, "hand")
         self._orientation_cost = cfg.orientation_cost
         self._target_pose = np.zeros(7)
@@ -393,11 +415,41 @@ class ReactiveController:
         self.configuration.update(self._q)
         self._set_target(target)
         self.pps_limit.set_points(points)
-        problem = build_problem(
-            self.configuration, [self.hand_task, self.posture_task],
-            [self.position_limit, self.velocity_limit, self.pps_limit, self.band_limit],
-            self.dofs, self.joint_names, self.config.dt, self.config.damping)
+        if self.band_limit.bands:
+            problem = build_problem(
+                self.configuration, [self.hand_task, self.posture_task],
+                [self.position_limit, self.velocity_limit, self.pps_limit, self.band_limit],
+                self.dofs, self.joint_names, self.config.dt, self.config.damping)
+        else:
+            problem = self._assemble_without_bands()
         return problem, self.pps_limit.last_bounds
+
+    def _assemble_without_bands(self) -> ControlProblem:
+        """:func:`build_problem` of this controller's tasks and limits when no band is set,
+        written out for them: the same numbers (tested to 1e-12) in a third of the array
+        calls. The hand task's residual is mink's; the posture task's Jacobian (its cost
+        times the identity) is fixed, so only its error is computed (mink's, too); the
+        velocity limit's box is the PPS limit's nominal box, so the step's box is the
+        position limits' box intersected with the PPS bounds."""
+        cfg = self.config
+        conf = self.configuration
+        dofs = self.dofs
+        W_h, b_h, mu_h = self.hand_task.compute_qp_residual(conf)
+        posture = self.posture_task
+        b_p = posture.cost * (-posture.gain * posture.compute_error(conf))
+        mu = float(cfg.damping) + mu_h + posture.lm_damping * float(b_p @ b_p)
+        n_h = W_h.shape[0]
+        W = np.empty((n_h + self._posture_W.shape[0], len(dofs)))
+        W[:n_h] = W_h[:, dofs]
+        W[n_h:] = self._posture_W
+        W *= cfg.dt
+        box = limit_box(self.position_limit, conf, cfg.dt, dofs)
+        assert box is not None  # hinge joints only (checked at construction)
+        pps = self.pps_limit.bounds(conf.data)
+        lower = np.maximum(box[0], pps.lower)
+        upper = np.minimum(box[1], pps.upper)
+        return ControlProblem(self.joint_names, float(cfg.dt), W, np.concatenate([b_h, b_p]),
+                              mu * cfg.dt * cfg.dt, lower, upper, self._no_rows, self._no_h)
 
     def solve(self, problem: ControlProblem) -> tuple[np.ndarray, ControlStatus, str]:
         """Solve a built problem, falling back to no bands, then to a safe stop.

@@ -271,6 +271,8 @@ class PPSLimit(mink.Limit):
         gains: list[float] = []
         body_ids: list[int] = []
         prox: list[np.ndarray] = []
+        tactile_gain, visual_gain = self.tactile_gain, self.visual_gain
+        bodies, proximal = self._bodies, self._proximal
         for p in points:
             a = float(p.activation)
             if not a > 0.0:
@@ -279,11 +281,15 @@ class PPSLimit(mink.Limit):
                 continue
             if a > 1.0:
                 raise ControllerConfigError(f"PPS point activation {a} on {p.link} not in [0, 1]")
+            link = p.link
+            bid = bodies.get(link)
+            if bid is None:
+                bid = self._body_id(link)  # validates the name, caches the mask
             pts_list.append(p)
             acts.append(a)
-            gains.append(self.tactile_gain if p.tactile else self.visual_gain)
-            body_ids.append(self._body_id(p.link))
-            prox.append(self._proximal[p.link])
+            gains.append(tactile_gain if p.tactile else visual_gain)
+            body_ids.append(bid)
+            prox.append(proximal[link])
         pts = tuple(pts_list)
         self.last_bounds = self._nominal
         if not pts:

@@ -30,7 +30,7 @@ import qpsolvers
 
 from pps_bt.control.errors import UnknownSolverError
 
-__all__ = ["ControlProblem", "QPResult", "build_problem", "solve_qp"]
+__all__ = ["ControlProblem", "QPResult", "build_problem", "limit_box", "solve_qp"]
 
 _ZERO_TOL = 1e-12
 
@@ -155,7 +155,7 @@ def build_problem(
     G_rows: list[np.ndarray] = []
     h_rows: list[np.ndarray] = []
     for limit in limits:
-        box = _box_of(limit, configuration, dt, dofs)
+        box = limit_box(limit, configuration, dt, dofs)
         if box is not None:
             np.maximum(lower, box[0], out=lower)
             np.minimum(upper, box[1], out=upper)
@@ -189,7 +189,7 @@ def build_problem(
                           G_all, h_all)
 
 
-def _box_of(
+def limit_box(
     limit: mink.Limit, configuration: mink.Configuration, dt: float, dofs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The velocity box [rad/s] on ``dofs`` of a limit that is a box, or None.

@@ -304,7 +304,7 @@ class PPSLimit(mink.Limit):
         self._scale = (-self.avoidance_speed * np.array(gains)) * np.array(acts)
         self._body_ids = body_ids
         self._prox = np.array(prox)
-        self._active = self._prox.any(axis=0)
+        self._active = np.asarray(self._prox.any(axis=0), dtype=bool)
         self._active.setflags(write=False)
         packed = np.empty((len(pts), 7 + len(self.dofs)))
         packed[:, 0:3] = _cross(P, N)

@@ -697,9 +697,10 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
         raise ControllerConfigError(f"band_radius_m={band_radius_m} must be > 0 [m]")
     from pps_bt.control.controller import ControllerConfig, ReactiveController
     from pps_bt.control.targets import PlannerPathTarget
-    from pps_bt.planning import MultiPointPlanner, tabletop_scene, trajectory_from_plan
+    from pps_bt.planning import MultiPointPlanner, seed_ompl, tabletop_scene, trajectory_from_plan
     from pps_bt.sim import World, WorldConfig
 
+    seed_ompl(seed)  # first call per process only; time-limited RRT* still varies with load
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     world = World(WorldConfig(seed=seed, eyes=False, props=()))

@@ -29,6 +29,7 @@ import mink
 import mujoco
 import numpy as np
 
+from pps_bt.arrays import readonly as _ro
 from pps_bt.control.control_model import CONTROL_POINTS, control_model, point_position, point_sites
 from pps_bt.control.errors import (
     ControllerConfigError,
@@ -133,10 +134,6 @@ class ControllerConfig:
         return arm_joint_names(self.side, with_torso=self.with_torso)
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)

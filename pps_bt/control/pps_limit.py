@@ -44,6 +44,7 @@ import mujoco
 import numba
 import numpy as np
 
+from pps_bt.arrays import readonly as _ro
 from pps_bt.control.control_model import chain_dofs
 from pps_bt.control.errors import ControllerConfigError, UnknownFrameError
 
@@ -79,10 +80,6 @@ class AvoidancePoint(Protocol):
     def tactile(self) -> bool: ...
 
 
-def _ro(a: np.ndarray, dtype: type = float) -> np.ndarray:
-    a = np.array(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)

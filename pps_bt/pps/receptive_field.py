@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from pps_bt.arrays import readonly as _readonly
 from pps_bt.pps.errors import HistogramFileError, ReceptiveFieldError
 
 __all__ = [
@@ -65,10 +66,6 @@ SKIN_PLANE_TOL_M = 1e-9
 _TABLE_POINTS_2D = (501, 301)
 
 
-def _readonly(a: Any) -> np.ndarray:
-    out = np.array(a, dtype=float)
-    out.setflags(write=False)
-    return out
 
 
 def _gaussians(x: np.ndarray, starts: np.ndarray, sigma: float) -> np.ndarray:

@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from pps_bt.arrays import readonly as _ro
 from pps_bt.errors import ConfigurationError
 from pps_bt.robot.icub import Side, fixed_frame
 
@@ -43,10 +44,6 @@ PALM_TAXELS_RIGHT_XY: tuple[tuple[float, float], ...] = (
 BodyPart = Literal["hand", "forearm"]
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)

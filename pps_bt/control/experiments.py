@@ -361,7 +361,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                    if n in valence]
         state = pps.evaluate(poses, stimuli)
         points = [p for p in state.points if p.side == "right"]
-        touch = [p for p in pps.tactile_points(poses, world.taxel_pressures()) if p.side == "right"]
+        touch = [p for p in pps.tactile_points_skin(state.skin, world.taxel_pressures())
+                 if p.side == "right"]
         sample = target.sample(t)
         cmd = ctrl.step(q, sample, points + touch if avoidance else [])
         world.set_position_targets(cmd.position_targets())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from control_cases import HOME as ARM_HOME
 
 from pps_bt.control import (
     CircleTrajectory,
@@ -18,16 +19,7 @@ from pps_bt.control import (
     UnknownSolverError,
     UnreachableTargetError,
 )
-from pps_bt.pps import PeripersonalSpace, PPSPoint, Stimulus
-
-ARM_HOME = {"r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.2,
-            "r_elbow": 1.2, "r_wrist_prosup": 0.0, "r_wrist_pitch": 0.0, "r_wrist_yaw": 0.0,
-            "torso_pitch": 0.0, "torso_roll": 0.0, "torso_yaw": 0.0}
-
-
-@pytest.fixture(scope="module")
-def pps() -> PeripersonalSpace:
-    return PeripersonalSpace()
+from pps_bt.pps import PPSPoint, Stimulus
 
 
 def make(torso: bool = False, **kw) -> ReactiveController:

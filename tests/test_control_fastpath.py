@@ -14,14 +14,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import qpsolvers
+from control_cases import HOME
 
 from pps_bt.control import ControllerConfig, ReactiveController, StaticTarget, solve_qp
 from pps_bt.control.pps_limit import ZERO_REPULSION
 from pps_bt.pps import PeripersonalSpace, PPSPoint, Stimulus
-
-HOME = {"r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.2,
-        "r_elbow": 1.2, "r_wrist_prosup": 0.0, "r_wrist_pitch": 0.0, "r_wrist_yaw": 0.0,
-        "torso_pitch": 0.0, "torso_roll": 0.0, "torso_yaw": 0.0}
 
 
 @pytest.fixture(scope="module", params=[False, True], ids=["7dof", "10dof"])
@@ -29,11 +26,6 @@ def ctrl(request) -> ReactiveController:
     c = ReactiveController(ControllerConfig(with_torso=request.param))
     c.reset(HOME)
     return c
-
-
-@pytest.fixture(scope="module")
-def pps() -> PeripersonalSpace:
-    return PeripersonalSpace()
 
 
 def random_q(c: ReactiveController, rng: np.random.Generator) -> dict[str, float]:

@@ -6,6 +6,7 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from control_cases import HOME
 
 from pps_bt.control import (
     CONTROL_POINTS,
@@ -24,10 +25,6 @@ from pps_bt.control import (
 )
 from pps_bt.control.control_model import point_jacobian, point_position, point_sites
 from pps_bt.pps import PPSPoint
-
-HOME = {"r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.2,
-        "r_elbow": 1.2, "r_wrist_prosup": 0.0, "r_wrist_pitch": 0.0, "r_wrist_yaw": 0.0,
-        "torso_pitch": 0.0, "torso_roll": 0.0, "torso_yaw": 0.0}
 
 
 @pytest.fixture(scope="module")

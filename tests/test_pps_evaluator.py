@@ -33,11 +33,6 @@ def kin() -> LinkKinematics:
 
 
 @pytest.fixture(scope="module")
-def pps() -> PeripersonalSpace:
-    return PeripersonalSpace()
-
-
-@pytest.fixture(scope="module")
 def poses(kin):
     return kin.poses(ELBOW_BENT)
 

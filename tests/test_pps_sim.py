@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pps_bt.pps import LinkKinematics, PeripersonalSpace, Stimulus
+from pps_bt.pps import LinkKinematics, Stimulus
 
 
 @pytest.fixture(scope="module")
@@ -16,11 +16,6 @@ def world():
     w.reset(seed=0)
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def pps() -> PeripersonalSpace:
-    return PeripersonalSpace()
 
 
 def test_same_taxels_and_link_frames_as_pinocchio(world, pps):

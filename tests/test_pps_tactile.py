@@ -15,11 +15,6 @@ from pps_bt.pps import (
 
 
 @pytest.fixture(scope="module")
-def pps() -> PeripersonalSpace:
-    return PeripersonalSpace()
-
-
-@pytest.fixture(scope="module")
 def poses():
     return LinkKinematics().poses({"r_elbow": 0.8, "l_elbow": 1.2})
 

@@ -8,6 +8,7 @@ and friction so that grasps can hold or fail. Dimensions are the object's boundi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from dm_control import mjcf
 
@@ -54,6 +55,65 @@ def prop_spec(name: str) -> PropSpec:
         raise UnknownPropError(f"unknown prop {name!r}; known props: {sorted(PROPS)}") from None
 
 
+def _shape(spec: PropSpec) -> list[dict[str, Any]]:
+    """The prop's primitives: name, type, size [m], position in the prop frame [m], and an
+    optional colour of their own (details such as the duck's beak)."""
+    dx, dy, dz = spec.dimensions
+    if spec.name == "octopus":
+        legs = [
+            dict(
+                name=f"leg{k}",
+                type="capsule",
+                size=(0.009,),
+                fromto=(0, 0, -dz * 0.05, x * dx * 0.4, y * dy * 0.4, -dz * 0.38),
+            )
+            for k, (x, y) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1)))
+        ]
+        return [
+            dict(
+                name="head",
+                type="ellipsoid",
+                size=(dx / 2, dy / 2, dz * 0.32),
+                pos=(0, 0, dz * 0.18),
+            ),
+            *legs,
+        ]
+    if spec.name == "duck":
+        return [
+            dict(
+                name="torso",
+                type="ellipsoid",
+                size=(dx / 2, dy / 2, dz * 0.3),
+                pos=(0, 0, -dz * 0.2),
+            ),
+            dict(name="head", type="sphere", size=(dz * 0.22,), pos=(dx * 0.2, 0, dz * 0.28)),
+            dict(
+                name="beak",
+                type="box",
+                size=(0.008, 0.006, 0.003),
+                pos=(dx * 0.2 + dz * 0.22, 0, dz * 0.26),
+                rgba=(0.95, 0.45, 0.05, 1),
+            ),
+        ]
+    if spec.name == "bottle":
+        return [
+            dict(name="body", type="cylinder", size=(dx / 2, dz * 0.36), pos=(0, 0, -dz * 0.14)),
+            dict(name="neck", type="cylinder", size=(dx * 0.22, dz * 0.14), pos=(0, 0, dz * 0.36)),
+        ]
+    if spec.name == "ladybug":
+        return [
+            dict(name="shell", type="ellipsoid", size=(dx / 2, dy / 2, dz / 2)),
+            dict(
+                name="head",
+                type="sphere",
+                size=(0.012,),
+                pos=(dx * 0.45, 0, 0),
+                rgba=(0.05, 0.05, 0.05, 1),
+            ),
+        ]
+    return [dict(name="box", type="box", size=(dx / 2, dy / 2, dz / 2))]
+
+
 def build_prop(spec: PropSpec) -> mjcf.RootElement:
     """The MJCF model of one prop: a body whose frame is the centre of its bounding box.
 
@@ -62,117 +122,23 @@ def build_prop(spec: PropSpec) -> mjcf.RootElement:
     """
     root = mjcf.RootElement(model=spec.name)
     body = root.worldbody.add("body", name="body")
+    for geom in _shape(spec):
+        # density 0: the mass and inertia are the prop's own (the inertial below), not the
+        # volume of its primitives
+        attrs = (
+            dict(
+                rgba=spec.rgba,
+                friction=(spec.friction, 0.01, 0.001),
+                condim=6,
+                contype=5,
+                conaffinity=3,
+                group=0,
+                density=0.0,
+            )
+            | geom
+        )
+        body.add("geom", **attrs)
     dx, dy, dz = spec.dimensions
-    common = dict(
-        rgba=spec.rgba,
-        friction=(spec.friction, 0.01, 0.001),
-        condim=6,
-        contype=5,
-        conaffinity=3,
-        group=0,
-    )
-    geoms = []
-    if spec.name == "octopus":
-        geoms.append(
-            body.add(
-                "geom",
-                name="head",
-                type="ellipsoid",
-                size=(dx / 2, dy / 2, dz * 0.32),
-                pos=(0, 0, dz * 0.18),
-                **common,
-            )
-        )
-        for k, (x, y) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
-            geoms.append(
-                body.add(
-                    "geom",
-                    name=f"leg{k}",
-                    type="capsule",
-                    size=(0.009,),
-                    fromto=(0, 0, -dz * 0.05, x * dx * 0.4, y * dy * 0.4, -dz * 0.38),
-                    **common,
-                )
-            )
-    elif spec.name == "duck":
-        geoms.append(
-            body.add(
-                "geom",
-                name="torso",
-                type="ellipsoid",
-                size=(dx / 2, dy / 2, dz * 0.3),
-                pos=(0, 0, -dz * 0.2),
-                **common,
-            )
-        )
-        geoms.append(
-            body.add(
-                "geom",
-                name="head",
-                type="sphere",
-                size=(dz * 0.22,),
-                pos=(dx * 0.2, 0, dz * 0.28),
-                **common,
-            )
-        )
-        geoms.append(
-            body.add(
-                "geom",
-                name="beak",
-                type="box",
-                size=(0.008, 0.006, 0.003),
-                pos=(dx * 0.2 + dz * 0.22, 0, dz * 0.26),
-                rgba=(0.95, 0.45, 0.05, 1),
-                contype=5,
-                conaffinity=3,
-            )
-        )
-    elif spec.name == "bottle":
-        geoms.append(
-            body.add(
-                "geom",
-                name="body",
-                type="cylinder",
-                size=(dx / 2, dz * 0.36),
-                pos=(0, 0, -dz * 0.14),
-                **common,
-            )
-        )
-        geoms.append(
-            body.add(
-                "geom",
-                name="neck",
-                type="cylinder",
-                size=(dx * 0.22, dz * 0.14),
-                pos=(0, 0, dz * 0.36),
-                **common,
-            )
-        )
-    elif spec.name == "ladybug":
-        geoms.append(
-            body.add(
-                "geom", name="shell", type="ellipsoid", size=(dx / 2, dy / 2, dz / 2), **common
-            )
-        )
-        geoms.append(
-            body.add(
-                "geom",
-                name="head",
-                type="sphere",
-                size=(0.012,),
-                pos=(dx * 0.45, 0, 0),
-                rgba=(0.05, 0.05, 0.05, 1),
-                contype=5,
-                conaffinity=3,
-            )
-        )
-    else:
-        geoms.append(
-            body.add("geom", name="box", type="box", size=(dx / 2, dy / 2, dz / 2), **common)
-        )
-    # Distribute the mass over the geoms by volume; MuJoCo then derives the inertia.
-    for geom in geoms:
-        geom.density = 0.0
     body.add(
         "inertial",
         pos=(0, 0, 0),

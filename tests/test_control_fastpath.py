@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import qpsolvers
-from control_cases import HOME
+from control_cases import HOME, random_arm_state
 
 from pps_bt.control import ControllerConfig, ReactiveController, StaticTarget, solve_qp
 from pps_bt.control.pps_limit import ZERO_REPULSION
@@ -26,13 +26,6 @@ def ctrl(request) -> ReactiveController:
     c = ReactiveController(ControllerConfig(with_torso=request.param))
     c.reset(HOME)
     return c
-
-
-def random_q(c: ReactiveController, rng: np.random.Generator) -> dict[str, float]:
-    q = dict(HOME)
-    for name, lo, up in zip(c.joint_names, c.q_lower, c.q_upper, strict=True):
-        q[name] = float(np.clip(HOME[name] + rng.uniform(-0.4, 0.4), lo, up))
-    return q
 
 
 def random_points(c: ReactiveController, rng: np.random.Generator, k: int) -> list[PPSPoint]:
@@ -67,7 +60,7 @@ def test_compiled_pps_bounds_equal_the_reference(ctrl, pps):
     lim = ctrl.pps_limit
     checked = moved = 0
     for trial in range(150):
-        ctrl.configuration.update(ctrl._full_q(random_q(ctrl, rng)))
+        ctrl.configuration.update(ctrl._full_q(random_arm_state(ctrl, rng, 0.4)))
         pts = (real_points(ctrl, pps, rng) if trial % 2
                else random_points(ctrl, rng, int(rng.integers(1, 12))))
         lim.set_points(pts)
@@ -88,7 +81,7 @@ def test_reference_bounds_follow_the_rule_of_each_points_repulsion(ctrl):
     """The reference itself, against s = -J_C^T n V_C K a computed per point."""
     rng = np.random.default_rng(12)
     lim = ctrl.pps_limit
-    ctrl.configuration.update(ctrl._full_q(random_q(ctrl, rng)))
+    ctrl.configuration.update(ctrl._full_q(random_arm_state(ctrl, rng, 0.4)))
     (point,) = random_points(ctrl, rng, 1)
     point = PPSPoint(point.side, point.part, point.link, point.p_root, point.n_root, 0.7, False)
     lim.set_points([point])
@@ -110,7 +103,7 @@ def test_direct_daqp_equals_qpsolvers(ctrl):
     rng = np.random.default_rng(13)
     solved = banded = 0
     for trial in range(40):
-        q = random_q(ctrl, rng)
+        q = random_arm_state(ctrl, rng, 0.4)
         ctrl.configuration.update(ctrl._full_q(q))
         sample = StaticTarget(ctrl.hand_position() + rng.normal(0, 0.03, 3)).sample(0.0)
         if trial % 2:  # with coupled rows: an elbow band
@@ -136,7 +129,7 @@ def test_direct_daqp_equals_qpsolvers(ctrl):
 
 def test_link_poses_are_the_body_frames(ctrl):
     rng = np.random.default_rng(14)
-    ctrl.configuration.update(ctrl._full_q(random_q(ctrl, rng)))
+    ctrl.configuration.update(ctrl._full_q(random_arm_state(ctrl, rng, 0.4)))
     data, model = ctrl.configuration.data, ctrl.model
     poses = ctrl.link_poses()
     assert list(poses) == ["r_hand", "r_forearm", "l_hand", "l_forearm"]
@@ -150,7 +143,7 @@ def test_link_poses_are_the_body_frames(ctrl):
 def test_tactile_points_on_the_evaluated_skin_equal_posing_again(ctrl, pps):
     rng = np.random.default_rng(15)
     for _ in range(20):
-        ctrl.configuration.update(ctrl._full_q(random_q(ctrl, rng)))
+        ctrl.configuration.update(ctrl._full_q(random_arm_state(ctrl, rng, 0.4)))
         poses = ctrl.link_poses()
         skin = pps.evaluate(poses, []).skin
         names = rng.choice(pps.layout.names, size=10, replace=False)
@@ -165,7 +158,7 @@ def test_controller_problem_equals_the_generic_build(ctrl):
 
     rng = np.random.default_rng(16)
     for trial in range(30):
-        q = random_q(ctrl, rng)
+        q = random_arm_state(ctrl, rng, 0.4)
         ctrl.configuration.update(ctrl._full_q(q))
         goal = ctrl.hand_position() + rng.normal(0, 0.03, 3)
         R = None if trial % 3 == 0 else ctrl.configuration.data.site_xmat[

@@ -6,7 +6,7 @@ import mink
 import mujoco
 import numpy as np
 import pytest
-from control_cases import HOME
+from control_cases import HOME, random_arm_state
 
 from pps_bt.control import (
     CONTROL_POINTS,
@@ -30,13 +30,6 @@ from pps_bt.pps import PPSPoint
 @pytest.fixture(scope="module")
 def ipopt() -> IpoptStepSolver:
     return IpoptStepSolver()
-
-
-def random_state(c: ReactiveController, rng: np.random.Generator) -> dict[str, float]:
-    q = dict(HOME)
-    for name, lo, up in zip(c.joint_names, c.q_lower, c.q_upper, strict=True):
-        q[name] = float(np.clip(HOME[name] + rng.uniform(-0.3, 0.3), lo, up))
-    return q
 
 
 def random_points(c: ReactiveController, rng: np.random.Generator, k: int) -> list[PPSPoint]:
@@ -65,7 +58,7 @@ def test_box_shortcut_equals_mink_rows(torso):
     rng = np.random.default_rng(1)
     c = ReactiveController(ControllerConfig(with_torso=torso))
     c.reset(HOME)
-    q = random_state(c, rng)
+    q = random_arm_state(c, rng, 0.3)
     c.configuration.update(c._full_q(q))
     pts = random_points(c, rng, 4)
     problem, _ = c.build(q, StaticTarget(c.hand_position() + 0.03).sample(0.0), pts)
@@ -87,7 +80,7 @@ def test_qp_agrees_with_ipopt(torso, k, ipopt):
     c.reset(HOME)
     compared = 0
     for _ in range(4):
-        q = random_state(c, rng)
+        q = random_arm_state(c, rng, 0.3)
         c.configuration.update(c._full_q(q))
         target = c.hand_position() + rng.normal(0, 0.05, 3)
         problem, _ = c.build(q, StaticTarget(target).sample(0.0), random_points(c, rng, k))

@@ -44,6 +44,8 @@ class Partner:
         self.schedule = Schedule(root, 1.0 if seated else 0.0)
         self._holding: dict[str, str | None] = {"right": None, "left": None}
         self._rest_cache: tuple[object, dict[str, tuple[np.ndarray, np.ndarray]]] = (None, {})
+        self._version = 0  # bumped by play(): cached answers are per schedule version
+        self._parts_cache: tuple[object, dict[str, tuple[np.ndarray, float]]] = (None, {})
         self._pose_cache: tuple[object, tuple[np.ndarray, np.ndarray]] = (
             None,
             (np.zeros((0, 3)), np.zeros((0, 4))),
@@ -69,6 +71,7 @@ class Partner:
                 flat.extend(item)
         for item in flat:
             self._validate(item)
+        self._version += 1
         for item in flat:
             if isinstance(item, Motion):
                 self.schedule.add(item)
@@ -175,7 +178,12 @@ class Partner:
     def parts(self, t: float | None = None) -> dict[str, tuple[np.ndarray, float]]:
         """Ground-truth body parts ``name -> (centre [m], radius [m])`` at time t (default now)."""
         when = self._clock() if t is None else t
-        return Human.part_points(self._entity.body, self.pose_at(when), self._floor_z)
+        # Pure in (time, schedule): controllers and loggers ask several times per period.
+        key = (when, self._version)
+        if self._parts_cache[0] != key:
+            parts = Human.part_points(self._entity.body, self.pose_at(when), self._floor_z)
+            self._parts_cache = (key, parts)
+        return {name: (p.copy(), r) for name, (p, r) in self._parts_cache[1].items()}
 
     def holding(self) -> dict[str, str | None]:
         """Which prop each hand holds (``None``: empty)."""

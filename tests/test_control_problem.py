@@ -56,7 +56,8 @@ class Rows(mink.Limit):
 @pytest.mark.parametrize("torso", [False, True])
 def test_box_shortcut_equals_mink_rows(torso):
     rng = np.random.default_rng(1)
-    c = ReactiveController(ControllerConfig(with_torso=torso))
+    # the mink assembly, whose box shortcut this checks (the compiled step: test_control_fast)
+    c = ReactiveController(ControllerConfig(with_torso=torso, fast_step=False))
     c.reset(HOME)
     q = random_arm_state(c, rng, 0.3)
     c.configuration.update(c._full_q(q))

@@ -37,11 +37,13 @@ from pps_bt.control.errors import (
     UnknownFrameError,
     UnreachableTargetError,
 )
+from pps_bt.control.fast_step import FastProblemBuilder, supports
 from pps_bt.control.integrator import PositionIntegrator
 from pps_bt.control.min_jerk import MinJerkFilter
 from pps_bt.control.multi_target import ToleranceBandLimit
 from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
 from pps_bt.control.problem import (
+    BoxQPSolver,
     ControlProblem,
     QPResult,
     build_problem,
@@ -87,6 +89,12 @@ class ControllerConfig:
         stop_deceleration: speed change per second of a safe stop [rad/s²].
         max_tracking_lag: reference-measurement gap that re-synchronises the integrator [rad].
         solver: qpsolvers solver name.
+        fast_step: assemble the band-free QP in one compiled call
+            (:class:`~pps_bt.control.fast_step.FastProblemBuilder`, the same problem as
+            mink's tasks and limits, tested to 1e-10) and solve it with DAQP on
+            preallocated arrays (:class:`~pps_bt.control.problem.BoxQPSolver`); False: the
+            mink assembly every period (the reference). Problems with tolerance bands always
+            take mink's generic path.
     """
 
     side: Side = "right"
@@ -106,6 +114,7 @@ class ControllerConfig:
     stop_deceleration: float = float(np.deg2rad(250.0))
     max_tracking_lag: float = float(np.deg2rad(10.0))
     solver: str = "daqp"
+    fast_step: bool = True
 
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
@@ -258,6 +267,12 @@ class ReactiveController:
         self._reach_origin_id = self.model.joint(self._reach_origin_joint).id
         self._last = np.zeros(len(self.dofs))
         self._body_ids: dict[tuple[str, ...], np.ndarray] = {}
+        self._fast = (FastProblemBuilder(self.configuration, self.hand_task, self.posture_task,
+                                         self.position_limit, self.dofs, self.joint_names,
+                                         cfg.dt, cfg.damping)
+                      if cfg.fast_step and supports(self.model, self.dofs) else None)
+        self._box_solver = (BoxQPSolver(len(self.dofs))
+                            if cfg.fast_step and cfg.solver == "daqp" else None)
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self.configuration.update(self._q)
@@ -417,6 +432,9 @@ class ReactiveController:
                 self.configuration, [self.hand_task, self.posture_task],
                 [self.position_limit, self.velocity_limit, self.pps_limit, self.band_limit],
                 self.dofs, self.joint_names, self.config.dt, self.config.damping)
+        elif self._fast is not None:
+            pps = self.pps_limit.bounds(self.configuration.data)
+            problem = self._fast.build(self._target_pose, pps.lower, pps.upper)
         else:
             problem = self._assemble_without_bands()
         return problem, self.pps_limit.last_bounds
@@ -454,7 +472,11 @@ class ReactiveController:
         Returns:
             ``(velocity (n,) [rad/s], status, message)``; the velocity is always finite.
         """
-        result: QPResult = solve_qp(problem, self.config.solver)
+        result: QPResult = (
+            self._box_solver.solve(problem)
+            if self._box_solver is not None and not problem.G.shape[0]
+            and problem.n == self._box_solver.n
+            else solve_qp(problem, self.config.solver))
         if result.found and result.velocity is not None:
             return result.velocity, "ok", ""
         message = result.message

@@ -20,17 +20,19 @@ velocity limits, the PPS-reshaped bounds) and :math:`(G, h)` the rows that coupl
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import mink
+import numba
 import numpy as np
 import qpsolvers
 
 from pps_bt.control.errors import UnknownSolverError
 
-__all__ = ["ControlProblem", "QPResult", "build_problem", "limit_box", "solve_qp"]
+__all__ = ["BoxQPSolver", "ControlProblem", "QPResult", "build_problem", "limit_box", "solve_qp"]
 
 _ZERO_TOL = 1e-12
 
@@ -86,6 +88,23 @@ class ControlProblem:
         q.setflags(write=False)
         object.__setattr__(self, "P", P)
         object.__setattr__(self, "q", q)
+
+    @classmethod
+    def trusted(cls, joint_names: tuple[str, ...], dt: float, W: np.ndarray, b: np.ndarray,
+                rho: float, lower: np.ndarray, upper: np.ndarray, G: np.ndarray, h: np.ndarray,
+                P: np.ndarray, q: np.ndarray) -> ControlProblem:
+        """A problem from arrays a builder just computed, without copies or derivation.
+
+        For the controller's compiled builder (:mod:`pps_bt.control.fast_step`), which
+        computes ``P`` and ``q`` with the others: every array must be read-only float64
+        with the documented shapes, and ``P = 2 (WᵀW + ρ I)``, ``q = -2 Wᵀb`` (tested
+        against the validating constructor). Everyone else uses the constructor.
+        """
+        problem = object.__new__(cls)
+        object.__setattr__(problem, "__dict__", {
+            "joint_names": joint_names, "dt": dt, "W": W, "b": b, "rho": rho, "lower": lower,
+            "upper": upper, "G": G, "h": h, "P": P, "q": q})
+        return problem
 
     @property
     def n(self) -> int:
@@ -291,6 +310,114 @@ def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
         return QPResult(None, False, f"{solver} solution violates the constraints by "
                         f"{problem.violation(x):.2e} rad/s")
     return QPResult(np.asarray(x, dtype=float), True)
+
+
+def _box_inputs_loop(P: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                     H: np.ndarray, f: np.ndarray, bu: np.ndarray, bl: np.ndarray,
+                     sense: np.ndarray) -> bool:
+    """Fill DAQP's arrays as :func:`solve_qp` builds them (objective scaled to unit
+    trace, box rows, sense 0); False when the box crosses (``lower > upper + 1e-9``)."""
+    n = q.shape[0]
+    ok = True
+    trace = 0.0
+    for i in range(n):
+        if not lower[i] <= upper[i] + 1e-9:
+            ok = False
+        trace += P[i, i]
+    scale = 2.0 / max(trace, 1e-12)
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = scale * P[i, j]
+        f[i] = scale * q[i]
+        bu[i] = upper[i]
+        bl[i] = lower[i]
+        sense[i] = 0
+    return ok
+
+
+def _box_violation_loop(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest box violation of ``x`` (0 when inside), as :meth:`ControlProblem.violation`
+    without coupled rows; NaN in ``x`` gives NaN."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        lo, up = lower[i] - x[i], x[i] - upper[i]
+        if lo != lo or up != up:
+            return math.nan
+        worst = max(worst, lo, up)
+    return worst
+
+
+def _compile_box_helpers() -> tuple[Any, Any]:
+    """The two helpers compiled (cached on disk when numba can)."""
+    r1 = numba.types.Array(numba.types.float64, 1, "C", readonly=True)
+    r2 = numba.types.Array(numba.types.float64, 2, "C", readonly=True)
+    w1 = numba.types.Array(numba.types.float64, 1, "C")
+    w2 = numba.types.Array(numba.types.float64, 2, "C")
+    i1 = numba.types.Array(numba.types.intc, 1, "C")
+    inputs = [(r2, r1, r1, r1, w2, w1, w1, w1, i1)]  # read-only types take writeable too
+    viol = [(r1, r1, r1)]
+    try:
+        return (numba.njit(inputs, cache=True)(_box_inputs_loop),
+                numba.njit(viol, cache=True)(_box_violation_loop))
+    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
+        return (numba.njit(inputs, cache=False)(_box_inputs_loop),
+                numba.njit(viol, cache=False)(_box_violation_loop))
+
+
+_box_inputs, _box_violation = _compile_box_helpers()
+
+
+class BoxQPSolver:
+    """:func:`solve_qp` with DAQP for problems without coupled rows, on preallocated arrays.
+
+    The controller's hot path: the same checks and the same DAQP call as ``solve_qp``
+    (unit-trace scaling, box rows only, sense 0), so the same answer bit for bit (tested),
+    with the arrays DAQP writes into allocated once and refilled every call instead of
+    built, and without qpsolvers' dispatch.
+
+    Args:
+        n: number of variables.
+    """
+
+    def __init__(self, n: int) -> None:
+        import daqp  # installed with qpsolvers' daqp extra; check_solver vets it
+
+        self._solve = daqp.solve
+        self.n = int(n)
+        self._H = np.empty((n, n))
+        self._f = np.empty(n)
+        self._bu = np.empty(n)
+        self._bl = np.empty(n)
+        self._A = np.zeros((0, n))
+        self._sense = np.zeros(n, dtype=np.intc)
+
+    def solve(self, problem: ControlProblem) -> QPResult:
+        """Solve ``problem`` (no coupled rows, ``n`` variables); never raises on an
+        infeasible or failed solve (``found=False`` with a message, as ``solve_qp``).
+
+        Raises:
+            ValueError: the problem has coupled rows or another size (use ``solve_qp``).
+        """
+        lower, upper = problem.lower, problem.upper
+        if problem.G.shape[0] or lower.shape[0] != self.n:
+            raise ValueError(f"BoxQPSolver({self.n}) takes {self.n} variables and no coupled "
+                             f"rows, got {lower.shape[0]} and {problem.G.shape[0]}: use solve_qp")
+        H, f, bu, bl, sense = self._H, self._f, self._bu, self._bl, self._sense
+        if not _box_inputs(problem.P, problem.q, lower, upper, H, f, bu, bl, sense):
+            return solve_qp(problem, "daqp")  # crossed bounds: the reference's message
+        try:
+            x, _, exitflag, _ = self._solve(H, f, self._A, bu, bl, sense)
+        except Exception as exc:  # solver-side failure is a runtime condition, not a bug
+            return QPResult(None, False, f"daqp raised {type(exc).__name__}: {exc}")
+        if exitflag <= 0:
+            return QPResult(None, False, "daqp found no solution (infeasible or failed)")
+        x = np.asarray(x, dtype=float)
+        worst = _box_violation(x, lower, upper)
+        if not worst <= 1e-6:  # NaN too
+            return QPResult(None, False, "daqp found no solution (infeasible or failed)"
+                            if not np.isfinite(x).all() else
+                            f"daqp solution violates the constraints by {worst:.2e} rad/s")
+        return QPResult(x, True)
 
 
 def _solve_daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None,

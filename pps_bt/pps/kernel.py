@@ -330,6 +330,37 @@ def _evaluate_kernel(T: np.ndarray, rows: np.ndarray, model: np.ndarray) -> np.n
     return out
 
 
+def _evaluate_frames_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                            rows: np.ndarray, model: np.ndarray) -> np.ndarray:
+    """:func:`_evaluate_kernel` for link frames given as rows of ``xpos`` (·, 3) and
+    ``xmat`` (·, 9, row-major rotations), e.g. ``MjData.xpos`` / ``MjData.xmat``:
+    ``link_rows[l]`` is the row of link ``l``. The (L, 4, 4) poses are assembled here,
+    as the caller of :func:`_evaluate_kernel` would; a non-finite frame sets the
+    rotation error (first output slot) to NaN, so the caller raises as for a bad pose."""
+    n_links = link_rows.shape[0]
+    T = np.zeros((n_links, 4, 4))
+    total = 0.0
+    for link in range(n_links):
+        r = link_rows[link]
+        for a in range(3):
+            T[link, a, 3] = xpos[r, a]
+            total += xpos[r, a]
+            for b in range(3):
+                T[link, a, b] = xmat[r, 3 * a + b]
+                total += xmat[r, 3 * a + b]
+        T[link, 3, 3] = 1.0
+    n, p = int(model[_N]), int(model[_P])
+    out = np.zeros(_out_size(n, p, rows.shape[0]))
+    if not math.isfinite(total):
+        out[0] = math.nan
+        return out
+    features = out[1:1 + 9 * n].reshape((n, 9))
+    out[0] = _pose_into(T, model, features)
+    if out[0] <= model[_ORTHO_TOL_SQ]:
+        _evaluate_into(features, rows, model, out)
+    return out
+
+
 def _evaluate_posed_kernel(features: np.ndarray, rows: np.ndarray, model: np.ndarray
                            ) -> np.ndarray:
     out = np.zeros(_out_size(features.shape[0], int(model[_P]), rows.shape[0]))
@@ -507,6 +538,8 @@ _I1 = types.Array(types.int64, 1, "C", readonly=True)
 _CACHE_PATH = project_cache_dir()
 _pose, _c1 = compile_kernel(_pose_kernel, [(_F3, _MODEL)], _CACHE_PATH)
 _evaluate, _c2 = compile_kernel(_evaluate_kernel, [(_F3, _F2, _MODEL)], _CACHE_PATH)
+_evaluate_frames, _c6 = compile_kernel(_evaluate_frames_kernel,
+                                       [(_F2, _F2, _I1, _F2, _MODEL)], _CACHE_PATH)
 _evaluate_posed, _c3 = compile_kernel(_evaluate_posed_kernel, [(_F2, _F2, _MODEL)], _CACHE_PATH)
 _aggregate, _c4 = compile_kernel(_aggregate_kernel, [(_F2, _F1, _MODEL)], _CACHE_PATH)
 _touch, _c5 = compile_kernel(_touch_kernel, [(_F2, _F1, _I1, types.float64, types.float64)],
@@ -519,8 +552,8 @@ def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
     return str(path) if path else None
 
 
-CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate) if _c1 and _c2 and _c3 and _c4 and _c5
-                         else None)
+CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate)
+                         if _c1 and _c2 and _c3 and _c4 and _c5 and _c6 else None)
 """Directory the compiled kernels are cached in, ``None`` if they are not cached."""
 
 
@@ -554,6 +587,8 @@ class CompiledPPS:
                           v_root=np.array([0.0, 0.0, -1.0]))]
         rows = np.array([s.features for s in probe])
         skin, *_ = self.evaluate(eye, probe, rows)
+        frames = np.zeros((len(self._links), 3)), np.tile(np.eye(3).ravel(), (len(self._links), 1))
+        self.evaluate_frames(*frames, np.arange(len(self._links), dtype=np.int64), probe, rows)
         self.evaluate_skin(skin, probe, rows)
         self.pose(eye)
         self.aggregate(skin, np.zeros(len(self._layout)))
@@ -622,6 +657,27 @@ class CompiledPPS:
             raise pose_error(T, self._links)
         features, pair, taxel, points = self._unpack(out, len(stimuli))
         return self._skin(features), pair, taxel, points
+
+    def evaluate_frames(self, xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                        stimuli: Sequence[Stimulus], rows: np.ndarray
+                        ) -> tuple[SkinState, tuple[PPSPoint, ...]]:
+        """:meth:`evaluate` for link frames as rows of ``xpos`` (·, 3) and ``xmat`` (·, 9)
+        (``link_rows``: the row of each of ``layout.links``, int64): ``(skin, points)``.
+
+        Raises:
+            LinkPoseError: a frame of a skin link is not finite or not a rotation.
+        """
+        out = _evaluate_frames(xpos, xmat, link_rows, self.stimulus_rows(stimuli, rows),
+                               self._model)
+        if not out[0] <= ORTHO_TOL**2:
+            T = np.zeros((len(link_rows), 4, 4))
+            T[:, :3, :3] = np.asarray(xmat)[link_rows].reshape(-1, 3, 3)
+            T[:, :3, 3] = np.asarray(xpos)[link_rows]
+            T[:, 3, 3] = 1.0
+            raise pose_error(T, self._links)
+        out.setflags(write=False)
+        n = self._n
+        return self._skin(out[1:1 + 9 * n].reshape(n, 9)), self._points(out, 1 + 10 * n)
 
     def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, tuple[PPSPoint, ...]]:

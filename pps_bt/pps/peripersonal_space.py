@@ -317,6 +317,48 @@ class PeripersonalSpace:
         skin = self.pose(T_root_link)
         return self.evaluate_skin(skin, stimuli)
 
+    def evaluate_frames(self, xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                        stimuli: Sequence[Stimulus]) -> tuple[SkinState, tuple[PPSPoint, ...]]:
+        """:meth:`evaluate`'s skin and points for link frames given as packed arrays.
+
+        The entry point of a control loop that already holds the kinematics as arrays
+        (MuJoCo's ``MjData.xpos`` / ``MjData.xmat``): no (4, 4) pose per link, no dict,
+        and none of :class:`PPSState`'s per-taxel arrays. With the numba backend the
+        frames are gathered, the taxels posed, every pair evaluated and Eq. 3.3 applied in
+        one compiled call. The skin and points are those of :meth:`evaluate` on the same
+        poses (tested to 1e-12).
+
+        Args:
+            xpos: (B, 3) link positions in the root frame [m] (rows of any body table).
+            xmat: (B, 9) row-major link rotations (root frame ← link frame).
+            link_rows: (L,) int row in ``xpos`` / ``xmat`` of each of ``layout.links``.
+            stimuli: what the robot sees.
+
+        Returns:
+            ``(skin, points)``: the posed taxels (reusable for
+            :meth:`tactile_points_skin`) and one :class:`PPSPoint` per body part above
+            ``threshold``.
+
+        Raises:
+            LinkPoseError: a skin link's frame is not finite or not a rotation.
+            PPSValueError: ``link_rows`` does not give one row per skin link.
+        """
+        rows_idx = np.asarray(link_rows)
+        if rows_idx.shape != (len(self.layout.links),) or rows_idx.dtype != np.int64:
+            raise PPSValueError(
+                f"link_rows must be an int64 array with one row per skin link "
+                f"{list(self.layout.links)}, got {rows_idx.dtype} of shape {rows_idx.shape}")
+        if self._compiled is not None:
+            return self._compiled.evaluate_frames(xpos, xmat, rows_idx, stimuli,
+                                                  _stimulus_rows(stimuli))
+        x, R = np.asarray(xpos, dtype=float), np.asarray(xmat, dtype=float)
+        T = np.zeros((len(rows_idx), 4, 4))
+        T[:, :3, :3] = R[rows_idx].reshape(-1, 3, 3)
+        T[:, :3, 3] = x[rows_idx]
+        T[:, 3, 3] = 1.0
+        state = self.evaluate(dict(zip(self.layout.links, T, strict=True)), stimuli)
+        return state.skin, state.points
+
     def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> PPSState:
         """:meth:`evaluate` for an already posed skin."""
         if not stimuli:

@@ -1,4 +1,4 @@
-"""``pps-bt bench control``: the cost of one control step, QP (mink + DAQP) vs IPOPT.
+"""``pps-bt bench control``: the cost of one control step, QP (DAQP) vs IPOPT, fast vs mink.
 
 One control step is what the reactive path does every period: evaluate the PPS
 (forward kinematics of the skin links, visual receptive fields, tactile super-contacts),
@@ -32,7 +32,7 @@ HOME: dict[str, float] = {
 """The start posture of the benchmark and the experiments [rad] (the planner's home)."""
 
 
-def _pct(x: list[float], q: float) -> float:
+def _pct(x: list[float] | np.ndarray, q: float) -> float:
     return float(np.percentile(np.asarray(x), q))
 
 
@@ -80,11 +80,61 @@ def _circle_rms(with_torso: bool, seconds: float) -> float:
     return float(np.sqrt(np.mean(np.square(errs))))
 
 
+def _step_fast(c: Any, pps: Any, rows: np.ndarray, q: dict[str, float], stimuli: list[Any],
+               pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
+    """The step on the fast path: packed-frame PPS, compiled build, preallocated DAQP.
+
+    Returns ``(problem, (velocity or None), [t0, t1, t2, t3])``: start, PPS done, built,
+    solved (perf_counter) and the same three marks of thread CPU time after them.
+    """
+    c0 = time.thread_time()
+    t0 = time.perf_counter()
+    data = c.kinematics(q)
+    skin, visual = pps.evaluate_frames(data.xpos, data.xmat, rows, stimuli)
+    side = c.config.side
+    points = [p for p in visual if p.side == side]
+    if pressures:  # on the skin the visual evaluation just posed
+        points += [p for p in pps.tactile_points_skin(skin, pressures) if p.side == side]
+    t1 = time.perf_counter()
+    problem, _ = c.build(q, target, points)
+    t2 = time.perf_counter()
+    c2 = time.thread_time()
+    v, status, _ = c.solve(problem)
+    t3 = time.perf_counter()
+    c3 = time.thread_time()
+    return problem, (v if status == "ok" else None), [t0, t1, t2, t3, c0, c2, c3]
+
+
+def _step_mink(c: Any, pps: Any, q: dict[str, float], stimuli: list[Any],
+               pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
+    """The step on the mink path (``fast_step=False``), as this benchmark timed it before
+    the fast path: link-pose dict, ``PeripersonalSpace.evaluate``, mink assembly,
+    ``solve_qp``. Same return as :func:`_step_fast`."""
+    from pps_bt.control.problem import solve_qp
+
+    c0 = time.thread_time()
+    t0 = time.perf_counter()
+    c.configuration.update(c._full_q(q))
+    poses = c.link_poses()
+    state = pps.evaluate(poses, stimuli)
+    points = [p for p in state.points if p.side == c.config.side]
+    if pressures:
+        points += [p for p in pps.tactile_points_skin(state.skin, pressures)
+                   if p.side == c.config.side]
+    t1 = time.perf_counter()
+    problem, _ = c.build(q, target, points)
+    t2 = time.perf_counter()
+    c2 = time.thread_time()
+    result = solve_qp(problem, c.config.solver)
+    t3 = time.perf_counter()
+    c3 = time.thread_time()
+    return problem, (result.velocity if result.found else None), [t0, t1, t2, t3, c0, c2, c3]
+
+
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; ``trials`` states per (DoF, points) case (200 quick, 1000 full)."""
     from pps_bt.control.controller import ControllerConfig, ReactiveController
     from pps_bt.control.ipopt_baseline import IpoptStepSolver
-    from pps_bt.control.problem import solve_qp
     from pps_bt.control.targets import StaticTarget
     from pps_bt.pps import PeripersonalSpace, Stimulus
 
@@ -96,17 +146,23 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     taxels = _separated_taxels(pps, 8)
     metrics: dict[str, float] = {}
     baseline: dict[str, float] = {}
-    worst_diff = 0.0
-    compared = 0
+    worst_diff = worst_diff_mink = worst_fast_mink = 0.0
+    compared = compared_mink = 0
+    us = 1e6
     for with_torso in (False, True):
         dof = 10 if with_torso else 7
         c = ReactiveController(ControllerConfig(with_torso=with_torso))
         c.reset(HOME)
+        cm = ReactiveController(ControllerConfig(with_torso=with_torso, fast_step=False))
+        cm.reset(HOME)
+        rows = np.array([c.model.body(link).id for link in pps.layout.links], dtype=np.int64)
+        rows.setflags(write=False)
         for k in (0, 2, 10):
-            t_pps, t_build, t_solve, t_step, t_ip, t_ip_step, counts = [], [], [], [], [], [], []
-            cpu_step: list[float] = []
-            cpu_ip: list[float] = []
-            cpu_ip_step: list[float] = []
+            # per path: marks of each state, IPOPT solve wall / CPU time
+            marks: dict[str, list[list[float]]] = {"fast": [], "mink": []}
+            t_ip: dict[str, list[float]] = {"fast": [], "mink": []}
+            cpu_ip: dict[str, list[float]] = {"fast": [], "mink": []}
+            counts = []
             gc.collect()
             gc.disable()
             try:
@@ -129,63 +185,72 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     if np.linalg.norm(d) > 0.98 * c.reach_m:  # keep it reachable
                         goal = origin + d * (0.98 * c.reach_m / np.linalg.norm(d))
                     target = StaticTarget(goal).sample(0.0)
-                    c0 = time.thread_time()
-                    t0 = time.perf_counter()
-                    c.configuration.update(c._full_q(q))
-                    poses = c.link_poses()
-                    state = pps.evaluate(poses, stimuli)
-                    points = [p for p in state.points if p.side == c.config.side]
-                    if pressures:  # on the skin the visual evaluation just posed
-                        points += [p for p in pps.tactile_points_skin(state.skin, pressures)
-                                   if p.side == c.config.side]
-                    t1 = time.perf_counter()
-                    problem, _ = c.build(q, target, points)
-                    t2 = time.perf_counter()
-                    c2 = time.thread_time()
-                    result = solve_qp(problem, c.config.solver)
-                    t3 = time.perf_counter()
+                    # each path right after an IPOPT solve, as the QP step always was timed
+                    problem, v_fast, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
                     c3 = time.thread_time()
+                    t3 = time.perf_counter()
                     ip = ipopt.solve(problem)
-                    t4 = time.perf_counter()
-                    c4 = time.thread_time()
+                    t_ip["fast"].append(time.perf_counter() - t3)
+                    cpu_ip["fast"].append(time.thread_time() - c3)
+                    marks["fast"].append(m)
                     counts.append(len(c.pps_limit.points))
-                    t_pps.append(t1 - t0)
-                    t_build.append(t2 - t1)
-                    t_solve.append(t3 - t2)
-                    t_step.append(t3 - t0)
-                    t_ip.append(t4 - t3)
-                    t_ip_step.append((t2 - t0) + (t4 - t3))
-                    cpu_step.append(c3 - c0)
-                    cpu_ip.append(c4 - c3)
-                    cpu_ip_step.append((c2 - c0) + (c4 - c3))
-                    if result.found and ip.found:
-                        assert result.velocity is not None and ip.velocity is not None
-                        diff = float(np.abs(result.velocity - ip.velocity).max())
-                        worst_diff = max(worst_diff, diff)
+                    problem_m, v_mink, m = _step_mink(cm, pps, q, stimuli, pressures, target)
+                    c3 = time.thread_time()
+                    t3 = time.perf_counter()
+                    ip_m = ipopt.solve(problem_m)
+                    t_ip["mink"].append(time.perf_counter() - t3)
+                    cpu_ip["mink"].append(time.thread_time() - c3)
+                    marks["mink"].append(m)
+                    if v_fast is not None and ip.found:
+                        assert ip.velocity is not None
+                        worst_diff = max(worst_diff, float(np.abs(v_fast - ip.velocity).max()))
                         compared += 1
+                    if v_mink is not None and ip_m.found:
+                        assert ip_m.velocity is not None
+                        worst_diff_mink = max(worst_diff_mink,
+                                              float(np.abs(v_mink - ip_m.velocity).max()))
+                        compared_mink += 1
+                    if v_fast is not None and v_mink is not None:
+                        worst_fast_mink = max(worst_fast_mink,
+                                              float(np.abs(v_fast - v_mink).max()))
             finally:
                 gc.enable()
             case = f"{dof}dof_{k}pts"
-            us = 1e6
-            metrics[f"step_p50_{case}_us"] = _pct(t_step, 50) * us
-            metrics[f"step_p90_{case}_us"] = _pct(t_step, 90) * us
-            metrics[f"step_p99_{case}_us"] = _pct(t_step, 99) * us
-            metrics[f"step_max_{case}_us"] = float(np.max(t_step)) * us
-            metrics[f"step_cpu_p50_{case}_us"] = _pct(cpu_step, 50) * us
-            metrics[f"step_cpu_p99_{case}_us"] = _pct(cpu_step, 99) * us
-            baseline[f"ipopt_solve_cpu_p50_{case}_us"] = _pct(cpu_ip, 50) * us
-            baseline[f"ipopt_step_cpu_p50_{case}_us"] = _pct(cpu_ip_step, 50) * us
-            metrics[f"speedup_step_cpu_p50_{case}_x"] = _pct(cpu_ip_step, 50) / _pct(cpu_step, 50)
-            metrics[f"pps_eval_p50_{case}_us"] = _pct(t_pps, 50) * us
-            metrics[f"qp_build_p50_{case}_us"] = _pct(t_build, 50) * us
-            metrics[f"qp_solve_p50_{case}_us"] = _pct(t_solve, 50) * us
+            for path in ("fast", "mink"):
+                mk = np.asarray(marks[path])
+                t_pps, t_build = mk[:, 1] - mk[:, 0], mk[:, 2] - mk[:, 1]
+                t_solve = mk[:, 3] - mk[:, 2]
+                t_step = mk[:, 3] - mk[:, 0]
+                cpu_step = mk[:, 6] - mk[:, 4]
+                ip_w, ip_c = np.asarray(t_ip[path]), np.asarray(cpu_ip[path])
+                t_ip_step = (mk[:, 2] - mk[:, 0]) + ip_w  # the same shared part + IPOPT
+                cpu_ip_step = (mk[:, 5] - mk[:, 4]) + ip_c
+                out = metrics if path == "fast" else baseline
+                pre = "" if path == "fast" else "mink_"
+                out[f"{pre}step_p50_{case}_us"] = _pct(t_step, 50) * us
+                out[f"{pre}step_p90_{case}_us"] = _pct(t_step, 90) * us
+                out[f"{pre}step_p99_{case}_us"] = _pct(t_step, 99) * us
+                out[f"{pre}step_max_{case}_us"] = float(np.max(t_step)) * us
+                out[f"{pre}step_cpu_p50_{case}_us"] = _pct(cpu_step, 50) * us
+                out[f"{pre}step_cpu_p99_{case}_us"] = _pct(cpu_step, 99) * us
+                out[f"{pre}pps_eval_p50_{case}_us"] = _pct(t_pps, 50) * us
+                out[f"{pre}qp_build_p50_{case}_us"] = _pct(t_build, 50) * us
+                out[f"{pre}qp_solve_p50_{case}_us"] = _pct(t_solve, 50) * us
+                out[f"{pre}speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
+                out[f"{pre}speedup_step_p99_{case}_x"] = _pct(t_ip_step, 99) / _pct(t_step, 99)
+                out[f"{pre}speedup_step_cpu_p50_{case}_x"] = (_pct(cpu_ip_step, 50)
+                                                             / _pct(cpu_step, 50))
+                out[f"{pre}speedup_solve_p50_{case}_x"] = _pct(ip_w, 50) / _pct(t_solve, 50)
+                ip_pre = "ipopt_" if path == "fast" else "ipopt_mink_shared_"
+                baseline[f"{ip_pre}solve_p50_{case}_us"] = _pct(ip_w, 50) * us
+                baseline[f"{ip_pre}solve_cpu_p50_{case}_us"] = _pct(ip_c, 50) * us
+                baseline[f"{ip_pre}step_p50_{case}_us"] = _pct(t_ip_step, 50) * us
+                baseline[f"{ip_pre}step_p99_{case}_us"] = _pct(t_ip_step, 99) * us
+                baseline[f"{ip_pre}step_cpu_p50_{case}_us"] = _pct(cpu_ip_step, 50) * us
             metrics[f"active_points_mean_{case}_count"] = float(np.mean(counts))
-            baseline[f"ipopt_solve_p50_{case}_us"] = _pct(t_ip, 50) * us
-            baseline[f"ipopt_step_p50_{case}_us"] = _pct(t_ip_step, 50) * us
-            baseline[f"ipopt_step_p99_{case}_us"] = _pct(t_ip_step, 99) * us
-            metrics[f"speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
-            metrics[f"speedup_solve_p50_{case}_x"] = _pct(t_ip, 50) / _pct(t_solve, 50)
-            metrics[f"speedup_step_p99_{case}_x"] = _pct(t_ip_step, 99) / _pct(t_step, 99)
+            for stat in ("p50", "p99"):
+                metrics[f"speedup_vs_mink_step_{stat}_{case}_x"] = (
+                    baseline[f"mink_step_{stat}_{case}_us"] / metrics[f"step_{stat}_{case}_us"])
     metrics["step_p99_worst_us"] = max(v for n, v in metrics.items() if n.startswith("step_p99_"))
     metrics["step_cpu_p99_worst_us"] = max(
         v for n, v in metrics.items() if n.startswith("step_cpu_p99_"))
@@ -198,8 +263,13 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["step_p99_cases_meeting_goal_count"] = float(sum(
         v <= 1000.0 for n, v in metrics.items()
         if n.startswith("step_p99_") and n[len("step_p99_"):-len("_us")][0].isdigit()))
+    metrics["speedup_vs_mink_step_p50_min_x"] = min(
+        v for n, v in metrics.items() if n.startswith("speedup_vs_mink_step_p50_"))
     metrics["qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff
     metrics["qp_vs_ipopt_compared_count"] = float(compared)
+    metrics["fast_vs_mink_max_abs_diff_rad_s"] = worst_fast_mink
+    baseline["mink_qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff_mink
+    baseline["mink_qp_vs_ipopt_compared_count"] = float(compared_mink)
     circle_s = 12.0 if quick else 24.0
     metrics["circle_rms_error_7dof_mm"] = 1e3 * _circle_rms(False, circle_s)
     metrics["circle_rms_error_10dof_mm"] = 1e3 * _circle_rms(True, circle_s)
@@ -209,10 +279,17 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "baseline": baseline,
         "config": {
             "states_per_case": n_states, "seed": seed, "quick": quick, "dt_s": 0.02,
-            "qp_solver": "daqp via qpsolvers", "baseline_solver": "IPOPT (casadi), tol 1e-9",
+            "qp_solver": "daqp (called directly, preallocated arrays)",
+            "baseline_solver": "IPOPT (casadi), tol 1e-9",
             "max_joint_speed_deg_s": 25.0, "avoidance_speed_deg_s": 50.0,
             "step": "FK of skin links + PPS evaluate (+ tactile super-contacts on the skin "
-                    "the evaluation posed) + mink QP build + DAQP solve",
+                    "the evaluation posed) + QP build + DAQP solve",
+            "paths": (
+                "metrics: the fast path (PeripersonalSpace.evaluate_frames on MjData's frames, "
+                "the compiled FastProblemBuilder, BoxQPSolver); baseline 'mink_*': the mink "
+                "path (ControllerConfig(fast_step=False): link-pose dict, evaluate, mink "
+                "assembly, solve_qp), on the same states in the same run; "
+                "speedup_vs_mink_* = mink step / fast step"),
             "gc": "disabled during the timed loops (as a real-time loop would)",
             "timing": "wall clock (perf_counter) and this thread's CPU time (thread_time; "
                       "excludes time the OS ran other processes on a shared machine)",
@@ -224,7 +301,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                 "whole QP step (speedup_step_*), where the IPOPT step is the same FK + PPS "
                 "evaluation + problem build as the QP step (shared, measured once) plus "
                 "IpoptStepSolver.solve (its own NLP build from the problem + IPOPT solve). "
-                "Goal: >= 20x for the step."),
+                "Each path is timed right after an IPOPT solve (its caches as cold as in the "
+                "original benchmark); IPOPT solves each path's own problem. "
+                "baseline ipopt_mink_shared_* / mink_speedup_*: the same with the mink "
+                "path's shared part. Goal: >= 20x for the step."),
             "circle": "r = 5 cm, 8 s period, kinematic integration (ideal servos), RMS after 2 s",
         },
     }

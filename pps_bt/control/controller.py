@@ -21,6 +21,8 @@ physical; the bound used is the published one, ±25 deg/s (thesis §3.2.4).
 
 from __future__ import annotations
 
+import math
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -37,7 +39,7 @@ from pps_bt.control.errors import (
     UnknownFrameError,
     UnreachableTargetError,
 )
-from pps_bt.control.fast_step import FastProblemBuilder, supports
+from pps_bt.control.fast_step import FastProblemBuilder, compose_q, supports
 from pps_bt.control.integrator import PositionIntegrator
 from pps_bt.control.min_jerk import MinJerkFilter
 from pps_bt.control.multi_target import ToleranceBandLimit
@@ -273,6 +275,18 @@ class ReactiveController:
                       if cfg.fast_step and supports(self.model, self.dofs) else None)
         self._box_solver = (BoxQPSolver(len(self.dofs))
                             if cfg.fast_step and cfg.solver == "daqp" else None)
+        self._controlled = operator.itemgetter(*self.joint_names)
+        self._xanchor = self.configuration.data.xanchor  # views fetched once
+        self._site_xmat = self.configuration.data.site_xmat
+        self._no_reference = np.zeros(0)
+        self._fast = (FastProblemBuilder(self.configuration, self.hand_task, self.posture_task,
+                                         self.position_limit, self.dofs, self.joint_names,
+                                         cfg.dt, cfg.damping)
+                      if cfg.fast_step and supports(self.model, self.dofs) else None)
+        self._box_solver = (BoxQPSolver(len(self.dofs))
+                            if cfg.fast_step and cfg.solver == "daqp" else None)
+        self._q_keys: tuple[str, ...] | None = None  # _full_q's index of the last names
+        self._q_take = self._q_adr = np.zeros(0, dtype=int)
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self.configuration.update(self._q)
@@ -283,11 +297,14 @@ class ReactiveController:
         """Full model configuration from ``q``; with ``held``, only controlled joints are read."""
         full: np.ndarray
         if held is None:
+            keys = tuple(q)
+            if keys != self._q_keys:  # a loop passes the same names every period
+                known = [i for i, name in enumerate(keys) if name in self._all_joints]
+                self._q_take = np.array(known, dtype=int)
+                self._q_adr = np.array([self._all_joints[keys[i]] for i in known], dtype=int)
+                self._q_keys = keys
             full = self._q.copy()
-            for name, value in q.items():
-                adr = self._all_joints.get(name)
-                if adr is not None:
-                    full[adr] = float(value)
+            full[self._q_adr] = np.array(list(q.values()), dtype=float)[self._q_take]
         else:
             full = held.copy()
             for name, adr in zip(self.joint_names, self._qpos, strict=True):
@@ -317,6 +334,24 @@ class ReactiveController:
         if self.filter is not None:
             self.filter.reset()
         self._last = np.zeros(len(self.dofs))
+
+    def kinematics(self, q: Mapping[str, float]) -> mujoco.MjData:
+        """Forward kinematics at the measured joint positions, e.g. to pose the skin for PPS.
+
+        Args:
+            q: joint positions, name -> [rad]: every joint of the model it names (the
+                others keep their last values); it must hold the controlled joints.
+
+        Returns:
+            The configuration's ``MjData`` at ``q`` (``xpos`` / ``xmat`` per body, root
+            frame): what :meth:`PeripersonalSpace.evaluate_frames` reads. A :meth:`build`
+            at the same configuration reuses these kinematics.
+
+        Raises:
+            TargetError: a controlled joint is missing or a position is not finite.
+        """
+        self.configuration.update(self._full_q(q))
+        return self.configuration.data
 
     @property
     def q(self) -> np.ndarray:
@@ -417,6 +452,9 @@ class ReactiveController:
         Returns:
             The problem and the PPS-reshaped velocity bounds of the controlled joints.
         """
+        if (self._fast is not None and not target.points and not target.band_radius_m
+                and not self.band_limit.bands):
+            return self._build_fast(q, target, points)
         self._q = self._full_q(q, self._held)
         self._measured = self._q[self._qpos].copy()
         ref = self.integrator.reference
@@ -465,6 +503,60 @@ class ReactiveController:
         upper = np.minimum(box[1], pps.upper)
         return ControlProblem(self.joint_names, float(cfg.dt), W, np.concatenate([b_h, b_p]),
                               mu * cfg.dt * cfg.dt, lower, upper, self._no_rows, self._no_h)
+
+    def _build_fast(self, q: Mapping[str, float], target: TargetSample,
+                    points: Sequence[AvoidancePoint]) -> tuple[ControlProblem, VelocityBounds]:
+        """:meth:`build` for a target without bands, with the compiled assembly
+        (:class:`~pps_bt.control.fast_step.FastProblemBuilder`): the same state update,
+        target checks, hand and posture targets and PPS bounds as the mink path, written
+        with a handful of calls (one compiled for the configuration, one for the QP)."""
+        assert self._fast is not None
+        try:
+            measured = np.array(self._controlled(q), dtype=float)
+        except KeyError:
+            missing = [n for n in self.joint_names if n not in q]
+            raise TargetError(f"joint positions lack the controlled joints {missing}") from None
+        except (TypeError, ValueError):
+            measured = np.array([float(q[n]) for n in self.joint_names])  # as _full_q
+        ref = self.integrator.reference
+        full = np.empty(self._held.shape[0])
+        data = self.configuration.data
+        code = compose_q(self._held, self._qpos, measured,
+                         self._no_reference if ref is None else ref,
+                         self.config.max_tracking_lag, data.qpos, full)
+        if code < 0:
+            self._full_q(q, self._held)  # raises the error naming the joints
+        self._q = full
+        self._measured = measured
+        if code:  # else the data's kinematics are this configuration's already
+            self.configuration.update(full)
+        # _set_target without bands: reach check, orientation cost, hand target
+        p = target.p_root_hand
+        d = p - self._xanchor[self._reach_origin_id]
+        if math.sqrt(float(d @ d)) > self.reach_m:
+            self.check_target(target)  # raises with the message
+        R = target.R_root_hand
+        orientation_cost = 0.0 if R is None else self.config.orientation_cost
+        if orientation_cost != self._orientation_cost:
+            self.hand_task.set_orientation_cost(orientation_cost)
+            self._orientation_cost = orientation_cost
+        wxyz_xyz = self._target_pose
+        if R is None:
+            mujoco.mju_mat2Quat(wxyz_xyz[:4], self._site_xmat[self._hand_sites[0]])
+        else:
+            mujoco.mju_mat2Quat(wxyz_xyz[:4], np.ascontiguousarray(R).ravel())
+        wxyz_xyz[4:] = p
+        task_target = self.hand_task.transform_target_to_world
+        if task_target is None or task_target.wxyz_xyz is not wxyz_xyz:
+            # set_target copies: from then on its copy is written in place (the same as
+            # set_target every period, without building two SE3 objects)
+            self.hand_task.set_target(mink.SE3(wxyz_xyz=wxyz_xyz))
+            task_target = self.hand_task.transform_target_to_world
+            assert task_target is not None
+            self._target_pose = wxyz_xyz = task_target.wxyz_xyz
+        self.pps_limit.set_points(points)
+        pps = self.pps_limit.bounds(data)
+        return self._fast.build(wxyz_xyz, pps.lower, pps.upper), pps
 
     def solve(self, problem: ControlProblem) -> tuple[np.ndarray, ControlStatus, str]:
         """Solve a built problem, falling back to no bands, then to a safe stop.

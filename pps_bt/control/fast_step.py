@@ -31,7 +31,7 @@ controlled joint, ``nq != nv``).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numba
@@ -45,7 +45,7 @@ from pps_bt.control.problem import ControlProblem
 if TYPE_CHECKING:
     import mink
 
-__all__ = ["FastProblemBuilder", "supports"]
+__all__ = ["FastProblemBuilder", "compose_q", "supports"]
 
 _EPS = 1e-10  # mink's _lie_ops_c EPS
 
@@ -372,7 +372,7 @@ _RO1 = types.Array(types.float64, 1, "C", readonly=True)
 _RO2 = types.Array(types.float64, 2, "C", readonly=True)
 
 
-def _compile() -> object:
+def _compile() -> Any:
     """``_qp_kernel`` compiled once for its argument types (read-only types accept
     writeable arrays too), cached on disk when numba can (else compiled in memory: a few
     seconds at start-up, nothing else changes)."""
@@ -384,6 +384,50 @@ def _compile() -> object:
 
 
 _qp_compiled = _compile()
+
+
+def _compose_q_loop(held: np.ndarray, qadr: np.ndarray, measured: np.ndarray,
+                    reference: np.ndarray, max_lag: float, qpos: np.ndarray,
+                    out: np.ndarray) -> int:
+    """The step's configuration into ``out`` (nq,): ``held`` with the controlled joints
+    (``qadr``) at ``reference`` when it is within ``max_lag`` [rad] of ``measured``
+    everywhere (``reference`` empty: none yet), else at ``measured``.
+
+    Returns:
+        -1 if ``measured`` is not finite, 0 if ``out`` equals ``qpos`` (the kinematics
+        of the data are already those of the step), else 1.
+    """
+    n = measured.shape[0]
+    for i in range(n):
+        if not math.isfinite(measured[i]):
+            return -1
+    use_ref = reference.shape[0] == n
+    if use_ref:
+        for i in range(n):
+            if not abs(reference[i] - measured[i]) <= max_lag:
+                use_ref = False
+                break
+    for i in range(held.shape[0]):
+        out[i] = held[i]
+    for i in range(n):
+        out[qadr[i]] = reference[i] if use_ref else measured[i]
+    for i in range(out.shape[0]):
+        if out[i] != qpos[i]:
+            return 1
+    return 0
+
+
+def _compile_compose() -> Any:
+    i1 = types.Array(types.int64, 1, "C", readonly=True)
+    sig = [(_RO1, i1, _RO1, _RO1, types.float64, _RO1, types.Array(types.float64, 1, "C"))]
+    try:
+        return numba.njit(sig, cache=True, fastmath=False)(_compose_q_loop)
+    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
+        return numba.njit(sig, cache=False, fastmath=False)(_compose_q_loop)
+
+
+compose_q = _compile_compose()
+"""Compiled :func:`_compose_q_loop` (one call instead of a dozen array operations)."""
 
 
 def supports(model: mujoco.MjModel, dofs: np.ndarray) -> bool:
@@ -456,7 +500,15 @@ class FastProblemBuilder:
             lo_q, up_q, np.asarray(posture_task.cost, dtype=float)])
         params.setflags(write=False)
         self._params = params
-        self._n, self._m = n, 6 + model.nv
+        self._n, self._m = n, m = n, 6 + model.nv
+        at = 1 + m * n + m  # the kernel's output layout
+        self._slices = (slice(1, 1 + m * n), slice(1 + m * n, at), slice(at, at + n),
+                        slice(at + n, at + 2 * n), slice(at + 2 * n, at + 2 * n + n * n),
+                        slice(at + 2 * n + n * n, at + 3 * n + n * n))
+        # MjData's arrays, fetched once (each attribute access builds a new view)
+        data = configuration.data
+        self._data_arrays = (data.qpos, data.site_xpos, data.site_xmat, data.xaxis,
+                             data.xanchor)
         self._empty_G = np.zeros((0, n))
         self._empty_G.setflags(write=False)
         self._empty_h = np.zeros(0)
@@ -475,15 +527,11 @@ class FastProblemBuilder:
         Returns:
             The same problem as the controller's mink assembly without bands.
         """
-        data = self.configuration.data
-        out = _qp_compiled(data.qpos, data.site_xpos, data.site_xmat, data.xaxis,  # type: ignore[operator]
-                           data.xanchor, target, self.hand_task.cost,
+        out = _qp_compiled(*self._data_arrays, target, self.hand_task.cost,
                            self.posture_task.target_q, pps_lower, pps_upper, self._params)
         out.setflags(write=False)
-        n, m = self._n, self._m
-        at = 1 + m * n + m
+        W, b, lower, upper, P, q = self._slices
         return ControlProblem.trusted(
-            self.joint_names, self.dt, out[1:1 + m * n].reshape(m, n), out[1 + m * n:at],
-            float(out[0]), out[at:at + n], out[at + n:at + 2 * n], self._empty_G,
-            self._empty_h, out[at + 2 * n:at + 2 * n + n * n].reshape(n, n),
-            out[at + 2 * n + n * n:])
+            self.joint_names, self.dt, out[W].reshape(self._m, self._n), out[b],
+            float(out[0]), out[lower], out[upper], self._empty_G, self._empty_h,
+            out[P].reshape(self._n, self._n), out[q])

@@ -184,6 +184,7 @@ class PeripersonalSpace:
         self._backend = backend
         self._compiled: CompiledPPS | None = None
         self._compiled_touch: CompiledTouch | None = None
+        self._frame_rows: np.ndarray | None = None  # last read-only link_rows checked
         if backend == "numba":
             try:
                 from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
@@ -343,11 +344,16 @@ class PeripersonalSpace:
             LinkPoseError: a skin link's frame is not finite or not a rotation.
             PPSValueError: ``link_rows`` does not give one row per skin link.
         """
-        rows_idx = np.asarray(link_rows)
-        if rows_idx.shape != (len(self.layout.links),) or rows_idx.dtype != np.int64:
-            raise PPSValueError(
-                f"link_rows must be an int64 array with one row per skin link "
-                f"{list(self.layout.links)}, got {rows_idx.dtype} of shape {rows_idx.shape}")
+        rows_idx = link_rows
+        if rows_idx is not self._frame_rows:  # a control loop passes the same array
+            rows_idx = np.asarray(link_rows)
+            if rows_idx.shape != (len(self.layout.links),) or rows_idx.dtype != np.int64:
+                raise PPSValueError(
+                    f"link_rows must be an int64 array with one row per skin link "
+                    f"{list(self.layout.links)}, got {rows_idx.dtype} of shape "
+                    f"{rows_idx.shape}")
+            if not rows_idx.flags.writeable:
+                self._frame_rows = rows_idx  # read-only: cannot change once checked
         if self._compiled is not None:
             return self._compiled.evaluate_frames(xpos, xmat, rows_idx, stimuli,
                                                   _stimulus_rows(stimuli))

@@ -279,6 +279,8 @@ class ReactiveController:
         self._xanchor = self.configuration.data.xanchor  # views fetched once
         self._site_xmat = self.configuration.data.site_xmat
         self._no_reference = np.zeros(0)
+        # the limit's compiled twin of set_points where it has one (same state, tested)
+        self._set_points = getattr(self.pps_limit, "set_points_fast", self.pps_limit.set_points)
         self._fast = (FastProblemBuilder(self.configuration, self.hand_task, self.posture_task,
                                          self.position_limit, self.dofs, self.joint_names,
                                          cfg.dt, cfg.damping)
@@ -554,7 +556,7 @@ class ReactiveController:
             task_target = self.hand_task.transform_target_to_world
             assert task_target is not None
             self._target_pose = wxyz_xyz = task_target.wxyz_xyz
-        self.pps_limit.set_points(points)
+        self._set_points(points)
         pps = self.pps_limit.bounds(data)
         return self._fast.build(wxyz_xyz, pps.lower, pps.upper), pps
 

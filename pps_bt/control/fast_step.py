@@ -45,7 +45,7 @@ from pps_bt.control.problem import ControlProblem
 if TYPE_CHECKING:
     import mink
 
-__all__ = ["FastProblemBuilder", "compose_q", "supports"]
+__all__ = ["FastProblemBuilder", "compose_q", "pack_points", "supports"]
 
 _EPS = 1e-10  # mink's _lie_ops_c EPS
 
@@ -428,6 +428,61 @@ def _compile_compose() -> Any:
 
 compose_q = _compile_compose()
 """Compiled :func:`_compose_q_loop` (one call instead of a dozen array operations)."""
+
+
+def _pack_points_loop(rows: np.ndarray, prox: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """The array part of :meth:`PPSLimit.set_points` in one loop (for
+    :meth:`PPSLimit.set_points_fast`).
+
+    Args:
+        rows: (k, 8) ``[p_root (3), n_root (3), activation, tactile (0/1)]`` of the points
+            with a > 0, already checked in (0, 1].
+        prox: (k, n) proximal masks (bool).
+        params: ``[V_C, K_visual, K_tactile, normalised (0/1), activation floor a_0,
+            lever floor ℓ² (0 for the published rule)]``.
+
+    Returns:
+        (k + 1, 8 + n): the limit's packed rows ``[P × n, n, -V_C K drive, ℓ², prox]`` and
+        a last row holding the active mask (``any`` of the proximal masks) in its last n
+        columns and, in column 0, ``sum(P) + sum(n)`` (not finite: a bad vector).
+    """
+    k, n = rows.shape[0], prox.shape[1]
+    out = np.zeros((k + 1, 8 + n))
+    total = 0.0
+    v_c, k_vis, k_tac, normalised, a0, floor = (params[0], params[1], params[2], params[3],
+                                                 params[4], params[5])
+    for i in range(k):
+        px, py, pz = rows[i, 0], rows[i, 1], rows[i, 2]
+        nx, ny, nz = rows[i, 3], rows[i, 4], rows[i, 5]
+        total += px + py + pz + nx + ny + nz
+        out[i, 0] = py * nz - pz * ny
+        out[i, 1] = pz * nx - px * nz
+        out[i, 2] = px * ny - py * nx
+        out[i, 3], out[i, 4], out[i, 5] = nx, ny, nz
+        tactile = rows[i, 7] != 0.0
+        drive = rows[i, 6]
+        if normalised != 0.0 and not tactile:
+            drive = max(drive - a0, 0.0) / (1.0 - a0)
+        out[i, 6] = (-v_c * (k_tac if tactile else k_vis)) * drive
+        out[i, 7] = floor
+        for j in range(n):
+            if prox[i, j]:
+                out[i, 8 + j] = 1.0
+                out[k, 8 + j] = 1.0
+    out[k, 0] = total
+    return out
+
+
+def _compile_pack() -> Any:
+    sig = [(_RO2, types.Array(types.boolean, 2, "C", readonly=True), _RO1)]
+    try:
+        return numba.njit(sig, cache=True, fastmath=False)(_pack_points_loop)
+    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
+        return numba.njit(sig, cache=False, fastmath=False)(_pack_points_loop)
+
+
+pack_points = _compile_pack()
+"""Compiled :func:`_pack_points_loop`."""
 
 
 def supports(model: mujoco.MjModel, dofs: np.ndarray) -> bool:

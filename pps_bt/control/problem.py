@@ -319,11 +319,28 @@ def _box_inputs_loop(P: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.
     trace, box rows, sense 0); False when the box crosses (``lower > upper + 1e-9``)."""
     n = q.shape[0]
     ok = True
-    trace = 0.0
     for i in range(n):
         if not lower[i] <= upper[i] + 1e-9:
             ok = False
-        trace += P[i, i]
+    # the trace summed as NumPy's np.trace does (pairwise: 8 running sums from 8 terms on,
+    # up to its 128-term block), so the scale, and the answer, are solve_qp's to the bit
+    if n < 8:
+        trace = 0.0
+        for i in range(n):
+            trace += P[i, i]
+    else:
+        r = np.empty(8)
+        for j in range(8):
+            r[j] = P[j, j]
+        i = 8
+        while i + 8 <= n:
+            for j in range(8):
+                r[j] += P[i + j, i + j]
+            i += 8
+        trace = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            trace += P[i, i]
+            i += 1
     scale = 2.0 / max(trace, 1e-12)
     for i in range(n):
         for j in range(n):
@@ -376,10 +393,12 @@ class BoxQPSolver:
     built, and without qpsolvers' dispatch.
 
     Args:
-        n: number of variables.
+        n: number of variables (at most 128: the trace is summed as NumPy sums one block).
     """
 
     def __init__(self, n: int) -> None:
+        if not 0 < n <= 128:
+            raise ValueError(f"BoxQPSolver takes 1 to 128 variables, got {n}: use solve_qp")
         import daqp  # installed with qpsolvers' daqp extra; check_solver vets it
 
         self._solve = daqp.solve

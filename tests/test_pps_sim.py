@@ -61,3 +61,25 @@ def test_partner_parts_as_stimuli(world, pps):
     # every taxel reports the activation of its best stimulus
     pairs = pps.pair_activations(state.skin, stimuli)
     np.testing.assert_allclose(state.taxel_activation, pairs.max(axis=1))
+
+
+def test_fingertip_fields_are_their_own_body_part(world):
+    """With fingertips, a stimulus ahead of the open fingers activates the fingertip part
+    (its own P_C and n_C), while the palm 9 cm behind stays below threshold."""
+    from pps_bt.pps import PeripersonalSpace, SkinLayout
+
+    pps = PeripersonalSpace(layout=SkinLayout.default(fingertips=True))
+    assert len(pps.layout) == 68
+    assert ("right", "fingertips") in pps.layout.parts
+    skin = pps.pose(world.link_poses())
+    i = pps.layout.index("r_fingertip_middle")
+    centre = skin.p_root[i] + (0.08 + 0.035) * skin.n_root[i]  # hand 8 cm off the tip
+    state = pps.evaluate(world.link_poses(), [Stimulus("hand", centre, 0.035, 0.0, False)])
+    tip = state.point("right", "fingertips")
+    assert tip is not None and tip.activation > 0.4 and tip.link == "r_hand"
+    assert tip.n_root @ skin.n_root[i] > 0.9
+    assert state.point("right", "hand") is None
+    # the thesis' layout does not see it at all
+    plain = PeripersonalSpace().evaluate(world.link_poses(),
+                                         [Stimulus("hand", centre, 0.035, 0.0, False)])
+    assert plain.point("right", "hand") is None

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.robot import arm_joint_names, fixed_frame, joint_limits, taxels
+from pps_bt.robot import all_taxels, arm_joint_names, fixed_frame, joint_limits, taxels
 from pps_bt.sim import (
     HOME_POSTURE,
     MotionError,
@@ -358,6 +358,34 @@ def test_taxel_layout_matches_the_design() -> None:
     assert len(forearm) == 24 and len(palm) == 5
     assert [t.skin_id for t in forearm][:3] == [3, 15, 27]
     assert all(np.isclose(np.linalg.norm(t.n_link), 1.0) for t in forearm + palm)
+    tips = taxels("right", "fingertips")
+    assert len(tips) == 5 and {t.link for t in tips} == {palm[0].link}
+    assert {t.part for t in tips} == {"fingertips"}
+    assert len(all_taxels()) == 58 and len(all_taxels(fingertips=True)) == 68
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fingertip_fields_sit_on_the_open_hands_distal_phalanges(world: World, side) -> None:
+    """Each fingertip field lies on its distal phalanx's surface (1 mm), facing out."""
+    world.reset(0)
+    for _ in range(300):  # the hand settles open (thumb at its rest posture)
+        world.step()
+    m, d = world.model, world.data
+    poses = world.link_poses()
+    s = side[0]
+    for tx in taxels(side, "fingertips"):
+        T = poses[tx.link]
+        p, n = T[:3, :3] @ tx.p_link + T[:3, 3], T[:3, :3] @ tx.n_link
+        digit = tx.name.rsplit("_", 1)[-1]
+        body = m.body(f"icub/{s}_{digit}_{1 if digit == 'thumb' else 2}").id
+        (g,) = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+        centre, R = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+        radius, half = m.geom_size[g][:2]
+        local = R.T @ (p - centre)
+        axis_pt = np.array([0.0, 0.0, np.clip(local[2], -half, half)])
+        out = local - axis_pt
+        assert abs(np.linalg.norm(out) - radius) < 1e-3, tx.name
+        assert (R @ out / np.linalg.norm(out)) @ n > 0.99, tx.name
 
 
 def test_partner_leans_its_head_in_sits_and_stands(world: World) -> None:

@@ -54,8 +54,9 @@ class PPSPoint:
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
             raise PPSPointError(f"side must be 'right' or 'left', got {self.side!r}")
-        if self.part not in ("hand", "forearm"):
-            raise PPSPointError(f"part must be 'hand' or 'forearm', got {self.part!r}")
+        if self.part not in ("hand", "forearm", "fingertips"):
+            raise PPSPointError(
+                f"part must be 'hand', 'forearm' or 'fingertips', got {self.part!r}")
         if not isinstance(self.link, str) or not self.link:
             raise PPSPointError(f"link must name a moving link, got {self.link!r}")
         p = np.array(self.p_root, dtype=float)

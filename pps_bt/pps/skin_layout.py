@@ -111,9 +111,10 @@ class SkinLayout:
 
     @classmethod
     @functools.cache
-    def default(cls) -> SkinLayout:
-        """The 58 taxels of both hands and forearms (:func:`pps_bt.robot.all_taxels`)."""
-        return cls(all_taxels())
+    def default(cls, fingertips: bool = False) -> SkinLayout:
+        """The 58 taxels of both hands and forearms (:func:`pps_bt.robot.all_taxels`);
+        68 with ``fingertips`` (a field on each fingertip, a body part of its own)."""
+        return cls(all_taxels(fingertips))
 
     def __len__(self) -> int:
         return len(self.taxels)

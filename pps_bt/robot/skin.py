@@ -7,6 +7,13 @@ Palms: 5 representative taxels per hand (no URDF frames), in the hand DH frame
 (``{r,l}_hand_dh_frame``), on its z = 0 plane. In both DH frames the fingers point along
 +x and the thumb lies at -y; the right palm faces +z and the left palm faces -z (the left
 hand is the right one mirrored through its z = 0 plane), so the left normal is -z.
+Fingertips (optional, ``fingertips=True``): one receptive field per fingertip, placed for
+the open hand in the same DH frame (:data:`FINGERTIP_TAXELS_RIGHT`), a body part of
+their own (``"fingertips"``, on the hand link) so that Eq. 3.3 does not average the
+palm's normal with theirs. The thesis puts PPS on palms and forearms only, but the open fingers
+reach 9 cm past the palm taxels and are what a person's head meets first (measured in
+``pps-bt experiment modulated-target``). With the fingers closed the fields stay where the
+open fingertips would be, i.e. at or beyond the real ones.
 Positions are in metres, in the frame of the moving link that carries them.
 """
 
@@ -23,6 +30,7 @@ from pps_bt.errors import ConfigurationError
 from pps_bt.robot.icub import Side, fixed_frame
 
 __all__ = [
+    "FINGERTIP_TAXELS_RIGHT",
     "FOREARM_TAXEL_IDS",
     "PALM_TAXELS_RIGHT_XY",
     "BodyPart",
@@ -41,7 +49,20 @@ PALM_TAXELS_RIGHT_XY: tuple[tuple[float, float], ...] = (
     (-0.0304, 0.0122),
 )
 
-BodyPart = Literal["hand", "forearm"]
+# Right fingertips, hand DH frame, open hand: (name, position [m], outward normal). One
+# receptive field per fingertip, on the rim between pad and tip of each distal phalanx,
+# facing halfway between the palm side (+z) and along the digit (the thumb, which
+# stands up from the palm, mostly palm side).
+FINGERTIP_TAXELS_RIGHT: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]],
+                              ...] = (
+    ("thumb", (-0.0711, -0.016, 0.0561), (0.139, 0.0, 0.990)),
+    ("index", (0.0903, 0.0215, -0.0012), (0.7071, 0.0, 0.7071)),
+    ("middle", (0.0903, 0.0072, -0.0012), (0.7071, 0.0, 0.7071)),
+    ("ring", (0.0903, -0.0072, -0.0012), (0.7071, 0.0, 0.7071)),
+    ("little", (0.0810, -0.0215, -0.0012), (0.7071, 0.0, 0.7071)),
+)
+
+BodyPart = Literal["hand", "forearm", "fingertips"]
 
 
 
@@ -88,7 +109,13 @@ class Taxel:
 
 @functools.cache
 def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
-    """The taxels of one body part of one arm, in a fixed order."""
+    """The taxels of one body part of one arm, in a fixed order.
+
+    Args:
+        side: ``"right"`` or ``"left"``.
+        part: ``"hand"`` (the 5 palm taxels), ``"forearm"`` (24) or ``"fingertips"`` (5,
+            optional: see the module docstring).
+    """
     if side not in ("right", "left"):
         raise ConfigurationError(f"unknown side {side!r}: use 'right' or 'left'")
     s = side[0]
@@ -102,19 +129,28 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
                 )
             )
         return tuple(out)
-    if part == "hand":
+    if part in ("hand", "fingertips"):
         link, T = fixed_frame(f"{s}_hand_dh_frame")
         sign = 1.0 if side == "right" else -1.0
         out = []
-        for i, (x, y) in enumerate(PALM_TAXELS_RIGHT_XY):
-            p = T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3]
-            out.append(Taxel(f"{s}_palm_{i}", side, "hand", link, p, sign * T[:3, 2], i))
+        if part == "hand":
+            for i, (x, y) in enumerate(PALM_TAXELS_RIGHT_XY):
+                p = T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3]
+                out.append(Taxel(f"{s}_palm_{i}", side, "hand", link, p, sign * T[:3, 2], i))
+            return tuple(out)
+        mirror = np.array([1.0, 1.0, sign])
+        for i, (finger, xyz, nrm) in enumerate(FINGERTIP_TAXELS_RIGHT):
+            p = T[:3, :3] @ (mirror * np.array(xyz)) + T[:3, 3]
+            n = T[:3, :3] @ (mirror * np.array(nrm))
+            out.append(Taxel(f"{s}_fingertip_{finger}", side, "fingertips", link, p, n, i))
         return tuple(out)
-    raise ConfigurationError(f"unknown body part {part!r}: use 'hand' or 'forearm'")
+    raise ConfigurationError(
+        f"unknown body part {part!r}: use 'hand', 'forearm' or 'fingertips'")
 
 
-def all_taxels() -> tuple[Taxel, ...]:
-    """All 58 taxels: right hand, right forearm, left hand, left forearm."""
-    return tuple(
-        t for side in ("right", "left") for part in ("hand", "forearm") for t in taxels(side, part)
-    )
+def all_taxels(fingertips: bool = False) -> tuple[Taxel, ...]:
+    """All 58 taxels: right hand, right forearm, left hand, left forearm; with
+    ``fingertips`` each arm's 5 fingertip fields follow its forearm's (68 in all)."""
+    parts: tuple[BodyPart, ...] = (("hand", "forearm", "fingertips") if fingertips
+                                   else ("hand", "forearm"))
+    return tuple(t for side in ("right", "left") for part in parts for t in taxels(side, part))

@@ -14,6 +14,12 @@ the PPS / tactile points and
 3. smooths the velocities with a minimum-jerk filter, clips them back into the step's bounds
    and integrates them into position references for the position-direct servos.
 
+Without tolerance bands (the usual period) steps 1-2 take a hand-written fast path with the
+same problem and solution (``ControllerConfig.fast_step``, tested against mink to 1e-10):
+the QP assembled in one compiled call (:class:`~pps_bt.control.fast_step.FastProblemBuilder`)
+and solved by DAQP on preallocated arrays (:class:`~pps_bt.control.problem.BoxQPSolver`);
+mink's tasks and limits remain the reference and the path for problems with bands.
+
 It controls one arm, with or without the torso (7 or 10 DoF, :class:`ControllerConfig`);
 the other joints are read but held. The iCub URDF's velocity limits (50000 rad/s) are not
 physical; the bound used is the published one, ±25 deg/s (thesis §3.2.4).
@@ -288,7 +294,10 @@ class ReactiveController:
         self._box_solver = (BoxQPSolver(len(self.dofs))
                             if cfg.fast_step and cfg.solver == "daqp" else None)
         self._q_keys: tuple[str, ...] | None = None  # _full_q's index of the last names
-        self._q_take = self._q_adr = np.zeros(0, dtype=int)
+        self._q_adr = np.zeros(0, dtype=int)
+        self._q_get: operator.itemgetter[str] | None = None
+        self._q = self.model.qpos0.copy()
+        self._held = self._q.copy()
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self.configuration.update(self._q)
@@ -301,12 +310,13 @@ class ReactiveController:
         if held is None:
             keys = tuple(q)
             if keys != self._q_keys:  # a loop passes the same names every period
-                known = [i for i, name in enumerate(keys) if name in self._all_joints]
-                self._q_take = np.array(known, dtype=int)
-                self._q_adr = np.array([self._all_joints[keys[i]] for i in known], dtype=int)
+                known = [name for name in keys if name in self._all_joints]
+                self._q_adr = np.array([self._all_joints[name] for name in known], dtype=int)
+                self._q_get = operator.itemgetter(*known) if known else None
                 self._q_keys = keys
             full = self._q.copy()
-            full[self._q_adr] = np.array(list(q.values()), dtype=float)[self._q_take]
+            if self._q_get is not None:
+                full[self._q_adr] = self._q_get(q)
         else:
             full = held.copy()
             for name, adr in zip(self.joint_names, self._qpos, strict=True):
@@ -315,7 +325,7 @@ class ReactiveController:
         missing = [n for n in self.joint_names if n not in q]
         if missing:
             raise TargetError(f"joint positions lack the controlled joints {missing}")
-        if not np.isfinite(full).all():
+        if not math.isfinite(float(full.sum())):  # one reduction; the names only on error
             bad = [n for n, a in self._all_joints.items() if not np.isfinite(full[a])]
             raise TargetError(f"joint positions are not finite for {bad}")
         return full

@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import mink
 import mujoco
@@ -295,7 +295,7 @@ class ReactiveController:
                             if cfg.fast_step and cfg.solver == "daqp" else None)
         self._q_keys: tuple[str, ...] | None = None  # _full_q's index of the last names
         self._q_adr = np.zeros(0, dtype=int)
-        self._q_get: operator.itemgetter[str] | None = None
+        self._q_get: Callable[[Mapping[str, float]], Any] | None = None
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self._q = self.model.qpos0.copy()

@@ -70,8 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _register_broken(
-    sub: argparse._SubParsersAction,
-    commands: tuple[str, ...],  # type: ignore[type-arg]
+    sub: argparse._SubParsersAction,  # type: ignore[type-arg]
+    commands: tuple[str, ...],
     exc: BaseException,
 ) -> None:
     """Keep a subcommand whose module fails to import visible, failing with the reason."""

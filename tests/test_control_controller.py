@@ -173,26 +173,46 @@ def test_planner_path_target_tracks_the_path_with_bands():
     assert max(max(cmd.band_errors_m.values()) for _, cmd, *_ in log) <= 0.05 + 1e-3
 
 
-def test_infeasible_step_answers_with_a_safe_stop():
-    # elbow at its upper limit and a tactile push asking it to flex further: the PPS
-    # lower bound exceeds what the joint range allows -> crossed box -> safe stop
-    c = make()
-    q = dict(ARM_HOME, r_elbow=1.85004901)
-    c.reset(q)
-    p0 = c.hand_position()
+def _push_on_the_elbow(c, q):
+    """A tactile point on the forearm whose repulsion asks r_elbow to flex (s > 0.05)."""
     c.configuration.update(c._full_q(q))
-    n = None
     for trial in [np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]),
                   np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([0, -1.0, 0])]:
         point = PPSPoint("right", "forearm", "r_forearm", c.point_position("mp"), trial, 1.0, True)
         c.pps_limit.set_points([point])
         s = c.pps_limit.repulsion(c.configuration.data, point)
         if s[c.joint_names.index("r_elbow")] > 0.05:
-            n = trial
-            break
-    assert n is not None
-    point = PPSPoint("right", "forearm", "r_forearm", c.point_position("mp"), n, 1.0, True)
+            return point
+    raise AssertionError("no direction pushes the elbow")
+
+
+def test_a_push_into_a_joint_limit_holds_that_joint_and_moves_the_others():
+    # elbow at its upper limit, a tactile push asking it to flex further: the joint range
+    # wins (the elbow's bound stops at what the range allows), the step stays feasible
+    c = make()
+    q = dict(ARM_HOME, r_elbow=1.85004901)
+    c.reset(q)
+    p0 = c.hand_position()
+    point = _push_on_the_elbow(c, q)
     cmd = c.step(q, StaticTarget(p0).sample(0.0), [point])
+    assert cmd.status == "ok"
+    j = c.joint_names.index("r_elbow")
+    room = 0.95 * (c.q_upper[j] - q["r_elbow"]) / 0.02
+    assert cmd.qdot[j] <= max(room, 0.0) + 1e-9
+    assert cmd.lower[j] <= max(room, 0.0) + 1e-12  # reported bound: the range's share
+    others = [k for k in range(len(c.joint_names)) if k != j]
+    assert np.abs(cmd.qdot[others]).max() > np.deg2rad(1.0)  # the rest of the arm yields
+    assert (cmd.q_ref <= c.q_upper + 1e-12).all() and (cmd.q_ref >= c.q_lower - 1e-12).all()
+
+
+def test_infeasible_step_answers_with_a_safe_stop():
+    # the elbow 3 degrees past its upper limit: the position limit asks for a return faster
+    # than the 25 deg/s velocity limit allows in one period -> crossed box -> safe stop
+    c = make()
+    q = dict(ARM_HOME, r_elbow=float(c.q_upper[c.joint_names.index("r_elbow")]) + 0.05)
+    c.reset(dict(ARM_HOME))
+    p0 = c.hand_position()
+    cmd = c.step(q, StaticTarget(p0).sample(0.0))
     assert cmd.status == "safe_stop"
     assert "r_elbow" in cmd.message
     assert np.isfinite(cmd.qdot).all() and np.isfinite(cmd.q_ref).all()

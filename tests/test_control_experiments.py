@@ -45,6 +45,28 @@ def test_tactile_push_on_the_forearm_in_sim(world):
     assert (np.abs(qdot) <= np.deg2rad(25.0) + 1e-9).all()
 
 
+def test_leaning_head_kept_15cm_away_by_the_default_and_not_by_the_published_rule(world):
+    """§3.3.3 (head θ = +1 leaning in at 0.2 m/s to 14 cm from the hand point): the default
+    controller (lever-normalised rule, fingertip fields) keeps every arm and torso geom
+    15 cm from the head and returns to the task; the thesis' setting, same partner, not."""
+    from pps_bt.control import ControllerConfig, ReactiveController
+
+    scenario = SCENARIOS["modulated-target"]
+    c = ReactiveController(ControllerConfig())
+    limits = (np.asarray(c.q_lower), np.asarray(c.q_upper), float(c.config.max_joint_speed))
+    safe = summarise(scenario, run_episode(scenario, 4, world), *limits)
+    assert safe["head_clearance_min_m"] >= 0.15
+    assert safe["hand_error_max_m"] > 0.05  # it did give way
+    assert safe["hand_error_after_leave_m"] < 0.01  # and came back
+    assert safe["commanded_bound_excess_rad_s"] <= 1e-9
+    assert safe["position_limit_excess_rad"] < 1e-3  # measured: servo compliance at a limit
+    assert safe["safe_stop_steps"] == 0  # a push into a joint limit stops that joint only
+    thesis = summarise(scenario, run_episode(scenario, 4, world,
+                                             controller={"avoidance_rule": "published"},
+                                             fingertips=False), *limits)
+    assert thesis["head_clearance_min_m"] < 0.12
+
+
 def test_experiment_names_and_cli():
     import argparse
 
@@ -55,7 +77,8 @@ def test_experiment_names_and_cli():
     args = parser.parse_args(["experiment", "modulated-target", "--out", "x", "--runs", "3"])
     assert args.runs == 3 and args.name == "modulated-target"
     assert set(SCENARIOS) == {"static-target", "modulated-target", "circle", "tactile-push"}
-    assert set(EXPERIMENTS) == {*SCENARIOS, "head-speed-sweep", "planner-tracking"}
+    assert set(EXPERIMENTS) == {*SCENARIOS, "head-speed-sweep", "rule-sweep",
+                                "planner-tracking"}
     assert SCENARIOS["modulated-target"].hand_valence == -0.5  # thesis §3.3.3
     assert SCENARIOS["modulated-target"].head_valence == 1.0
     with pytest.raises(ControllerConfigError, match="static-target"):

@@ -180,3 +180,125 @@ def test_a_joint_with_no_lever_arm_on_the_point_keeps_its_bounds(planar):
     for b in (lim.bounds(cfg.data), lim.reference_bounds(cfg.data)):
         np.testing.assert_allclose(b.upper, [-0.4, 1.0], atol=1e-12)
         np.testing.assert_allclose(b.lower, [-1.0, -1.0], atol=1e-12)
+
+
+def normalised_limit(model: mujoco.MjModel, vmax: float = 1.0) -> PPSLimit:
+    return PPSLimit(model, ["j1", "j2"], vmax, avoidance_speed=1.0, visual_gain=0.5,
+                    tactile_gain=1.5, rule="normalised", lever_floor=0.05,
+                    activation_floor=0.2)
+
+
+def test_normalised_rule_moves_the_point_away_at_the_set_speed_by_hand(planar):
+    model, cfg = planar
+    lim = normalised_limit(model)
+    lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.8)])
+    # lever J^T n = [1.5, 0.5], |.|^2 = 2.5; drive (0.8 - 0.2) / 0.8 = 0.75
+    # s = -[1.5, 0.5] * 1 * 0.5 * 0.75 / 2.5 = [-0.225, -0.075]
+    s = lim.repulsion(cfg.data, lim.points[0])
+    np.testing.assert_allclose(s, [-0.225, -0.075], atol=1e-12)
+    # the point's speed along its normal is exactly -V_C K drive
+    assert np.array([1.5, 0.5]) @ s == pytest.approx(-1.0 * 0.5 * 0.75, abs=1e-12)
+    b = lim.bounds(cfg.data)
+    np.testing.assert_allclose(b.upper, [-0.225, -0.075], atol=1e-12)
+    np.testing.assert_allclose(b.lower, [-1.0, -1.0])
+
+
+def test_normalised_rule_ramps_visual_points_from_the_threshold_not_touch(planar):
+    model, cfg = planar
+    lim = normalised_limit(model)
+    at_edge = Point("link2", np.array([1.5, 0, 0]), Y, 0.2)
+    lim.set_points([at_edge])
+    b = lim.bounds(cfg.data)  # entering the PPS: no push yet
+    np.testing.assert_allclose(b.lower, [-1.0, -1.0])
+    np.testing.assert_allclose(b.upper, [1.0, 1.0])
+    touch = Point("link2", np.array([1.5, 0, 0]), Y, 0.2, tactile=True)
+    lim.set_points([touch])
+    # touch keeps its activation: s = -[1.5, 0.5] * 1.5 * 0.2 / 2.5 = [-0.18, -0.06]
+    np.testing.assert_allclose(lim.bounds(cfg.data).upper, [-0.18, -0.06], atol=1e-12)
+
+
+def test_normalised_rule_divides_by_the_lever_floor_near_an_axis(planar):
+    model, cfg = planar
+    lim = normalised_limit(model)
+    # on link 1, 1 cm from joint 1's axis: lever 0.01 m < floor 0.05 m
+    point = Point("link1", np.array([0.01, 0, 0]), Y, 1.0)
+    lim.set_points([point])
+    s = lim.repulsion(cfg.data, lim.points[0])
+    np.testing.assert_allclose(s, [-0.01 * 0.5 / 0.05 ** 2, 0.0], atol=1e-12)  # -2 rad/s
+    b = lim.bounds(cfg.data)
+    assert b.upper[0] == pytest.approx(-1.0)  # clipped to the nominal bound, not beyond
+    assert (b.upper[1], b.lower[1]) == (1.0, -1.0)  # distal joint untouched
+
+
+def test_compiled_bounds_equal_the_reference_under_both_rules_on_the_icub():
+    from control_cases import HOME, random_arm_state
+
+    from pps_bt.control import ControllerConfig, ReactiveController
+    from pps_bt.pps import PPSPoint
+
+    rng = np.random.default_rng(5)
+    for rule in ("published", "normalised"):
+        c = ReactiveController(ControllerConfig(with_torso=True, avoidance_rule=rule))
+        c.reset(HOME)
+        assert c.pps_limit.rule == rule
+        moved = 0
+        for _ in range(60):
+            c.configuration.update(c._full_q(random_arm_state(c, rng, 0.4)))
+            pts = []
+            for _ in range(int(rng.integers(1, 6))):
+                link, cp = [("r_hand", "hand"), ("r_forearm", "elbow")][int(rng.integers(2))]
+                n = rng.normal(size=3)
+                pts.append(PPSPoint("right", "hand" if link == "r_hand" else "forearm", link,
+                                    c.point_position(cp) + rng.normal(0, 0.03, 3),
+                                    n / np.linalg.norm(n), float(rng.uniform(0.2, 1.0)),
+                                    bool(rng.integers(2))))
+            c.pps_limit.set_points(pts)
+            fast = c.pps_limit.bounds(c.configuration.data)
+            ref = c.pps_limit.reference_bounds(c.configuration.data)
+            np.testing.assert_allclose(fast.lower, ref.lower, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(fast.upper, ref.upper, rtol=0, atol=1e-12)
+            moved += int((ref.upper < c.pps_limit.v_upper - 1e-9).any())
+        assert moved > 40
+
+
+def test_unknown_rule_and_bad_floors_raise(planar):
+    model, _ = planar
+    with pytest.raises(ControllerConfigError, match="rule"):
+        PPSLimit(model, ["j1", "j2"], 1.0, rule="fastest")  # type: ignore[arg-type]
+    with pytest.raises(ControllerConfigError, match="lever_floor"):
+        PPSLimit(model, ["j1", "j2"], 1.0, rule="normalised", lever_floor=0.0)
+    with pytest.raises(ControllerConfigError, match="activation_floor"):
+        PPSLimit(model, ["j1", "j2"], 1.0, rule="normalised", activation_floor=1.0)
+    from pps_bt.control import ControllerConfig
+
+    with pytest.raises(ControllerConfigError, match="avoidance_rule"):
+        ControllerConfig(avoidance_rule="fastest")  # type: ignore[arg-type]
+
+
+def test_a_push_stops_at_the_joint_range_when_ranges_are_given(planar):
+    model, cfg = planar
+    lim = PPSLimit(model, ["j1", "j2"], 1.0, avoidance_speed=1.0, rule="published",
+                   range_gain=0.95, dt=0.02)
+    data = cfg.data
+    hi = float(model.jnt_range[0, 1])  # "3" in the MJCF's default degrees
+    data.qpos[:] = [hi - 0.001, 0.0]  # joint 1 a milliradian below its upper limit
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    # a point the rule pushes up on both joints: s = [1.8, 0.6] before the range
+    tip = data.xpos[model.body("link2").id] + data.xmat[model.body("link2").id].reshape(
+        3, 3) @ np.array([0.5, 0.0, 0.0])
+    r1 = tip - data.xanchor[model.joint("j1").id]
+    n = -np.cross([0.0, 0.0, 1.0], r1)
+    n /= np.linalg.norm(n)  # moving joint 1 up moves the point against n: s_1 > 0
+    lim.set_points([Point("link2", tip, n, 0.8, tactile=True)])
+    s = lim.repulsion(data, lim.points[0])
+    assert s[0] > 0.5
+    for b in (lim.bounds(data), lim.reference_bounds(data)):
+        assert b.lower[0] == pytest.approx(0.95 * 0.001 / 0.02)  # the range's share, not s
+        assert b.lower[1] == pytest.approx(min(1.0, s[1]))  # joint 2 still pushed in full
+        assert (b.lower <= b.upper).all()
+    data.qpos[:] = 0.0
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    with pytest.raises(ControllerConfigError, match="range_gain"):
+        PPSLimit(model, ["j1", "j2"], 1.0, range_gain=0.95)

@@ -167,8 +167,9 @@ def test_control_point_jacobians_match_finite_differences(side, point):
         np.testing.assert_allclose(J, J_fd, atol=1e-6)
 
 
-def test_pps_point_jacobian_matches_finite_differences():
-    c = ReactiveController(ControllerConfig(with_torso=True))
+@pytest.mark.parametrize("rule", ["published", "normalised"])
+def test_pps_point_jacobian_matches_finite_differences(rule):
+    c = ReactiveController(ControllerConfig(with_torso=True, avoidance_rule=rule))
     c.reset(HOME)
     model, data = c.model, c.configuration.data
     body = model.body("r_forearm").id
@@ -180,7 +181,11 @@ def test_pps_point_jacobian_matches_finite_differences():
     s = c.pps_limit.repulsion(data, point)
     J_fd = fd_jacobian(model, data, data.qpos.copy(),
                        lambda: data.xpos[body] + data.xmat[body].reshape(3, 3) @ p_link)
-    expected = -(J_fd[:, c.dofs].T @ n) * np.deg2rad(50.0) * 0.5 * 0.5
+    lever = J_fd[:, c.dofs].T @ n
+    if rule == "published":  # s = -J^T n V_C K a, V_C = 50 deg/s
+        expected = -lever * np.deg2rad(50.0) * 0.5 * 0.5
+    else:  # s = -J^T n V_C K (a - 0.2) / 0.8 / |J^T n|^2, V_C = 3 m/s
+        expected = -lever * 3.0 * 0.5 * (0.5 - 0.2) / 0.8 / max(lever @ lever, 0.05 ** 2)
     np.testing.assert_allclose(s, expected, atol=1e-7)
 
 

@@ -19,6 +19,7 @@ def _experiment(args: argparse.Namespace) -> int:
         run_experiment,
         run_head_speed_sweep,
         run_planner_tracking,
+        run_rule_sweep,
     )
 
     if args.name == "head-speed-sweep":
@@ -39,14 +40,29 @@ def _experiment(args: argparse.Namespace) -> int:
             for e in sweep["per_speed"]}
         print(json.dumps({"experiment": "head-speed-sweep", "out": str(args.out), **table}))
         return 0
+    if args.name == "rule-sweep":
+        sweep = run_rule_sweep(args.out, seed=args.seed, runs=args.runs, with_torso=args.torso)
+        print(json.dumps({"experiment": "rule-sweep", "out": str(args.out), "runs": args.runs,
+                          **{e["name"]: {"min_mean_cm": [
+                              round(100 * e["head_clearance_min_m"], 1),
+                              round(100 * e["head_clearance_mean_m"], 1)],
+                              "runs_below_15cm": e["runs_below_15cm"]}
+                             for e in sweep["variants"]}}))
+        return 0
     if args.name == "planner-tracking":
         summary = run_planner_tracking(args.out, seed=args.seed, runs=args.runs,
                                        band_radius_m=args.band)
     else:
         vc = None if args.avoidance_speed is None else math.radians(args.avoidance_speed)
+        overrides: dict[str, object] = {}
+        if args.rule is not None:
+            overrides["avoidance_rule"] = args.rule
+        if args.retreat_speed is not None:
+            overrides["retreat_speed"] = args.retreat_speed
         summary = run_experiment(args.name, args.out, seed=args.seed, runs=args.runs,
                                  with_torso=args.torso, avoidance=not args.no_avoidance,
-                                 avoidance_speed=vc)
+                                 avoidance_speed=vc, controller=overrides,
+                                 fingertips=not args.no_fingertips)
     print(json.dumps({"experiment": summary["experiment"], "runs": summary["runs"],
                       "out": str(args.out), **summary["aggregate"]}))
     return 0
@@ -66,7 +82,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--no-avoidance", action="store_true",
                    help="baseline: the controller ignores PPS and touch (points only logged)")
     p.add_argument("--avoidance-speed", type=float, default=None, metavar="DEG_S",
-                   help="V_C of Eq. 3.4 [deg/s] (default: the published 50)")
+                   help="V_C of the published rule [deg/s] (default: the published 50)")
+    p.add_argument("--rule", choices=("normalised", "published"), default=None,
+                   help="avoidance rule (default: the controller's, normalised)")
+    p.add_argument("--retreat-speed", type=float, default=None, metavar="M_S",
+                   help="V_C of the normalised rule [m/s] (default: the controller's, 3)")
+    p.add_argument("--no-fingertips", action="store_true",
+                   help="PPS on palms and forearms only (the thesis' 58 taxels)")
     p.add_argument("--speeds", default="0.05,0.1,0.2", metavar="M_S,...",
                    help="head-speed-sweep: head approach speeds [m/s]")
     p.add_argument("--speed-runs", default="", metavar="N,...",

@@ -49,7 +49,13 @@ from pps_bt.control.fast_step import FastProblemBuilder, compose_q, supports
 from pps_bt.control.integrator import PositionIntegrator
 from pps_bt.control.min_jerk import MinJerkFilter
 from pps_bt.control.multi_target import ToleranceBandLimit
-from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
+from pps_bt.control.pps_limit import (
+    AVOIDANCE_RULES,
+    AvoidancePoint,
+    AvoidanceRule,
+    PPSLimit,
+    VelocityBounds,
+)
 from pps_bt.control.problem import (
     BoxQPSolver,
     ControlProblem,
@@ -78,7 +84,13 @@ class ControllerConfig:
         dt: control period :math:`T_S` [s] (thesis: 20 ms).
         max_joint_speed: nominal bound :math:`V_U = -V_L` [rad/s] (thesis: 25 deg/s; the
             URDF's 50000 is not a real limit).
-        avoidance_speed: :math:`V_C` [rad/s] of Eq. (3.4) (react-control: 50 deg/s).
+        avoidance_speed: :math:`V_C` [rad/s] of Eq. (3.4) under the published rule
+            (react-control: 50 deg/s).
+        avoidance_rule: ``"published"`` (Eq. 3.4 as in react-control) or ``"normalised"``
+            (the same direction scaled so the point retreats at ``retreat_speed`` x K a,
+            see :mod:`pps_bt.control.pps_limit`).
+        retreat_speed: :math:`V_C` [m/s] of the normalised rule: the speed at which a PPS
+            point recedes along its normal at K a = 1.
         visual_gain: :math:`K` of Eq. (4.4) for visual PPS points (0.5).
         tactile_gain: :math:`K` for tactile super-contacts (1.5, 3x visual).
         task_gain: share of the hand error one step asks to remove, in (0, 1]. 1 is Eq.
@@ -110,6 +122,8 @@ class ControllerConfig:
     dt: float = 0.02
     max_joint_speed: float = float(np.deg2rad(25.0))
     avoidance_speed: float = float(np.deg2rad(50.0))
+    avoidance_rule: AvoidanceRule = "normalised"
+    retreat_speed: float = 3.0
     visual_gain: float = 0.5
     tactile_gain: float = 1.5
     task_gain: float = 0.3
@@ -132,8 +146,11 @@ class ControllerConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ControllerConfigError(f"{name} must be finite and > 0, got {v}")
-        nonneg = ("avoidance_speed", "visual_gain", "tactile_gain", "position_cost",
-                  "orientation_cost", "posture_cost", "damping")
+        if self.avoidance_rule not in AVOIDANCE_RULES:
+            raise ControllerConfigError(f"avoidance_rule {self.avoidance_rule!r} unknown: "
+                                        f"use one of {list(AVOIDANCE_RULES)}")
+        nonneg = ("avoidance_speed", "retreat_speed", "visual_gain", "tactile_gain",
+                  "position_cost", "orientation_cost", "posture_cost", "damping")
         for name in nonneg:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -244,8 +261,11 @@ class ReactiveController:
         self.position_limit = mink.ConfigurationLimit(self.model, gain=cfg.position_limit_gain)
         self.velocity_limit = mink.VelocityLimit(
             self.model, {n: cfg.max_joint_speed for n in self.joint_names})
-        self.pps_limit = PPSLimit(self.model, self.joint_names, cfg.max_joint_speed,
-                                  cfg.avoidance_speed, cfg.visual_gain, cfg.tactile_gain)
+        self.pps_limit = PPSLimit(
+            self.model, self.joint_names, cfg.max_joint_speed,
+            cfg.retreat_speed if cfg.avoidance_rule == "normalised" else cfg.avoidance_speed,
+            cfg.visual_gain, cfg.tactile_gain, cfg.avoidance_rule,
+            range_gain=cfg.position_limit_gain, dt=cfg.dt)
         mask = np.zeros(self.model.nv, dtype=bool)
         mask[self.dofs] = True
         self.band_limit = ToleranceBandLimit(self.model, cfg.side, mask)

@@ -19,6 +19,9 @@ their adaptive bounds, and the end-effector error.
 
 * ``head-speed-sweep``: ``modulated-target`` at several head approach speeds, with and
   without avoidance on the same seeds (:func:`run_head_speed_sweep`).
+* ``rule-sweep``: ``modulated-target`` under the published rule and the lever-normalised
+  one at several retreat speeds, with and without the fingertip receptive fields
+  (:func:`run_rule_sweep`): the ablation behind the controller's defaults.
 * ``planner-tracking`` (§5.3.4): the controller tracks the multiple-Cartesian-point
   planner's trajectories for hand, forearm midpoint and elbow on seeded tabletop scenes
   (:func:`run_planner_tracking`).
@@ -35,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -46,7 +49,7 @@ from pps_bt.control.errors import ControllerConfigError
 
 __all__ = ["Scenario", "SCENARIOS", "EXPERIMENTS", "EpisodeLog", "robot_geoms",
            "min_geom_distance", "run_episode", "run_experiment", "run_head_speed_sweep",
-           "run_planner_tracking"]
+           "run_planner_tracking", "run_rule_sweep", "RuleVariant", "RULE_VARIANTS"]
 
 IN_FRONT_INSIDE = np.array([-1.0, -1.0, 0.0]) / np.sqrt(2.0)
 """Unit direction in front of the robot and toward its midline (where the palm faces)."""
@@ -108,7 +111,8 @@ SCENARIOS: dict[str, Scenario] = {
     "tactile-push": Scenario("tactile-push", "Fig. 4.2", 8.0, 0.0, 0.0, probe=True, leave_s=6.0),
 }
 
-EXPERIMENTS: tuple[str, ...] = (*SCENARIOS, "head-speed-sweep", "planner-tracking")
+EXPERIMENTS: tuple[str, ...] = (*SCENARIOS, "head-speed-sweep", "rule-sweep",
+                                "planner-tracking")
 """Every name ``pps-bt experiment`` accepts."""
 
 HEAD_SPEEDS_M_S: tuple[float, ...] = (0.05, 0.1, 0.2)
@@ -292,7 +296,9 @@ def min_geom_distance(model: Any, data: Any, geom: int, others: tuple[int, ...],
 
 
 def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False,
-                avoidance: bool = True, avoidance_speed: float | None = None) -> EpisodeLog:
+                avoidance: bool = True, avoidance_speed: float | None = None,
+                controller: Mapping[str, Any] | None = None,
+                fingertips: bool = True) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -303,13 +309,17 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         avoidance: pass the PPS and tactile points to the controller; False gives the
             no-avoidance baseline (same partner motions, points only logged).
         avoidance_speed: :math:`V_C` [rad/s]; None: the published 50 deg/s.
+        controller: other :class:`~pps_bt.control.controller.ControllerConfig` fields to
+            override (e.g. ``{"avoidance_rule": "normalised"}``).
+        fingertips: give the PPS the fingertip receptive fields too (68 taxels, see
+            :mod:`pps_bt.robot.skin`); False: the thesis' 58 (palms and forearms).
 
     Returns:
         The run's time series.
     """
     from pps_bt.control.controller import ControllerConfig, ReactiveController
     from pps_bt.control.targets import CircleTrajectory, StaticTarget
-    from pps_bt.pps import PeripersonalSpace, Stimulus
+    from pps_bt.pps import PeripersonalSpace, SkinLayout, Stimulus
     from pps_bt.robot import taxels
 
     rng = np.random.default_rng(seed)
@@ -318,6 +328,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     config = ControllerConfig(with_torso=with_torso)
     if avoidance_speed is not None:
         config = dataclasses.replace(config, avoidance_speed=avoidance_speed)
+    if controller:
+        config = dataclasses.replace(config, **dict(controller))
     ctrl = ReactiveController(config)
     q = dict(zip(names, world.qpos(names).tolist(), strict=True))
     ctrl.reset(q)
@@ -336,8 +348,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
 
     head_geom = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "human_head")
     arm_geoms = robot_geoms(world.model, "right")
-    pps = PeripersonalSpace()
-    arm_taxels = taxels("right", "hand") + taxels("right", "forearm")
+    pps = PeripersonalSpace(layout=SkinLayout.default(fingertips))
+    hand_taxels = taxels("right", "hand") + (taxels("right", "fingertips") if fingertips else ())
+    arm_taxels = hand_taxels + taxels("right", "forearm")
     arm_links = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_elbow_1", "r_forearm",
                  "r_wrist_1", "r_hand")
     valence = {"head": scenario.head_valence, "left_hand": scenario.hand_valence,
@@ -369,7 +382,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         # logging (Fig. 3.8 quantities) on the state the controller saw
         skin = np.array([poses[tx.link][:3, :3] @ tx.p_link + poses[tx.link][:3, 3]
                          for tx in arm_taxels])
-        hand_pts, fore_pts = skin[:5], skin[5:]
+        hand_pts, fore_pts = skin[:len(hand_taxels)], skin[len(hand_taxels):]
         arm_pts = np.vstack([skin, [poses[n][:3, 3] for n in arm_links]])
         log.head_clearance_skin_m.append(_surface_distance(arm_pts, *parts["head"]))
         parts_pts: tuple[tuple[Literal["hand", "forearm"], np.ndarray], ...] = (
@@ -378,7 +391,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             for partner in ("left_hand", "head"):
                 c, r = parts[partner]
                 log.dist_m[f"{robot}/{partner}"].append(_surface_distance(pts, c, r))
-            log.activation[robot].append(state.activation_of("right", robot))
+            act = state.activation_of("right", robot)
+            if robot == "hand" and fingertips:
+                act = max(act, state.activation_of("right", "fingertips"))
+            log.activation[robot].append(act)
         d_head, g_head = min_geom_distance(world.model, world.data, head_geom, arm_geoms)
         log.head_clearance_m.append(d_head)
         log.head_closest_body.append(
@@ -472,11 +488,14 @@ def plot_episode(log: EpisodeLog, path: Path, title: str) -> None:
 
 def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                    with_torso: bool = False, avoidance: bool = True,
-                   avoidance_speed: float | None = None) -> dict[str, Any]:
+                   avoidance_speed: float | None = None,
+                   controller: Mapping[str, Any] | None = None,
+                   fingertips: bool = True) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
 
-    ``avoidance`` and ``avoidance_speed`` as for :func:`run_episode` (baselines and
-    sensitivity); the file names get ``-no-avoidance`` / ``-vc{deg/s}`` suffixes then.
+    ``avoidance``, ``avoidance_speed``, ``controller`` and ``fingertips`` as for
+    :func:`run_episode` (baselines and sensitivity); the file names get
+    ``-no-avoidance`` / ``-vc{deg/s}`` / ``-published`` / ``-58taxels`` suffixes then.
 
     Writes ``{name}.json`` (per-run figures and their aggregate) and ``{name}.png`` (the
     first run in the layout of Fig. 3.8) into ``out_dir``.
@@ -497,9 +516,12 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     per_run = []
     ctrl_limits = None
     stem = name + ("" if avoidance else "-no-avoidance") + (
-        "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}")
+        "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}") + (
+        "-published" if (controller or {}).get("avoidance_rule") == "published" else "") + (
+        "" if fingertips else "-58taxels")
     for k in range(runs):
-        log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed)
+        log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed,
+                          controller, fingertips)
         if ctrl_limits is None:
             from pps_bt.control.controller import ControllerConfig, ReactiveController
 
@@ -524,7 +546,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
         r["head_clearance_min_m"] < 0.15 for r in per_run))
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
                "with_torso": with_torso, "avoidance": avoidance,
-               "avoidance_speed_rad_s": avoidance_speed, "scenario": asdict(scenario),
+               "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),
+               "fingertips": fingertips, "scenario": asdict(scenario),
                "aggregate": aggregate, "per_run": per_run}
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=2))
     return summary
@@ -599,6 +622,120 @@ def run_head_speed_sweep(out_dir: str | Path, seed: int = 0, runs: int = 20,
     (out / "head-speed-sweep.json").write_text(json.dumps(summary, indent=2))
     _plot_sweep(per_speed, out / "head-speed-sweep.png")
     return summary
+
+
+@dataclass(frozen=True)
+class RuleVariant:
+    """One avoidance setting of :func:`run_rule_sweep`.
+
+    Attributes:
+        name: label in the JSON and the plot.
+        avoidance: the controller sees the PPS and tactile points.
+        rule: ``"published"`` or ``"normalised"`` (:mod:`pps_bt.control.pps_limit`).
+        retreat_speed_m_s: :math:`V_C` of the normalised rule [m/s].
+        fingertips: the PPS has the fingertip receptive fields (68 taxels, else 58).
+    """
+
+    name: str
+    avoidance: bool
+    rule: str = "normalised"
+    retreat_speed_m_s: float = 3.0
+    fingertips: bool = True
+
+
+RULE_VARIANTS: tuple[RuleVariant, ...] = (
+    RuleVariant("no avoidance", False),
+    RuleVariant("published, 58 taxels (thesis)", True, "published", fingertips=False),
+    RuleVariant("published, 68 taxels", True, "published"),
+    RuleVariant("normalised 3 m/s, 58 taxels", True, fingertips=False),
+    RuleVariant("normalised 1 m/s, 68 taxels", True, retreat_speed_m_s=1.0),
+    RuleVariant("normalised 2 m/s, 68 taxels", True, retreat_speed_m_s=2.0),
+    RuleVariant("normalised 3 m/s, 68 taxels (default)", True),
+    RuleVariant("normalised 4 m/s, 68 taxels", True, retreat_speed_m_s=4.0),
+)
+"""The ablation of ``rule-sweep``: what each of the two changes to the thesis' setting
+(the lever-normalised rule, the fingertip fields) is worth on its own."""
+
+
+def run_rule_sweep(out_dir: str | Path, seed: int = 0, runs: int = 12,
+                   variants: tuple[RuleVariant, ...] = RULE_VARIANTS,
+                   with_torso: bool = False) -> dict[str, Any]:
+    """``modulated-target`` (§3.3.3, head at 0.2 m/s) under each avoidance setting.
+
+    Every variant runs the same seeds ``seed .. seed + runs - 1`` (same partner motions).
+
+    Returns:
+        The JSON summary (also written to ``rule-sweep.json``; ``rule-sweep.png`` plots
+        each variant's per-run closest approach).
+    """
+    if runs < 1:
+        raise ControllerConfigError(f"runs must be >= 1, got {runs}")
+    if not variants:
+        raise ControllerConfigError("rule-sweep needs at least one variant")
+    from pps_bt.control.controller import ControllerConfig, ReactiveController
+    from pps_bt.sim import World, WorldConfig
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    world = World(WorldConfig(seed=seed, eyes=False, props=()))
+    scenario = SCENARIOS["modulated-target"]
+    c = ReactiveController(ControllerConfig(with_torso=with_torso))
+    limits = (np.asarray(c.q_lower), np.asarray(c.q_upper), float(c.config.max_joint_speed))
+    entries = []
+    for var in variants:
+        overrides = {"avoidance_rule": var.rule, "retreat_speed": var.retreat_speed_m_s}
+        figures: list[dict[str, float]] = []
+        closest: list[str] = []
+        for k in range(runs):
+            log = run_episode(scenario, seed + k, world, with_torso, var.avoidance,
+                              controller=overrides, fingertips=var.fingertips)
+            figures.append(summarise(scenario, log, *limits))
+            closest.append(log.head_closest_body[int(np.argmin(log.head_clearance_m))])
+        mins = np.array([f["head_clearance_min_m"] for f in figures])
+        entries.append({
+            **asdict(var),
+            "head_clearance_min_m": float(mins.min()),
+            "head_clearance_mean_m": float(mins.mean()),
+            "runs_below_15cm": int(np.sum(mins < 0.15)),
+            "hand_error_max_m": float(max(f["hand_error_max_m"] for f in figures)),
+            "returned_to_task_pct": 100.0 * float(np.mean(
+                [f["hand_error_after_leave_m"] < 0.01 for f in figures])),
+            "commanded_bound_excess_rad_s": float(max(
+                f["commanded_bound_excess_rad_s"] for f in figures)),
+            "position_limit_excess_rad": float(max(
+                f["position_limit_excess_rad"] for f in figures)),
+            "safe_stop_steps_max": int(max(f["safe_stop_steps"] for f in figures)),
+            "measured_speed_max_rad_s": float(max(
+                f["measured_speed_max_rad_s"] for f in figures)),
+            "per_run_min_m": mins.tolist(),
+            "closest_body_at_min": {b: closest.count(b) for b in sorted(set(closest))},
+        })
+    summary = {"experiment": "rule-sweep", "section": "§3.3.3", "seed": seed, "runs": runs,
+               "with_torso": with_torso, "head_speed_m_s": scenario.head_speed_m_s,
+               "goal_m": 0.15, "variants": entries}
+    (out / "rule-sweep.json").write_text(json.dumps(summary, indent=2))
+    _plot_rule_sweep(entries, out / "rule-sweep.png")
+    return summary
+
+
+def _plot_rule_sweep(entries: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 0.5 * len(entries) + 1.5))
+    for i, e in enumerate(entries):
+        runs = 100 * np.array(e["per_run_min_m"])
+        ax.scatter(runs, np.full(runs.size, i), s=10, alpha=0.5, color="tab:blue")
+        ax.plot([100 * e["head_clearance_mean_m"]], [i], "k|", markersize=14)
+    ax.axvline(15.0, color="tab:red", linestyle=":", label="goal: 15 cm")
+    ax.set_yticks(range(len(entries)), [e["name"] for e in entries], fontsize=8)
+    ax.set_xlabel("closest approach of arm/torso to the head, per run [cm] (| mean)")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _lean_distance_m(world: Any, head0: np.ndarray) -> float:

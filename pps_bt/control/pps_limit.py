@@ -27,9 +27,28 @@ Several points reshape the same joint in turn, each only tightening. When two po
 disagree (one asks joint j to move up at least :math:`s_j > 0`, another down at least
 :math:`s_k < 0`) the bounds would cross; both then become their midpoint, the velocity
 that misses both requests by the same amount. So lower <= upper always holds.
+Given the joint ranges (``range_gain``, ``dt``), a push never asks a joint to pass its
+limit within the period: the bound stops at what the position limit allows, so a joint
+pinned at its limit holds still while the others retreat, instead of the step becoming
+infeasible (a safe stop of the whole arm).
 
 :math:`V_C` [rad/s] multiplies a lever arm :math:`J_C^\\top n_C` [m/rad], as in the iCub
 ``react-control`` module: the product is read as a joint speed [rad/s].
+
+That published rule moves the point itself at :math:`\\|J_C^\\top n_C\\|^2 V_C K a` [m/s]:
+with the iCub's lever arms (0.1-0.3 m) and the published gains a few centimetres per
+second, slower than a person leans in (measured: ``pps-bt experiment head-speed-sweep``,
+docs/control.md). The ``"normalised"`` rule keeps the direction and divides by the squared
+lever arm,
+
+.. math::
+
+    s = -\\frac{J_C^\\top n_C}{\\max(\\|J_C^\\top n_C\\|^2, \\ell^2)} \\, V_C \\, K \\, a,
+
+the least-norm joint velocity that moves :math:`P_C` away along :math:`n_C` at
+:math:`V_C K a` [m/s] (then :math:`V_C` is a Cartesian speed and the units agree);
+:math:`\\ell` (5 cm) only keeps a point the arm can barely move from asking for infinite
+speed. Both rules then clip and combine the bounds in the same way.
 """
 
 from __future__ import annotations
@@ -37,7 +56,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 import mink
 import mujoco
@@ -48,7 +67,12 @@ from pps_bt.arrays import readonly as _ro
 from pps_bt.control.control_model import chain_dofs
 from pps_bt.control.errors import ControllerConfigError, UnknownFrameError
 
-__all__ = ["AvoidancePoint", "VelocityBounds", "PPSLimit", "ZERO_REPULSION"]
+__all__ = ["AVOIDANCE_RULES", "AvoidancePoint", "AvoidanceRule", "VelocityBounds", "PPSLimit",
+           "ZERO_REPULSION"]
+
+AvoidanceRule = Literal["published", "normalised"]
+AVOIDANCE_RULES: tuple[AvoidanceRule, ...] = ("published", "normalised")
+"""The repulsion rules :class:`PPSLimit` knows (see the module docstring)."""
 
 ZERO_REPULSION = 1e-12
 """|s_j| [rad/s] at or below which a point leaves joint j's bounds alone: the joint cannot
@@ -133,32 +157,53 @@ def _trusted_bounds(lower: np.ndarray, upper: np.ndarray, active: np.ndarray) ->
 
 
 def _bounds_loop(points: np.ndarray, joints: np.ndarray, xaxis: np.ndarray,
-                 xanchor: np.ndarray) -> np.ndarray:
-    """The reshaped bounds of hinge joints, compiled (see :meth:`PPSLimit.bounds`).
+                 xanchor: np.ndarray, qpos: np.ndarray) -> np.ndarray:
+    """The bounds rule of the module docstring for hinge joints, in plain loops.
+
+    A hinge's Jacobian column on a point is ``a × (P - x)`` (axis ``a``, anchor ``x``),
+    so its lever arm along the normal is ``n · (a × (P - x)) = a · (P × n) - (a × x) · n``:
+    with ``P × n`` precomputed per point, a handful of multiply-adds per (point, joint).
 
     Args:
-        points: (k, 7 + n) rows ``[P × n (3), n (3), -V_C K a, proximal mask (n, 0/1)]``.
-        joints: (3, n) rows ``[joint id, V_L, V_U]`` of the controlled joints.
+        points: (k, 8 + n) rows ``[P × n (3), n (3), -V_C K a, floor, proximal mask (n, 0/1)]``
+            where ``floor`` is 0 for the published rule and, for the lever-normalised rule,
+            the floor [m²] under ``‖J_Cᵀ n‖²`` (then ``V_C`` is a speed [m/s]).
+        joints: (7, n) rows ``[joint id, V_L, V_U, qpos address, q_L, q_U, g / T_S]`` of
+            the controlled joints (±1e300 for q_L, q_U when the range is not enforced).
         xaxis: (njnt, 3) joint axes, root frame (``MjData.xaxis``).
         xanchor: (njnt, 3) joint anchors [m], root frame (``MjData.xanchor``).
+        qpos: (nq,) joint positions [rad] (``MjData.qpos``).
 
     Returns:
         (2, n): lower and upper bounds [rad/s].
     """
     k, n = points.shape[0], joints.shape[1]
-    out = np.empty((2, n))
+    lever = np.zeros((k, n))
     for j in range(n):
         jid = int(joints[0, j])
         ax, ay, az = xaxis[jid, 0], xaxis[jid, 1], xaxis[jid, 2]
         px, py, pz = xanchor[jid, 0], xanchor[jid, 1], xanchor[jid, 2]
         mx, my, mz = ay * pz - az * py, az * px - ax * pz, ax * py - ay * px  # a × x
+        for i in range(k):
+            if points[i, 8 + j] == 0.0:
+                continue
+            lever[i, j] = ((ax * points[i, 0] + ay * points[i, 1] + az * points[i, 2])
+                           - (mx * points[i, 3] + my * points[i, 4] + mz * points[i, 5]))
+    scale = np.empty(k)
+    for i in range(k):
+        scale[i] = points[i, 6]
+        if points[i, 7] > 0.0:
+            norm2 = 0.0
+            for j in range(n):
+                norm2 += lever[i, j] * lever[i, j]
+            scale[i] /= max(norm2, points[i, 7])
+    out = np.empty((2, n))
+    for j in range(n):
         hi, lo = -np.inf, np.inf
         for i in range(k):
-            if points[i, 7 + j] == 0.0:
+            if points[i, 8 + j] == 0.0:
                 continue
-            # n · (a × (P - x)) = a · (P × n) - (a × x) · n
-            s = points[i, 6] * ((ax * points[i, 0] + ay * points[i, 1] + az * points[i, 2])
-                                - (mx * points[i, 3] + my * points[i, 4] + mz * points[i, 5]))
+            s = scale[i] * lever[i, j]
             if abs(s) <= ZERO_REPULSION:
                 continue
             hi = max(hi, s)
@@ -168,6 +213,10 @@ def _bounds_loop(points: np.ndarray, joints: np.ndarray, xaxis: np.ndarray,
         upper = max(v_lower, lo) if lo < 0.0 else v_upper
         if lower > upper:  # two points disagree: both meet at the midpoint
             lower = upper = 0.5 * (lower + upper)
+        # the joint's range wins over a push: at most what the position limit allows
+        q = qpos[int(joints[3, j])]
+        lower = max(min(lower, joints[6, j] * (joints[5, j] - q)), v_lower)
+        upper = min(max(upper, joints[6, j] * (joints[4, j] - q)), v_upper)
         out[0, j] = lower
         out[1, j] = upper
     return out
@@ -178,7 +227,8 @@ def _compile_bounds_loop() -> Callable[..., np.ndarray]:
     numba can (else compiled in memory: a second at start-up, nothing else changes)."""
     ro2 = numba.types.Array(numba.types.float64, 2, "C", readonly=True)
     rw2 = numba.types.Array(numba.types.float64, 2, "C")
-    sig = [(ro2, ro2, rw2, rw2)]
+    rw1 = numba.types.Array(numba.types.float64, 1, "C")
+    sig = [(ro2, ro2, rw2, rw2, rw1)]
     try:
         fn: Callable[..., np.ndarray] = numba.njit(sig, cache=True)(_bounds_loop)
     except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
@@ -199,9 +249,28 @@ class PPSLimit(mink.Limit):
         model: the MuJoCo model the configuration runs on.
         joint_names: the controlled joints, in the order of the QP variables.
         max_speed: nominal bound :math:`V_U = -V_L` [rad/s], scalar or (n,).
-        avoidance_speed: :math:`V_C` [rad/s] (published default 50 deg/s).
+        avoidance_speed: :math:`V_C`: with ``rule="published"`` a joint speed per unit
+            lever arm [rad/s] (published default 50 deg/s); with ``rule="normalised"`` the
+            retreat speed of the point along its normal at :math:`K a = 1` [m/s].
         visual_gain: :math:`K` for visual PPS points (published 0.5).
         tactile_gain: :math:`K` for tactile super-contacts (published 1.5, 3x visual).
+        rule: ``"published"``: :math:`s = -J_C^T n_C V_C K a` as in react-control;
+            ``"normalised"``: the same direction divided by
+            :math:`\\max(\\|J_C^T n_C\\|^2, \\ell^2)`, the least-norm joint velocity that
+            moves the point away along :math:`n_C` at :math:`V_C K a` [m/s] (see the
+            module docstring).
+        lever_floor: :math:`\\ell` [m], the smallest lever arm the normalised rule divides
+            by (a point the arm can barely move gets saturated bounds, not infinite ones).
+        activation_floor: :math:`a_0`, the PPS threshold (0.2) from which the normalised
+            rule's retreat speed ramps up for visual points: :math:`V_C K (a - a_0) / (1 -
+            a_0)`, so a point entering the PPS first only forbids approaching and the arm
+            settles at the PPS edge instead of being kicked away and pulled back each
+            period. Tactile points keep :math:`a` (any touch pushes).
+        range_gain: with ``dt``, keep every push inside the joint's range: a bound is
+            moved no further than ``range_gain * (q_limit - q) / dt`` (mink's
+            ConfigurationLimit with the same gain), so a joint the rule pushes against
+            its limit stops there and the step stays feasible; None: not enforced here.
+        dt: control period [s] for ``range_gain``.
     """
 
     def __init__(
@@ -212,7 +281,26 @@ class PPSLimit(mink.Limit):
         avoidance_speed: float = float(np.deg2rad(50.0)),
         visual_gain: float = 0.5,
         tactile_gain: float = 1.5,
+        rule: AvoidanceRule = "published",
+        lever_floor: float = 0.05,
+        activation_floor: float = 0.2,
+        range_gain: float | None = None,
+        dt: float | None = None,
     ) -> None:
+        if rule not in AVOIDANCE_RULES:
+            raise ControllerConfigError(
+                f"avoidance rule {rule!r} unknown: use one of {list(AVOIDANCE_RULES)}")
+        if (range_gain is None) != (dt is None) or (range_gain is not None and not (
+                np.isfinite(range_gain) and 0 < range_gain <= 1 and dt is not None
+                and np.isfinite(dt) and dt > 0)):
+            raise ControllerConfigError(
+                f"range_gain={range_gain} and dt={dt}: give both (gain in (0, 1], dt > 0 [s]) "
+                "to keep pushes inside the joint ranges, or neither")
+        if not (np.isfinite(activation_floor) and 0.0 <= activation_floor < 1.0):
+            raise ControllerConfigError(
+                f"activation_floor must lie in [0, 1), got {activation_floor}")
+        if not (np.isfinite(lever_floor) and lever_floor > 0):
+            raise ControllerConfigError(f"lever_floor must be a length > 0 [m], got {lever_floor}")
         known = [model.joint(i).name for i in range(model.njnt)]
         for name in joint_names:
             if name not in known:
@@ -232,6 +320,10 @@ class PPSLimit(mink.Limit):
         self.avoidance_speed = float(avoidance_speed)
         self.visual_gain = float(visual_gain)
         self.tactile_gain = float(tactile_gain)
+        self.rule: AvoidanceRule = rule
+        self.lever_floor = float(lever_floor)
+        self._floor = self.lever_floor ** 2 if rule == "normalised" else 0.0
+        self.activation_floor = float(activation_floor)
         self._points: tuple[AvoidancePoint, ...] = ()
         self._nominal = VelocityBounds(self.v_lower, self.v_upper,
                                        np.zeros(len(self.dofs), dtype=bool))
@@ -250,8 +342,15 @@ class PPSLimit(mink.Limit):
         jnt = model.dof_jntid[self.dofs]
         self._jnt_ids = np.asarray(jnt, dtype=int)
         self._hinges = bool((model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_HINGE).all())
-        self._packed: np.ndarray = np.zeros((0, 7 + len(self.dofs)))
-        joints = np.array([self._jnt_ids, self.v_lower, self.v_upper], dtype=float)
+        self._packed: np.ndarray = np.zeros((0, 8 + len(self.dofs)))
+        if range_gain is not None and dt is not None:
+            rng = model.jnt_range[self._jnt_ids]
+            q_lo, q_hi, per_s = rng[:, 0], rng[:, 1], float(range_gain) / float(dt)
+        else:
+            q_lo, q_hi, per_s = np.full(len(self.dofs), -1e300), np.full(len(self.dofs), 1e300), 1.0
+        joints = np.array([self._jnt_ids, self.v_lower, self.v_upper,
+                           model.jnt_qposadr[self._jnt_ids], q_lo, q_hi,
+                           np.full(len(self.dofs), per_s)], dtype=float)
         joints.setflags(write=False)
         self._joints = joints
         self._active: np.ndarray = np.zeros(len(self.dofs), dtype=bool)
@@ -298,16 +397,22 @@ class PPSLimit(mink.Limit):
             links = [p.link for p in pts]
             raise ControllerConfigError(f"PPS points on {links}: p_root/n_root not finite")
         self._P, self._N = P, N
-        self._scale = (-self.avoidance_speed * np.array(gains)) * np.array(acts)
+        drive = np.array(acts)
+        if self.rule == "normalised":
+            visual = ~np.array([p.tactile for p in pts], dtype=bool)
+            a0 = self.activation_floor
+            drive[visual] = np.maximum(drive[visual] - a0, 0.0) / (1.0 - a0)
+        self._scale = (-self.avoidance_speed * np.array(gains)) * drive
         self._body_ids = body_ids
         self._prox = np.array(prox)
         self._active = np.asarray(self._prox.any(axis=0), dtype=bool)
         self._active.setflags(write=False)
-        packed = np.empty((len(pts), 7 + len(self.dofs)))
+        packed = np.empty((len(pts), 8 + len(self.dofs)))
         packed[:, 0:3] = _cross(P, N)
         packed[:, 3:6] = N
         packed[:, 6] = self._scale
-        packed[:, 7:] = self._prox
+        packed[:, 7] = self._floor
+        packed[:, 8:] = self._prox
         packed.setflags(write=False)
         self._packed = packed
         self._points = pts
@@ -327,7 +432,8 @@ class PPSLimit(mink.Limit):
         return mask
 
     def repulsion(self, data: mujoco.MjData, point: AvoidancePoint) -> np.ndarray:
-        """The vector :math:`s = -J_C^T n_C V_C K a` of one point [rad/s], shape (n,).
+        """The vector :math:`s = -J_C^T n_C V_C K a` of one point [rad/s], shape (n,)
+        (divided by :math:`\\max(\\|J_C^T n_C\\|^2, \\ell^2)` under the normalised rule).
 
         Needs kinematics (``mj_kinematics`` + ``mj_comPos``) up to date on ``data``.
         """
@@ -336,8 +442,14 @@ class PPSLimit(mink.Limit):
                       np.asarray(point.p_root, dtype=float), body)
         gain = self.tactile_gain if point.tactile else self.visual_gain
         n_C = np.asarray(point.n_root, dtype=float)
-        s: np.ndarray = (n_C @ self._jac[:, self.dofs]) * (
-            -self.avoidance_speed * gain * float(point.activation))
+        lever = n_C @ self._jac[:, self.dofs]
+        a = float(point.activation)
+        if self.rule == "normalised" and not point.tactile:
+            a = max(a - self.activation_floor, 0.0) / (1.0 - self.activation_floor)
+        scale = -self.avoidance_speed * gain * a
+        if self.rule == "normalised":
+            scale /= max(float(lever @ lever), self._floor)
+        s: np.ndarray = lever * scale
         return s
 
     def _body_id(self, link: str) -> int:
@@ -362,7 +474,7 @@ class PPSLimit(mink.Limit):
         if not self._hinges:
             self.last_bounds = self.reference_bounds(data)
             return self.last_bounds
-        out = _bounds_compiled(self._packed, self._joints, data.xaxis, data.xanchor)
+        out = _bounds_compiled(self._packed, self._joints, data.xaxis, data.xanchor, data.qpos)
         self.last_bounds = _trusted_bounds(out[0], out[1], self._active)
         return self.last_bounds
 
@@ -385,8 +497,12 @@ class PPSLimit(mink.Limit):
                     upper[j] = min(upper[j], max(self.v_lower[j], s[j]))
         crossed = lower > upper
         mid = 0.5 * (lower + upper)
-        return VelocityBounds(np.where(crossed, mid, lower), np.where(crossed, mid, upper),
-                              active)
+        lower, upper = np.where(crossed, mid, lower), np.where(crossed, mid, upper)
+        jt = self._joints
+        q = data.qpos[jt[3].astype(int)]
+        lower = np.maximum(np.minimum(lower, jt[6] * (jt[5] - q)), self.v_lower)
+        upper = np.minimum(np.maximum(upper, jt[6] * (jt[4] - q)), self.v_upper)
+        return VelocityBounds(lower, upper, active)
 
     def velocity_box(
         self, configuration: mink.Configuration, dofs: np.ndarray
@@ -438,3 +554,77 @@ class PPSLimit(mink.Limit):
         G = np.vstack([P, -P])
         h = np.concatenate([dt * b.upper[idx], -dt * b.lower[idx]])
         return mink.Constraint(G=G, h=h)
+
+    def set_points_fast(self, points: Iterable[AvoidancePoint]) -> None:
+        """:meth:`set_points` with its array work in one compiled call (the controller's
+        band-free hot path, :mod:`pps_bt.control.fast_step`): the same checks, in the
+        same order, and the same state afterwards (``points``, the packed rows, the active
+        mask, nominal ``last_bounds``; tested against :meth:`set_points`), in about a
+        fifth of the time. Keep the two in step when the rule's inputs change.
+
+        Raises:
+            UnknownFrameError: a point's link is not a body of the model.
+            ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
+        """
+        from pps_bt.control.fast_step import pack_points
+
+        pts_list: list[AvoidancePoint] = []
+        rows: list[float] = []
+        body_ids: list[int] = []
+        prox: list[np.ndarray] = []
+        bodies, proximal = self._bodies, self._proximal
+        for p in points:
+            a = float(p.activation)
+            if not a > 0.0:
+                if a != a:  # NaN
+                    raise ControllerConfigError(f"PPS point activation on {p.link} is NaN")
+                continue
+            if a > 1.0:
+                raise ControllerConfigError(f"PPS point activation {a} on {p.link} not in [0, 1]")
+            link = p.link
+            bid = bodies.get(link)
+            if bid is None:
+                bid = self._body_id(link)  # validates the name, caches the mask
+            pts_list.append(p)
+            try:
+                rows += p.p_root.tolist()
+                rows += p.n_root.tolist()
+            except AttributeError:  # not arrays: the protocol allows any (3,) vector
+                rows += np.asarray(p.p_root, dtype=float).tolist()
+                rows += np.asarray(p.n_root, dtype=float).tolist()
+            rows.append(a)
+            rows.append(1.0 if p.tactile else 0.0)
+            body_ids.append(bid)
+            prox.append(proximal[link])
+        pts = tuple(pts_list)
+        self.last_bounds = self._nominal
+        if not pts:
+            self._points = pts
+            return
+        k = len(pts)
+        if len(rows) != 8 * k:
+            raise ControllerConfigError(
+                f"PPS points on {[p.link for p in pts]}: p_root/n_root must be (3,) vectors")
+        params: np.ndarray | None = getattr(self, "_fast_params", None)
+        if params is None:  # the rule's constants, packed on first use
+            params = np.array([self.avoidance_speed, self.visual_gain, self.tactile_gain,
+                               1.0 if self.rule == "normalised" else 0.0,
+                               self.activation_floor, self._floor])
+            params.setflags(write=False)
+            self._fast_params = params
+        flat = np.array(rows).reshape(k, 8)
+        prox_rows = np.array(prox)
+        out = pack_points(flat, prox_rows, params)
+        if not math.isfinite(out[k, 0]):
+            raise ControllerConfigError(
+                f"PPS points on {[p.link for p in pts]}: p_root/n_root not finite")
+        packed = out[:k]
+        packed.setflags(write=False)
+        self._P, self._N = flat[:, 0:3], flat[:, 3:6]
+        self._scale = packed[:, 6]
+        self._body_ids = body_ids
+        self._prox = prox_rows
+        self._active = out[k, 8:] != 0.0
+        self._active.setflags(write=False)
+        self._packed = packed
+        self._points = pts

@@ -163,6 +163,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             t_ip: dict[str, list[float]] = {"fast": [], "mink": []}
             cpu_ip: dict[str, list[float]] = {"fast": [], "mink": []}
             counts = []
+            inputs: list[tuple[Any, ...]] = []
             gc.collect()
             gc.disable()
             try:
@@ -185,6 +186,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     if np.linalg.norm(d) > 0.98 * c.reach_m:  # keep it reachable
                         goal = origin + d * (0.98 * c.reach_m / np.linalg.norm(d))
                     target = StaticTarget(goal).sample(0.0)
+                    inputs.append((q, stimuli, pressures, target))
                     # each path right after an IPOPT solve, as the QP step always was timed
                     problem, v_fast, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
                     c3 = time.thread_time()
@@ -213,9 +215,31 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     if v_fast is not None and v_mink is not None:
                         worst_fast_mink = max(worst_fast_mink,
                                               float(np.abs(v_fast - v_mink).max()))
+                # warm: the fast step over all states in one loop (as a control thread runs
+                # on its own), then IPOPT over the same problems in a loop of its own
+                warm: list[list[float]] = []
+                warm_problems = []
+                for q, stimuli, pressures, target in inputs:
+                    problem, _, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
+                    warm.append(m)
+                    warm_problems.append(problem)
+                warm_ip = []
+                for problem in warm_problems:
+                    t3 = time.perf_counter()
+                    ipopt.solve(problem)
+                    warm_ip.append(time.perf_counter() - t3)
             finally:
                 gc.enable()
             case = f"{dof}dof_{k}pts"
+            wk = np.asarray(warm)
+            w_step = wk[:, 3] - wk[:, 0]
+            w_ip_step = (wk[:, 2] - wk[:, 0]) + np.asarray(warm_ip)
+            metrics[f"warm_step_p50_{case}_us"] = _pct(w_step, 50) * us
+            metrics[f"warm_step_p99_{case}_us"] = _pct(w_step, 99) * us
+            metrics[f"warm_speedup_step_p50_{case}_x"] = _pct(w_ip_step, 50) / _pct(w_step, 50)
+            metrics[f"warm_speedup_step_p99_{case}_x"] = _pct(w_ip_step, 99) / _pct(w_step, 99)
+            baseline[f"warm_ipopt_step_p50_{case}_us"] = _pct(w_ip_step, 50) * us
+            baseline[f"warm_ipopt_solve_p50_{case}_us"] = _pct(warm_ip, 50) * us
             for path in ("fast", "mink"):
                 mk = np.asarray(marks[path])
                 t_pps, t_build = mk[:, 1] - mk[:, 0], mk[:, 2] - mk[:, 1]
@@ -256,6 +280,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         v for n, v in metrics.items() if n.startswith("step_cpu_p99_"))
     metrics["speedup_step_p50_min_x"] = min(
         v for n, v in metrics.items() if n.startswith("speedup_step_p50_"))
+    metrics["warm_speedup_step_p50_min_x"] = min(
+        v for n, v in metrics.items() if n.startswith("warm_speedup_step_p50_"))
     metrics["speedup_solve_p50_min_x"] = min(
         v for n, v in metrics.items() if n.startswith("speedup_solve_p50_"))
     metrics["step_p99_goal_us"] = 1000.0
@@ -304,7 +330,11 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                 "Each path is timed right after an IPOPT solve (its caches as cold as in the "
                 "original benchmark); IPOPT solves each path's own problem. "
                 "baseline ipopt_mink_shared_* / mink_speedup_*: the same with the mink "
-                "path's shared part. Goal: >= 20x for the step."),
+                "path's shared part. 'warm_*': the same states again, the fast step over all "
+                "of them in one loop and IPOPT over the same problems in a loop of its own "
+                "(each with its caches warm, as a control thread on its own core runs); the "
+                "IPOPT step is again that loop's shared part plus the IPOPT solve. "
+                "Goal: >= 20x for the step."),
             "circle": "r = 5 cm, 8 s period, kinematic integration (ideal servos), RMS after 2 s",
         },
     }

@@ -298,7 +298,7 @@ def min_geom_distance(model: Any, data: Any, geom: int, others: tuple[int, ...],
 def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False,
                 avoidance: bool = True, avoidance_speed: float | None = None,
                 controller: Mapping[str, Any] | None = None,
-                fingertips: bool = True) -> EpisodeLog:
+                fingertips: bool = True, pps_threshold: float | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -313,6 +313,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             override (e.g. ``{"avoidance_rule": "normalised"}``).
         fingertips: give the PPS the fingertip receptive fields too (68 taxels, see
             :mod:`pps_bt.robot.skin`); False: the thesis' 58 (palms and forearms).
+        pps_threshold: activation above which taxels make PPS points (Eq. 3.3); None:
+            the thesis' 0.2 under the published rule, 0.1 under the normalised one, whose
+            points between 0.1 and its 0.2 trigger slow the approach (no push).
 
     Returns:
         The run's time series.
@@ -348,7 +351,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
 
     head_geom = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "human_head")
     arm_geoms = robot_geoms(world.model, "right")
-    pps = PeripersonalSpace(layout=SkinLayout.default(fingertips))
+    if pps_threshold is None:
+        pps_threshold = 0.2 if config.avoidance_rule == "published" else 0.1
+    pps = PeripersonalSpace(threshold=pps_threshold, layout=SkinLayout.default(fingertips))
     hand_taxels = taxels("right", "hand") + (taxels("right", "fingertips") if fingertips else ())
     arm_taxels = hand_taxels + taxels("right", "forearm")
     arm_links = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_elbow_1", "r_forearm",

@@ -82,7 +82,8 @@ def _circle_rms(with_torso: bool, seconds: float) -> float:
 
 def _step_fast(c: Any, pps: Any, rows: np.ndarray, q: dict[str, float], stimuli: list[Any],
                pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
-    """The step on the fast path: packed-frame PPS, compiled build, preallocated DAQP.
+    """The step on the fast path: packed-frame PPS (visual and touch in one call, the
+    points packed), compiled build, preallocated DAQP.
 
     Returns ``(problem, (velocity or None), [t0, t1, t2, t3])``: start, PPS done, built,
     solved (perf_counter) and the same three marks of thread CPU time after them.
@@ -90,11 +91,9 @@ def _step_fast(c: Any, pps: Any, rows: np.ndarray, q: dict[str, float], stimuli:
     c0 = time.thread_time()
     t0 = time.perf_counter()
     data = c.kinematics(q)
-    skin, visual = pps.evaluate_frames(data.xpos, data.xmat, rows, stimuli)
-    side = c.config.side
-    points = [p for p in visual if p.side == side]
-    if pressures:  # on the skin the visual evaluation just posed
-        points += [p for p in pps.tactile_points_skin(skin, pressures) if p.side == side]
+    # visual points and super-contacts of the controlled arm, packed (PPSPoints)
+    _, points = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, pressures,
+                                           c.config.side)
     t1 = time.perf_counter()
     problem, _ = c.build(q, target, points)
     t2 = time.perf_counter()

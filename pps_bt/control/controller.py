@@ -586,8 +586,7 @@ class ReactiveController:
             task_target = self.hand_task.transform_target_to_world
             assert task_target is not None
             self._target_pose = wxyz_xyz = task_target.wxyz_xyz
-        self._set_points(points)
-        pps = self.pps_limit.bounds(data)
+        pps = self.pps_limit.set_points_and_bounds(points, data)
         return self._fast.build(wxyz_xyz, pps.lower, pps.upper), pps
 
     def solve(self, problem: ControlProblem) -> tuple[np.ndarray, ControlStatus, str]:

@@ -40,12 +40,14 @@ from numba import types
 
 from pps_bt.control.control_model import chain_dofs
 from pps_bt.control.errors import ControllerConfigError
+from pps_bt.control.pps_limit import _bounds_loop
 from pps_bt.control.problem import ControlProblem
 
 if TYPE_CHECKING:
     import mink
 
-__all__ = ["FastProblemBuilder", "compose_q", "pack_points", "supports"]
+__all__ = ["FastProblemBuilder", "compose_q", "limit_rows", "pack_points", "pack_rows",
+           "supports"]
 
 _EPS = 1e-10  # mink's _lie_ops_c EPS
 
@@ -483,6 +485,126 @@ def _compile_pack() -> Any:
 
 pack_points = _compile_pack()
 """Compiled :func:`_pack_points_loop`."""
+
+
+@numba.njit(fastmath=False, cache=True)
+def _pack_rows_into(rows: np.ndarray, links: np.ndarray, params: np.ndarray,
+                    out: np.ndarray, flags: np.ndarray) -> None:
+    """:func:`_pack_points_loop` for points given as packed rows, with the checks of
+    :meth:`PPSLimit.set_points`, into ``out`` (zeros, (k + 3, 8 + n)) and ``flags``
+    ((k + 1, n) bool).
+
+    Args:
+        rows: (k, 9) ``[p_root (3), n_root (3), activation, tactile (0/1), link index]``.
+        links: (L, 2 + n) per link of the rows' link table ``[known (0/1), body id,
+            proximal mask (n, 0/1)]``.
+        params: as :func:`_pack_points_loop`.
+        out: receives the packed rows of the points with a > 0 (in order, the first k'
+            rows) and in row k ``[sum(P) + sum(n), status, k']`` then the active mask in
+            the last n columns. ``status`` is 0, or 1 when :meth:`PPSLimit.set_points`
+            would raise on these points (a NaN or > 1 activation, an unknown link, a link
+            index out of the table): the caller then lets it raise. A non-finite sum
+            means a bad vector. Rows k + 1, k + 2 are left for the bounds.
+        flags: receives the proximal masks of the kept points (first k' rows, the rest
+            False) and the active mask (row k).
+    """
+    k, n = rows.shape[0], links.shape[1] - 2
+    total = 0.0
+    v_c, k_vis, k_tac, normalised, a0, floor = (params[0], params[1], params[2], params[3],
+                                                 params[4], params[5])
+    for i in range(k + 1):
+        for j in range(n):
+            flags[i, j] = False
+    kept = 0
+    for i in range(k):
+        a = rows[i, 6]
+        if not a > 0.0:
+            if a != a:
+                out[k, 1] = 1.0
+                return
+            continue
+        link = rows[i, 8]
+        if a > 1.0 or not (0.0 <= link < links.shape[0]) or links[int(link), 0] == 0.0:
+            out[k, 1] = 1.0
+            return
+        li = int(link)
+        px, py, pz = rows[i, 0], rows[i, 1], rows[i, 2]
+        nx, ny, nz = rows[i, 3], rows[i, 4], rows[i, 5]
+        total += px + py + pz + nx + ny + nz
+        r = kept
+        out[r, 0] = py * nz - pz * ny
+        out[r, 1] = pz * nx - px * nz
+        out[r, 2] = px * ny - py * nx
+        out[r, 3], out[r, 4], out[r, 5] = nx, ny, nz
+        tactile = rows[i, 7] != 0.0
+        drive = a
+        if normalised != 0.0 and not tactile:
+            drive = max(drive - a0, 0.0) / (1.0 - a0)
+        out[r, 6] = (-v_c * (k_tac if tactile else k_vis)) * drive
+        out[r, 7] = floor
+        for j in range(n):
+            if links[li, 2 + j] != 0.0:
+                out[r, 8 + j] = 1.0
+                out[k, 8 + j] = 1.0
+                flags[r, j] = True
+                flags[k, j] = True
+        kept += 1
+    out[k, 0] = total
+    out[k, 2] = kept
+
+
+def _pack_rows_loop(rows: np.ndarray, links: np.ndarray, params: np.ndarray,
+                    flags: np.ndarray) -> np.ndarray:
+    """:func:`_pack_rows_into` on a fresh (k + 3, 8 + n) array, returned."""
+    out = np.zeros((rows.shape[0] + 3, 8 + links.shape[1] - 2))
+    _pack_rows_into(rows, links, params, out, flags)
+    return out
+
+
+# the bounds rule itself (pps_limit._bounds_loop), compiled to be called from a kernel
+_bounds_rule = numba.njit(fastmath=False, cache=True)(_bounds_loop)
+
+
+def _limit_rows_loop(rows: np.ndarray, links: np.ndarray, const: np.ndarray,
+                     xaxis: np.ndarray, xanchor: np.ndarray, qpos: np.ndarray,
+                     flags: np.ndarray) -> np.ndarray:
+    """:func:`_pack_rows_loop`, then the bounds of the kept points (the rule of
+    :func:`pps_bt.control.pps_limit._bounds_loop`, called as it is) into rows k + 1
+    (lower) and k + 2 (upper), first n columns, when the points are valid and some count.
+
+    Args:
+        const: ``[params (6) of _pack_points_loop, joints (7 n) of _bounds_loop,
+            row-major]``.
+        xaxis, xanchor, qpos: the data's joint axes, anchors and positions.
+    """
+    k, n = rows.shape[0], links.shape[1] - 2
+    out = np.zeros((k + 3, 8 + n))
+    _pack_rows_into(rows, links, const[:6], out, flags)
+    kept = int(out[k, 2])
+    if out[k, 1] != 0.0 or not math.isfinite(out[k, 0]) or kept == 0:
+        return out
+    b = _bounds_rule(out[:kept], const[6:].reshape((7, n)), xaxis, xanchor, qpos)
+    for j in range(n):
+        out[k + 1, j] = b[0, j]
+        out[k + 2, j] = b[1, j]
+    return out
+
+
+def _compile_pack_rows() -> tuple[Any, Any]:
+    bool2 = types.Array(types.boolean, 2, "C")
+    rw2 = types.Array(types.float64, 2, "C")
+    rw1 = types.Array(types.float64, 1, "C")
+    sigs = ([(_RO2, _RO2, _RO1, bool2)], [(_RO2, _RO2, _RO1, rw2, rw2, rw1, bool2)])
+    try:
+        return (numba.njit(sigs[0], cache=True, fastmath=False)(_pack_rows_loop),
+                numba.njit(sigs[1], cache=True, fastmath=False)(_limit_rows_loop))
+    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
+        return (numba.njit(sigs[0], cache=False, fastmath=False)(_pack_rows_loop),
+                numba.njit(sigs[1], cache=False, fastmath=False)(_limit_rows_loop))
+
+
+pack_rows, limit_rows = _compile_pack_rows()
+"""Compiled :func:`_pack_rows_loop` and :func:`_limit_rows_loop`."""
 
 
 def supports(model: mujoco.MjModel, dofs: np.ndarray) -> bool:

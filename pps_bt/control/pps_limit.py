@@ -56,7 +56,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Literal, Protocol, cast
 
 import mink
 import mujoco
@@ -560,12 +560,19 @@ class PPSLimit(mink.Limit):
         band-free hot path, :mod:`pps_bt.control.fast_step`): the same checks, in the
         same order, and the same state afterwards (``points``, the packed rows, the active
         mask, nominal ``last_bounds``; tested against :meth:`set_points`), in about a
-        fifth of the time. Keep the two in step when the rule's inputs change.
+        fifth of the time. Keep the two in step when the rule's inputs change. Packed
+        points (a sequence with ``avoidance_rows`` / ``avoidance_links``, as
+        ``pps_bt.pps.PPSPoints``) go to :meth:`set_point_rows`: no Python work per point.
 
         Raises:
             UnknownFrameError: a point's link is not a body of the model.
             ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
         """
+        packed_rows = getattr(points, "avoidance_rows", None)
+        if packed_rows is not None:  # packed points (pps_bt.pps.PPSPoints): no loop at all
+            self._take_rows(packed_rows, getattr(points, "avoidance_links", ()),
+                            points if isinstance(points, Sequence) else None, None)
+            return
         from pps_bt.control.fast_step import pack_points
 
         pts_list: list[AvoidancePoint] = []
@@ -605,13 +612,7 @@ class PPSLimit(mink.Limit):
         if len(rows) != 8 * k:
             raise ControllerConfigError(
                 f"PPS points on {[p.link for p in pts]}: p_root/n_root must be (3,) vectors")
-        params: np.ndarray | None = getattr(self, "_fast_params", None)
-        if params is None:  # the rule's constants, packed on first use
-            params = np.array([self.avoidance_speed, self.visual_gain, self.tactile_gain,
-                               1.0 if self.rule == "normalised" else 0.0,
-                               self.activation_floor, self._floor])
-            params.setflags(write=False)
-            self._fast_params = params
+        params = self._rule_params()
         flat = np.array(rows).reshape(k, 8)
         prox_rows = np.array(prox)
         out = pack_points(flat, prox_rows, params)
@@ -628,3 +629,216 @@ class PPSLimit(mink.Limit):
         self._active.setflags(write=False)
         self._packed = packed
         self._points = pts
+
+    def _rule_params(self) -> np.ndarray:
+        """The rule's constants as the compiled packers read them (packed on first use)."""
+        params: np.ndarray | None = getattr(self, "_fast_params", None)
+        if params is None:
+            params = np.array([self.avoidance_speed, self.visual_gain, self.tactile_gain,
+                               1.0 if self.rule == "normalised" else 0.0,
+                               self.activation_floor, self._floor])
+            params.setflags(write=False)
+            self._fast_params = params
+        return params
+
+    def set_point_rows(self, rows: np.ndarray, links: Sequence[str],
+                       points: Sequence[AvoidancePoint] | None = None) -> None:
+        """:meth:`set_points` for points given as packed rows: one compiled call, no
+        Python work per point (what :meth:`set_points_fast` does with the PPS's packed
+        ``pps_bt.pps.PPSPoints``).
+
+        The same checks in the same order, the same errors, and the same state afterwards
+        as :meth:`set_points` on the points of the rows (tested): points with a > 0 count.
+
+        Args:
+            rows: (k, 9) float64 ``[p_root (3) [m], n_root (3), activation, tactile (0/1),
+                link index]`` in the root frame; the last column indexes ``links``.
+            links: the robot links (MuJoCo bodies) the rows' points lie on.
+            points: the same points as objects, in row order (e.g. the ``PPSPoints`` the
+                rows come from): what :attr:`points` then holds; None: plain values made
+                from the rows.
+
+        Raises:
+            UnknownFrameError: a point's link is not a body of the model.
+            ControllerConfigError: an activation outside [0, 1], a non-finite vector, or
+                rows not of shape (k, 9) / a link index outside ``links``.
+        """
+        self._take_rows(rows, links, points, None)
+
+    def set_points_and_bounds(self, points: Iterable[AvoidancePoint], data: mujoco.MjData
+                              ) -> VelocityBounds:
+        """:meth:`set_points_fast` then :meth:`bounds`: the period's bounds from its
+        points (the controller's hot path). For packed points (``pps_bt.pps.PPSPoints``)
+        both run in one compiled call, the bounds by the same rule (tested equal).
+
+        Args:
+            points: this period's points.
+            data: MuJoCo data with kinematics up to date at the current configuration.
+
+        Returns:
+            The reshaped bounds (also :attr:`last_bounds`).
+
+        Raises:
+            As :meth:`set_points`.
+        """
+        packed_rows = getattr(points, "avoidance_rows", None)
+        if packed_rows is None or not self._hinges:
+            self.set_points_fast(points)
+            return self.bounds(data)
+        bounds = self._take_rows(packed_rows, getattr(points, "avoidance_links", ()),
+                                 points, data)  # type: ignore[arg-type]  # packed: a Sequence
+        assert bounds is not None
+        return bounds
+
+    def _take_rows(self, rows: np.ndarray, links: Sequence[str],
+                   points: Sequence[AvoidancePoint] | None, data: mujoco.MjData | None
+                   ) -> VelocityBounds | None:
+        """:meth:`set_point_rows`; with ``data`` also :meth:`bounds` in the same compiled
+        call (returned, and kept as :attr:`last_bounds`)."""
+        tables: dict[Sequence[str], tuple[np.ndarray, dict[float, int]]] | None = getattr(
+            self, "_row_tables", None)
+        if tables is None:
+            tables = {}
+            self._row_tables = tables
+        entry = tables.get(links) if type(links) is tuple else None
+        if entry is None:
+            key = tuple(links)
+            entry = tables[key] = self._row_table(key)
+        table, body_of = entry
+        n = self._joints.shape[1]
+        try:  # the compiled call checks the type (float64, 2-D, C-contiguous) itself
+            if rows.shape[1] != 9:
+                raise ValueError
+            out, flags = self._row_call(rows, table, data)
+        except (AttributeError, IndexError, TypeError, ValueError):
+            rows = np.ascontiguousarray(rows, dtype=float)
+            if rows.ndim != 2 or rows.shape[1] != 9:
+                raise ControllerConfigError(
+                    f"point rows must be (k, 9) [p_root, n_root, activation, tactile, link "
+                    f"index], got shape {rows.shape}") from None
+            out, flags = self._row_call(rows, table, data)
+        k = rows.shape[0]
+        total, status, kept_f = out[k, 0:3].tolist()
+        if status or not math.isfinite(total):  # set_points raises the error it names
+            self.set_points(points if points is not None else _row_points(rows, tuple(links)))
+            raise AssertionError(  # pragma: no cover - set_points raised
+                "set_point_rows and set_points disagree on these points")
+        if points is None:
+            points = _row_points(rows, tuple(links))
+        elif type(points) is not tuple and not hasattr(points, "avoidance_rows"):
+            points = tuple(points)  # a mutable sequence: the limit keeps its own
+        kept = int(kept_f)
+        if kept < k:  # points with a <= 0 do not count
+            on = rows[:, 6] > 0.0
+            rows = rows[on]
+            points = tuple(p for p, a in zip(points, on.tolist(), strict=True) if a)
+        if not kept:
+            self._points = ()
+            self.last_bounds = self._nominal
+            return self._nominal
+        out.setflags(write=False)  # and so every view of it
+        flags.setflags(write=False)
+        self._packed = packed = out[:kept]
+        self._active = active = flags[k]
+        self._prox = flags[:kept]
+        self._P, self._N, self._scale = rows[:, 0:3], rows[:, 3:6], packed[:, 6]
+        self._body_ids = list(map(body_of.__getitem__, rows[:, 8].tolist()))
+        # a tuple, or the read-only packed sequence the rows came from (len, iteration
+        # and equality as the tuple set_points keeps)
+        self._points = cast("tuple[AvoidancePoint, ...]", points)
+        if data is None:
+            self.last_bounds = self._nominal
+            return None
+        bounds = object.__new__(VelocityBounds)  # fresh read-only arrays: as _trusted_bounds
+        bounds.__dict__.update(lower=out[k + 1, :n], upper=out[k + 2, :n], active=active)
+        self.last_bounds = bounds
+        return bounds
+
+    def _row_call(self, rows: np.ndarray, table: np.ndarray, data: mujoco.MjData | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled packer (with ``data``: packer and bounds) on ``rows``: its output
+        and the flags it filled (see :mod:`pps_bt.control.fast_step`)."""
+        flags = np.empty((rows.shape[0] + 1, self._joints.shape[1]), dtype=bool)
+        if data is None:
+            return _packers()[0](rows, table, self._rule_params(), flags), flags
+        views = self.__dict__.get("_data_views")
+        if views is None or views[0] is not data:  # MjData builds a view per access
+            views = (data, data.xaxis, data.xanchor, data.qpos, self._limit_const())
+            self._data_views = views
+        return _packers()[1](rows, table, views[4], views[1], views[2], views[3], flags), flags
+
+    def _limit_const(self) -> np.ndarray:
+        """``[rule params (6), joints (7 n)]`` for the compiled set-and-bounds call."""
+        const: np.ndarray | None = getattr(self, "_limit_const_array", None)
+        if const is None:
+            const = np.concatenate([self._rule_params(), self._joints.ravel()])
+            const.setflags(write=False)
+            self._limit_const_array = const
+        return const
+
+    def _row_table(self, links: tuple[str, ...]) -> tuple[np.ndarray, dict[float, int]]:
+        """(L, 2 + n) ``[known, body id, proximal mask]`` per link of a row link table
+        and the body id of each link index (as the rows hold it, a float); unknown links
+        are marked 0 (a point on one makes :meth:`set_points` raise)."""
+        table = np.zeros((len(links), 2 + len(self.dofs)))
+        for i, link in enumerate(links):
+            try:
+                bid = self._body_id(link)
+            except UnknownFrameError:
+                continue
+            table[i, 0], table[i, 1] = 1.0, bid
+            table[i, 2:] = self._proximal[link]
+        table.setflags(write=False)
+        return table, {float(i): int(b) for i, b in enumerate(table[:, 1].tolist())}
+
+
+@dataclass(frozen=True, eq=False)
+class _RowPoint:
+    """An :class:`AvoidancePoint` made from a packed row (:meth:`PPSLimit.set_point_rows`
+    without point objects); equal to another when every field is."""
+
+    link: str
+    p_root: np.ndarray
+    n_root: np.ndarray
+    activation: float
+    tactile: bool
+
+    def _key(self) -> tuple[object, ...]:
+        return (self.link, tuple(self.p_root.tolist()), tuple(self.n_root.tolist()),
+                self.activation, self.tactile)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, _RowPoint):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
+
+
+def _row_points(rows: np.ndarray, links: tuple[str, ...]) -> tuple[_RowPoint, ...]:
+    """The points of packed rows as plain values (link index outside ``links``: the
+    link name is reported as that index, which no model has)."""
+    out = []
+    for i, r in enumerate(rows.tolist()):
+        li = int(r[8]) if math.isfinite(r[8]) else -1
+        link = links[li] if 0 <= li < len(links) and li == r[8] else f"<link index {r[8]}>"
+        p, n = rows[i, 0:3].copy(), rows[i, 3:6].copy()
+        p.setflags(write=False)
+        n.setflags(write=False)
+        out.append(_RowPoint(link, p, n, r[6], r[7] != 0.0))
+    return tuple(out)
+
+
+def _packers() -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]:
+    """The compiled row packers of :mod:`pps_bt.control.fast_step` (``pack_rows``,
+    ``limit_rows``), imported on first use (that module imports this one)."""
+    global _PACKERS
+    if _PACKERS is None:
+        from pps_bt.control.fast_step import limit_rows, pack_rows
+
+        _PACKERS = (pack_rows, limit_rows)
+    return _PACKERS
+
+
+_PACKERS: tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]] | None = None

@@ -50,7 +50,7 @@ from numba import types
 
 from pps_bt.pps.aggregation import MIN_NORMAL
 from pps_bt.pps.errors import PPSValueError
-from pps_bt.pps.pps_point import PPSPoint, trusted_point
+from pps_bt.pps.pps_point import PPSPoint, PPSPoints, trusted_point
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import ORTHO_TOL, SkinState, gather_link_poses, pose_error
@@ -466,6 +466,98 @@ def _touch_kernel(features: np.ndarray, pressure: np.ndarray, graph: np.ndarray,
     return out
 
 
+# ------------------------------------------------------------------ visual + touch, packed
+# Header of the params vector of _evaluate_points_kernel, then one keep flag per body part.
+_PT_FULL_SCALE, _PT_THRESHOLD, _PT_MIN_NORMAL = 0, 1, 2
+_PT_HEADER = 3
+_POINT_WIDTH = 9  # pps_point.POINT_ROW_WIDTH: p (3), n (3), activation, tactile, part index
+
+
+def _evaluate_points_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                            rows: np.ndarray, model: np.ndarray, pressures: np.ndarray,
+                            graph: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """:func:`_evaluate_frames_kernel`, then the tactile super-contacts of the skin it
+    posed (:func:`_touch_into`), both packed as point rows of the body parts kept.
+
+    Args:
+        pressures: (2, m) taxel index and pressure (units of the full scale) of the
+            named taxels (m = 0: no touch this period).
+        graph: the skin's adjacency (:func:`touch_graph`).
+        params: ``[full scale, touch threshold, min normal, keep (P, 0/1)]``.
+
+    Returns:
+        ``[rotation error, features (N*9), taxel (N), parts (P*8), pair (S*N), status,
+        k, rows (k*9)]`` with room for P + N rows: the visual points (body-part order),
+        then the super-contacts (by body part, then first taxel), of the kept parts.
+        ``status`` is 0, or 1 when a pressure is not finite or negative (nothing after it
+        is computed: the caller raises).
+    """
+    n, p = int(model[_N]), int(model[_P])
+    head = _out_size(n, p, rows.shape[0])
+    out = np.zeros(head + 2 + _POINT_WIDTH * (p + n))
+    n_links = link_rows.shape[0]
+    T = np.zeros((n_links, 4, 4))
+    total = 0.0
+    for link in range(n_links):
+        r = link_rows[link]
+        for a in range(3):
+            T[link, a, 3] = xpos[r, a]
+            total += xpos[r, a]
+            for b in range(3):
+                T[link, a, b] = xmat[r, 3 * a + b]
+                total += xmat[r, 3 * a + b]
+        T[link, 3, 3] = 1.0
+    if not math.isfinite(total):
+        out[0] = math.nan
+        return out
+    features = out[1:1 + 9 * n].reshape((n, 9))
+    out[0] = _pose_into(T, model, features)
+    if not out[0] <= model[_ORTHO_TOL_SQ]:
+        return out
+    _evaluate_into(features, rows, model, out)
+    at_parts = 1 + 10 * n
+    k = 0
+    at = head + 2
+    for part in range(p):
+        src = at_parts + _PART_WIDTH * part
+        if out[src + 7] <= 0.0 or params[_PT_HEADER + part] == 0.0:
+            continue
+        dst = at + _POINT_WIDTH * k
+        for c in range(7):
+            out[dst + c] = out[src + c]
+        out[dst + 7] = 0.0
+        out[dst + 8] = part
+        k += 1
+    m = pressures.shape[1]
+    if m > 0:
+        scale = params[_PT_FULL_SCALE]
+        pressure = np.zeros(n)
+        for e in range(m):
+            v = pressures[1, e]
+            if not (math.isfinite(v) and v >= 0.0):
+                out[head] = 1.0
+                return out
+            pressure[int(pressures[0, e])] = v / scale
+        for i in range(n):
+            pressure[i] = min(pressure[i], 1.0)
+        touch = np.zeros(1 + 8 * n)
+        _touch_into(features, pressure, graph, params[_PT_THRESHOLD], params[_PT_MIN_NORMAL],
+                    touch)
+        for g in range(int(touch[0])):
+            src = 1 + 8 * g
+            part = int(touch[src + 7])
+            if params[_PT_HEADER + part] == 0.0:
+                continue
+            dst = at + _POINT_WIDTH * k
+            for c in range(7):
+                out[dst + c] = touch[src + c]
+            out[dst + 7] = 1.0
+            out[dst + 8] = part
+            k += 1
+    out[head + 1] = k
+    return out
+
+
 def touch_graph(layout: SkinLayout, neighbours: Sequence[Sequence[int]]) -> np.ndarray:
     """The read-only int64 vector the tactile kernel reads: ``[N, part index (N), CSR row
     starts (N + 1), neighbour indices]`` of the adjacency lists ``neighbours``."""
@@ -544,6 +636,8 @@ _evaluate_posed, _c3 = compile_kernel(_evaluate_posed_kernel, [(_F2, _F2, _MODEL
 _aggregate, _c4 = compile_kernel(_aggregate_kernel, [(_F2, _F1, _MODEL)], _CACHE_PATH)
 _touch, _c5 = compile_kernel(_touch_kernel, [(_F2, _F1, _I1, types.float64, types.float64)],
                              _CACHE_PATH)
+_evaluate_points, _c7 = compile_kernel(
+    _evaluate_points_kernel, [(_F2, _F2, _I1, _F2, _MODEL, _F2, _I1, _F1)], _CACHE_PATH)
 
 
 def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
@@ -553,7 +647,7 @@ def _dispatcher_cache_dir(dispatcher: Any) -> str | None:
 
 
 CACHE_DIR: str | None = (_dispatcher_cache_dir(_evaluate)
-                         if _c1 and _c2 and _c3 and _c4 and _c5 and _c6 else None)
+                         if _c1 and _c2 and _c3 and _c4 and _c5 and _c6 and _c7 else None)
 """Directory the compiled kernels are cached in, ``None`` if they are not cached."""
 
 
@@ -679,6 +773,46 @@ class CompiledPPS:
         n = self._n
         return self._skin(out[1:1 + 9 * n].reshape(n, 9)), self._points(out, 1 + 10 * n)
 
+    def evaluate_points(self, xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                        stimuli: Sequence[Stimulus], rows: np.ndarray, pressures: np.ndarray,
+                        graph: np.ndarray, params: np.ndarray
+                        ) -> tuple[SkinState, PPSPoints] | None:
+        """:meth:`evaluate_frames` and the tactile super-contacts of the skin it posed, in
+        one kernel call, as packed :class:`PPSPoints` of the kept body parts.
+
+        Args:
+            pressures: (2, m) taxel index and pressure (in units of the full scale).
+            graph: the skin adjacency (:func:`touch_graph`).
+            params: ``[full scale, touch threshold, min normal, keep flag per body part]``.
+
+        Returns:
+            ``(skin, points)``; None when a pressure is not finite or negative (the caller
+            raises the reference's error).
+
+        Raises:
+            LinkPoseError: a frame of a skin link is not finite or not a rotation.
+        """
+        out = _evaluate_points(xpos, xmat, link_rows, self.stimulus_rows(stimuli, rows),
+                               self._model, pressures, graph, params)
+        if not out[0] <= ORTHO_TOL**2:
+            self._raise_frames(xpos, xmat, link_rows)
+        head = 1 + 10 * self._n + 8 * self._n_parts + len(stimuli) * self._n
+        status, k = out[head:head + 2].tolist()
+        if status:
+            return None
+        out.setflags(write=False)
+        n = self._n
+        points = out[head + 2:head + 2 + _POINT_WIDTH * int(k)].reshape(int(k), _POINT_WIDTH)
+        return (self._skin(out[1:1 + 9 * n].reshape(n, 9)),
+                PPSPoints(points, self._layout.parts, self._layout.part_links))
+
+    def _raise_frames(self, xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray) -> None:
+        T = np.zeros((len(link_rows), 4, 4))
+        T[:, :3, :3] = np.asarray(xmat)[link_rows].reshape(-1, 3, 3)
+        T[:, :3, 3] = np.asarray(xpos)[link_rows]
+        T[:, 3, 3] = 1.0
+        raise pose_error(T, self._links)
+
     def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus], rows: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, tuple[PPSPoint, ...]]:
         """:meth:`evaluate` for a posed skin: ``(pair, taxel, points)``."""
@@ -731,6 +865,11 @@ class CompiledTouch:
         self._graph = touch_graph(layout, neighbours)
         self._n = len(layout)
         self.super_contacts(np.zeros((self._n, 9)), np.zeros(self._n), 0.0)  # warm up
+
+    @property
+    def graph(self) -> np.ndarray:
+        """The adjacency the kernel reads (:func:`touch_graph`), read-only int64."""
+        return self._graph
 
     def super_contacts(self, features: np.ndarray, pressure: np.ndarray, threshold: float
                        ) -> tuple[PPSPoint, ...]:

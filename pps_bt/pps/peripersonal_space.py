@@ -27,7 +27,7 @@ import numpy as np
 
 from pps_bt.pps.aggregation import aggregate
 from pps_bt.pps.errors import PPSValueError, StimulusError
-from pps_bt.pps.pps_point import PPSPoint
+from pps_bt.pps.pps_point import POINT_ROW_WIDTH, PPSPoint, PPSPoints
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
@@ -185,6 +185,10 @@ class PeripersonalSpace:
         self._compiled: CompiledPPS | None = None
         self._compiled_touch: CompiledTouch | None = None
         self._frame_rows: np.ndarray | None = None  # last read-only link_rows checked
+        self._taxel_index = {name: i for i, name in enumerate(self.layout.names)}
+        self._keep_params: dict[Side | None, np.ndarray] = {}
+        self._no_pressures = np.zeros((2, 0))
+        self._no_pressures.setflags(write=False)
         if backend == "numba":
             try:
                 from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
@@ -195,6 +199,11 @@ class PeripersonalSpace:
                 ) from exc
             self._compiled = CompiledPPS(self.rf, self.layout, self.threshold)
             self._compiled_touch = CompiledTouch(self.layout, self._neighbours, MIN_NORMAL_SUM)
+            links = len(self.layout.links)  # first call of the packed entry, at start-up
+            frames = np.zeros((links, 3)), np.tile(np.eye(3).ravel(), (links, 1))
+            self._compiled.evaluate_points(
+                *frames, np.arange(links, dtype=np.int64), (), np.zeros((0, 20)),
+                np.array([[0.0], [1.0]]), self._compiled_touch.graph, self._keep(None))
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -344,16 +353,7 @@ class PeripersonalSpace:
             LinkPoseError: a skin link's frame is not finite or not a rotation.
             PPSValueError: ``link_rows`` does not give one row per skin link.
         """
-        rows_idx = link_rows
-        if rows_idx is not self._frame_rows:  # a control loop passes the same array
-            rows_idx = np.asarray(link_rows)
-            if rows_idx.shape != (len(self.layout.links),) or rows_idx.dtype != np.int64:
-                raise PPSValueError(
-                    f"link_rows must be an int64 array with one row per skin link "
-                    f"{list(self.layout.links)}, got {rows_idx.dtype} of shape "
-                    f"{rows_idx.shape}")
-            if not rows_idx.flags.writeable:
-                self._frame_rows = rows_idx  # read-only: cannot change once checked
+        rows_idx = self._checked_link_rows(link_rows)
         if self._compiled is not None:
             return self._compiled.evaluate_frames(xpos, xmat, rows_idx, stimuli,
                                                   _stimulus_rows(stimuli))
@@ -364,6 +364,106 @@ class PeripersonalSpace:
         T[:, 3, 3] = 1.0
         state = self.evaluate(dict(zip(self.layout.links, T, strict=True)), stimuli)
         return state.skin, state.points
+
+    def evaluate_frames_points(self, xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                               stimuli: Sequence[Stimulus],
+                               pressures: Mapping[str, float] | None = None,
+                               side: Side | None = None) -> tuple[SkinState, PPSPoints]:
+        """:meth:`evaluate_frames` and :meth:`tactile_points_skin` of one period in one
+        call, the points packed (a control loop's entry: no Python object per point).
+
+        With the numba backend, posing, every taxel × stimulus pair, Eq. 3.3, the
+        pressure vector and the super-contacts run in one compiled call; the points come
+        back as :class:`PPSPoints`, whose rows the controller's limit reads directly.
+        The points are those of ``evaluate_frames`` (visual, by body part) followed by
+        those of ``tactile_points_skin`` on the same skin, of ``side``'s arm only when a
+        side is given (tested equal to 1e-12, and the same errors).
+
+        Args:
+            xpos: (B, 3) link positions in the root frame [m] (``MjData.xpos``).
+            xmat: (B, 9) row-major link rotations (``MjData.xmat``).
+            link_rows: (L,) int64 row of each of ``layout.links``.
+            stimuli: what the robot sees.
+            pressures: taxel name -> pressure in units of ``touch_full_scale`` (absent
+                taxels read 0); None or empty: no touch.
+            side: keep only this arm's points (``"right"`` / ``"left"``); None: both.
+
+        Returns:
+            ``(skin, points)``.
+
+        Raises:
+            LinkPoseError: a skin link's frame is not finite or not a rotation.
+            PPSValueError: ``link_rows`` does not give one row per skin link, a bad side,
+                or a NaN / negative pressure.
+            TaxelNameError: a pressure names an unknown taxel.
+        """
+        keep = self._keep_params.get(side)
+        if keep is None:
+            keep = self._keep(side)
+        rows_idx = self._checked_link_rows(link_rows)
+        if self._compiled is not None and self._compiled_touch is not None:
+            if pressures:
+                try:
+                    idx = [self._taxel_index[name] for name in pressures]
+                    packed = np.array((idx, list(pressures.values())), dtype=float)
+                except (KeyError, TypeError, ValueError):
+                    packed = None
+            else:
+                packed = self._no_pressures
+            if packed is not None:
+                result = self._compiled.evaluate_points(
+                    xpos, xmat, rows_idx, stimuli, _stimulus_rows(stimuli), packed,
+                    self._compiled_touch.graph, keep)
+                if result is not None:
+                    return result
+            # a bad pressure: the reference raises its error on the posed skin
+            skin, _ = self.evaluate_frames(xpos, xmat, rows_idx, stimuli)
+            pressure_vector(skin, pressures or {}, self.touch_full_scale)
+            raise AssertionError(  # pragma: no cover - the reference raised
+                "the compiled pressure check and pressure_vector disagree")
+        skin, visual = self.evaluate_frames(xpos, xmat, rows_idx, stimuli)
+        points = list(visual)
+        if pressures:
+            points += self.tactile_points_skin(skin, pressures)
+        if side is not None:
+            points = [p for p in points if p.side == side]
+        return skin, self._pack(points)
+
+    def _keep(self, side: Side | None) -> np.ndarray:
+        """The compiled call's params for ``side`` (cached): touch constants and a keep
+        flag per body part."""
+        if side not in (None, "right", "left"):
+            raise PPSValueError(f"side = {side!r} must be 'right', 'left' or None (both arms)")
+        flags = [1.0 if side is None or s == side else 0.0 for s, _ in self.layout.parts]
+        params = np.array([self.touch_full_scale, self.touch_threshold, MIN_NORMAL_SUM,
+                           *flags])
+        params.setflags(write=False)
+        self._keep_params[side] = params
+        return params
+
+    def _pack(self, points: Sequence[PPSPoint]) -> PPSPoints:
+        """:class:`PPSPoints` of ``points`` (of this layout's body parts)."""
+        parts = self.layout.parts
+        rows = np.array([[*p.p_root, *p.n_root, p.activation, 1.0 if p.tactile else 0.0,
+                          parts.index((p.side, p.part))] for p in points],
+                        dtype=float).reshape(len(points), POINT_ROW_WIDTH)
+        rows.setflags(write=False)
+        return PPSPoints(rows, parts, self.layout.part_links)
+
+    def _checked_link_rows(self, link_rows: np.ndarray) -> np.ndarray:
+        """``link_rows`` checked (one int64 row per skin link); a read-only array is
+        checked once and trusted afterwards (a control loop passes the same array)."""
+        if link_rows is self._frame_rows:
+            return link_rows
+        rows_idx = np.asarray(link_rows)
+        if rows_idx.shape != (len(self.layout.links),) or rows_idx.dtype != np.int64:
+            raise PPSValueError(
+                f"link_rows must be an int64 array with one row per skin link "
+                f"{list(self.layout.links)}, got {rows_idx.dtype} of shape "
+                f"{rows_idx.shape}")
+        if not rows_idx.flags.writeable:
+            self._frame_rows = rows_idx  # read-only: cannot change once checked
+        return rows_idx
 
     def evaluate_skin(self, skin: SkinState, stimuli: Sequence[Stimulus]) -> PPSState:
         """:meth:`evaluate` for an already posed skin."""

@@ -9,14 +9,16 @@ come in the same form with ``tactile=True`` (their gain is larger, Eq. 4.4).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
 from pps_bt.pps.errors import PPSError
 from pps_bt.robot import BodyPart, Side
 
-__all__ = ["PPSPoint", "PPSPointError"]
+__all__ = ["POINT_ROW_WIDTH", "PPSPoint", "PPSPointError", "PPSPoints"]
 
 _UNIT_TOL = 1e-6
 
@@ -103,3 +105,95 @@ def trusted_point(side: Side, part: BodyPart, link: str, p_root: np.ndarray, n_r
     point.__dict__.update(side=side, part=part, link=link, p_root=p_root, n_root=n_root,
                           activation=activation, tactile=tactile)
     return point
+
+
+POINT_ROW_WIDTH = 9
+"""Columns of a packed point row: ``p_root (3), n_root (3), activation, tactile (0/1),
+body-part index`` (see :class:`PPSPoints`)."""
+
+
+class PPSPoints(Sequence[PPSPoint]):
+    """Points of one PPS evaluation, packed in one array (a read-only sequence of
+    :class:`PPSPoint`).
+
+    What :meth:`PeripersonalSpace.evaluate_frames_points` returns: the visual points and
+    the tactile super-contacts of one evaluation as rows of one float array, so a control
+    loop can hand them on without a Python object per point (the controller's
+    :class:`~pps_bt.control.pps_limit.PPSLimit` reads :attr:`avoidance_rows` and
+    :attr:`avoidance_links`). Indexing or iterating gives the :class:`PPSPoint` values
+    (built on first use, then kept); they compare equal to the points
+    :meth:`PeripersonalSpace.evaluate_frames` and
+    :meth:`PeripersonalSpace.tactile_points_skin` give.
+
+    Args:
+        rows: (k, 9) read-only float64 rows ``[p_root (3) [m], n_root (3), activation,
+            tactile (0/1), body-part index]``, root frame, values the PPS computed itself
+            (finite, unit normals, activation in (0, 1]); not checked here.
+        parts: the body parts ``(side, part)`` the last column indexes
+            (:attr:`SkinLayout.parts`).
+        part_links: the link of each body part (:attr:`SkinLayout.part_links`).
+    """
+
+    __slots__ = ("_rows", "_parts", "_part_links", "_points")
+
+    def __init__(self, rows: np.ndarray, parts: tuple[tuple[Side, BodyPart], ...],
+                 part_links: tuple[str, ...]) -> None:
+        self._rows = rows
+        self._parts = parts
+        self._part_links = part_links
+        self._points: tuple[PPSPoint, ...] | None = None
+
+    @property
+    def avoidance_rows(self) -> np.ndarray:
+        """(k, 9) the packed rows (see the class docstring); the last column indexes
+        :attr:`avoidance_links`."""
+        return self._rows
+
+    @property
+    def avoidance_links(self) -> tuple[str, ...]:
+        """The link of each body part: row ``i`` lies on ``avoidance_links[rows[i, 8]]``."""
+        return self._part_links
+
+    def as_tuple(self) -> tuple[PPSPoint, ...]:
+        """The points as :class:`PPSPoint` values (built once)."""
+        points = self._points
+        if points is None:
+            rows, out = self._rows, []
+            values = rows.tolist()
+            for i, r in enumerate(values):
+                k = int(r[8])
+                side, part = self._parts[k]
+                out.append(trusted_point(side, part, self._part_links[k], rows[i, 0:3],
+                                         rows[i, 3:6], r[6], r[7] != 0.0))
+            points = self._points = tuple(out)
+        return points
+
+    def __len__(self) -> int:
+        return int(self._rows.shape[0])
+
+    def __bool__(self) -> bool:
+        return bool(self._rows.shape[0] > 0)
+
+    @overload
+    def __getitem__(self, index: int) -> PPSPoint: ...
+    @overload
+    def __getitem__(self, index: slice) -> tuple[PPSPoint, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> PPSPoint | tuple[PPSPoint, ...]:
+        return self.as_tuple()[index]
+
+    def __iter__(self) -> Iterator[PPSPoint]:
+        return iter(self.as_tuple())
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, PPSPoints):
+            return self.as_tuple() == other.as_tuple()
+        if isinstance(other, tuple | list):
+            return self.as_tuple() == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.as_tuple())
+
+    def __repr__(self) -> str:
+        return f"PPSPoints({list(self.as_tuple())!r})"

@@ -1,0 +1,312 @@
+"""The packed entries of the control step pinned to the plain ones they stand for.
+
+* :meth:`PeripersonalSpace.evaluate_frames_points` vs :meth:`evaluate_frames` +
+  :meth:`tactile_points_skin` + a side filter (58 and 68 taxels, both backends): the same
+  skin, the same points (1e-12), the same errors.
+* :class:`PPSPoints`: a read-only sequence of the same :class:`PPSPoint` values.
+* :meth:`PPSLimit.set_point_rows`, :meth:`PPSLimit.set_points_fast` on packed points and
+  :meth:`PPSLimit.set_points_and_bounds` vs :meth:`PPSLimit.set_points` +
+  :meth:`PPSLimit.bounds`: the same state (points, packed rows, masks) and bounds, bit for
+  bit, and the same errors for bad input.
+* The controller's step on packed points vs on the same points as a tuple.
+
+All on seeded random inputs.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+import pytest
+from control_cases import HOME, random_arm_state
+
+from pps_bt.control import ControllerConfig, ReactiveController, StaticTarget
+from pps_bt.control.errors import ControllerConfigError, UnknownFrameError
+from pps_bt.pps import (
+    LinkPoseError,
+    PeripersonalSpace,
+    PPSPoint,
+    PPSValueError,
+    SkinLayout,
+    Stimulus,
+    TaxelNameError,
+)
+from pps_bt.pps.pps_point import POINT_ROW_WIDTH, PPSPoints
+
+
+@pytest.fixture(scope="module")
+def ctrl() -> ReactiveController:
+    c = ReactiveController(ControllerConfig(with_torso=True))
+    c.reset(HOME)
+    return c
+
+
+@pytest.fixture(scope="module", params=[False, True], ids=["58taxels", "68taxels"])
+def spaces(request) -> tuple[PeripersonalSpace, PeripersonalSpace]:
+    layout = SkinLayout.default(fingertips=request.param)
+    return (PeripersonalSpace(layout=layout),
+            PeripersonalSpace(layout=layout, backend="numpy"))
+
+
+def link_rows(c: ReactiveController, pps: PeripersonalSpace) -> np.ndarray:
+    rows = np.array([c.model.body(n).id for n in pps.layout.links], dtype=np.int64)
+    rows.setflags(write=False)
+    return rows
+
+
+def random_scene(c: ReactiveController, pps: PeripersonalSpace, rng: np.random.Generator
+                 ) -> tuple[list[Stimulus], dict[str, float]]:
+    """Stimuli near the right hand and forearm (one sometimes moving), pressures on a few
+    taxels of both arms (some past full scale, some zero)."""
+    hand, mp = c.hand_position(), c.point_position("mp")
+    stimuli = [Stimulus("hand", hand + rng.normal(0, 0.05, 3), 0.035, 0.0, False),
+               Stimulus("head", mp + rng.normal(0, 0.08, 3), 0.1, float(rng.uniform(-1, 1)),
+                        False, v_root=rng.normal(0, 0.3, 3) if rng.random() < 0.3 else None)]
+    names = pps.layout.names
+    chosen = rng.choice(len(names), size=int(rng.integers(0, 12)), replace=False)
+    pressures = {names[i]: float(rng.choice([0.0, rng.uniform(0, 1.5)])) for i in chosen}
+    return stimuli, pressures
+
+
+def assert_same_points(a, b, atol: float = 0.0) -> None:
+    assert len(a) == len(b)
+    for p, r in zip(a, b, strict=True):
+        assert (p.side, p.part, p.link, p.tactile) == (r.side, r.part, r.link, r.tactile)
+        np.testing.assert_allclose(p.p_root, r.p_root, rtol=0, atol=atol)
+        np.testing.assert_allclose(p.n_root, r.n_root, rtol=0, atol=atol)
+        assert abs(p.activation - r.activation) <= atol
+
+
+def test_point_row_width_is_the_kernels():
+    from pps_bt.pps import kernel
+
+    assert kernel._POINT_WIDTH == POINT_ROW_WIDTH == 9
+
+
+def test_evaluate_frames_points_equals_evaluate_frames_and_touch(ctrl, spaces):
+    fast, numpy_pps = spaces
+    rng = np.random.default_rng(51)
+    rows = link_rows(ctrl, fast)
+    seen = {"visual": 0, "tactile": 0, "left": 0}
+    for trial in range(60):
+        data = ctrl.kinematics(random_arm_state(ctrl, rng, 0.4))
+        stimuli, pressures = random_scene(ctrl, fast, rng)
+        side = (None, "right", "left")[trial % 3]
+        skin, visual = fast.evaluate_frames(data.xpos, data.xmat, rows, stimuli)
+        expected = list(visual) + list(fast.tactile_points_skin(skin, pressures))
+        if side is not None:
+            expected = [p for p in expected if p.side == side]
+        got_skin, got = fast.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli,
+                                                    pressures, side)
+        assert isinstance(got, PPSPoints)
+        np.testing.assert_array_equal(got_skin.features, skin.features)
+        assert_same_points(got, expected)  # the same kernels: bit for bit
+        assert got == tuple(expected)
+        ref_skin, ref = numpy_pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli,
+                                                         pressures, side)
+        np.testing.assert_allclose(ref_skin.features, skin.features, rtol=0, atol=1e-12)
+        assert_same_points(got, ref, atol=1e-12)
+        for p in got:
+            seen["tactile" if p.tactile else "visual"] += 1
+            seen["left"] += p.side == "left"
+    assert min(seen.values()) > 5
+
+
+def test_evaluate_frames_points_raises_as_the_plain_entries(ctrl, spaces):
+    for pps in spaces:
+        rows = link_rows(ctrl, pps)
+        data = ctrl.kinematics(HOME)
+        stimuli = [Stimulus("hand", ctrl.hand_position() + [0, 0, 0.05], 0.03, 0.0, False)]
+        skin, _ = pps.evaluate_frames(data.xpos, data.xmat, rows, stimuli)
+        name = pps.layout.names[3]
+        for bad in ({name: float("nan")}, {name: -0.1}, {name: float("inf")},
+                    {name: None}, {name: "much"}, {"r_palm_99": 0.5},
+                    {name: -1.0, "r_palm_99": 0.5}, {"r_palm_99": 0.5, name: -1.0}):
+            with pytest.raises((PPSValueError, TaxelNameError)) as plain:
+                pps.tactile_points_skin(skin, bad)
+            with pytest.raises(type(plain.value)) as packed:
+                pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, bad)
+            assert str(packed.value) == str(plain.value)
+        with pytest.raises(PPSValueError, match="side"):
+            pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, None, "up")
+        with pytest.raises(PPSValueError, match="one row per skin link"):
+            pps.evaluate_frames_points(data.xpos, data.xmat, rows[:-1].copy(), stimuli)
+        xmat = data.xmat.copy()
+        xmat[rows[1], 0] = 2.0  # not a rotation
+        with pytest.raises(LinkPoseError, match=pps.layout.links[1]):
+            pps.evaluate_frames_points(data.xpos, xmat, rows, stimuli, {name: 0.5})
+        xpos = data.xpos.copy()
+        xpos[rows[0], 2] = np.nan
+        with pytest.raises(LinkPoseError, match=pps.layout.links[0]):
+            pps.evaluate_frames_points(xpos, data.xmat, rows, stimuli)
+
+
+def test_pps_points_is_a_read_only_sequence_of_points(ctrl, spaces):
+    pps = spaces[0]
+    data = ctrl.kinematics(HOME)
+    rows = link_rows(ctrl, pps)
+    R = data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3)
+    stimuli = [Stimulus("hand", ctrl.hand_position() + 0.12 * R[:, 2], 0.035, 0.0, False)]
+    pressures = {pps.layout.names[0]: 0.4, pps.layout.names[-1]: 0.7}
+    _, points = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, pressures)
+    assert len(points) >= 3 and bool(points)
+    assert {p.tactile for p in points} == {False, True}
+    as_tuple = tuple(points)
+    assert all(isinstance(p, PPSPoint) for p in as_tuple)
+    assert points[0] is as_tuple[0] and points[-1] is as_tuple[-1]  # built once
+    assert points[1:] == as_tuple[1:] and list(points) == list(as_tuple)
+    assert points == as_tuple and points == list(as_tuple) and as_tuple == points
+    assert hash(points) == hash(as_tuple) and "PPSPoints" in repr(points)
+    assert points.avoidance_rows.shape == (len(points), POINT_ROW_WIDTH)
+    assert not points.avoidance_rows.flags.writeable
+    assert not points[0].p_root.flags.writeable
+    for p, row in zip(points, points.avoidance_rows, strict=True):
+        np.testing.assert_array_equal(row[:6], np.concatenate([p.p_root, p.n_root]))
+        assert (row[6], bool(row[7])) == (p.activation, p.tactile)
+        assert points.avoidance_links[int(row[8])] == p.link
+        assert pps.layout.parts[int(row[8])] == (p.side, p.part)
+    _, none = pps.evaluate_frames_points(data.xpos, data.xmat, rows, [])
+    assert len(none) == 0 and not none and none == ()
+
+
+def random_rows(c: ReactiveController, rng: np.random.Generator, k: int,
+                links: tuple[str, ...]) -> np.ndarray:
+    """Rows near the arm on the given links; some with activation 0, a few negative."""
+    rows = np.zeros((k, 9))
+    anchors = {"r_hand": "hand", "r_forearm": "mp", "r_elbow_1": "elbow"}
+    for i in range(k):
+        li = int(rng.integers(len(links)))
+        n = rng.normal(size=3)
+        rows[i, 0:3] = c.point_position(anchors.get(links[li], "hand")) + rng.normal(0, 0.03, 3)
+        rows[i, 3:6] = n / np.linalg.norm(n)
+        rows[i, 6] = float(rng.choice([0.0, -0.5, rng.uniform(0, 1), 1.0], p=[.1, .05, .8, .05]))
+        rows[i, 7] = float(rng.integers(2))
+        rows[i, 8] = li
+    rows.setflags(write=False)
+    return rows
+
+
+@pytest.mark.parametrize("rule", ["published", "normalised"])
+def test_packed_limit_entries_leave_the_limit_as_set_points(rule):
+    c = ReactiveController(ControllerConfig(avoidance_rule=rule, with_torso=rule == "published"))
+    c.reset(HOME)
+    lim = c.pps_limit
+    rng = np.random.default_rng(52)
+    links = ("r_hand", "r_forearm", "r_elbow_1", "l_hand")  # a left link: distal to nothing
+    shaped = 0
+    for _ in range(80):
+        data = c.kinematics(random_arm_state(c, rng, 0.4))
+        rows = random_rows(c, rng, int(rng.integers(0, 12)), links)
+        from pps_bt.control.pps_limit import _row_points
+
+        objects = _row_points(rows, links)
+        lim.set_points(objects)
+        expected = (lim.points, lim._packed, lim._active, lim._prox, lim._P, lim._N,
+                    lim._scale, lim._body_ids, lim.bounds(data))
+        entries = (partial(lim.set_point_rows, rows, links),
+                   partial(lim.set_point_rows, rows, list(links), list(objects)),
+                   partial(lim.set_points_and_bounds, _Packed(rows, links, objects), data),
+                   partial(lim.set_points_fast, _Packed(rows, links, objects)))
+        for entry in entries:
+            lim.set_points(())
+            returned = entry()
+            assert lim.points == expected[0]
+            if returned is None:
+                assert lim.last_bounds is lim._nominal
+            if not lim.points:
+                assert returned is None or returned is lim._nominal
+                continue
+            for got, want in zip((lim._packed, lim._active, lim._prox, lim._P, lim._N,
+                                  lim._scale), expected[1:7], strict=True):
+                np.testing.assert_array_equal(got, want)
+                assert got.dtype == want.dtype
+            assert lim._body_ids == expected[7]
+            assert not lim._packed.flags.writeable and not lim._active.flags.writeable
+            b = returned if returned is not None else lim.bounds(data)
+            assert lim.last_bounds is b
+            for name in ("lower", "upper", "active"):
+                np.testing.assert_array_equal(getattr(b, name), getattr(expected[8], name))
+                assert not getattr(b, name).flags.writeable
+        shaped += bool(lim.points)
+    assert shaped > 50
+
+
+class _Packed(tuple):
+    """Points with packed rows (as ``PPSPoints`` offers them), for the limit's tests."""
+
+    def __new__(cls, rows, links, objects):
+        self = super().__new__(cls, objects)
+        self.avoidance_rows, self.avoidance_links = rows, links
+        return self
+
+
+def test_packed_limit_entries_raise_as_set_points():
+    c = ReactiveController(ControllerConfig())
+    c.reset(HOME)
+    lim = c.pps_limit
+    rng = np.random.default_rng(53)
+    links = ("r_hand", "r_forearm", "r_upper_leg_nope")
+    data = c.kinematics(HOME)
+    from pps_bt.control.pps_limit import _row_points
+
+    good = random_rows(c, rng, 1, links[:2]).copy()
+    good[0, 6] = 0.5
+    cases = [((6, np.nan), "NaN"), ((6, 1.5), "not in"), ((8, 2.0), "r_upper_leg_nope"),
+             ((0, np.inf), "not finite"), ((4, np.nan), "not finite")]
+    for (col, value), message in cases:
+        rows = np.vstack([good, good])
+        rows[1, col] = value
+        rows.setflags(write=False)
+        objects = _row_points(rows, links)
+        with pytest.raises((ControllerConfigError, UnknownFrameError), match=message) as plain:
+            lim.set_points(objects)
+        for entry in (partial(lim.set_point_rows, rows, links),
+                      partial(lim.set_point_rows, rows, links, objects),
+                      partial(lim.set_points_fast, _Packed(rows, links, objects)),
+                      partial(lim.set_points_and_bounds, _Packed(rows, links, objects), data)):
+            with pytest.raises(type(plain.value)) as packed:
+                entry()
+            assert str(packed.value) == str(plain.value)
+    # an unknown link with a = 0 does not count, as in set_points
+    rows = np.vstack([good, good])
+    rows[1, 8], rows[1, 6] = 2.0, 0.0
+    lim.set_point_rows(rows, links)
+    assert len(lim.points) == 1
+    with pytest.raises(ControllerConfigError, match=r"\(k, 9\)"):
+        lim.set_point_rows(np.zeros((2, 8)), links)
+    with pytest.raises(UnknownFrameError, match="link index 7"):
+        lim.set_point_rows(np.array([[0, 0, 0, 0, 0, 1, 0.5, 0, 7]], dtype=float), links[:1])
+    lim.set_point_rows(good.tolist(), links)  # any array-like of (k, 9) floats
+    assert len(lim.points) == 1
+
+
+def test_the_controller_steps_the_same_on_packed_points(ctrl):
+    pps = PeripersonalSpace(layout=SkinLayout.default(fingertips=True))
+    other = ReactiveController(ControllerConfig(with_torso=True))
+    rng = np.random.default_rng(54)
+    rows = link_rows(ctrl, pps)
+    for c in (ctrl, other):
+        c.reset(HOME)
+    q = dict(HOME)
+    goal = ctrl.hand_position() + np.array([0.02, -0.03, 0.03])
+    active = 0
+    try:
+        for _ in range(40):
+            data = ctrl.kinematics(q)
+            stimuli, pressures = random_scene(ctrl, pps, rng)
+            _, packed = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli,
+                                                   pressures, "right")
+            sample = StaticTarget(goal).sample(0.0)
+            a = ctrl.step(q, sample, packed)
+            b = other.step(q, sample, tuple(packed))
+            for name in ("q_ref", "qdot", "qdot_solution", "lower", "upper"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+            assert (a.status, a.active_points) == (b.status, b.active_points)
+            assert ctrl.pps_limit.points == other.pps_limit.points
+            q.update(a.position_targets())
+            active += a.active_points
+    finally:
+        for c in (ctrl, other):
+            c.reset(HOME)
+    assert active > 20

@@ -128,6 +128,10 @@ def test_evaluate_frames_points_raises_as_the_plain_entries(ctrl, spaces):
             with pytest.raises(type(plain.value)) as packed:
                 pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, bad)
             assert str(packed.value) == str(plain.value)
+        for odd in ({name: "0.5"}, {name: True}, {name: np.float32(0.25)}):  # float() reads them
+            _, packed_points = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, odd)
+            assert_same_points([p for p in packed_points if p.tactile],
+                               pps.tactile_points_skin(skin, odd), atol=1e-12)
         with pytest.raises(PPSValueError, match="side"):
             pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, None, "up")
         with pytest.raises(PPSValueError, match="one row per skin link"):

@@ -305,19 +305,10 @@ class ReactiveController:
         self._xanchor = self.configuration.data.xanchor  # views fetched once
         self._site_xmat = self.configuration.data.site_xmat
         self._no_reference = np.zeros(0)
-        # the limit's compiled twin of set_points where it has one (same state, tested)
-        self._set_points = getattr(self.pps_limit, "set_points_fast", self.pps_limit.set_points)
-        self._fast = (FastProblemBuilder(self.configuration, self.hand_task, self.posture_task,
-                                         self.position_limit, self.dofs, self.joint_names,
-                                         cfg.dt, cfg.damping)
-                      if cfg.fast_step and supports(self.model, self.dofs) else None)
-        self._box_solver = (BoxQPSolver(len(self.dofs))
-                            if cfg.fast_step and cfg.solver == "daqp" else None)
         self._q_keys: tuple[str, ...] | None = None  # _full_q's index of the last names
+        self._q_missing: list[str] = list(self.joint_names)  # controlled joints not named
         self._q_adr = np.zeros(0, dtype=int)
         self._q_get: Callable[[Mapping[str, float]], Any] | None = None
-        self._q = self.model.qpos0.copy()
-        self._held = self._q.copy()
         self._q = self.model.qpos0.copy()
         self._held = self._q.copy()
         self.configuration.update(self._q)
@@ -333,19 +324,28 @@ class ReactiveController:
                 known = [name for name in keys if name in self._all_joints]
                 self._q_adr = np.array([self._all_joints[name] for name in known], dtype=int)
                 self._q_get = operator.itemgetter(*known) if known else None
+                self._q_missing = [n for n in self.joint_names if n not in keys]
                 self._q_keys = keys
-            full = self._q.copy()
+            full = self._q.copy()  # finite: every configuration kept was checked
+            values = None
             if self._q_get is not None:
-                full[self._q_adr] = self._q_get(q)
+                values = self._q_get(q)
+                full[self._q_adr] = values
+            missing = self._q_missing
         else:
             full = held.copy()
             for name, adr in zip(self.joint_names, self._qpos, strict=True):
                 if name in q:
                     full[adr] = float(q[name])
-        missing = [n for n in self.joint_names if n not in q]
+            missing = [n for n in self.joint_names if n not in q]
+            values = None
         if missing:
             raise TargetError(f"joint positions lack the controlled joints {missing}")
-        if not math.isfinite(float(full.sum())):  # one reduction; the names only on error
+        try:  # the new values only (a sum of Python floats), else one reduction
+            finite = math.isfinite(sum(values))  # type: ignore[arg-type]
+        except TypeError:
+            finite = math.isfinite(float(full.sum()))
+        if not finite:  # the names only on error
             bad = [n for n, a in self._all_joints.items() if not np.isfinite(full[a])]
             raise TargetError(f"joint positions are not finite for {bad}")
         return full
@@ -564,8 +564,7 @@ class ReactiveController:
             self.configuration.update(full)
         # _set_target without bands: reach check, orientation cost, hand target
         p = target.p_root_hand
-        d = p - self._xanchor[self._reach_origin_id]
-        if math.sqrt(float(d @ d)) > self.reach_m:
+        if math.dist(p.tolist(), self._xanchor[self._reach_origin_id].tolist()) > self.reach_m:
             self.check_target(target)  # raises with the message
         R = target.R_root_hand
         orientation_cost = 0.0 if R is None else self.config.orientation_cost

@@ -18,6 +18,7 @@ arithmetic. The two agree to rounding (tested to 1e-12).
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -403,9 +404,11 @@ class PeripersonalSpace:
         rows_idx = self._checked_link_rows(link_rows)
         if self._compiled is not None and self._compiled_touch is not None:
             if pressures:
-                try:
-                    idx = [self._taxel_index[name] for name in pressures]
-                    packed = np.array((idx, list(pressures.values())), dtype=float)
+                m = len(pressures)
+                try:  # [taxel indices, pressures]: a bad name or value raises here
+                    packed = np.fromiter(itertools.chain(
+                        map(self._taxel_index.__getitem__, pressures), pressures.values()),
+                        float, 2 * m).reshape(2, m)
                 except (KeyError, TypeError, ValueError):
                     packed = None
             else:
@@ -416,11 +419,8 @@ class PeripersonalSpace:
                     self._compiled_touch.graph, keep)
                 if result is not None:
                     return result
-            # a bad pressure: the reference raises its error on the posed skin
-            skin, _ = self.evaluate_frames(xpos, xmat, rows_idx, stimuli)
-            pressure_vector(skin, pressures or {}, self.touch_full_scale)
-            raise AssertionError(  # pragma: no cover - the reference raised
-                "the compiled pressure check and pressure_vector disagree")
+            # pressures the compiled call does not take (a bad name or value, or one only
+            # float() reads): the plain entries, which raise their errors
         skin, visual = self.evaluate_frames(xpos, xmat, rows_idx, stimuli)
         points = list(visual)
         if pressures:

@@ -302,3 +302,19 @@ def test_a_push_stops_at_the_joint_range_when_ranges_are_given(planar):
     mujoco.mj_comPos(model, data)
     with pytest.raises(ControllerConfigError, match="range_gain"):
         PPSLimit(model, ["j1", "j2"], 1.0, range_gain=0.95)
+
+
+def test_normalised_rule_below_the_trigger_caps_the_approach_by_hand(planar):
+    model, cfg = planar
+    lim = normalised_limit(model)
+    lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.1)])
+    # drive (0.1 - 0.2) / 0.8 = -0.125: s = [1.5, 0.5] * 0.5 * 0.125 / 2.5 = [0.0375, 0.0125]
+    s = lim.repulsion(cfg.data, lim.points[0])
+    np.testing.assert_allclose(s, [0.0375, 0.0125], atol=1e-12)
+    for b in (lim.bounds(cfg.data), lim.reference_bounds(cfg.data)):
+        # both joints move the point toward the stimulus when turning up: their upper
+        # bounds cap that, the way back stays free
+        np.testing.assert_allclose(b.upper, [0.0375, 0.0125], atol=1e-12)
+        np.testing.assert_allclose(b.lower, [-1.0, -1.0])
+    # the fastest approach the caps allow, along n: V_C K 0.125 = 0.0625 m/s
+    assert np.array([1.5, 0.5]) @ lim.bounds(cfg.data).upper == pytest.approx(0.0625)

@@ -464,7 +464,7 @@ def _pack_points_loop(rows: np.ndarray, prox: np.ndarray, params: np.ndarray) ->
         tactile = rows[i, 7] != 0.0
         drive = rows[i, 6]
         if normalised != 0.0 and not tactile:
-            drive = max(drive - a0, 0.0) / (1.0 - a0)
+            drive = (drive - a0) / (1.0 - a0)  # < 0 below a0: an approach cap
         out[i, 6] = (-v_c * (k_tac if tactile else k_vis)) * drive
         out[i, 7] = floor
         for j in range(n):
@@ -539,7 +539,7 @@ def _pack_rows_into(rows: np.ndarray, links: np.ndarray, params: np.ndarray,
         tactile = rows[i, 7] != 0.0
         drive = a
         if normalised != 0.0 and not tactile:
-            drive = max(drive - a0, 0.0) / (1.0 - a0)
+            drive = (drive - a0) / (1.0 - a0)  # < 0: an approach cap (as set_points)
         out[r, 6] = (-v_c * (k_tac if tactile else k_vis)) * drive
         out[r, 7] = floor
         for j in range(n):

@@ -48,7 +48,15 @@ lever arm,
 the least-norm joint velocity that moves :math:`P_C` away along :math:`n_C` at
 :math:`V_C K a` [m/s] (then :math:`V_C` is a Cartesian speed and the units agree);
 :math:`\\ell` (5 cm) only keeps a point the arm can barely move from asking for infinite
-speed. Both rules then clip and combine the bounds in the same way.
+speed. For visual points it replaces :math:`a` by :math:`(a - a_0)/(1 - a_0)` with
+:math:`a_0 = 0.2`: zero at the thesis' trigger and negative below it, where
+:math:`s` becomes a cap on the approach instead of a push (see ``activation_floor``).
+
+Which side of a joint's range a point bounds is the side on which the joint moves the
+point toward the stimulus (lever :math:`(J_C^\\top n_C)_j > 0`: the upper bound becomes
+:math:`\\max(V_L, s_j)`; otherwise the lower bound becomes :math:`\\min(V_U, s_j)`).
+For a push (:math:`s_j` opposite to the lever) that is the rule above; for an approach cap
+it limits the joint's speed toward the stimulus to :math:`|s_j|`.
 """
 
 from __future__ import annotations
@@ -199,18 +207,19 @@ def _bounds_loop(points: np.ndarray, joints: np.ndarray, xaxis: np.ndarray,
             scale[i] /= max(norm2, points[i, 7])
     out = np.empty((2, n))
     for j in range(n):
-        hi, lo = -np.inf, np.inf
+        v_lower, v_upper = joints[1, j], joints[2, j]
+        lower, upper = v_lower, v_upper
         for i in range(k):
             if points[i, 8 + j] == 0.0:
                 continue
             s = scale[i] * lever[i, j]
             if abs(s) <= ZERO_REPULSION:
                 continue
-            hi = max(hi, s)
-            lo = min(lo, s)
-        v_lower, v_upper = joints[1, j], joints[2, j]
-        lower = min(v_upper, hi) if hi >= 0.0 else v_lower
-        upper = max(v_lower, lo) if lo < 0.0 else v_upper
+            # bound the side on which the joint moves the point toward the stimulus
+            if lever[i, j] > 0.0:
+                upper = min(upper, max(v_lower, s))
+            else:
+                lower = max(lower, min(v_upper, s))
         if lower > upper:  # two points disagree: both meet at the midpoint
             lower = upper = 0.5 * (lower + upper)
         # the joint's range wins over a push: at most what the position limit allows
@@ -261,11 +270,14 @@ class PPSLimit(mink.Limit):
             module docstring).
         lever_floor: :math:`\\ell` [m], the smallest lever arm the normalised rule divides
             by (a point the arm can barely move gets saturated bounds, not infinite ones).
-        activation_floor: :math:`a_0`, the PPS threshold (0.2) from which the normalised
-            rule's retreat speed ramps up for visual points: :math:`V_C K (a - a_0) / (1 -
-            a_0)`, so a point entering the PPS first only forbids approaching and the arm
-            settles at the PPS edge instead of being kicked away and pulled back each
-            period. Tactile points keep :math:`a` (any touch pushes).
+        activation_floor: :math:`a_0` (0.2, the thesis' trigger) of the normalised rule
+            for visual points: the point must recede at :math:`V_C K (a - a_0) / (1 -
+            a_0)` [m/s]; below :math:`a_0` the same line turns negative and caps how fast
+            it may approach (points with :math:`0 < a < a_0` reach the limit when the PPS
+            threshold is set below :math:`a_0`). The law is continuous through
+            :math:`a_0`, so the arm settles at the edge of the PPS instead of being kicked
+            away and pulled back at full speed each period. Tactile points keep
+            :math:`a` (any touch pushes).
         range_gain: with ``dt``, keep every push inside the joint's range: a bound is
             moved no further than ``range_gain * (q_limit - q) / dt`` (mink's
             ConfigurationLimit with the same gain), so a joint the rule pushes against
@@ -401,7 +413,7 @@ class PPSLimit(mink.Limit):
         if self.rule == "normalised":
             visual = ~np.array([p.tactile for p in pts], dtype=bool)
             a0 = self.activation_floor
-            drive[visual] = np.maximum(drive[visual] - a0, 0.0) / (1.0 - a0)
+            drive[visual] = (drive[visual] - a0) / (1.0 - a0)  # < 0: approach cap
         self._scale = (-self.avoidance_speed * np.array(gains)) * drive
         self._body_ids = body_ids
         self._prox = np.array(prox)
@@ -437,20 +449,25 @@ class PPSLimit(mink.Limit):
 
         Needs kinematics (``mj_kinematics`` + ``mj_comPos``) up to date on ``data``.
         """
-        body = self._body_id(point.link)
-        mujoco.mj_jac(self.model, data, self._jac, None,
-                      np.asarray(point.p_root, dtype=float), body)
         gain = self.tactile_gain if point.tactile else self.visual_gain
-        n_C = np.asarray(point.n_root, dtype=float)
-        lever = n_C @ self._jac[:, self.dofs]
+        lever = self._lever(data, point)
         a = float(point.activation)
         if self.rule == "normalised" and not point.tactile:
-            a = max(a - self.activation_floor, 0.0) / (1.0 - self.activation_floor)
+            a = (a - self.activation_floor) / (1.0 - self.activation_floor)
         scale = -self.avoidance_speed * gain * a
         if self.rule == "normalised":
             scale /= max(float(lever @ lever), self._floor)
         s: np.ndarray = lever * scale
         return s
+
+    def _lever(self, data: mujoco.MjData, point: AvoidancePoint) -> np.ndarray:
+        """:math:`J_C^T n_C` of one point [m/rad], shape (n,): how fast each controlled
+        joint moves the point along its normal (toward the stimulus when positive)."""
+        body = self._body_id(point.link)
+        mujoco.mj_jac(self.model, data, self._jac, None,
+                      np.asarray(point.p_root, dtype=float), body)
+        lever: np.ndarray = np.asarray(point.n_root, dtype=float) @ self._jac[:, self.dofs]
+        return lever
 
     def _body_id(self, link: str) -> int:
         bid = self._bodies.get(link)
@@ -487,14 +504,15 @@ class PPSLimit(mink.Limit):
         active = np.zeros(n, dtype=bool)
         for point in self._points:
             s = self.repulsion(data, point)
+            lever = self._lever(data, point)
             for j in np.flatnonzero(self._proximal_mask(point.link)):
                 active[j] = True
                 if abs(s[j]) <= ZERO_REPULSION:
                     continue
-                if s[j] >= 0.0:
-                    lower[j] = max(lower[j], min(self.v_upper[j], s[j]))
-                else:
+                if lever[j] > 0.0:  # moving joint j up brings the point closer
                     upper[j] = min(upper[j], max(self.v_lower[j], s[j]))
+                else:
+                    lower[j] = max(lower[j], min(self.v_upper[j], s[j]))
         crossed = lower > upper
         mid = 0.5 * (lower + upper)
         lower, upper = np.where(crossed, mid, lower), np.where(crossed, mid, upper)

@@ -85,6 +85,23 @@ def test_experiment_names_and_cli():
         run_experiment("nope", "/tmp")
 
 
+def test_experiment_cli_runs_the_published_rule_on_the_thesis_skin(tmp_path, capsys):
+    import json
+
+    from pps_bt.cli import main
+
+    rc = main(["experiment", "tactile-push", "--out", str(tmp_path), "--rule", "published",
+               "--no-fingertips"])
+    assert rc == 0
+    summary = json.loads((tmp_path / "tactile-push-published-58taxels.json").read_text())
+    assert summary["controller"] == {"avoidance_rule": "published"}
+    assert summary["fingertips"] is False
+    assert summary["aggregate"]["tactile_steps_min"] > 0  # the probe was felt
+    assert (tmp_path / "tactile-push-published-58taxels.png").exists()
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed["experiment"] == "tactile-push"
+
+
 def _two_geom_model(extra: str = ""):
     import mujoco
 

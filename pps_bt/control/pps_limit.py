@@ -713,7 +713,7 @@ class PPSLimit(mink.Limit):
                    ) -> VelocityBounds | None:
         """:meth:`set_point_rows`; with ``data`` also :meth:`bounds` in the same compiled
         call (returned, and kept as :attr:`last_bounds`)."""
-        if type(rows) is np.ndarray and rows.shape[0] == 0:  # no point: as set_points(())
+        if type(rows) is np.ndarray and rows.shape == (0, 9):  # no point: as set_points(())
             self._points = ()
             self.last_bounds = self._nominal
             return self._nominal

@@ -16,7 +16,7 @@ from __future__ import annotations
 import mink
 import numpy as np
 import pytest
-from control_cases import HOME, random_arm_state
+from control_cases import HOME, random_arm_state, random_points
 
 from pps_bt.control import (
     ControllerConfig,
@@ -31,7 +31,7 @@ from pps_bt.control import (
 from pps_bt.control.fast_step import _se3_jlog, _se3_log
 from pps_bt.control.pps_limit import PPSLimit
 from pps_bt.control.problem import BoxQPSolver, ControlProblem
-from pps_bt.pps import LinkPoseError, PeripersonalSpace, PPSPoint, PPSValueError, Stimulus
+from pps_bt.pps import LinkPoseError, PeripersonalSpace, PPSValueError, Stimulus
 
 ARRAYS = ("W", "b", "lower", "upper", "P", "q", "G", "h")
 
@@ -53,18 +53,6 @@ def random_rotation(rng: np.random.Generator, angle: float) -> np.ndarray:
     K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
-
-def random_points(c: ReactiveController, rng: np.random.Generator, k: int) -> list[PPSPoint]:
-    links = [("r_hand", "hand", "hand"), ("r_forearm", "forearm", "mp"),
-             ("r_forearm", "forearm", "elbow")]
-    pts = []
-    for _ in range(k):
-        link, part, cp = links[rng.integers(len(links))]
-        n = rng.normal(size=3)
-        pts.append(PPSPoint("right", part, link, c.point_position(cp) + rng.normal(0, 0.03, 3),
-                            n / np.linalg.norm(n), float(rng.uniform(0.0, 1.0)),
-                            bool(rng.integers(2))))
-    return pts
 
 
 def random_target(c: ReactiveController, rng: np.random.Generator, trial: int) -> TargetSample:

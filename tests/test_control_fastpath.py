@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import qpsolvers
-from control_cases import HOME, random_arm_state
+from control_cases import HOME, random_arm_state, random_points
 
 from pps_bt.control import ControllerConfig, ReactiveController, StaticTarget, solve_qp
 from pps_bt.control.pps_limit import ZERO_REPULSION
@@ -27,18 +27,6 @@ def ctrl(request) -> ReactiveController:
     c.reset(HOME)
     return c
 
-
-def random_points(c: ReactiveController, rng: np.random.Generator, k: int) -> list[PPSPoint]:
-    links = [("r_hand", "hand", "hand"), ("r_forearm", "forearm", "mp"),
-             ("r_forearm", "forearm", "elbow")]
-    pts = []
-    for _ in range(k):
-        link, part, cp = links[rng.integers(len(links))]
-        n = rng.normal(size=3)
-        pts.append(PPSPoint("right", part, link, c.point_position(cp) + rng.normal(0, 0.03, 3),
-                            n / np.linalg.norm(n), float(rng.uniform(0.0, 1.0)),
-                            bool(rng.integers(2))))
-    return pts
 
 
 def real_points(c: ReactiveController, pps: PeripersonalSpace, rng: np.random.Generator

@@ -306,7 +306,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "states_per_case": n_states, "seed": seed, "quick": quick, "dt_s": 0.02,
             "qp_solver": "daqp (called directly, preallocated arrays)",
             "baseline_solver": "IPOPT (casadi), tol 1e-9",
-            "max_joint_speed_deg_s": 25.0, "avoidance_speed_deg_s": 50.0,
+            "max_joint_speed_deg_s": 25.0,
+            "avoidance": "ControllerConfig defaults: normalised rule, retreat speed 3 m/s; "
+                         "PPS: 58 taxels, threshold 0.2",
             "step": "FK of skin links + PPS evaluate (+ tactile super-contacts on the skin "
                     "the evaluation posed) + QP build + DAQP solve",
             "paths": (

@@ -336,7 +336,7 @@ class PPSLimit(mink.Limit):
         self.lever_floor = float(lever_floor)
         self._floor = self.lever_floor ** 2 if rule == "normalised" else 0.0
         self.activation_floor = float(activation_floor)
-        self._points: tuple[AvoidancePoint, ...] = ()
+        self._points: Sequence[AvoidancePoint] = ()
         self._nominal = VelocityBounds(self.v_lower, self.v_upper,
                                        np.zeros(len(self.dofs), dtype=bool))
         self.last_bounds = self._nominal
@@ -367,19 +367,15 @@ class PPSLimit(mink.Limit):
         self._joints = joints
         self._active: np.ndarray = np.zeros(len(self.dofs), dtype=bool)
 
-    def set_points(self, points: Iterable[AvoidancePoint]) -> None:
-        """Replace the PPS / tactile points that shape the bounds (those with a > 0 count).
-
-        Raises:
-            UnknownFrameError: a point's link is not a body of the model.
-            ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
-        """
+    def _admit(self, points: Iterable[AvoidancePoint], rows: list[float] | None
+               ) -> tuple[list[AvoidancePoint], list[float], list[int], list[np.ndarray]]:
+        """The points with a > 0, checked in order (NaN or > 1 activation, unknown link),
+        with their activations, body ids and proximal masks; with ``rows``, each kept
+        point's ``[p_root, n_root, a, tactile]`` is appended to it (8 floats)."""
         pts_list: list[AvoidancePoint] = []
         acts: list[float] = []
-        gains: list[float] = []
         body_ids: list[int] = []
         prox: list[np.ndarray] = []
-        tactile_gain, visual_gain = self.tactile_gain, self.visual_gain
         bodies, proximal = self._bodies, self._proximal
         for p in points:
             a = float(p.activation)
@@ -395,9 +391,29 @@ class PPSLimit(mink.Limit):
                 bid = self._body_id(link)  # validates the name, caches the mask
             pts_list.append(p)
             acts.append(a)
-            gains.append(tactile_gain if p.tactile else visual_gain)
             body_ids.append(bid)
             prox.append(proximal[link])
+            if rows is not None:
+                try:
+                    rows += p.p_root.tolist()
+                    rows += p.n_root.tolist()
+                except AttributeError:  # not arrays: the protocol allows any (3,) vector
+                    rows += np.asarray(p.p_root, dtype=float).tolist()
+                    rows += np.asarray(p.n_root, dtype=float).tolist()
+                rows.append(a)
+                rows.append(1.0 if p.tactile else 0.0)
+        return pts_list, acts, body_ids, prox
+
+    def set_points(self, points: Iterable[AvoidancePoint]) -> None:
+        """Replace the PPS / tactile points that shape the bounds (those with a > 0 count).
+
+        Raises:
+            UnknownFrameError: a point's link is not a body of the model.
+            ControllerConfigError: an activation outside [0, 1] or a non-finite vector.
+        """
+        pts_list, acts, body_ids, prox = self._admit(points, None)
+        tactile_gain, visual_gain = self.tactile_gain, self.visual_gain
+        gains = [tactile_gain if p.tactile else visual_gain for p in pts_list]
         pts = tuple(pts_list)
         self.last_bounds = self._nominal
         if not pts:
@@ -430,8 +446,9 @@ class PPSLimit(mink.Limit):
         self._points = pts
 
     @property
-    def points(self) -> tuple[AvoidancePoint, ...]:
-        """The points currently shaping the bounds."""
+    def points(self) -> Sequence[AvoidancePoint]:
+        """The points currently shaping the bounds (a tuple, or the read-only packed
+        ``pps_bt.pps.PPSPoints`` they came in as)."""
         return self._points
 
     def _proximal_mask(self, link: str) -> np.ndarray:
@@ -593,34 +610,8 @@ class PPSLimit(mink.Limit):
             return
         from pps_bt.control.fast_step import pack_points
 
-        pts_list: list[AvoidancePoint] = []
         rows: list[float] = []
-        body_ids: list[int] = []
-        prox: list[np.ndarray] = []
-        bodies, proximal = self._bodies, self._proximal
-        for p in points:
-            a = float(p.activation)
-            if not a > 0.0:
-                if a != a:  # NaN
-                    raise ControllerConfigError(f"PPS point activation on {p.link} is NaN")
-                continue
-            if a > 1.0:
-                raise ControllerConfigError(f"PPS point activation {a} on {p.link} not in [0, 1]")
-            link = p.link
-            bid = bodies.get(link)
-            if bid is None:
-                bid = self._body_id(link)  # validates the name, caches the mask
-            pts_list.append(p)
-            try:
-                rows += p.p_root.tolist()
-                rows += p.n_root.tolist()
-            except AttributeError:  # not arrays: the protocol allows any (3,) vector
-                rows += np.asarray(p.p_root, dtype=float).tolist()
-                rows += np.asarray(p.n_root, dtype=float).tolist()
-            rows.append(a)
-            rows.append(1.0 if p.tactile else 0.0)
-            body_ids.append(bid)
-            prox.append(proximal[link])
+        pts_list, _, body_ids, prox = self._admit(points, rows)
         pts = tuple(pts_list)
         self.last_bounds = self._nominal
         if not pts:
@@ -765,9 +756,8 @@ class PPSLimit(mink.Limit):
         self._prox = flags[:kept]
         self._P, self._N, self._scale = rows[:, 0:3], rows[:, 3:6], packed[:, 6]
         self._body_ids = list(map(body_of.__getitem__, rows[:, 8].tolist()))
-        # a tuple, or the read-only packed sequence the rows came from (len, iteration
-        # and equality as the tuple set_points keeps)
-        self._points = cast("tuple[AvoidancePoint, ...]", points)
+        # a tuple, or the read-only packed sequence the rows came from
+        self._points = cast("Sequence[AvoidancePoint]", points)
         if data is None:
             self.last_bounds = self._nominal
             return None

@@ -34,7 +34,7 @@ from pps_bt.pps.opc_stimuli import (
     stimuli_from_opc,
 )
 from pps_bt.pps.peripersonal_space import PeripersonalSpace, PPSState
-from pps_bt.pps.pps_point import PPSPoint, PPSPointError
+from pps_bt.pps.pps_point import PPSPoint, PPSPointError, PPSPoints
 from pps_bt.pps.receptive_field import UNIFORM_NEGATIVE, UNIFORM_POSITIVE, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
@@ -58,6 +58,7 @@ __all__ = [
     "LinkPoseError",
     "PPSError",
     "PPSPoint",
+    "PPSPoints",
     "PPSPointError",
     "PPSState",
     "PPSValueError",

@@ -445,8 +445,10 @@ class ReactiveController:
                 "move it closer (or enable the torso)")
 
     # -- the step --------------------------------------------------------------------------
-    def _set_target(self, target: TargetSample) -> None:
-        self.check_target(target)
+    def _hand_target_pose(self, target: TargetSample) -> np.ndarray:
+        """The hand task's orientation cost for ``target`` (0 when it has no orientation)
+        and its pose written into ``self._target_pose`` (``wxyz_xyz``, root frame; the
+        hand's current orientation when the target has none), returned."""
         R = target.R_root_hand
         orientation_cost = 0.0 if R is None else self.config.orientation_cost
         if orientation_cost != self._orientation_cost:
@@ -454,12 +456,15 @@ class ReactiveController:
             self._orientation_cost = orientation_cost
         wxyz_xyz = self._target_pose
         if R is None:
-            site_R = self.configuration.data.site_xmat[self._hand_sites[0]]
-            mujoco.mju_mat2Quat(wxyz_xyz[:4], site_R)
+            mujoco.mju_mat2Quat(wxyz_xyz[:4], self._site_xmat[self._hand_sites[0]])
         else:
             mujoco.mju_mat2Quat(wxyz_xyz[:4], np.ascontiguousarray(R).ravel())
         wxyz_xyz[4:] = target.p_root_hand
-        self.hand_task.set_target(mink.SE3(wxyz_xyz=wxyz_xyz))
+        return wxyz_xyz
+
+    def _set_target(self, target: TargetSample) -> None:
+        self.check_target(target)
+        self.hand_task.set_target(mink.SE3(wxyz_xyz=self._hand_target_pose(target)))
         self.band_limit.set_bands(target.points, target.band_radius_m)
 
     def build(
@@ -566,17 +571,7 @@ class ReactiveController:
         p = target.p_root_hand
         if math.dist(p.tolist(), self._xanchor[self._reach_origin_id].tolist()) > self.reach_m:
             self.check_target(target)  # raises with the message
-        R = target.R_root_hand
-        orientation_cost = 0.0 if R is None else self.config.orientation_cost
-        if orientation_cost != self._orientation_cost:
-            self.hand_task.set_orientation_cost(orientation_cost)
-            self._orientation_cost = orientation_cost
-        wxyz_xyz = self._target_pose
-        if R is None:
-            mujoco.mju_mat2Quat(wxyz_xyz[:4], self._site_xmat[self._hand_sites[0]])
-        else:
-            mujoco.mju_mat2Quat(wxyz_xyz[:4], np.ascontiguousarray(R).ravel())
-        wxyz_xyz[4:] = p
+        wxyz_xyz = self._hand_target_pose(target)
         task_target = self.hand_task.transform_target_to_world
         if task_target is None or task_target.wxyz_xyz is not wxyz_xyz:
             # set_target copies: from then on its copy is written in place (the same as

@@ -330,13 +330,12 @@ def _evaluate_kernel(T: np.ndarray, rows: np.ndarray, model: np.ndarray) -> np.n
     return out
 
 
-def _evaluate_frames_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
-                            rows: np.ndarray, model: np.ndarray) -> np.ndarray:
-    """:func:`_evaluate_kernel` for link frames given as rows of ``xpos`` (·, 3) and
-    ``xmat`` (·, 9, row-major rotations), e.g. ``MjData.xpos`` / ``MjData.xmat``:
-    ``link_rows[l]`` is the row of link ``l``. The (L, 4, 4) poses are assembled here,
-    as the caller of :func:`_evaluate_kernel` would; a non-finite frame sets the
-    rotation error (first output slot) to NaN, so the caller raises as for a bad pose."""
+@numba.njit(fastmath=False)
+def _frames(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray
+            ) -> tuple[np.ndarray, float]:
+    """(L, 4, 4) link poses from rows of ``xpos`` (·, 3) and ``xmat`` (·, 9, row-major),
+    ``link_rows[l]`` the row of link ``l``, and the sum of every entry read (not finite
+    when a frame is not)."""
     n_links = link_rows.shape[0]
     T = np.zeros((n_links, 4, 4))
     total = 0.0
@@ -349,6 +348,17 @@ def _evaluate_frames_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.nd
                 T[link, a, b] = xmat[r, 3 * a + b]
                 total += xmat[r, 3 * a + b]
         T[link, 3, 3] = 1.0
+    return T, total
+
+
+def _evaluate_frames_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray,
+                            rows: np.ndarray, model: np.ndarray) -> np.ndarray:
+    """:func:`_evaluate_kernel` for link frames given as rows of ``xpos`` (·, 3) and
+    ``xmat`` (·, 9, row-major rotations), e.g. ``MjData.xpos`` / ``MjData.xmat``:
+    ``link_rows[l]`` is the row of link ``l``. The (L, 4, 4) poses are assembled here,
+    as the caller of :func:`_evaluate_kernel` would; a non-finite frame sets the
+    rotation error (first output slot) to NaN, so the caller raises as for a bad pose."""
+    T, total = _frames(xpos, xmat, link_rows)
     n, p = int(model[_N]), int(model[_P])
     out = np.zeros(_out_size(n, p, rows.shape[0]))
     if not math.isfinite(total):
@@ -495,18 +505,7 @@ def _evaluate_points_kernel(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.nd
     n, p = int(model[_N]), int(model[_P])
     head = _out_size(n, p, rows.shape[0])
     out = np.zeros(head + 2 + _POINT_WIDTH * (p + n))
-    n_links = link_rows.shape[0]
-    T = np.zeros((n_links, 4, 4))
-    total = 0.0
-    for link in range(n_links):
-        r = link_rows[link]
-        for a in range(3):
-            T[link, a, 3] = xpos[r, a]
-            total += xpos[r, a]
-            for b in range(3):
-                T[link, a, b] = xmat[r, 3 * a + b]
-                total += xmat[r, 3 * a + b]
-        T[link, 3, 3] = 1.0
+    T, total = _frames(xpos, xmat, link_rows)
     if not math.isfinite(total):
         out[0] = math.nan
         return out

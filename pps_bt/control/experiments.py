@@ -46,6 +46,7 @@ from typing import Any, Literal
 import numpy as np
 
 from pps_bt.control.errors import ControllerConfigError
+from pps_bt.control.pps_limit import AvoidanceRule
 
 __all__ = ["Scenario", "SCENARIOS", "EXPERIMENTS", "EpisodeLog", "robot_geoms",
            "min_geom_distance", "run_episode", "run_experiment", "run_head_speed_sweep",
@@ -643,7 +644,7 @@ class RuleVariant:
 
     name: str
     avoidance: bool
-    rule: str = "normalised"
+    rule: AvoidanceRule = "normalised"
     retreat_speed_m_s: float = 3.0
     fingertips: bool = True
 

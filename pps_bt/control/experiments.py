@@ -41,12 +41,14 @@ import json
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from pps_bt.control.errors import ControllerConfigError
-from pps_bt.control.pps_limit import AvoidanceRule
+
+if TYPE_CHECKING:
+    from pps_bt.control.pps_limit import AvoidanceRule
 
 __all__ = ["Scenario", "SCENARIOS", "EXPERIMENTS", "EpisodeLog", "robot_geoms",
            "min_geom_distance", "run_episode", "run_experiment", "run_head_speed_sweep",

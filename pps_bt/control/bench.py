@@ -130,6 +130,16 @@ def _step_mink(c: Any, pps: Any, q: dict[str, float], stimuli: list[Any],
     return problem, (result.velocity if result.found else None), [t0, t1, t2, t3, c0, c2, c3]
 
 
+def _timed_ipopt(ipopt: Any, problem: Any, wall: list[float], cpu: list[float]) -> Any:
+    """``ipopt.solve(problem)``, its wall and thread CPU time appended to ``wall``/``cpu``."""
+    c0 = time.thread_time()
+    t0 = time.perf_counter()
+    result = ipopt.solve(problem)
+    wall.append(time.perf_counter() - t0)
+    cpu.append(time.thread_time() - c0)
+    return result
+
+
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; ``trials`` states per (DoF, points) case (200 quick, 1000 full)."""
     from pps_bt.control.controller import ControllerConfig, ReactiveController
@@ -188,20 +198,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     inputs.append((q, stimuli, pressures, target))
                     # each path right after an IPOPT solve, as the QP step always was timed
                     problem, v_fast, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
-                    c3 = time.thread_time()
-                    t3 = time.perf_counter()
-                    ip = ipopt.solve(problem)
-                    t_ip["fast"].append(time.perf_counter() - t3)
-                    cpu_ip["fast"].append(time.thread_time() - c3)
                     marks["fast"].append(m)
                     counts.append(len(c.pps_limit.points))
+                    ip = _timed_ipopt(ipopt, problem, t_ip["fast"], cpu_ip["fast"])
                     problem_m, v_mink, m = _step_mink(cm, pps, q, stimuli, pressures, target)
-                    c3 = time.thread_time()
-                    t3 = time.perf_counter()
-                    ip_m = ipopt.solve(problem_m)
-                    t_ip["mink"].append(time.perf_counter() - t3)
-                    cpu_ip["mink"].append(time.thread_time() - c3)
                     marks["mink"].append(m)
+                    ip_m = _timed_ipopt(ipopt, problem_m, t_ip["mink"], cpu_ip["mink"])
                     if v_fast is not None and ip.found:
                         assert ip.velocity is not None
                         worst_diff = max(worst_diff, float(np.abs(v_fast - ip.velocity).max()))

@@ -23,14 +23,14 @@ SUBCOMMANDS: dict[str, tuple[str, ...]] = {
     "pps_bt.demo": ("demo",),
     "pps_bt.sim.cli": ("sim",),
     "pps_bt.knowledge.cli": ("opc",),
-    "pps_bt.pps.cli": ("pps",),
-    "pps_bt.control.cli": ("experiment",),
-    "pps_bt.planning.cli": ("plan",),
+    "pps_bt.experiments.pps_cli": ("pps",),
+    "pps_bt.experiments.experiment_cli": ("experiment",),
+    "pps_bt.experiments.plan_cli": ("plan",),
 }
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pps_bt.bench import dumps, run_bench
+    from pps_bt.experiments.bench import dumps, run_bench
 
     print(dumps(run_bench(args.name, quick=args.quick, seed=args.seed, trials=args.trials)))
     return 0
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     bench = sub.add_parser("bench", help="run a benchmark; prints one JSON object last")
-    from pps_bt.bench import BENCHES
+    from pps_bt.experiments.bench import BENCHES
 
     bench.add_argument("name", choices=sorted(BENCHES))
     bench.add_argument("--quick", action="store_true", help="a run under a minute")

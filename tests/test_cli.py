@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from pps_bt import cli, doctor
-from pps_bt.bench import BENCHES, validate_result
+from pps_bt.experiments.bench import BENCHES, validate_result
 from pps_bt.errors import ConfigurationError
 
 
@@ -81,7 +81,7 @@ def test_a_broken_subcommand_module_does_not_take_the_others_down(
     real = cli.importlib.import_module
 
     def flaky(name: str) -> object:
-        if name == "pps_bt.planning.cli":
+        if name == "pps_bt.experiments.plan_cli":
             raise RuntimeError("simulated import failure")
         return real(name)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pps_bt.control import ControllerConfigError
-from pps_bt.control.experiments import (
+from pps_bt.experiments.control import (
     EXPERIMENTS,
     SCENARIOS,
     Scenario,
@@ -70,7 +70,7 @@ def test_leaning_head_kept_15cm_away_by_the_default_and_not_by_the_published_rul
 def test_experiment_names_and_cli():
     import argparse
 
-    from pps_bt.control.cli import register
+    from pps_bt.experiments.experiment_cli import register
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())
@@ -117,7 +117,7 @@ def _two_geom_model(extra: str = ""):
 
 
 def test_min_geom_distance_sphere_to_capsule_by_hand():
-    from pps_bt.control.experiments import min_geom_distance
+    from pps_bt.experiments.control import min_geom_distance
 
     m, d = _two_geom_model('<geom name="far" type="box" size="0.05 0.05 0.05" pos="0 0 -1"/>')
     head, cap, far = (m.geom(n).id for n in ("head", "cap", "far"))
@@ -138,7 +138,7 @@ def test_min_geom_distance_sphere_to_capsule_by_hand():
 def test_robot_geoms_are_the_right_arm_and_torso(world):
     import mujoco
 
-    from pps_bt.control.experiments import robot_geoms
+    from pps_bt.experiments.control import robot_geoms
 
     geoms = robot_geoms(world.model, "right")
     bodies = {world.model.body(int(world.model.geom_bodyid[g])).name for g in geoms}
@@ -164,7 +164,7 @@ def test_head_speed_changes_the_script_timing():
 
 
 def test_planner_tracking_follows_the_hand_path(tmp_path):
-    from pps_bt.control.experiments import THESIS_TRACKING_M, run_planner_tracking
+    from pps_bt.experiments.control import THESIS_TRACKING_M, run_planner_tracking
 
     summary = run_planner_tracking(tmp_path, seed=0, runs=1)
     run = summary["per_run"][0]
@@ -182,7 +182,7 @@ def test_planner_tracking_follows_the_hand_path(tmp_path):
 def test_new_experiment_names_in_the_cli():
     import argparse
 
-    from pps_bt.control.cli import register
+    from pps_bt.experiments.experiment_cli import register
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers())

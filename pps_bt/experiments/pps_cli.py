@@ -15,7 +15,7 @@ __all__ = ["register"]
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from pps_bt.pps.plots import write_figures
+    from pps_bt.experiments.pps_plots import write_figures
 
     for path in write_figures(args.out, cells=args.cells):
         print(path)

@@ -19,11 +19,11 @@ from pps_bt.errors import ConfigurationError
 __all__ = ["BENCHES", "UNIT_SUFFIXES", "run_bench", "validate_result"]
 
 BENCHES: dict[str, str] = {
-    "sim": "pps_bt.sim.bench",
-    "knowledge": "pps_bt.knowledge.bench",
-    "pps": "pps_bt.pps.bench",
-    "control": "pps_bt.control.bench",
-    "planner": "pps_bt.planning.bench",
+    "sim": "pps_bt.experiments.bench_sim",
+    "knowledge": "pps_bt.experiments.bench_knowledge",
+    "pps": "pps_bt.experiments.bench_pps",
+    "control": "pps_bt.experiments.bench_control",
+    "planner": "pps_bt.experiments.bench_planner",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

@@ -15,7 +15,7 @@ def _floats(text: str) -> tuple[float, ...]:
 def _experiment(args: argparse.Namespace) -> int:
     import math
 
-    from pps_bt.control.experiments import (
+    from pps_bt.experiments.control import (
         run_experiment,
         run_head_speed_sweep,
         run_planner_tracking,
@@ -70,7 +70,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``experiment`` subcommand."""
-    from pps_bt.control.experiments import EXPERIMENTS
+    from pps_bt.experiments.control import EXPERIMENTS
 
     p = subparsers.add_parser(
         "experiment", help="run a reactive-controller experiment in sim (plots + JSON summary)")

@@ -76,8 +76,18 @@ class QuerySyntaxError(KnowledgeError, ConfigurationError):
         self.query = query
         self.position = position
         self.reason = reason
-        caret = " " * position + "^"
-        super().__init__(f"bad query at position {position}: {reason}\n  {query}\n  {caret}")
+        start = max(0, min(position - _CONTEXT, len(query) - 2 * _CONTEXT))
+        excerpt = query[start : start + 2 * _CONTEXT]  # a long query is shown around the error
+        prefix = "..." if start > 0 else ""
+        suffix = "..." if start + 2 * _CONTEXT < len(query) else ""
+        caret = " " * (len(prefix) + position - start) + "^"
+        super().__init__(
+            f"bad query at position {position}: {reason}\n  {prefix}{excerpt}{suffix}\n  {caret}"
+        )
+
+
+_CONTEXT = 40
+"""Characters of a long query shown on each side of an error position."""
 
 
 class DatabaseError(KnowledgeError):

@@ -14,6 +14,12 @@ spellings of ``and``/``or``/``not``)::
     path       := WORD ("." WORD | "[" INTEGER "]")*
     literal    := NUMBER | STRING | "true" | "false" | WORD       (a bare WORD is a string)
 
+Limits, each reported as a :class:`QuerySyntaxError` with its position: a query is at most
+:data:`MAX_QUERY_LENGTH` characters and nests parentheses and negations at most
+:data:`MAX_QUERY_DEPTH` deep; a number is finite (at most about 1.8e308 in magnitude);
+an index is below :data:`~pps_bt.knowledge.properties.MAX_SEQUENCE_LENGTH` (no stored
+sequence is longer). Digits are ASCII digits.
+
 Examples: ``kind == object and valence < 0``, ``has label and label_confidence >= 0.7``,
 ``position[2] > 0.1 || area == shared``, ``body_parts.right_hand.confidence > 0.7``,
 ``kind == object and relation(partner, holds, self)`` (objects the partner holds),
@@ -34,14 +40,19 @@ Semantics, the same in the reference evaluator here and in the store's indexed o
 
 from __future__ import annotations
 
+import math
 import operator
+import reprlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, Union
 
 from pps_bt.knowledge.errors import QuerySyntaxError
+from pps_bt.knowledge.properties import MAX_SEQUENCE_LENGTH
 
 __all__ = [
+    "MAX_QUERY_LENGTH",
+    "MAX_QUERY_DEPTH",
     "Token",
     "tokenize",
     "Path",
@@ -61,6 +72,12 @@ __all__ = [
     "evaluate",
     "MISSING",
 ]
+
+MAX_QUERY_LENGTH = 16384
+"""Most characters of a query (room for a condition on the longest storable strings)."""
+
+MAX_QUERY_DEPTH = 64
+"""Most parentheses and negations nested inside one another in a query."""
 
 Path = tuple[Union[str, int], ...]  # noqa: UP007
 Literal = Union[bool, float, str]  # noqa: UP007
@@ -103,6 +120,9 @@ class Token:
     value: Any = None
 
 
+_DIGITS = frozenset("0123456789")
+
+
 def _is_word_char(c: str) -> bool:
     return c.isalnum() or c == "_"
 
@@ -114,7 +134,16 @@ def tokenize(text: str) -> list[Token]:
         QuerySyntaxError: an unknown character or an unterminated string, with its offset.
     """
     if not isinstance(text, str):
-        raise QuerySyntaxError(repr(text), 0, f"a query is a string, not {type(text).__name__}")
+        raise QuerySyntaxError(
+            reprlib.repr(text), 0, f"a query is a string, not {type(text).__name__}"
+        )
+    if len(text) > MAX_QUERY_LENGTH:
+        raise QuerySyntaxError(
+            text,
+            MAX_QUERY_LENGTH,
+            f"the query is {len(text)} characters long, more than MAX_QUERY_LENGTH = "
+            f"{MAX_QUERY_LENGTH}; split it into several asks",
+        )
     tokens: list[Token] = []
     i, n = 0, len(text)
     while i < n:
@@ -137,16 +166,24 @@ def tokenize(text: str) -> list[Token]:
             tokens.append(Token("STRING", text[start:i], start, "".join(chars)))
             continue
         nxt = text[i + 1] if i + 1 < n else ""
-        if c.isdigit() or (c in "-." and (nxt.isdigit() or (c == "-" and nxt == "."))):
+        if c in _DIGITS or (c in "-." and (nxt in _DIGITS or (c == "-" and nxt == "."))):
             i = _scan_number(text, i)
             literal = text[start:i]
             try:
                 number = float(literal)
             except ValueError:
-                raise QuerySyntaxError(text, start, f"{literal!r} is not a number") from None
+                raise QuerySyntaxError(
+                    text, start, f"{reprlib.repr(literal)} is not a number"
+                ) from None
+            if not math.isfinite(number):
+                raise QuerySyntaxError(
+                    text,
+                    start,
+                    f"the number {reprlib.repr(literal)} is out of range (beyond +-1.8e308)",
+                )
             if i < n and _is_word_char(text[i]):
                 raise QuerySyntaxError(
-                    text, i, f"unexpected {text[i]!r} right after number {literal}"
+                    text, i, f"unexpected {text[i]!r} right after number {reprlib.repr(literal)}"
                 )
             tokens.append(Token("NUMBER", literal, start, number))
             continue
@@ -181,7 +218,7 @@ def _scan_number(text: str, i: int) -> int:
     n = len(text)
     if text[i] == "-":
         i += 1
-    while i < n and text[i].isdigit():
+    while i < n and text[i] in _DIGITS:
         i += 1
     if (
         i < n
@@ -189,15 +226,15 @@ def _scan_number(text: str, i: int) -> int:
         and (i + 1 >= n or not text[i + 1].isalpha() or text[i + 1] in "eE")
     ):
         i += 1
-        while i < n and text[i].isdigit():
+        while i < n and text[i] in _DIGITS:
             i += 1
     if i < n and text[i] in "eE":
         j = i + 1
         if j < n and text[j] in "+-":
             j += 1
-        if j < n and text[j].isdigit():
+        if j < n and text[j] in _DIGITS:
             i = j
-            while i < n and text[i].isdigit():
+            while i < n and text[i] in _DIGITS:
                 i += 1
     return i
 
@@ -263,6 +300,7 @@ class _Parser:
         self.text = text
         self.tokens = tokenize(text)
         self.i = 0
+        self.depth = 0  # parentheses and negations open around the current token
 
     @property
     def tok(self) -> Token:
@@ -272,7 +310,16 @@ class _Parser:
         return QuerySyntaxError(self.text, (token or self.tok).position, reason)
 
     def describe(self, token: Token) -> str:
-        return "the end of the query" if token.kind == "EOF" else repr(token.text)
+        return "the end of the query" if token.kind == "EOF" else reprlib.repr(token.text)
+
+    def nest(self, token: Token) -> None:
+        self.depth += 1
+        if self.depth > MAX_QUERY_DEPTH:
+            raise self.fail(
+                f"the query nests parentheses and negations more than MAX_QUERY_DEPTH = "
+                f"{MAX_QUERY_DEPTH} deep; simplify it",
+                token,
+            )
 
     def accept(self, *texts: str) -> bool:
         if self.tok.kind in ("PUNCT", "OP", "WORD") and self.tok.text in texts:
@@ -305,15 +352,24 @@ class _Parser:
         return items[0] if len(items) == 1 else And(tuple(items))
 
     def unary(self) -> Node:
-        if self.accept("not", "!"):
-            return Not(self.unary())
-        return self.primary()
+        negations = 0
+        while self.tok.kind in ("WORD", "PUNCT") and self.tok.text in ("not", "!"):
+            self.nest(self.tok)
+            self.i += 1
+            negations += 1
+        node = self.primary()
+        self.depth -= negations
+        for _ in range(negations):
+            node = Not(node)
+        return node
 
     def primary(self) -> Node:
         tok = self.tok
         if self.accept("("):
+            self.nest(tok)
             node = self.or_expr()
             self.expect(")", f"')' to close the '(' at position {tok.position}")
+            self.depth -= 1
             return node
         if tok.kind == "WORD" and tok.text == "has":
             self.i += 1
@@ -327,7 +383,7 @@ class _Parser:
         op = self.tok
         if op.kind != "OP":
             raise self.fail(
-                f"expected a comparison (< <= > >= == !=) after {path_key(path)!r} "
+                f"expected a comparison (< <= > >= == !=) after {reprlib.repr(path_key(path))} "
                 f"but found {self.describe(op)}"
             )
         self.i += 1
@@ -348,9 +404,14 @@ class _Parser:
                 self.i += 1
             elif self.accept("["):
                 index = self.tok
-                if index.kind != "NUMBER" or not index.text.isdigit():
+                if index.kind != "NUMBER" or not _DIGITS.issuperset(index.text):
                     raise self.fail(
                         f"expected a non-negative integer index but found {self.describe(index)}"
+                    )
+                if len(index.text) > 6 or int(index.text) >= MAX_SEQUENCE_LENGTH:
+                    raise self.fail(
+                        f"index {self.describe(index)} is out of range: no stored sequence has "
+                        f"more than MAX_SEQUENCE_LENGTH = {MAX_SEQUENCE_LENGTH} items"
                     )
                 parts.append(int(index.text))
                 self.i += 1

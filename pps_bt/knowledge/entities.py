@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -22,11 +23,17 @@ from typing import Any, ClassVar, Literal
 
 from pps_bt.knowledge.errors import EntityValidationError, PropertyTypeError
 from pps_bt.knowledge.properties import (
+    MAX_INT,
+    MAX_PROPERTIES,
+    MAX_SEQUENCE_LENGTH,
     PropertyValue,
     check_property_name,
+    check_text,
+    finite_float,
     finite_vector,
     freeze_properties,
     freeze_value,
+    show,
     thaw_value,
 )
 
@@ -95,30 +102,60 @@ def _empty_mapping() -> Mapping[str, Any]:
 
 
 def _check_name(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not value or value != value.strip() or not value.isprintable():
-        raise EntityValidationError(
-            f"{where} = {value!r} is not a usable name; give a non-empty printable string "
-            "without leading/trailing spaces"
-        )
-    return value
+    if isinstance(value, str):
+        text = check_text(value, where, EntityValidationError)
+        if text and text == text.strip() and text.isprintable():
+            return text
+    raise EntityValidationError(
+        f"{where} = {show(value)} is not a usable name; give a non-empty printable string "
+        "without leading/trailing spaces"
+    )
 
 
 def _check_unit_interval(value: Any, low: float, high: float, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise EntityValidationError(f"{where} = {value!r} is not a number in [{low}, {high}]")
-    number = float(value)
-    if not math.isfinite(number) or not low <= number <= high:
+    if type(value) is float and low <= value <= high:  # the usual case (NaN fails here)
+        return value
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise EntityValidationError(
-            f"{where} = {value!r} is outside [{low}, {high}]; clip or fix it"
+            f"{where} = {show(value)} is not a number in [{low}, {high}]"
+        )
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not low <= number <= high:  # NaN fails too
+        raise EntityValidationError(
+            f"{where} = {show(value)} is outside [{low}, {high}]; clip or fix it"
         )
     return number
+
+
+_QUATERNION_TOLERANCE = 1e-12
+"""A quaternion whose squared norm is within this of 1 is kept as given: normalising is
+then idempotent, so a stored orientation reads back bit for bit."""
+
+
+def _unit_quaternion(value: Any, where: str) -> tuple[float, ...]:
+    q = finite_vector(value, 4, where)
+    squared = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+    if abs(squared - 1.0) <= _QUATERNION_TOLERANCE:
+        return q
+    scale = max(abs(c) for c in q)  # scaled first: the squares of 1e200 overflow
+    if scale > 0.0:
+        scaled = [c / scale for c in q]
+        norm = math.sqrt(sum(c * c for c in scaled))
+        if scale * norm >= 1e-9:
+            return tuple(c / norm for c in scaled)
+    raise EntityValidationError(
+        f"{where} = {show(value)} has (almost) zero norm; give a unit quaternion (w, x, y, z)"
+    )
 
 
 def _check_bool(value: Any, where: str) -> bool:
     if type(value).__name__ == "bool_":  # numpy bool
         value = bool(value)
     if not isinstance(value, bool):
-        raise EntityValidationError(f"{where} = {value!r} is not True or False")
+        raise EntityValidationError(f"{where} = {show(value)} is not True or False")
     return value
 
 
@@ -141,15 +178,10 @@ class Stamp:
     source: str
 
     def __post_init__(self) -> None:
-        if isinstance(self.time_s, bool) or not isinstance(self.time_s, int | float):
-            raise EntityValidationError(f"stamp time_s = {self.time_s!r} is not a number [s]")
-        if not math.isfinite(self.time_s):
-            raise EntityValidationError(
-                f"stamp time_s = {self.time_s} is not finite; the clock must return finite seconds"
-            )
-        object.__setattr__(self, "time_s", float(self.time_s))
-        if not isinstance(self.source, str):
-            raise EntityValidationError(f"stamp source = {self.source!r} is not a string")
+        object.__setattr__(self, "time_s", finite_float(self.time_s, "stamp time_s [s]"))
+        object.__setattr__(
+            self, "source", check_text(self.source, "stamp source", EntityValidationError)
+        )
 
 
 @dataclass(frozen=True)
@@ -214,7 +246,7 @@ class Entity:
         )
         if clash:
             raise EntityValidationError(
-                f"properties {sorted(clash)} of {self.kind} {self.name!r} are typed fields; "
+                f"properties {sorted(clash)} of {self.kind} {show(self.name)} are typed fields; "
                 f"pass them as {type(self).__name__}({sorted(clash)[0]}=...)"
             )
 
@@ -238,26 +270,30 @@ class Entity:
             return _check_name(value, where)
         if name == "id":
             if value is not None and (
-                isinstance(value, bool) or not isinstance(value, int) or value < 1
+                isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_INT
             ):
-                raise EntityValidationError(f"{where} = {value!r} is not a positive integer id")
-            return value
+                raise EntityValidationError(
+                    f"{where} = {show(value)} is not a positive integer id (at most 2**53)"
+                )
+            return value if value is None else int(value)
         if name == "properties":
             return freeze_properties(value, self.kind)
         if name == "lifetime_s":
             if value is None:
                 return None
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise EntityValidationError(f"{where} = {value!r} is not a number of seconds")
-            if not math.isfinite(value) or value <= 0:
+            try:
+                seconds = finite_float(value, where)
+            except EntityValidationError:
+                seconds = -1.0
+            if seconds <= 0:
                 raise EntityValidationError(
-                    f"{where} = {value!r} must be a positive finite time [s]; "
+                    f"{where} = {show(value)} must be a positive finite time [s]; "
                     "use None to keep forever"
                 )
-            return float(value)
+            return seconds
         if name == "stamp":
             if value is not None and not isinstance(value, Stamp):
-                raise EntityValidationError(f"{where} = {value!r} is not a Stamp")
+                raise EntityValidationError(f"{where} = {show(value)} is not a Stamp")
             return value
         raise EntityValidationError(f"{type(self).__name__} has no field {name!r}")
 
@@ -266,7 +302,7 @@ class Entity:
         try:
             return self._normalize(name, value)
         except EntityValidationError as exc:
-            raise type(exc)(f"{self.kind} {self.name!r}: {exc}") from None
+            raise type(exc)(f"{self.kind} {show(self.name)}: {exc}") from None
 
     def evolve(self, changes: Mapping[str, Any]) -> Entity:
         """A copy with some fields or free properties changed; only those are revalidated.
@@ -285,24 +321,32 @@ class Entity:
             updates["stamp"] = stamp
         normalize = self._normalize
         for key, value in changes.items():
+            if type(key) is not str:
+                key = check_property_name(key, f"{self.kind} field")
             if key in typed:
                 try:
                     updates[key] = normalize(key, value)
                 except EntityValidationError as exc:
-                    raise type(exc)(f"{self.kind} {self.name!r}: {exc}") from None
+                    raise type(exc)(f"{self.kind} {show(self.name)}: {exc}") from None
             else:
                 if new_props is None:
                     new_props = dict(self.properties)
-                check_property_name(key, f"{self.kind} property")
+                key = check_property_name(key, f"{self.kind} property")
                 if key in _META_NAMES:
                     raise EntityValidationError(
-                        f"{key!r} is kept by the store and cannot be a property of {self.name!r}"
+                        f"{key!r} is kept by the store and cannot be a property of "
+                        f"{show(self.name)}"
                     )
                 if value is None:
                     new_props.pop(key, None)
                 else:
                     new_props[key] = freeze_value(value, f"{self.kind}.{key}")
         if new_props is not None:
+            if len(new_props) > MAX_PROPERTIES:
+                raise PropertyTypeError(
+                    f"{self.kind} {show(self.name)} would have {len(new_props)} properties, more "
+                    f"than MAX_PROPERTIES = {MAX_PROPERTIES}; group them into mappings"
+                )
             updates["properties"] = MappingProxyType(new_props)
         clone = object.__new__(type(self))
         clone.__dict__.update(self.__dict__)
@@ -375,20 +419,14 @@ class Object(Entity):
         if name == "position":
             return None if value is None else finite_vector(value, 3, where + " [m]")
         if name == "orientation":
-            q = finite_vector(value, 4, where + " (w, x, y, z)")
-            norm = math.sqrt(sum(c * c for c in q))
-            if norm < 1e-9:
-                raise EntityValidationError(
-                    f"{where} = {value!r} has zero norm; give a unit quaternion"
-                )
-            return tuple(c / norm for c in q)
+            return _unit_quaternion(value, where + " (w, x, y, z)")
         if name == "dimensions":
             if value is None:
                 return None
             dims = finite_vector(value, 3, where + " [m]")
             if min(dims) < 0:
                 raise EntityValidationError(
-                    f"{where} = {value!r} has a negative size; sizes are >= 0 [m]"
+                    f"{where} = {show(value)} has a negative size; sizes are >= 0 [m]"
                 )
             return dims
         if name in ("colour", "label"):
@@ -400,9 +438,13 @@ class Object(Entity):
         if name in ("contactable", "present"):
             return _check_bool(value, where)
         if name == "area":
-            if value is not None and value not in AREAS:
-                raise EntityValidationError(f"{where} = {value!r} is not one of {AREAS} (or None)")
-            return value
+            if value is None:
+                return None
+            if not isinstance(value, str) or value not in AREAS:
+                raise EntityValidationError(
+                    f"{where} = {show(value)} is not one of {AREAS} (or None)"
+                )
+            return AREAS[AREAS.index(value)]  # the plain str, not a subclass equal to it
         return super()._normalize(name, value)
 
 
@@ -413,11 +455,11 @@ def _body_part(value: Any, where: str) -> BodyPart:
         try:
             return BodyPart(**value)
         except TypeError as exc:
-            raise EntityValidationError(f"{where} = {value!r}: {exc}") from None
+            raise EntityValidationError(f"{where} = {show(value)}: {exc}") from None
     if isinstance(value, tuple | list) and len(value) == 2:
         return BodyPart(value[0], value[1])
     raise EntityValidationError(
-        f"{where} = {value!r} is not a body part; give BodyPart(position, confidence) "
+        f"{where} = {show(value)} is not a body part; give BodyPart(position, confidence) "
         "or a (position, confidence) pair"
     )
 
@@ -446,11 +488,16 @@ class Agent(Entity):
         if name == "body_parts":
             if not isinstance(value, Mapping):
                 raise EntityValidationError(
-                    f"{where} = {value!r} is not a mapping name -> body part"
+                    f"{where} = {show(value)} is not a mapping name -> body part"
+                )
+            if len(value) > MAX_SEQUENCE_LENGTH:
+                raise EntityValidationError(
+                    f"{where} has {len(value)} parts, more than MAX_SEQUENCE_LENGTH = "
+                    f"{MAX_SEQUENCE_LENGTH}"
                 )
             parts = {}
             for part, item in value.items():
-                check_property_name(part, f"{where} key")
+                part = check_property_name(part, f"{where} key")
                 parts[part] = _body_part(item, f"{where}[{part!r}]")
             return MappingProxyType(parts)
         if name == "present":
@@ -502,14 +549,11 @@ class Relation(Entity):
     manner: str | None = None
 
     def __post_init__(self) -> None:
-        if (
-            not self.name
-            and isinstance(self.subject, str)
-            and isinstance(self.verb, str)
-            and isinstance(self.object, str)
-        ):
+        if not self.name:  # the terms are checked first, so that an error names them
+            for term in ("subject", "verb", "object", "place"):
+                object.__setattr__(self, term, self._checked(term, getattr(self, term)))
             parts = [self.subject, self.verb, self.object]
-            if isinstance(self.place, str):
+            if self.place is not None:
                 parts.append(self.place)
             object.__setattr__(self, "name", " ".join(parts))
         super().__post_init__()
@@ -527,15 +571,7 @@ class Relation(Entity):
         if name == "time_s":
             if value is None:
                 return None
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-            ):
-                raise EntityValidationError(
-                    f"{where} = {value!r} is not a finite time [s] (or None)"
-                )
-            return float(value)
+            return finite_float(value, where + " [s]")
         return super()._normalize(name, value)
 
 
@@ -552,23 +588,26 @@ def entity_from_json(data: Mapping[str, Any]) -> Entity:
         EntityValidationError: unknown kind, unknown field, or a field out of range.
     """
     if not isinstance(data, Mapping):
-        raise PropertyTypeError(f"entity JSON {data!r} is not an object")
+        raise PropertyTypeError(f"entity JSON {show(data)} is not an object")
     kind = data.get("kind")
     cls = KINDS.get(kind) if isinstance(kind, str) else None
     if cls is None:
         raise EntityValidationError(
-            f"entity kind {kind!r} is unknown; known kinds: {sorted(KINDS)}"
+            f"entity kind {show(kind)} is unknown; known kinds: {sorted(KINDS)}"
         )
     allowed = set(cls.field_names()) | {"kind", "id", "properties", "stamp"}
     unknown = set(data) - allowed
     if unknown:
         raise EntityValidationError(
-            f"{kind} JSON has unknown fields {sorted(unknown)}; known: {sorted(allowed)}"
+            f"{kind} JSON has unknown fields {sorted(map(show, unknown))}; "
+            f"known: {sorted(allowed)}"
         )
     stamp = data.get("stamp")
     if stamp is not None:
         if not isinstance(stamp, Mapping) or set(stamp) != {"time_s", "source"}:
-            raise EntityValidationError(f"stamp {stamp!r} is not {{'time_s': s, 'source': str}}")
+            raise EntityValidationError(
+                f"stamp {show(stamp)} is not {{'time_s': s, 'source': str}}"
+            )
         stamp = Stamp(stamp["time_s"], stamp["source"])
     return cls(
         id=data.get("id"),

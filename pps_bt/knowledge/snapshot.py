@@ -17,10 +17,19 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from pps_bt.knowledge.entities import Entity, entity_from_json
+from pps_bt.knowledge.entities import Entity, Relation, entity_from_json
 from pps_bt.knowledge.errors import EntityValidationError, SnapshotFormatError
+from pps_bt.knowledge.properties import check_text, show
 
-__all__ = ["SNAPSHOT_FORMAT", "make_snapshot", "check_snapshot", "snapshot_entities", "diff"]
+__all__ = [
+    "SNAPSHOT_FORMAT",
+    "make_snapshot",
+    "check_snapshot",
+    "snapshot_entities",
+    "snapshot_locks",
+    "check_owner",
+    "diff",
+]
 
 SNAPSHOT_FORMAT = "pps-bt-opc-snapshot/1"
 
@@ -54,18 +63,79 @@ def check_snapshot(snapshot: Any) -> Mapping[str, Any]:
     if not isinstance(snapshot.get("locks"), Mapping):
         raise SnapshotFormatError("snapshot 'locks' must be a dict id -> owner")
     ids = [e.get("id") if isinstance(e, Mapping) else None for e in snapshot["entities"]]
-    if len(set(ids)) != len(ids) or any(not isinstance(i, int) or isinstance(i, bool) for i in ids):
-        raise SnapshotFormatError(f"snapshot entity ids {ids} must be distinct integers")
+    if any(not isinstance(i, int) or isinstance(i, bool) for i in ids) or len(set(ids)) != len(
+        ids
+    ):
+        raise SnapshotFormatError(f"snapshot entity ids {show(ids)} must be distinct integers")
+    for key, owner in snapshot["locks"].items():
+        if not isinstance(key, str) or not key.isascii() or not key.isdigit() or len(key) > 16:
+            raise SnapshotFormatError(f"snapshot lock key {show(key)} is not an entity id (text)")
+        try:
+            check_owner(owner, f"snapshot lock owner of entity {key}")
+        except EntityValidationError as exc:
+            raise SnapshotFormatError(str(exc)) from None
     return snapshot
 
 
+def check_owner(owner: Any, where: str = "lock owner") -> str:
+    """``owner`` as the plain, non-empty ``str`` a lock stores, else EntityValidationError."""
+    text = check_text(owner, where, EntityValidationError)
+    if not text:
+        raise EntityValidationError(f"{where} {owner!r} must be a non-empty string")
+    return text
+
+
+def snapshot_locks(snapshot: Mapping[str, Any]) -> dict[int, str]:
+    """The locks of a snapshot: entity id -> owner.
+
+    Raises:
+        SnapshotFormatError: malformed, or a lock on an entity the snapshot does not hold.
+    """
+    check_snapshot(snapshot)
+    known = {e["id"] for e in snapshot["entities"]}
+    locks = {int(key): check_owner(owner) for key, owner in snapshot["locks"].items()}
+    for entity_id in locks:
+        if entity_id not in known:
+            raise SnapshotFormatError(f"snapshot locks entity {entity_id}, which it does not hold")
+    return locks
+
+
 def snapshot_entities(snapshot: Mapping[str, Any]) -> list[Entity]:
-    """The validated entities of a snapshot, ascending id."""
+    """The validated entities of a snapshot, ascending id.
+
+    Raises:
+        SnapshotFormatError: malformed, a bad or unstamped entity, a name used twice, or
+            a relation naming an entity the snapshot does not hold.
+    """
     check_snapshot(snapshot)
     try:
-        return [entity_from_json(data) for data in snapshot["entities"]]
+        entities = sorted(
+            (entity_from_json(data) for data in snapshot["entities"]), key=lambda e: e.id or 0
+        )
     except EntityValidationError as exc:
         raise SnapshotFormatError(f"snapshot holds a bad entity: {exc}") from None
+    names: dict[str, int] = {}
+    for entity in entities:
+        if entity.stamp is None:
+            raise SnapshotFormatError(
+                f"snapshot entity {entity.id} ({show(entity.name)}) has no stamp; snapshots "
+                "hold stored entities, which always have one"
+            )
+        other = names.setdefault(entity.name, entity.id or 0)
+        if other != entity.id:
+            raise SnapshotFormatError(
+                f"snapshot entities {other} and {entity.id} share the name {show(entity.name)}; "
+                "names are unique in a store"
+            )
+    for entity in entities:
+        if isinstance(entity, Relation):
+            missing = [name for name in entity.referenced() if name not in names]
+            if missing:
+                raise SnapshotFormatError(
+                    f"snapshot relation {show(entity.name)} names {show(missing)}, which the "
+                    "snapshot does not hold"
+                )
+    return entities
 
 
 def diff(a: Mapping[str, Any], b: Mapping[str, Any], ignore: Iterable[str] = ()) -> dict[str, Any]:

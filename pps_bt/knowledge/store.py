@@ -28,7 +28,7 @@ from __future__ import annotations
 import functools
 import heapq
 import json
-import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from pps_bt.knowledge.entities import (
+    KINDS,
     Action,
     Agent,
     Entity,
@@ -60,9 +61,10 @@ from pps_bt.knowledge.events import Event, EventType, Subscriber
 from pps_bt.knowledge.events import EventBus as _EventBus
 from pps_bt.knowledge.history import ChangeRecord, MemoryHistory, dumps_records
 from pps_bt.knowledge.index import ColumnIndex
+from pps_bt.knowledge.properties import MAX_TEXT_LENGTH, check_text, finite_float, show
 from pps_bt.knowledge.query import Node, parse
+from pps_bt.knowledge.snapshot import check_owner, make_snapshot, snapshot_entities, snapshot_locks
 from pps_bt.knowledge.snapshot import diff as _diff
-from pps_bt.knowledge.snapshot import make_snapshot, snapshot_entities
 from pps_bt.knowledge.sqlite_backend import SQLiteBackend, dumps_entity
 
 __all__ = ["OPC", "Ref", "LIFETIME_SOURCE"]
@@ -114,7 +116,7 @@ class _Txn:
 
     __slots__ = ("undo", "ops", "dirty", "next_id")
 
-    def __init__(self, next_id: int) -> None:
+    def __init__(self, next_id: int) -> None:  # the id counter to restore on rollback
         self.undo: list[tuple[int, Entity | None, str | None]] = []
         # (op, entity after, changed names or (entity before, names written), stamp)
         self.ops: list[tuple[EventType, Entity, Any, Stamp]] = []
@@ -178,26 +180,32 @@ class OPC:
             if history:
                 self._memory_history = MemoryHistory()
             return
+        if not isinstance(path, str | os.PathLike):
+            raise KnowledgeError(
+                f"path = {show(path)} is not a file path; give a str or pathlib.Path "
+                "(or None for a store in memory)"
+            )
         backend = SQLiteBackend(path, read_only=read_only, busy_timeout_s=busy_timeout_s)
         try:
             state = backend.load()
+            self._backend = backend
+            self._history = state.history if read_only else (self._history or state.history)
+            self._next_id = state.next_id
+            self._seq = state.last_seq
+            for entity in state.entities:
+                self._put(entity)
+            self._locks = dict(state.locks)
+            if read_only and clock is None:
+                # the writer's clock is unknown here: "now" is the newest stamp stored
+                stamps = [e.stamp.time_s for e in state.entities if e.stamp is not None]
+                latest = max(stamps, default=0.0)
+                self._clock = lambda: latest
+            if self._history and not state.history and state.entities:
+                self._record_baseline(state.entities)
         except BaseException:
             backend.close()
+            self._backend = None
             raise
-        self._backend = backend
-        self._history = state.history if read_only else (self._history or state.history)
-        self._next_id = state.next_id
-        self._seq = state.last_seq
-        for entity in state.entities:
-            self._put(entity)
-        self._locks = dict(state.locks)
-        if read_only and clock is None:
-            # the writer's clock is unknown here: "now" is the newest stamp stored
-            stamps = [e.stamp.time_s for e in state.entities if e.stamp is not None]
-            latest = max(stamps, default=0.0)
-            self._clock = lambda: latest
-        if self._history and not state.history and state.entities:
-            self._record_baseline(state.entities)
 
     def _record_baseline(self, entities: list[Entity]) -> None:
         """Start a history on a database that had none: what it holds counts as added."""
@@ -250,11 +258,7 @@ class OPC:
         now = self._clock()
         if type(now) is float and now - now == 0.0:  # finite float: the usual case
             return now
-        if isinstance(now, bool) or not isinstance(now, int | float) or not math.isfinite(now):
-            raise EntityValidationError(
-                f"the OPC clock returned {now!r}; it must return finite seconds"
-            )
-        return float(now)
+        return finite_float(now, "the OPC clock's time [s] (it must return finite seconds)")
 
     # -- transactions --------------------------------------------------------------------
 
@@ -339,13 +343,27 @@ class OPC:
                 self._bus.drain()
 
     def _commit(self, txn: _Txn) -> None:
+        """Write a transaction through, then queue its events; on failure nothing is kept.
+
+        Everything that can fail (JSON texts, events, the database write) comes before the
+        first change of what the store publishes, so :meth:`_rollback` restores it all.
+        """
         if not txn.dirty and not txn.ops:
             return
         records = []
+        seq = self._seq
         if self._history or self._bus.active:
             for op, entity, changed, stamp in txn.ops:
-                self._seq += 1
-                records.append((self._seq, op, entity, changed, stamp))
+                seq += 1
+                records.append((seq, op, entity, changed, stamp))
+        events = (
+            [
+                Event(seq, op, entity.id or 0, entity, _changed_names(changed, entity), stamp)
+                for seq, op, entity, changed, stamp in records
+            ]
+            if self._bus.active
+            else None
+        )
         if self._backend is not None:
             texts: dict[int, str] = {}  # JSON text of each entity value, made once per commit
 
@@ -395,11 +413,10 @@ class OPC:
                 )
                 for seq, op, entity, _, stamp in records
             )
-        if self._bus.active:
-            self._bus.publish(
-                Event(seq, op, entity.id or 0, entity, _changed_names(changed, entity), stamp)
-                for seq, op, entity, changed, stamp in records
-            )
+        if records:
+            self._seq = records[-1][0]
+        if events:
+            self._bus.publish(events)
 
     def _rollback(self, txn: _Txn) -> None:
         for entity_id, old, old_owner in reversed(txn.undo):
@@ -476,7 +493,8 @@ class OPC:
             deadline, entity_id, version = heapq.heappop(heap)
             if entity_id not in self._entities or self._versions.get(entity_id) != version:
                 continue  # refreshed or deleted since it was scheduled
-            removed.extend(self._remove(entity_id, _stamp(deadline, LIFETIME_SOURCE)))
+            stamp = _stamp(deadline, LIFETIME_SOURCE)
+            removed.extend(self._remove(self._removal_order(entity_id), stamp))
         return removed
 
     # -- lookups -------------------------------------------------------------------------
@@ -486,12 +504,12 @@ class OPC:
             entity_id = self._by_name.get(ref)
             if entity_id is None:
                 raise UnknownEntityError(
-                    f"no entity named {ref!r} in the OPC (never added, deleted or expired); "
+                    f"no entity named {show(ref)} in the OPC (never added, deleted or expired); "
                     f"check the name or ask() for it"
                 )
             return entity_id
         if isinstance(ref, bool) or not isinstance(ref, int):
-            raise UnknownEntityError(f"{ref!r} is not an entity id (int) or name (str)")
+            raise UnknownEntityError(f"{show(ref)} is not an entity id (int) or name (str)")
         if ref not in self._entities:
             raise UnknownEntityError(
                 f"no entity with id {ref} in the OPC (never added, deleted or expired); "
@@ -499,13 +517,14 @@ class OPC:
             )
         return ref
 
-    def _check_write(self, entity_id: int | None, source: str) -> None:
+    def _check_write(self, entity_id: int | None, source: str) -> str:
+        """The writer's name as stored (a plain str), if it may write ``entity_id`` now."""
         if self._read_only:
             raise ReadOnlyError(
                 "this OPC is read-only (opened for inspection or closed); open it writable"
             )
-        if not isinstance(source, str):
-            raise EntityValidationError(f"source = {source!r} is not a string naming the writer")
+        if type(source) is not str or not source.isascii() or len(source) > MAX_TEXT_LENGTH:
+            source = check_text(source, "source (the writer's name)", EntityValidationError)
         if entity_id is not None:
             owner = self._locks.get(entity_id)
             if owner is not None and owner != source:
@@ -514,6 +533,7 @@ class OPC:
                     f"{owner!r}; "
                     f"writer {source!r} must wait for unlock() or write as its owner"
                 )
+        return source
 
     def id_of(self, name: str) -> int:
         """The id of the entity called ``name``."""
@@ -605,11 +625,12 @@ class OPC:
     def _add(self, entity: Entity, source: str) -> int:
         if self._expiry:
             self._expire_due()
-        self._check_write(None, source)
-        if not isinstance(entity, Entity):
+        source = self._check_write(None, source)
+        if type(entity) is not KINDS.get(getattr(entity, "kind", None)):  # type: ignore[arg-type]
             raise PropertyTypeError(
-                "add() takes an Entity (Object, Agent, Action, Relation), not "
-                f"{type(entity).__name__}"
+                "add() takes an Entity, Object, Agent, Action or Relation itself, not "
+                f"{type(entity).__name__} (a reopened store could not rebuild a subclass; "
+                "keep extra data in properties)"
             )
         if entity.id is not None:
             raise EntityValidationError(
@@ -619,10 +640,10 @@ class OPC:
         self._check_name_free(entity.name, None)
         if isinstance(entity, Relation):
             self._check_references(entity)
+        stamp = _stamp(self.now(), source)
         txn = self._begin()
         entity_id = self._next_id
         self._next_id += 1
-        stamp = _stamp(self.now(), source)
         stored = entity._evolve({"id": entity_id}, stamp)
         self._remember(txn, entity_id)
         self._put(stored)
@@ -633,7 +654,8 @@ class OPC:
         holder = self._by_name.get(name)
         if holder is not None and holder != entity_id:
             raise DuplicateNameError(
-                f"the name {name!r} is taken by entity {holder} ({self._entities[holder].kind}); "
+                f"the name {show(name)} is taken by entity {holder} "
+                f"({self._entities[holder].kind}); "
                 f"update it with set({holder}, ...) or choose another name"
             )
 
@@ -664,7 +686,7 @@ class OPC:
         if self._expiry:
             self._expire_due()
         entity_id = self._id(ref)
-        self._check_write(entity_id, source)
+        source = self._check_write(entity_id, source)
         old = self._entities[entity_id]
         is_relation = isinstance(old, Relation)
         for key in props:
@@ -718,26 +740,45 @@ class OPC:
         if self._expiry:
             self._expire_due()
         entity_id = self._id(ref)
-        self._check_write(entity_id, source)
+        source = self._check_write(entity_id, source)
         entity = self._entities[entity_id]
-        for rel_id in self._referrers.get(entity.name, ()):
+        order = self._removal_order(entity_id)
+        for rel_id in order:
             self._check_write(rel_id, source)
-        self._remove(entity_id, _stamp(self.now(), source))
+        self._remove(order, _stamp(self.now(), source))
         return entity
 
-    def _remove(self, entity_id: int, stamp: Stamp) -> list[int]:
+    def _removal_order(self, entity_id: int) -> list[int]:
+        """``entity_id`` and the relations naming it (also through other relations),
+        each after the relations that name it: the order in which they are removed."""
+        def referrers(i: int) -> Iterator[int]:
+            return iter(sorted(self._referrers.get(self._entities[i].name, ())))
+
+        order: list[int] = []
+        seen = {entity_id}
+        stack = [(entity_id, referrers(entity_id))]
+        while stack:  # depth first, without recursion: chains of relations may be long
+            current, pending = stack[-1]
+            for rel_id in pending:
+                if rel_id not in seen and rel_id in self._entities:
+                    seen.add(rel_id)
+                    stack.append((rel_id, referrers(rel_id)))
+                    break
+            else:
+                stack.pop()
+                order.append(current)
+        return order
+
+    def _remove(self, order: list[int], stamp: Stamp) -> list[int]:
+        """Remove the entities of a :meth:`_removal_order`; returns their ids."""
         txn = self._begin()
-        entity = self._entities[entity_id]
-        removed = []
-        for rel_id in sorted(self._referrers.get(entity.name, ())):
-            if rel_id in self._entities:
-                removed.extend(self._remove(rel_id, stamp))
-        self._remember(txn, entity_id)
-        self._drop(entity_id)
-        self._locks.pop(entity_id, None)
-        txn.ops.append(("removed", entity, _NOTHING, stamp))
-        removed.append(entity_id)
-        return removed
+        for entity_id in order:
+            entity = self._entities[entity_id]
+            self._remember(txn, entity_id)
+            self._drop(entity_id)
+            self._locks.pop(entity_id, None)
+            txn.ops.append(("removed", entity, _NOTHING, stamp))
+        return order
 
     def lock(self, ref: Ref, owner: str) -> None:
         """Lock an entity for ``owner``: other writers' set/delete raise until unlock.
@@ -759,8 +800,7 @@ class OPC:
         if self._expiry:
             self._expire_due()
         entity_id = self._id(ref)
-        if not isinstance(owner, str) or not owner:
-            raise EntityValidationError(f"lock owner {owner!r} must be a non-empty string")
+        owner = check_owner(owner)
         self._check_write(entity_id, owner)
         if locked or entity_id in self._locks:
             self._remember(self._begin(), entity_id)
@@ -774,12 +814,10 @@ class OPC:
 
         Returns the removed ids (relations naming them included), in removal order.
         """
-        if now is not None and (
-            isinstance(now, bool) or not isinstance(now, int | float) or not math.isfinite(now)
-        ):
-            raise EntityValidationError(f"expire(now={now!r}) needs a finite time [s]")
+        if now is not None:
+            now = finite_float(now, "expire(now) [s]")
         with self._locked():
-            return self._expire_due(None if now is None else float(now))
+            return self._expire_due(now)
 
     # -- events --------------------------------------------------------------------------
 
@@ -816,12 +854,7 @@ class OPC:
         Raises:
             HistoryDisabledError: the store does not keep its history.
         """
-        if (
-            isinstance(time_s, bool)
-            or not isinstance(time_s, int | float)
-            or not math.isfinite(time_s)
-        ):
-            raise EntityValidationError(f"at(time_s={time_s!r}) needs a finite time [s]")
+        time_s = finite_float(time_s, "at(time_s) [s]")
         with self._locked():
             if not self._history:
                 raise HistoryDisabledError(
@@ -867,31 +900,34 @@ class OPC:
         """A store holding exactly a snapshot's entities (same ids, stamps and locks).
 
         Use it to ask questions of a past state: ``OPC.from_snapshot(opc.at(12.4)).ask(...)``.
-        The target database, if given, must be empty.
+        The target database, if given, must hold no entities.
 
         Raises:
-            SnapshotFormatError: the snapshot is malformed (nothing is created).
+            SnapshotFormatError: the snapshot is malformed: not the documented form, a bad
+                or unstamped entity, a name used twice, a relation to an entity it does
+                not hold, a lock on one (nothing is created).
         """
         entities = snapshot_entities(snapshot)
+        locks = snapshot_locks(snapshot)
         store = cls(path, history=history, clock=clock)
-        if store._entities:
+        try:
+            if store._entities:
+                raise KnowledgeError(
+                    f"{show(str(path))} holds entities; restore a snapshot into a new database"
+                )
+            with store.transaction():
+                txn = store._begin()
+                for entity in entities:
+                    assert entity.id is not None and entity.stamp is not None  # checked above
+                    store._remember(txn, entity.id)
+                    store._put(entity)
+                    txn.ops.append(("added", entity, _NOTHING, entity.stamp))
+                store._locks.update(locks)
+                top = max([e.id or 0 for e in entities], default=0)
+                store._next_id = max(store._next_id, top + 1)
+        except BaseException:
             store.close()
-            raise KnowledgeError(f"{path!r} is not empty; restore a snapshot into a new database")
-        with store.transaction():
-            txn = store._begin()
-            for entity in entities:
-                store._check_name_free(entity.name, entity.id)
-            for entity in entities:
-                store._remember(txn, entity.id or 0)
-                store._put(entity)
-                assert entity.stamp is not None
-                txn.ops.append(("added", entity, frozenset(), entity.stamp))
-            for entity in entities:
-                if isinstance(entity, Relation):
-                    store._check_references(entity)
-            for key, owner in snapshot["locks"].items():
-                store._locks[store._id(int(key))] = str(owner)
-            store._next_id = max([e.id or 0 for e in entities], default=0) + 1
+            raise
         return store
 
     def dumps(self) -> str:

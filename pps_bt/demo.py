@@ -130,7 +130,7 @@ def run_demo(out: Path, seed: int = 0, fps: int = 15, video: bool = True) -> dic
     t_reach, t_close, t_release, t_back, t_end = 7.0, 9.9, 10.8, 11.1, 14.5
     world.human.play(motion.release("duck", "right", time=t_release))
     world.human.play(motion.rest_hand("right", speed=0.4, start=t_release + 0.4))
-    home = world.position_targets()
+    home = world.joint_references()
     duck_w = PROPS["duck"].dimensions[1]
     pre: dict[str, float] = {}
     goal: dict[str, float] = {}
@@ -174,9 +174,9 @@ def run_demo(out: Path, seed: int = 0, fps: int = 15, video: bool = True) -> dic
         else:
             q = _min_jerk(goal, home, (t - t_back) / 2.5)
         neck = -0.1 if 3.0 < t < t_back + 1.0 else -0.35
-        world.set_position_targets({**q, "neck_pitch": neck})
+        world.set_joint_references({**q, "neck_pitch": neck})
         if t >= t_close:
-            world.set_hand("right", min(1.0, (t - t_close) / 0.6))
+            world.set_hand_closure("right", min(1.0, (t - t_close) / 0.6))
         world.step()
         T_palm = world.link_pose("r_hand") @ fixed_frame("r_hand_dh_frame")[1]
         parts = world.human.parts()
@@ -189,7 +189,7 @@ def run_demo(out: Path, seed: int = 0, fps: int = 15, video: bool = True) -> dic
         head_gap = float(np.linalg.norm(T_palm[:3, 3] - parts["head"][0]) - parts["head"][1])
         closest_head = min(closest_head, head_gap)
         log["hand_to_partner_head_m"].append(head_gap)
-        log["touch_max"].append(float(max(world.taxel_pressures().values())))
+        log["touch_max"].append(float(max(world.skin_pressures().values())))
         log["duck_z_m"].append(float(duck[2]))
         if world.time + 1e-9 >= next_frame:
             img = world.render("overview", 640, 480)
@@ -211,7 +211,7 @@ def run_demo(out: Path, seed: int = 0, fps: int = 15, video: bool = True) -> dic
                         imageio.imwrite(out / f"closeup_{name}.png", closeup)
                     if name == "reach":
                         eyes = np.concatenate(
-                            [world.render_eye("left"), world.render_eye("right")], axis=1
+                            [world.camera(name).image for name in world.camera_names], axis=1
                         )
                         imageio.imwrite(out / "eyes.png", eyes)
     if writer is not None:

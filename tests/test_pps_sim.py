@@ -21,8 +21,7 @@ def world():
 def test_same_taxels_and_link_frames_as_pinocchio(world, pps):
     assert set(world.taxel_names) == set(pps.layout.names)
     kin = LinkKinematics()
-    q = {name: float(world.qpos([name])[0]) for name in kin.joint_names if "hip" not in name
-         and "knee" not in name and "ankle" not in name}
+    q = world.joint_positions()  # torso, neck, arms; the legs stay at 0
     expected = kin.poses(q)
     got = world.link_poses()
     for link, T in expected.items():
@@ -35,7 +34,7 @@ def test_probe_press_gives_one_tactile_point_there(world, pps):
     world.set_probe(skin.p_root[i] + 0.003 * skin.n_root[i])  # 1 cm probe, 2 mm into the skin
     for _ in range(3):
         world.step()
-    pressures = world.taxel_pressures()
+    pressures = world.skin_pressures()
     points = pps.tactile_points(world.link_poses(), pressures)
     assert len(points) == 1
     (pt,) = points
@@ -49,7 +48,7 @@ def test_probe_press_gives_one_tactile_point_there(world, pps):
     world.set_probe(None)
     for _ in range(3):
         world.step()
-    assert pps.tactile_points(world.link_poses(), world.taxel_pressures()) == ()
+    assert pps.tactile_points(world.link_poses(), world.skin_pressures()) == ()
 
 
 def test_partner_parts_as_stimuli(world, pps):

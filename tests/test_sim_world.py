@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.robot import all_taxels, arm_joint_names, fixed_frame, joint_limits, taxels
+from pps_bt.robot import all_taxels, arm_joint_names, joint_limits, taxels
 from pps_bt.sim import (
     HOME_POSTURE,
     MotionError,
@@ -48,7 +48,7 @@ def test_model_has_the_urdf_joints_and_limits(world: World) -> None:
     assert limits["r_elbow"][0] > 0.2
     # legs are frozen: no leg joint in the simulated robot
     assert not any("knee" in n or "hip" in n for n in info)
-    assert len(world.servoed_joints) == 20
+    assert len(world.joint_names) == 20
 
 
 def test_robot_root_frame_is_world_and_matches_pinocchio(world: World) -> None:
@@ -72,14 +72,14 @@ def test_robot_root_frame_is_world_and_matches_pinocchio(world: World) -> None:
 def test_servos_track_targets_within_limits(world: World) -> None:
     world.reset()
     target = dict(HOME_POSTURE, r_elbow=0.9, r_shoulder_pitch=-0.8)
-    world.set_position_targets(target)
+    world.set_joint_references(target)
     for _ in range(60):
         world.step()
-    q = world.qpos(["r_elbow", "r_shoulder_pitch"])
-    np.testing.assert_allclose(q, [0.9, -0.8], atol=0.02)
-    # targets beyond the URDF limit are clipped to it
-    world.set_position_targets({"r_elbow": 5.0})
-    assert world.position_targets()["r_elbow"] == pytest.approx(joint_limits()["r_elbow"][1])
+    q = world.joint_positions(["r_elbow", "r_shoulder_pitch"])
+    assert q == pytest.approx({"r_elbow": 0.9, "r_shoulder_pitch": -0.8}, abs=0.02)
+    # references beyond the URDF limit are clipped to it
+    world.set_joint_references({"r_elbow": 5.0})
+    assert world.joint_references()["r_elbow"] == pytest.approx(joint_limits()["r_elbow"][1])
 
 
 # ---------------------------------------------------------------------------- grasping
@@ -94,7 +94,7 @@ def _grasp_and_lift(w: World, fingers: dict[str, float]) -> tuple[dict[str, int]
     w.reset()
     for _ in range(10):
         w.step()
-    T = w.link_pose("r_hand") @ fixed_frame("r_hand_dh_frame")[1]
+    T = w.hand_pose("right")
     centre = T[:3, 3] + T[:3, :3] @ np.array([-0.012, 0.0, 0.0])
     normal, across = T[:3, 2], T[:3, 1]
     R = np.column_stack([normal, np.cross(across, normal), across])
@@ -124,19 +124,19 @@ def _grasp_and_lift(w: World, fingers: dict[str, float]) -> tuple[dict[str, int]
             and bottle in (w.model.geom_bodyid[c.geom1], w.model.geom_bodyid[c.geom2])
         )
     h0 = w.link_pose("r_hand")[2, 3]
-    q0 = w.position_targets()["r_shoulder_pitch"]
+    q0 = w.joint_references()["r_shoulder_pitch"]
     q = q0
     for _ in range(200):  # raise the arm at ~0.2 rad/s until the hand is 10 cm higher
         if w.link_pose("r_hand")[2, 3] - h0 >= 0.10:
             break
         q -= 0.004
-        w.set_position_targets({"r_shoulder_pitch": q})
+        w.set_joint_references({"r_shoulder_pitch": q})
         w.step()
     for _ in range(25):
         w.step()
     lifted = w.link_pose("r_hand")[2, 3] - h0
     assert lifted > 0.095, f"the arm lifted the hand only {lifted:.3f} m"
-    T = w.link_pose("r_hand") @ fixed_frame("r_hand_dh_frame")[1]
+    T = w.hand_pose("right")
     return touching, float(np.linalg.norm(w.prop_pose("bottle")[:3, 3] - T[:3, 3]))
 
 
@@ -205,7 +205,7 @@ def test_each_taxel_reports_a_probe_press_and_nothing_far_away(world: World) -> 
         for _ in range(3):
             world.step()
     assert all(v == 0.0 for v in world.taxel_forces().values())
-    assert all(0.0 <= v <= 1.0 for v in world.taxel_pressures().values())
+    assert all(0.0 <= v <= 1.0 for v in world.skin_pressures().values())
 
 
 # ---------------------------------------------------------------------------- eyes
@@ -214,17 +214,17 @@ def test_each_taxel_reports_a_probe_press_and_nothing_far_away(world: World) -> 
 def test_eye_cameras_see_the_partner_head_when_it_stands_in_front(world: World) -> None:
     world.reset()
     head = world.model.geom("human_head").id
-    world.set_position_targets({"neck_pitch": 0.3})
+    world.set_joint_references({"neck_pitch": 0.3})
     for _ in range(25):
         world.step()
     for side in ("left", "right"):
-        seg = world.render_eye(side, segmentation=True)
+        seg = world.render(f"icub/{side}_eye", segmentation=True)
         assert seg.shape[:2] == (240, 320)
         assert (seg[..., 0] == head).sum() > 200, f"{side} eye does not see the head"
     world.human.play(motion.walk_to(-2.5, 2.5, 0.0, speed=1.5))
     for _ in range(150):
         world.step()
-    assert (world.render_eye("left", segmentation=True)[..., 0] == head).sum() == 0
+    assert (world.render("icub/left_eye", segmentation=True)[..., 0] == head).sum() == 0
 
 
 def test_eye_intrinsics_and_baseline(world: World) -> None:
@@ -288,9 +288,9 @@ def test_partner_left_hand_pushes_the_robot_arm() -> None:
 def _run(seed: int, steps: int = 100) -> np.ndarray:
     w = World(WorldConfig(seed=seed, partner_holds="duck"))
     w.human.play(motion.jitter(motion.offer((-0.62, 0.0, 0.05), start=0.3), w.rng))
-    q = np.array([HOME_POSTURE[j] for j in w.servoed_joints])
+    q = np.array([HOME_POSTURE[j] for j in w.joint_names])
     for k in range(steps):
-        q[w.servoed_joints.index("r_shoulder_pitch")] = -0.55 - 0.3 * np.sin(0.05 * k)
+        q[w.joint_names.index("r_shoulder_pitch")] = -0.55 - 0.3 * np.sin(0.05 * k)
         w.step(q)
     state = np.concatenate([w.data.qpos, w.data.qvel, w.data.mocap_pos.ravel()])
     w.close()
@@ -335,18 +335,18 @@ def test_bad_arguments_raise_clear_errors(world: World) -> None:
         world.human.play(motion.move_hand("right", (0.5, 0.0, 0.2)))
     with pytest.raises(MotionError, match="speed"):
         motion.walk_to(-1.0, 0.0, speed=0.0)
-    before = world.position_targets()
+    before = world.joint_references()
     with pytest.raises(ConfigurationError, match="nothing was applied"):
-        world.set_position_targets({"r_elbow": 1.0, "r_shoulder_pitch": float("nan")})
-    assert world.position_targets() == before
+        world.set_joint_references({"r_elbow": 1.0, "r_shoulder_pitch": float("nan")})
+    assert world.joint_references() == before
     with pytest.raises(UnknownNameError, match="servoed joints"):
-        world.set_position_targets({"r_elbw": 1.0})
+        world.set_joint_references({"r_elbw": 1.0})
     with pytest.raises(UnknownNameError, match="cameras"):
         world.render("no_such_camera")
     with pytest.raises(ConfigurationError, match="shape"):
         world.step(np.zeros(3))
     with pytest.raises(ConfigurationError, match=r"\[0, 1\]"):
-        world.set_hand("right", 1.5)
+        world.set_hand_closure("right", 1.5)
     with pytest.raises(MotionError, match="unknown prop"):
         world.human.play(motion.grab("banana"))
     assert not world.human.schedule.motions("right_hand")

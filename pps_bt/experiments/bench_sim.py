@@ -32,8 +32,8 @@ def _episode(world: Any, seconds: float, render_eyes: bool) -> dict[str, Any]:
     world.reset()
     _script(world)
     q0 = np.array(world.action_spec().minimum + world.action_spec().maximum) / 2
-    home = np.array([world.position_targets()[j] for j in world.servoed_joints])
-    arm = np.array([("shoulder" in j or "elbow" in j) for j in world.servoed_joints])
+    home = np.array([world.joint_references()[j] for j in world.joint_names])
+    arm = np.array([("shoulder" in j or "elbow" in j) for j in world.joint_names])
     steps = round(seconds / world.control_dt)
     step_ms = np.empty(steps)
     frame_ms: list[float] = []
@@ -51,8 +51,8 @@ def _episode(world: Any, seconds: float, render_eyes: bool) -> dict[str, Any]:
         if render_eyes:
             while world.time + 1e-9 >= next_frame:
                 f0 = time.perf_counter()
-                world.render_eye("left")
-                world.render_eye("right")
+                world.camera("left_eye")
+                world.camera("right_eye")
                 frame_ms.append((time.perf_counter() - f0) * 1e3 / 2)
                 next_frame += vision_period
         step_ms[k] = (time.perf_counter() - t0) * 1e3

@@ -330,14 +330,14 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
 
     rng = np.random.default_rng(seed)
     world.reset(seed)
-    names = world.servoed_joints
+    names = world.joint_names
     config = ControllerConfig(with_torso=with_torso)
     if avoidance_speed is not None:
         config = dataclasses.replace(config, avoidance_speed=avoidance_speed)
     if controller:
         config = dataclasses.replace(config, **dict(controller))
     ctrl = ReactiveController(config)
-    q = dict(zip(names, world.qpos(names).tolist(), strict=True))
+    q = world.joint_positions(names)
     ctrl.reset(q)
     p_hand = ctrl.hand_position()
     R_hand = ctrl.configuration.data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3).copy()
@@ -375,18 +375,18 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         t = world.time
         if probe is not None:
             world.set_probe(probe(t))
-        q = dict(zip(names, world.qpos(names).tolist(), strict=True))
+        q = world.joint_positions(names)
         poses = world.link_poses()
         parts = world.human.parts()
         stimuli = [Stimulus(n, p, r, valence[n], n in contactable) for n, (p, r) in parts.items()
                    if n in valence]
         state = pps.evaluate(poses, stimuli)
         points = [p for p in state.points if p.side == "right"]
-        touch = [p for p in pps.tactile_points_skin(state.skin, world.taxel_pressures())
+        touch = [p for p in pps.tactile_points_skin(state.skin, world.skin_pressures())
                  if p.side == "right"]
         sample = target.sample(t)
         cmd = ctrl.step(q, sample, points + touch if avoidance else [])
-        world.set_position_targets(cmd.position_targets())
+        world.set_joint_references(cmd.position_targets())
         # logging (Fig. 3.8 quantities) on the state the controller saw
         skin = np.array([poses[tx.link][:3, :3] @ tx.p_link + poses[tx.link][:3, 3]
                          for tx in arm_taxels])
@@ -414,8 +414,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         log.qdot.append(cmd.qdot)
         log.lower.append(cmd.lower)
         log.upper.append(cmd.upper)
-        log.q.append(world.qpos(ctrl.joint_names))
-        log.qvel.append(world.qvel(ctrl.joint_names))
+        log.q.append(np.fromiter(world.joint_positions(ctrl.joint_names).values(), float))
+        log.qvel.append(np.fromiter(world.joint_velocities(ctrl.joint_names).values(), float))
         log.status.append(cmd.status)
         log.tactile_points.append(len(touch))
         world.step()
@@ -751,8 +751,8 @@ def _lean_distance_m(world: Any, head0: np.ndarray) -> float:
     from pps_bt.control.controller import ControllerConfig, ReactiveController
 
     ctrl = ReactiveController(ControllerConfig())
-    names = world.servoed_joints
-    ctrl.reset(dict(zip(names, world.qpos(names).tolist(), strict=True)))
+    names = world.joint_names
+    ctrl.reset(world.joint_positions(names))
     R = ctrl.configuration.data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3)
     return float(np.linalg.norm(_head_goal(ctrl.hand_position(), R[:, 2]) - head0))
 
@@ -798,7 +798,7 @@ class TrackingLog:
 
 def _settle(world: Any, q: dict[str, float], seconds: float = 1.5) -> None:
     """Drive the servos to ``q`` [rad] and let the arm come to rest."""
-    world.set_position_targets(q)
+    world.set_joint_references(q)
     for _ in range(int(round(seconds / world.control_dt))):
         world.step()
 
@@ -865,8 +865,8 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
     for k in range(runs):
         world.reset(seed + k)
         _settle(world, home)
-        names = world.servoed_joints
-        q_all = dict(zip(names, world.qpos(names).tolist(), strict=True))
+        names = world.joint_names
+        q_all = world.joint_positions(names)
         scene = tabletop_scene(seed + k)
         plan = planner.plan(scene, np.array([q_all[n] for n in arm.joint_names]))
         if not plan.success:
@@ -882,12 +882,12 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
         log = TrackingLog(ref={p: [] for p in sites}, actual={p: [] for p in sites})
         while world.time < traj.end_s + settle_s:
             t = world.time
-            q = dict(zip(names, world.qpos(names).tolist(), strict=True))
+            q = world.joint_positions(names)
             # Eq. 5.2 compares the one-step prediction x + T_S J q̇ (the point at t + T_S)
             # with the reference: sample it there
             sample = target.sample(t + lookahead_s)
             cmd = ctrl.step(q, sample, [])
-            world.set_position_targets(cmd.position_targets())
+            world.set_joint_references(cmd.position_targets())
             world.step()
             poses = world.link_poses()
             t_ref = world.time

@@ -1,9 +1,12 @@
-"""The iCub model from ``icub-models``: paths, joint groups, limits, kinematics, skin layout.
+"""The robot: the iCub model from ``icub-models`` and the backend protocol that drives it.
 
-The bottom layer every other package builds on (sim, pps, control, planning). It never
-imports any of them.
+The iCub's paths, joint groups, limits, kinematics and skin layout, and
+:class:`RobotBackend`, the observations and commands everything above the robot uses
+(:class:`pps_bt.sim.World` implements it). The bottom layer every other package builds on
+(sim, pps, control, planning); it never imports any of them.
 """
 
+from pps_bt.robot.backend import CameraFrame, RobotBackend
 from pps_bt.robot.icub import (
     ARM_JOINTS,
     NECK_JOINTS,
@@ -37,6 +40,8 @@ __all__ = [
     "ROBOT_NAME",
     "TORSO_JOINTS",
     "BodyPart",
+    "CameraFrame",
+    "RobotBackend",
     "Side",
     "Taxel",
     "all_taxels",

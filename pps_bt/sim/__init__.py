@@ -2,9 +2,16 @@
 
 ``World(WorldConfig(seed=...))`` gives the iCub from ``icub-models`` (articulated hands,
 eye cameras, skin), the two tables, a basket, the props of thesis §4.3.3 and a scripted
-human partner, with dm_env-style ``reset``/``step`` in simulated time. Motions for the
-partner are in :mod:`pps_bt.sim.motion`. Nothing outside ``sim`` imports it except the
-CLI, tests and campaigns: trees and controllers see it through a small backend protocol.
+human partner, stepped in simulated time. Motions for the partner are in
+:mod:`pps_bt.sim.motion`.
+
+:class:`World` implements :class:`pps_bt.robot.RobotBackend`: controllers, skills,
+perception and trees take a backend and see the world only through it (joint positions,
+link, hand and camera poses, eye images, skin pressures; joint references, hand closure,
+gaze, ``step``). Ground truth (``world.human.parts()``, prop poses, contact forces,
+segmentation) and scene staging (props, the skin probe) are sim-only extras, for tests,
+evaluation and the oracle. Nothing outside ``sim`` imports it except the CLI, the demo,
+the experiments and the tests.
 """
 
 import os

@@ -43,12 +43,12 @@ def _render(args: argparse.Namespace) -> int:
     from pps_bt.sim import World, WorldConfig, motion
 
     world = World(WorldConfig(seed=args.seed, partner_holds="duck"))
-    world.set_position_targets({"neck_pitch": -0.5})
+    world.set_joint_references({"neck_pitch": -0.5})
     world.human.play(motion.offer((-0.55, 0.02, 0.18), start=0.0, speed=0.4))
     for _ in range(int(args.time / world.control_dt)):
         world.step()
     external = world.render(args.camera, 640, 480)
-    eyes = [world.render_eye("left"), world.render_eye("right")]
+    eyes = [world.camera(name).image for name in world.camera_names]
     panel = np.concatenate([external, np.concatenate(eyes, axis=0)], axis=1)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,16 +8,21 @@ interpolated over the ticks of each period. Everything random (prop poses, the p
 height, motion jitter) comes from the seed, and MuJoCo is deterministic, so the same seed
 gives the same run, bit for bit.
 
-Ground truth for tests and the oracle: :meth:`World.link_poses`, :meth:`World.prop_pose`,
-``world.human.parts()``, :meth:`World.taxel_forces`. All poses are in the robot root frame,
-which is the world frame here [m]; joint values [rad].
+:class:`World` implements :class:`pps_bt.robot.RobotBackend`, the observations and
+commands that controllers, skills, perception and trees use: joint positions and
+velocities, link and hand poses, eye images with their intrinsics and poses, skin
+pressures; joint references, hand closure, gaze and ``step``. Everything else here is a
+sim-only extra: ground truth for tests, evaluation and the oracle (``world.human.parts()``,
+:meth:`World.prop_pose`, :meth:`World.taxel_forces`, segmentation images) and the means of
+staging a scene (props, the skin probe, single fingers). All poses are in the robot root
+frame, which is the world frame here [m]; joint values [rad].
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
 
 import dm_env
 import mujoco
@@ -25,7 +30,15 @@ import numpy as np
 from dm_control import mjcf
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.robot import ARM_JOINTS, joint_limits
+from pps_bt.robot import (
+    ARM_JOINTS,
+    NECK_JOINTS,
+    TORSO_JOINTS,
+    CameraFrame,
+    Side,
+    fixed_frame,
+    joint_limits,
+)
 from pps_bt.sim.arena import (
     BASKET,
     FLOOR_Z,
@@ -36,6 +49,7 @@ from pps_bt.sim.arena import (
 )
 from pps_bt.sim.clock import MultiRateClock
 from pps_bt.sim.errors import UnknownNameError, UnknownPropError
+from pps_bt.sim.gaze import MJ_TO_CV, GazeSolver
 from pps_bt.sim.hand import FINGERS
 from pps_bt.sim.human import PART_RADII, SEGMENTS, Human, HumanBody
 from pps_bt.sim.icub import ICub
@@ -108,7 +122,6 @@ class WorldConfig:
     eyes_see_robot_meshes: bool = False
     eyes: bool = True
     skin: bool = True
-    extra: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in self.props:
@@ -182,8 +195,9 @@ class World:
     # ------------------------------------------------------------------ indexing
     def _index(self) -> None:
         m = self.model
-        self.servoed_joints: tuple[str, ...] = self.robot.servoed_joints
-        self._servo_act = np.array([m.actuator(f"icub/{j}").id for j in self.servoed_joints])
+        self._joint_names: tuple[str, ...] = self.robot.servoed_joints
+        self._joint_index = {j: i for i, j in enumerate(self._joint_names)}
+        self._servo_act = np.array([m.actuator(f"icub/{j}").id for j in self._joint_names])
         self._joint_qadr = {
             m.joint(i).name.removeprefix("icub/"): int(m.jnt_qposadr[i])
             for i in range(m.njnt)
@@ -194,7 +208,8 @@ class World:
             for i in range(m.njnt)
             if m.joint(i).name.startswith("icub/")
         }
-        self._servo_qadr = np.array([self._joint_qadr[j] for j in self.servoed_joints])
+        self._servo_qadr = np.array([self._joint_qadr[j] for j in self._joint_names])
+        self._servo_vadr = np.array([self._joint_vadr[j] for j in self._joint_names])
         self._finger_act = {
             side: {f: m.actuator(f"icub/{side[0]}_{f}").id for f in FINGERS}
             for side in ("right", "left")
@@ -227,7 +242,15 @@ class World:
             for s in ("right", "left")
         }
         self._limits = joint_limits()
+        self._lo = np.array([self._limits[j][0] for j in self._joint_names])
+        self._hi = np.array([self._limits[j][1] for j in self._joint_names])
         self._probe = int(m.body_mocapid[m.body("probe").id])
+        self._T_hand_dh = {
+            side: fixed_frame(f"{side[0]}_hand_dh_frame")[1] for side in ("right", "left")
+        }
+        self._eyes = {e.name: e for e in self.robot.eyes}
+        self._eye_cam = {name: m.camera(f"icub/{name}").id for name in self._eyes}
+        self._gaze = GazeSolver(m, self._eye_cam) if self._eyes else None
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None) -> dm_env.TimeStep:
@@ -253,10 +276,11 @@ class World:
         )
         for name, q in HOME_POSTURE.items():
             self.data.qpos[self._joint_qadr[name]] = q
-        self._targets = np.array([HOME_POSTURE[j] for j in self.servoed_joints])
+        self._targets = np.array([HOME_POSTURE[j] for j in self._joint_names])
         self.data.ctrl[self._servo_act] = self._targets
+        self._gaze_target: np.ndarray | None = None
         for side in ("right", "left"):
-            self.set_hand(side, 0.0)
+            self.set_hand_closure(side, 0.0)
         self._layout_props(rng)
         mujoco.mj_kinematics(self.model, self.data)
         pos, quat = self.human.mocap_targets(0.0)
@@ -269,7 +293,6 @@ class World:
         self._events_done = 0
         self._touch = np.zeros(len(self._taxel_names))
         self._sample_touch()
-        self._frames: dict[str, np.ndarray] = {}
         return dm_env.restart(self._observation(vision_due=True))
 
     def _layout_props(self, rng: np.random.Generator) -> None:
@@ -313,27 +336,49 @@ class World:
         """Control period [s]: the time one ``step()`` advances."""
         return self.config.control_dt
 
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The servoed joints (URDF names): torso 3, neck 3, right arm 7, left arm 7."""
+        return self._joint_names
+
     def action_spec(self) -> dm_env.specs.BoundedArray:
-        """Position targets [rad] of the servoed joints, in ``servoed_joints`` order."""
-        lo = np.array([self._limits[j][0] for j in self.servoed_joints])
-        hi = np.array([self._limits[j][1] for j in self.servoed_joints])
-        return dm_env.specs.BoundedArray((len(lo),), np.float64, lo, hi, name="q_ref")
+        """Joint references [rad] of :attr:`joint_names`, in that order."""
+        return dm_env.specs.BoundedArray(
+            (len(self._lo),), np.float64, self._lo.copy(), self._hi.copy(), name="q_ref"
+        )
 
     def step(self, action: np.ndarray | None = None) -> dm_env.TimeStep:
         """Advance one control period.
 
         Args:
-            action: position targets [rad] for ``servoed_joints`` (None keeps the current ones).
+            action: joint references [rad] for :attr:`joint_names`, in that order (the
+                dm_env form of :meth:`set_joint_references`; None keeps the current ones).
+                While a gaze target is set, its neck entries must equal the current neck
+                references (:meth:`joint_references`): the gaze drives the neck.
+
+        Returns:
+            a dm_env TimeStep whose observation holds ``time``, ``qpos`` (the joints'
+            positions in :attr:`joint_names` order), ``touch`` (the skin pressures in
+            :attr:`taxel_names` order) and, with ``render_eyes``, the eye images when due.
         """
         if action is not None:
             a = np.asarray(action, dtype=float)
-            if a.shape != (len(self.servoed_joints),):
+            if a.shape != (len(self._joint_names),):
                 raise ConfigurationError(
-                    f"action must have shape ({len(self.servoed_joints)},) "
-                    "in servoed_joints order, "
+                    f"action must have shape ({len(self._joint_names)},) "
+                    "in joint_names order, "
                     f"got {a.shape}"
                 )
+            if self._gaze_target is not None:
+                neck = [self._joint_index[j] for j in NECK_JOINTS]
+                if not np.array_equal(a[neck], self._targets[neck]):
+                    raise ConfigurationError(
+                        "the gaze drives the neck: keep the action's neck entries at "
+                        "joint_references(), or call set_gaze(None) first; nothing was applied"
+                    )
             self._set_targets_array(a)
+        if self._gaze_target is not None:
+            self._aim_gaze()
         m, d = self.model, self.data
         t0 = self.time
         n = self._n_sub
@@ -362,6 +407,10 @@ class World:
             if "vision" in fired:
                 vision_due = True
         self._mocap_now = (p1, q1)
+        # mj_step leaves the poses of the tick's start beside the integrated joints: pose
+        # the bodies and cameras at the joints, so every observation is of one instant.
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
         return dm_env.transition(0.0, self._observation(vision_due))
 
     def _process_events(self, t: float) -> None:
@@ -415,36 +464,40 @@ class World:
     def _set_targets_array(self, q: np.ndarray) -> None:
         if not np.isfinite(q).all():
             raise ConfigurationError(
-                "joint position targets contain NaN or inf; nothing was applied"
+                "joint references contain NaN or inf; nothing was applied"
             )
-        lo = np.array([self._limits[j][0] for j in self.servoed_joints])
-        hi = np.array([self._limits[j][1] for j in self.servoed_joints])
-        self._targets = np.clip(q, lo, hi)
+        self._targets = np.clip(q, self._lo, self._hi)
         self.data.ctrl[self._servo_act] = self._targets
 
-    def set_position_targets(self, targets: Mapping[str, float]) -> None:
-        """Set servo references [rad] by joint name (position-direct); others keep theirs.
+    def set_joint_references(self, refs: Mapping[str, float]) -> None:
+        """Set position-direct servo references ``name -> [rad]``; others keep theirs.
 
-        Targets are clipped to the URDF joint limits. Unknown names or NaN raise, and then
-        nothing is applied.
+        References are clipped to the URDF joint limits. Unknown names, non-finite values
+        or neck joints while a gaze target is set raise, and then nothing is applied.
         """
         q = self._targets.copy()
-        index = {j: i for i, j in enumerate(self.servoed_joints)}
-        for name, value in targets.items():
-            if name not in index:
+        for name, value in refs.items():
+            i = self._joint_index.get(name)
+            if i is None:
                 raise UnknownNameError(
-                    f"{name!r} is not a servoed joint; servoed joints: {list(self.servoed_joints)}"
+                    f"{name!r} is not a servoed joint; servoed joints: {list(self._joint_names)}"
+                    "; nothing was applied"
                 )
             if not np.isfinite(value):
-                raise ConfigurationError(f"target for {name} is {value}; nothing was applied")
-            q[index[name]] = value
+                raise ConfigurationError(f"reference for {name} is {value}; nothing was applied")
+            if self._gaze_target is not None and name in NECK_JOINTS:
+                raise ConfigurationError(
+                    f"{name} follows the gaze target: call set_gaze(None) before setting "
+                    "neck references; nothing was applied"
+                )
+            q[i] = value
         self._set_targets_array(q)
 
-    def position_targets(self) -> dict[str, float]:
-        """Current servo references [rad]."""
-        return dict(zip(self.servoed_joints, self._targets.tolist(), strict=True))
+    def joint_references(self) -> dict[str, float]:
+        """Current servo references ``name -> [rad]`` (what the servos track)."""
+        return dict(zip(self._joint_names, self._targets.tolist(), strict=True))
 
-    def set_hand(self, side: str, closure: float) -> None:
+    def set_hand_closure(self, side: Side, closure: float) -> None:
         """Close a whole hand: 0 open, 1 fully closed (every finger and the thumb)."""
         self.set_fingers(side, {f: closure for f in FINGERS})
 
@@ -461,27 +514,102 @@ class World:
             lo, hi = _FINGER_MIN[finger], _FINGER_MAX[finger]
             self.data.ctrl[self._finger_act[side][finger]] = lo + c * (hi - lo)
 
+    def set_gaze(self, p_root: Sequence[float] | np.ndarray | None) -> None:
+        """Look at ``p_root`` [m]: the neck keeps the eyes' optical axes on it.
+
+        The iCub's eyes are fixed in the head here, so the neck turns (pitch and yaw; roll
+        stays at 0) until the axis through the midpoint of the eyes, parallel to both
+        optical axes, passes through the point; each eye then sees it off its image centre
+        by half the 68 mm baseline (about 17 px at 0.5 m). The neck references are solved
+        again every :meth:`step` (the torso moves the head) and clipped to the joint
+        limits, so a point the neck cannot reach is looked at as closely as it can.
+        While a point is set the gaze owns the neck (neck references are refused).
+
+        Args:
+            p_root: (3,) fixation point [m]; None releases the neck, which holds its
+                last reference.
+        """
+        if p_root is None:
+            self._gaze_target = None
+            return
+        if self._gaze is None:
+            raise ConfigurationError("this world has no eyes (WorldConfig(eyes=False))")
+        p = np.asarray(p_root, dtype=float)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ConfigurationError(f"gaze point must be a finite 3-vector [m], got {p_root}")
+        self._gaze_target = p.copy()
+        self._aim_gaze()
+
+    def _aim_gaze(self) -> None:
+        assert self._gaze is not None and self._gaze_target is not None
+        neck = [self._joint_index[j] for j in NECK_JOINTS]
+        torso = self.data.qpos[[self._joint_qadr[j] for j in TORSO_JOINTS]]
+        q = self._targets.copy()
+        q[neck] = self._gaze.solve(self._gaze_target, torso, self._targets[neck])
+        self._set_targets_array(q)
+
+    # ------------------------------------------------------------------ observations
+    def joint_positions(self, names: Iterable[str] | None = None) -> dict[str, float]:
+        """Measured joint positions ``name -> [rad]`` of :attr:`joint_names` (all: None)."""
+        return self._read(self.data.qpos, self._servo_qadr, names)
+
+    def joint_velocities(self, names: Iterable[str] | None = None) -> dict[str, float]:
+        """Measured joint velocities ``name -> [rad/s]`` of :attr:`joint_names` (all: None)."""
+        return self._read(self.data.qvel, self._servo_vadr, names)
+
+    def _read(
+        self, values: np.ndarray, adr: np.ndarray, names: Iterable[str] | None
+    ) -> dict[str, float]:
+        if names is None:
+            return dict(zip(self._joint_names, values[adr].tolist(), strict=True))
+        if isinstance(names, str):
+            raise ConfigurationError(
+                f"joint names must be a sequence of names, e.g. [{names!r}], not a string"
+            )
+        out = {}
+        for name in names:
+            i = self._joint_index.get(name)
+            if i is None:
+                raise UnknownNameError(
+                    f"unknown joint {name!r}; joints: {list(self._joint_names)}"
+                )
+            out[name] = float(values[adr[i]])
+        return out
+
+    def hand_pose(self, side: Side) -> np.ndarray:
+        """``T_root_hand`` (4, 4) of the URDF frame ``{r,l}_hand_dh_frame`` [m].
+
+        Origin on the palm, x along the fingers, z out of the right palm (into the left
+        one); the palm taxels and the articulated hand are built in this frame.
+        """
+        if side not in self._T_hand_dh:
+            raise UnknownNameError(f"hand side {side!r} must be 'right' or 'left'")
+        T_root_hand: np.ndarray = self.link_pose(f"{side[0]}_hand") @ self._T_hand_dh[side]
+        return T_root_hand
+
+    @property
+    def camera_names(self) -> tuple[str, ...]:
+        """The eye cameras :meth:`camera` serves: ``("left_eye", "right_eye")``."""
+        return tuple(self._eyes)
+
+    def camera(self, name: str, depth: bool = False) -> CameraFrame:
+        """Render an eye now (320 x 240) with its intrinsics and pose.
+
+        ``T_root_camera`` is in the OpenCV convention (z along the optical axis, x right,
+        y down; MuJoCo's cameras look along their -z with y up); ``depth`` adds the
+        distance along the optical axis of each pixel [m].
+        """
+        if name not in self._eyes:
+            raise UnknownNameError(f"no camera {name!r}; cameras: {list(self._eyes)}")
+        eye, cam = self._eyes[name], self._eye_cam[name]
+        T = np.eye(4)
+        T[:3, :3] = self.data.cam_xmat[cam].reshape(3, 3) @ MJ_TO_CV
+        T[:3, 3] = self.data.cam_xpos[cam]
+        image = self.render(f"icub/{name}")
+        d = self.render(f"icub/{name}", depth=True) if depth else None
+        return CameraFrame(name, image, eye.intrinsics, T, self.time, d)
+
     # ------------------------------------------------------------------ ground truth
-    def qpos(self, names: Sequence[str]) -> np.ndarray:
-        """Joint positions [rad] by URDF name (arm, torso, neck, finger joints)."""
-        return np.array([self.data.qpos[self._qadr(n)] for n in names])
-
-    def qvel(self, names: Sequence[str]) -> np.ndarray:
-        """Joint velocities [rad/s] by name."""
-        return np.array([self.data.qvel[self._vadr(n)] for n in names])
-
-    def _qadr(self, name: str) -> int:
-        try:
-            return self._joint_qadr[name]
-        except KeyError:
-            raise UnknownNameError(
-                f"unknown joint {name!r}; joints include {list(self._joint_qadr)[:24]}..."
-            ) from None
-
-    def _vadr(self, name: str) -> int:
-        self._qadr(name)
-        return self._joint_vadr[name]
-
     def link_poses(self) -> dict[str, np.ndarray]:
         """``link -> (4, 4) T_root_link`` for every robot body (URDF link names)."""
         out = {}
@@ -558,12 +686,13 @@ class World:
         """Normal contact force [N] on each taxel at the last touch sample (10 ms)."""
         return dict(zip(self._taxel_names, self._touch.tolist(), strict=True))
 
-    def taxel_pressures(self) -> dict[str, float]:
-        """Pressure of each taxel normalised to [0, 1] (1 = :data:`TOUCH_FULL_SCALE_N`)."""
+    def skin_pressures(self) -> dict[str, float]:
+        """Pressure of each taxel normalised to [0, 1] (1 = :data:`TOUCH_FULL_SCALE_N`) at
+        the last touch sample (10 ms)."""
         p = np.minimum(self._touch / TOUCH_FULL_SCALE_N, 1.0)
         return dict(zip(self._taxel_names, p.tolist(), strict=True))
 
-    def set_probe(self, p_root: Sequence[float] | None) -> None:
+    def set_probe(self, p_root: Sequence[float] | np.ndarray | None) -> None:
         """Move the 1 cm skin probe (a mocap sphere) to ``p_root`` [m]; None parks it."""
         p = np.asarray(PROBE_PARK if p_root is None else p_root, dtype=float)
         if p.shape != (3,) or not np.isfinite(p).all():
@@ -583,25 +712,32 @@ class World:
     def render(
         self,
         camera: str,
-        width: int = 640,
-        height: int = 480,
+        width: int | None = None,
+        height: int | None = None,
         depth: bool = False,
         segmentation: bool = False,
     ) -> np.ndarray:
         """Render a camera: (h, w, 3) uint8 colour, (h, w) depth [m], or segmentation.
 
         With ``segmentation`` the image is (h, w, 2) int32 of (object id, object type):
-        geom ids where the type is ``mjOBJ_GEOM``, -1 for background.
+        geom ids where the type is ``mjOBJ_GEOM``, -1 for background (ground truth; the
+        robot's own view is :meth:`camera`).
 
         Cameras: ``icub/left_eye``, ``icub/right_eye`` and the external ones of
         :data:`pps_bt.sim.arena.EXTERNAL_CAMERAS` (``overview``, ``top``, ``partner_view``).
+        The size defaults to the eye's own (320 x 240) for an eye, 640 x 480 otherwise.
         """
         try:
             cam = self.model.camera(camera).id
         except KeyError:
             names = [self.model.camera(i).name for i in range(self.model.ncam)]
             raise UnknownNameError(f"unknown camera {camera!r}; cameras: {names}") from None
-        option = self._eye_option if camera.endswith("_eye") else None
+        eye = self._eyes.get(camera.removeprefix("icub/"))
+        if width is None:
+            width = eye.width if eye else 640
+        if height is None:
+            height = eye.height if eye else 480
+        option = self._eye_option if eye else None
         return self._draw(cam, width, height, depth, segmentation, option)
 
     def render_free(
@@ -644,19 +780,6 @@ class World:
         image: np.ndarray = r.render()
         return image
 
-    def render_eye(
-        self,
-        side: Literal["left", "right"] = "left",
-        depth: bool = False,
-        segmentation: bool = False,
-    ) -> np.ndarray:
-        """An eye image at the eye's own resolution (320 x 240)."""
-        eyes = {e.name: e for e in self.robot.eyes}
-        name = f"{side}_eye"
-        if name not in eyes:
-            raise UnknownNameError(f"no eye camera {name!r}; eyes: {list(eyes)}")
-        return self.render(f"icub/{name}", eyes[name].width, eyes[name].height, depth, segmentation)
-
     def close(self) -> None:
         """Free the renderers' GL contexts."""
         for r in self._renderers.values():
@@ -676,7 +799,7 @@ class World:
                 {
                     "name": name.removeprefix("icub/"),
                     "range_rad": m.jnt_range[i].tolist(),
-                    "servoed": name.removeprefix("icub/") in self.servoed_joints,
+                    "servoed": name.removeprefix("icub/") in self._joint_names,
                 }
             )
         actuators = [
@@ -733,3 +856,9 @@ class World:
             "partner_height_m": self.human.height,
             "arm_joints": {s: list(ARM_JOINTS[s]) for s in ARM_JOINTS},
         }
+
+
+if TYPE_CHECKING:  # mypy checks that World implements the backend protocol
+    from pps_bt.robot import RobotBackend
+
+    _: type[RobotBackend] = World

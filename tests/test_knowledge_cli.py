@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from pps_bt.experiments import bench_knowledge as knowledge_bench
 from pps_bt.experiments.bench import validate_result
 from pps_bt.knowledge import OPC, Object
-from pps_bt.experiments import bench_knowledge as knowledge_bench
 from pps_bt.knowledge.cli import register
 
 

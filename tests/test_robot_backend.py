@@ -199,6 +199,12 @@ def test_gaze_centres_the_point_between_the_eyes(world: World, where: str) -> No
     # and what the eyes render is where K and T_root_camera project it
     for f, (u, v) in zip(frames, uv, strict=True):
         np.testing.assert_allclose(_centroid(world, f.name, geom), [u, v], atol=1.5)
+    if where == "partner_head":  # depth along the optical axis: the sphere's near surface
+        left = robot.camera("left_eye", depth=True)
+        assert left.depth is not None
+        u, v = np.round(uv[0]).astype(int)
+        radius = world.human.parts()["head"][1]
+        assert left.depth[v, u] == pytest.approx(depth - radius, abs=0.01)
     world.set_probe(None)
 
 

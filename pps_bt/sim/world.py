@@ -251,6 +251,8 @@ class World:
         self._eyes = {e.name: e for e in self.robot.eyes}
         self._eye_cam = {name: m.camera(f"icub/{name}").id for name in self._eyes}
         self._gaze = GazeSolver(m, self._eye_cam) if self._eyes else None
+        self._neck_idx = np.array([self._joint_index[j] for j in NECK_JOINTS])
+        self._torso_qadr = np.array([self._joint_qadr[j] for j in TORSO_JOINTS])
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None) -> dm_env.TimeStep:
@@ -370,7 +372,7 @@ class World:
                     f"got {a.shape}"
                 )
             if self._gaze_target is not None:
-                neck = [self._joint_index[j] for j in NECK_JOINTS]
+                neck = self._neck_idx
                 if not np.array_equal(a[neck], self._targets[neck]):
                     raise ConfigurationError(
                         "the gaze drives the neck: keep the action's neck entries at "
@@ -542,8 +544,7 @@ class World:
 
     def _aim_gaze(self) -> None:
         assert self._gaze is not None and self._gaze_target is not None
-        neck = [self._joint_index[j] for j in NECK_JOINTS]
-        torso = self.data.qpos[[self._joint_qadr[j] for j in TORSO_JOINTS]]
+        neck, torso = self._neck_idx, self.data.qpos[self._torso_qadr]
         q = self._targets.copy()
         q[neck] = self._gaze.solve(self._gaze_target, torso, self._targets[neck])
         self._set_targets_array(q)
@@ -609,7 +610,6 @@ class World:
         d = self.render(f"icub/{name}", depth=True) if depth else None
         return CameraFrame(name, image, eye.intrinsics, T, self.time, d)
 
-    # ------------------------------------------------------------------ ground truth
     def link_poses(self) -> dict[str, np.ndarray]:
         """``link -> (4, 4) T_root_link`` for every robot body (URDF link names)."""
         out = {}
@@ -630,6 +630,7 @@ class World:
         T[:3, 3] = self.data.xpos[i]
         return T
 
+    # ------------------------------------------------------------------ props (ground truth)
     @property
     def prop_names(self) -> tuple[str, ...]:
         """The props in this world."""
@@ -677,6 +678,7 @@ class World:
         v = self._prop_vadr[name]
         self.data.qvel[v : v + 6] = 0.0
 
+    # ------------------------------------------------------------------ skin
     @property
     def taxel_names(self) -> tuple[str, ...]:
         """Taxel names in the order of the ``touch`` observation."""

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from pps_bt import cli, doctor
-from pps_bt.experiments.bench import BENCHES, validate_result
 from pps_bt.errors import ConfigurationError
+from pps_bt.experiments.bench import BENCHES, validate_result
 
 
 def test_help_lists_the_subcommands(capsys: pytest.CaptureFixture[str]) -> None:

@@ -5,18 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from control_cases import HOME as ARM_HOME
+from control_oracles import repulsion
 
 from pps_bt.control import (
     CircleTrajectory,
     ControllerConfig,
     ControllerConfigError,
+    ControlStatus,
     PlannerPathTarget,
     ReactiveController,
     StaticTarget,
     TargetError,
     TargetSample,
     UnknownFrameError,
-    UnknownSolverError,
     UnreachableTargetError,
 )
 from pps_bt.pps import PPSPoint, Stimulus
@@ -34,7 +35,7 @@ def run(c: ReactiveController, target, steps: int, stimulus_at=None, pps=None, p
     log = []
     for k in range(steps):
         t = k * c.config.dt
-        c.configuration.update(c._full_q(q))
+        c.kinematics(q)
         points = ()
         if stimulus_at is not None:
             points = pps.evaluate(c.link_poses(), stimulus_at(t)).points
@@ -42,7 +43,7 @@ def run(c: ReactiveController, target, steps: int, stimulus_at=None, pps=None, p
         if points_fn is not None:
             points = points_fn(t, c)
         cmd = c.step(q, target.sample(t), points)
-        q.update(cmd.position_targets())
+        q.update(cmd.joint_references())
         log.append((t, cmd, c.hand_position(), c.point_position("elbow")))
     return log
 
@@ -51,13 +52,13 @@ def run(c: ReactiveController, target, steps: int, stimulus_at=None, pps=None, p
 def test_circle_tracked_within_1cm_rms_without_interference(torso):
     c = make(torso)
     p0 = c.hand_position()
-    R0 = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3).copy()
+    R0 = c.hand_pose()[:3, :3].copy()
     circle = CircleTrajectory(p0, 0.05, 8.0, R_root_hand=R0)
     log = run(c, circle, 600)
     errs = np.array([cmd.hand_error_m for t, cmd, *_ in log if t > 2.0])
     rms = float(np.sqrt(np.mean(errs**2)))
     assert rms <= 0.01
-    assert all(cmd.status == "ok" for _, cmd, *_ in log)
+    assert all(cmd.status is ControlStatus.OK for _, cmd, *_ in log)
     speeds = np.array([np.abs(cmd.qdot).max() for _, cmd, *_ in log])
     assert speeds.max() <= np.deg2rad(25.0) + 1e-9
 
@@ -80,7 +81,7 @@ def _stimulus_path(p_start, p_end, duration, valence=0.0, contactable=False):
 
 def _hand_normal_offset(c):
     # a point in front of the palm (along the hand DH frame's palm normal)
-    R = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3)
+    R = c.hand_pose()[:3, :3]
     return R[:, 2]
 
 
@@ -116,7 +117,7 @@ def test_does_not_move_for_a_receding_or_contactable_stimulus(pps):
 def test_tactile_push_on_the_forearm_moves_the_elbow_away():
     c = make()
     p0 = c.hand_position()
-    c.configuration.update(c._full_q(ARM_HOME))
+    c.kinematics(ARM_HOME)
     p_el = c.point_position("elbow")
     p_mp = c.point_position("mp")
     # push on the forearm's outer side, normal pointing away from the body (+y for the right)
@@ -138,7 +139,7 @@ def test_tactile_push_on_the_forearm_moves_the_elbow_away():
 
 def test_elbow_band_holds_the_elbow_while_the_hand_moves():
     c = make()
-    c.configuration.update(c._full_q(ARM_HOME))
+    c.kinematics(ARM_HOME)
     p0, el0 = c.hand_position(), c.point_position("elbow")
     move = p0 + [0.0, 0.08, 0.06]
     free = run(c, StaticTarget(move), 120)
@@ -160,7 +161,7 @@ def test_planner_path_target_tracks_the_path_with_bands():
     from pps_bt.planning.supervisor import CartesianTrajectory
 
     c = make(torso=True)
-    c.configuration.update(c._full_q(ARM_HOME))
+    c.kinematics(ARM_HOME)
     p0, el0, mp0 = c.hand_position(), c.point_position("elbow"), c.point_position("mp")
     shift = np.array([0.0, 0.05, 0.05])
     path = CartesianTrajectory(np.array([0.0, 3.0]),
@@ -175,12 +176,12 @@ def test_planner_path_target_tracks_the_path_with_bands():
 
 def _push_on_the_elbow(c, q):
     """A tactile point on the forearm whose repulsion asks r_elbow to flex (s > 0.05)."""
-    c.configuration.update(c._full_q(q))
+    c.kinematics(q)
     for trial in [np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]),
                   np.array([0, 0, -1.0]), np.array([0, 1.0, 0]), np.array([0, -1.0, 0])]:
         point = PPSPoint("right", "forearm", "r_forearm", c.point_position("mp"), trial, 1.0, True)
         c.pps_limit.set_points([point])
-        s = c.pps_limit.repulsion(c.configuration.data, point)
+        s = repulsion(c.pps_limit, c.configuration.data, point)
         if s[c.joint_names.index("r_elbow")] > 0.05:
             return point
     raise AssertionError("no direction pushes the elbow")
@@ -195,7 +196,7 @@ def test_a_push_into_a_joint_limit_holds_that_joint_and_moves_the_others():
     p0 = c.hand_position()
     point = _push_on_the_elbow(c, q)
     cmd = c.step(q, StaticTarget(p0).sample(0.0), [point])
-    assert cmd.status == "ok"
+    assert cmd.status is ControlStatus.OK
     j = c.joint_names.index("r_elbow")
     room = 0.95 * (c.q_upper[j] - q["r_elbow"]) / 0.02
     assert cmd.qdot[j] <= max(room, 0.0) + 1e-9
@@ -213,7 +214,7 @@ def test_infeasible_step_answers_with_a_safe_stop():
     c.reset(dict(ARM_HOME))
     p0 = c.hand_position()
     cmd = c.step(q, StaticTarget(p0).sample(0.0))
-    assert cmd.status == "safe_stop"
+    assert cmd.status is ControlStatus.SAFE_STOP
     assert "r_elbow" in cmd.message
     assert np.isfinite(cmd.qdot).all() and np.isfinite(cmd.q_ref).all()
     assert np.abs(cmd.qdot).max() <= np.deg2rad(25.0) + 1e-12
@@ -238,9 +239,47 @@ def test_bad_targets_raise_clear_errors():
         c.step({"r_elbow": 1.0}, StaticTarget(p0).sample(0.0))
     with pytest.raises(TargetError):
         CircleTrajectory(p0, -0.1, 5.0)
-    with pytest.raises(UnknownSolverError, match="daqp"):
-        ControllerConfig(solver="nonexistent")
+    with pytest.raises(ControllerConfigError, match="min_jerk_time_s"):
+        ControllerConfig(min_jerk_time_s=0.0)
     with pytest.raises(ControllerConfigError):
         ControllerConfig(dt=0.0)
     with pytest.raises(ControllerConfigError):
         ControllerConfig(side="middle")  # type: ignore[arg-type]
+
+
+def test_reset_names_the_chain_joints_it_was_not_given():
+    """Held joints place the hand too: a reset without the torso is refused, naming it,
+    instead of silently modelling the torso at 0 rad."""
+    c = ReactiveController()
+    arm_only = {k: v for k, v in ARM_HOME.items() if not k.startswith("torso")}
+    with pytest.raises(TargetError, match="torso_pitch") as info:
+        c.reset(arm_only)
+    assert "torso_roll" in str(info.value) and "torso_yaw" in str(info.value)
+    with pytest.raises(TargetError, match="reset"):
+        c.step(ARM_HOME, StaticTarget([0.0, -0.2, 0.1]).sample(0.0))
+    with pytest.raises(TargetError, match="not finite"):
+        c.reset(dict(ARM_HOME, torso_yaw=float("inf")))
+    # a leaning torso moves the hand: the model follows the torso it was given
+    c.reset(ARM_HOME)
+    upright = c.hand_position()
+    c.reset(dict(ARM_HOME, torso_pitch=0.3))
+    assert np.linalg.norm(c.hand_position() - upright) > 0.05
+    target = StaticTarget(c.hand_position() + [0.0, 0.0, 0.03])
+    q = dict(ARM_HOME, torso_pitch=0.3)
+    for k in range(100):
+        cmd = c.step(q, target.sample(0.02 * k))
+        q.update(cmd.joint_references())
+    assert cmd.hand_error_m < 2e-3
+    assert q["torso_pitch"] == 0.3  # held, not controlled in 7-DoF mode
+
+
+def test_hand_pose_is_the_dh_frame_of_the_urdf():
+    from pps_bt.robot import fixed_frame
+
+    c = make()
+    T = c.hand_pose()
+    link, T_link_dh = fixed_frame("r_hand_dh_frame")
+    T_link = c.link_poses([link])[link]
+    np.testing.assert_allclose(T, T_link @ T_link_dh, atol=1e-9)
+    np.testing.assert_allclose(T[:3, 3], c.hand_position(), atol=0)
+    assert c.hand_site == "r_hand_dh"

@@ -8,6 +8,7 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from control_oracles import reference_bounds, repulsion
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -60,7 +61,7 @@ def test_visual_point_lowers_upper_bounds_by_hand_computed_s(planar):
     lim = limit_for(model)
     lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.8)])
     # s = -J^T n V_C K a = -[1.5, 0.5] * 1 * 0.5 * 0.8 = [-0.6, -0.2]  (both < 0)
-    np.testing.assert_allclose(lim.repulsion(cfg.data, lim.points[0]), [-0.6, -0.2], atol=1e-12)
+    np.testing.assert_allclose(repulsion(lim, cfg.data, lim.points[0]), [-0.6, -0.2], atol=1e-12)
     b = lim.bounds(cfg.data)
     np.testing.assert_allclose(b.upper, [-0.6, -0.2], atol=1e-12)
     np.testing.assert_allclose(b.lower, [-1.0, -1.0])
@@ -72,7 +73,7 @@ def test_tactile_gain_is_three_times_visual_and_saturates_at_the_nominal_bound(p
     lim = limit_for(model)
     lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.8, tactile=True)])
     # s = [-1.8, -0.6]; upper_j = max(V_L, s_j) = [-1.0, -0.6]
-    np.testing.assert_allclose(lim.repulsion(cfg.data, lim.points[0]), [-1.8, -0.6], atol=1e-12)
+    np.testing.assert_allclose(repulsion(lim, cfg.data, lim.points[0]), [-1.8, -0.6], atol=1e-12)
     b = lim.bounds(cfg.data)
     np.testing.assert_allclose(b.upper, [-1.0, -0.6], atol=1e-12)
     assert (b.lower <= b.upper).all()
@@ -176,8 +177,8 @@ def test_a_joint_with_no_lever_arm_on_the_point_keeps_its_bounds(planar):
     model, cfg = planar
     lim = limit_for(model)
     lim.set_points([Point("link2", np.array([1.0, 0, 0]), Y, 0.8)])
-    np.testing.assert_allclose(lim.repulsion(cfg.data, lim.points[0]), [-0.4, 0.0], atol=1e-12)
-    for b in (lim.bounds(cfg.data), lim.reference_bounds(cfg.data)):
+    np.testing.assert_allclose(repulsion(lim, cfg.data, lim.points[0]), [-0.4, 0.0], atol=1e-12)
+    for b in (lim.bounds(cfg.data), reference_bounds(lim, cfg.data)):
         np.testing.assert_allclose(b.upper, [-0.4, 1.0], atol=1e-12)
         np.testing.assert_allclose(b.lower, [-1.0, -1.0], atol=1e-12)
 
@@ -194,7 +195,7 @@ def test_normalised_rule_moves_the_point_away_at_the_set_speed_by_hand(planar):
     lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.8)])
     # lever J^T n = [1.5, 0.5], |.|^2 = 2.5; drive (0.8 - 0.2) / 0.8 = 0.75
     # s = -[1.5, 0.5] * 1 * 0.5 * 0.75 / 2.5 = [-0.225, -0.075]
-    s = lim.repulsion(cfg.data, lim.points[0])
+    s = repulsion(lim, cfg.data, lim.points[0])
     np.testing.assert_allclose(s, [-0.225, -0.075], atol=1e-12)
     # the point's speed along its normal is exactly -V_C K drive
     assert np.array([1.5, 0.5]) @ s == pytest.approx(-1.0 * 0.5 * 0.75, abs=1e-12)
@@ -223,7 +224,7 @@ def test_normalised_rule_divides_by_the_lever_floor_near_an_axis(planar):
     # on link 1, 1 cm from joint 1's axis: lever 0.01 m < floor 0.05 m
     point = Point("link1", np.array([0.01, 0, 0]), Y, 1.0)
     lim.set_points([point])
-    s = lim.repulsion(cfg.data, lim.points[0])
+    s = repulsion(lim, cfg.data, lim.points[0])
     np.testing.assert_allclose(s, [-0.01 * 0.5 / 0.05 ** 2, 0.0], atol=1e-12)  # -2 rad/s
     b = lim.bounds(cfg.data)
     assert b.upper[0] == pytest.approx(-1.0)  # clipped to the nominal bound, not beyond
@@ -243,7 +244,7 @@ def test_compiled_bounds_equal_the_reference_under_both_rules_on_the_icub():
         assert c.pps_limit.rule == rule
         moved = 0
         for _ in range(60):
-            c.configuration.update(c._full_q(random_arm_state(c, rng, 0.4)))
+            c.kinematics(random_arm_state(c, rng, 0.4))
             pts = []
             for _ in range(int(rng.integers(1, 6))):
                 link, cp = [("r_hand", "hand"), ("r_forearm", "elbow")][int(rng.integers(2))]
@@ -254,7 +255,8 @@ def test_compiled_bounds_equal_the_reference_under_both_rules_on_the_icub():
                                     bool(rng.integers(2))))
             c.pps_limit.set_points(pts)
             fast = c.pps_limit.bounds(c.configuration.data)
-            ref = c.pps_limit.reference_bounds(c.configuration.data)
+            ref = reference_bounds(c.pps_limit, c.configuration.data,
+                                   c.config.position_limit_gain, c.config.dt)
             np.testing.assert_allclose(fast.lower, ref.lower, rtol=0, atol=1e-12)
             np.testing.assert_allclose(fast.upper, ref.upper, rtol=0, atol=1e-12)
             moved += int((ref.upper < c.pps_limit.v_upper - 1e-9).any())
@@ -291,9 +293,9 @@ def test_a_push_stops_at_the_joint_range_when_ranges_are_given(planar):
     n = -np.cross([0.0, 0.0, 1.0], r1)
     n /= np.linalg.norm(n)  # moving joint 1 up moves the point against n: s_1 > 0
     lim.set_points([Point("link2", tip, n, 0.8, tactile=True)])
-    s = lim.repulsion(data, lim.points[0])
+    s = repulsion(lim, data, lim.points[0])
     assert s[0] > 0.5
-    for b in (lim.bounds(data), lim.reference_bounds(data)):
+    for b in (lim.bounds(data), reference_bounds(lim, data, 0.95, 0.02)):
         assert b.lower[0] == pytest.approx(0.95 * 0.001 / 0.02)  # the range's share, not s
         assert b.lower[1] == pytest.approx(min(1.0, s[1]))  # joint 2 still pushed in full
         assert (b.lower <= b.upper).all()
@@ -309,9 +311,9 @@ def test_normalised_rule_below_the_trigger_caps_the_approach_by_hand(planar):
     lim = normalised_limit(model)
     lim.set_points([Point("link2", np.array([1.5, 0, 0]), Y, 0.1)])
     # drive (0.1 - 0.2) / 0.8 = -0.125: s = [1.5, 0.5] * 0.5 * 0.125 / 2.5 = [0.0375, 0.0125]
-    s = lim.repulsion(cfg.data, lim.points[0])
+    s = repulsion(lim, cfg.data, lim.points[0])
     np.testing.assert_allclose(s, [0.0375, 0.0125], atol=1e-12)
-    for b in (lim.bounds(cfg.data), lim.reference_bounds(cfg.data)):
+    for b in (lim.bounds(cfg.data), reference_bounds(lim, cfg.data)):
         # both joints move the point toward the stimulus when turning up: their upper
         # bounds cap that, the way back stays free
         np.testing.assert_allclose(b.upper, [0.0375, 0.0125], atol=1e-12)

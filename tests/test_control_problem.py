@@ -1,27 +1,28 @@
-"""The step's QP: box shortcut vs mink rows, QP vs IPOPT, Jacobians vs finite differences."""
+"""The step's QP: DAQP vs IPOPT, problem values, Jacobians vs finite differences."""
 
 from __future__ import annotations
 
-import mink
 import mujoco
 import numpy as np
 import pytest
 from control_cases import HOME, random_arm_state
+from control_oracles import repulsion
 
 from pps_bt.control import (
     CONTROL_POINTS,
     ControllerConfig,
+    ControllerConfigError,
     ControlProblem,
+    ControlStatus,
+    DaqpSolver,
     IpoptStepSolver,
     MinJerkFilter,
     PositionIntegrator,
     ReactiveController,
     StaticTarget,
     TargetSample,
-    build_problem,
     control_model,
     safe_stop_velocity,
-    solve_qp,
 )
 from pps_bt.control.control_model import point_jacobian, point_position, point_sites
 from pps_bt.pps import PPSPoint
@@ -43,36 +44,6 @@ def random_points(c: ReactiveController, rng: np.random.Generator, k: int) -> li
     return pts
 
 
-class Rows(mink.Limit):
-    """Wraps a limit so the builder must read its G, h rows (no box shortcut)."""
-
-    def __init__(self, inner: mink.Limit) -> None:
-        self.inner = inner
-
-    def compute_qp_inequalities(self, configuration, dt):
-        return self.inner.compute_qp_inequalities(configuration, dt)
-
-
-@pytest.mark.parametrize("torso", [False, True])
-def test_box_shortcut_equals_mink_rows(torso):
-    rng = np.random.default_rng(1)
-    # the mink assembly, whose box shortcut this checks (the compiled step: test_control_fast)
-    c = ReactiveController(ControllerConfig(with_torso=torso, fast_step=False))
-    c.reset(HOME)
-    q = random_arm_state(c, rng, 0.3)
-    c.configuration.update(c._full_q(q))
-    pts = random_points(c, rng, 4)
-    problem, _ = c.build(q, StaticTarget(c.hand_position() + 0.03).sample(0.0), pts)
-    limits = [c.position_limit, c.velocity_limit, c.pps_limit, c.band_limit]
-    rows = build_problem(c.configuration, [c.hand_task, c.posture_task],
-                         [Rows(lim) for lim in limits], c.dofs, c.joint_names, c.config.dt,
-                         c.config.damping)
-    np.testing.assert_allclose(rows.lower, problem.lower, atol=1e-12)
-    np.testing.assert_allclose(rows.upper, problem.upper, atol=1e-12)
-    np.testing.assert_allclose(rows.W, problem.W)
-    assert np.isfinite(problem.lower).all() and np.isfinite(problem.upper).all()
-
-
 @pytest.mark.parametrize("torso", [False, True])
 @pytest.mark.parametrize("k", [0, 2, 10])
 def test_qp_agrees_with_ipopt(torso, k, ipopt):
@@ -82,10 +53,10 @@ def test_qp_agrees_with_ipopt(torso, k, ipopt):
     compared = 0
     for _ in range(4):
         q = random_arm_state(c, rng, 0.3)
-        c.configuration.update(c._full_q(q))
+        c.kinematics(q)
         target = c.hand_position() + rng.normal(0, 0.05, 3)
-        problem, _ = c.build(q, StaticTarget(target).sample(0.0), random_points(c, rng, k))
-        a, b = solve_qp(problem), ipopt.solve(problem)
+        problem = c.build(q, StaticTarget(target).sample(0.0), random_points(c, rng, k))
+        a, b = DaqpSolver(c.dofs.size).solve(problem), ipopt.solve(problem)
         assert a.found == b.found
         if a.found:
             assert a.velocity is not None and b.velocity is not None
@@ -100,9 +71,9 @@ def test_qp_agrees_with_ipopt_with_band_rows(ipopt):
     el = c.point_position("elbow")
     sample = TargetSample(c.hand_position() + [0, 0.1, 0.05], None, {"elbow": el + 0.01},
                           {"elbow": 0.02})
-    problem, _ = c.build(HOME, sample)
+    problem = c.build(HOME, sample)
     assert problem.G.shape == (14, 10)
-    a, b = solve_qp(problem), ipopt.solve(problem)
+    a, b = DaqpSolver(10).solve(problem), ipopt.solve(problem)
     assert a.found and b.found
     assert np.abs(a.velocity - b.velocity).max() <= 1e-3
     assert problem.violation(a.velocity) <= 1e-9 + 1e-6
@@ -111,12 +82,35 @@ def test_qp_agrees_with_ipopt_with_band_rows(ipopt):
 def test_contradictory_rows_are_reported_not_raised(ipopt):
     p = ControlProblem(("a",), 0.02, np.eye(1), np.ones(1), 0.0, -np.ones(1), np.ones(1),
                        np.array([[1.0], [-1.0]]), np.array([-0.5, -0.5]))  # v <= -.5, v >= .5
-    r = solve_qp(p)
+    r = DaqpSolver(1).solve(p)
     assert not r.found and r.velocity is None and r.message
     assert not ipopt.solve(p).found
-    crossed = ControlProblem(("a",), 0.02, np.eye(1), np.ones(1), 0.0, np.ones(1), -np.ones(1),
-                             np.zeros((0, 1)), np.zeros(0))
-    assert "a" in solve_qp(crossed).message
+    crossed = ControlProblem(("a",), 0.02, np.eye(1), np.ones(1), 0.0, np.ones(1), -np.ones(1))
+    assert "bounds cross on a" in DaqpSolver(1).solve(crossed).message
+
+
+def test_problem_values_are_immutable_and_checked():
+    W, b = np.arange(6.0).reshape(3, 2), np.ones(3)
+    p = ControlProblem(("a", "b"), 0.02, W, b, 0.1, -np.ones(2), np.ones(2))
+    np.testing.assert_allclose(p.P, 2 * (W.T @ W + 0.1 * np.eye(2)))
+    np.testing.assert_allclose(p.q, -2 * W.T @ b)
+    W[0, 0] = 99.0  # the problem holds its own copy
+    assert p.W[0, 0] == 0.0 and not p.W.flags.writeable and not p.P.flags.writeable
+    with pytest.raises(AttributeError, match="immutable"):
+        p.dt = 0.01  # type: ignore[misc]
+    assert p.objective(np.zeros(2)) == pytest.approx(3.0)
+    with pytest.raises(ControllerConfigError, match="lower and upper"):
+        ControlProblem(("a", "b"), 0.02, W, b, 0.1, -np.ones(3), np.ones(2))
+    with pytest.raises(ControllerConfigError, match="G must be"):
+        ControlProblem(("a", "b"), 0.02, W, b, 0.1, -np.ones(2), np.ones(2), np.ones((1, 3)),
+                       np.ones(1))
+    with pytest.raises(ControllerConfigError, match="buffer"):
+        ControlProblem.from_buffer(("a", "b"), 0.02, np.zeros(5), 3)
+    banded = p.with_rows(np.ones((1, 2)), np.zeros(1))
+    assert banded.G.shape == (1, 2) and banded.without_coupled_rows().G.shape == (0, 2)
+    np.testing.assert_array_equal(banded.P, p.P)
+    with pytest.raises(ControllerConfigError, match="of 2 variables"):
+        DaqpSolver(3).solve(p)
 
 
 def test_controller_relaxes_bands_before_stopping():
@@ -126,7 +120,7 @@ def test_controller_relaxes_bands_before_stopping():
                           np.ones(7), np.array([[1.0] + [0.0] * 6, [-1.0] + [0.0] * 6]),
                           np.array([-0.5, -0.5]))
     v, status, message = c.solve(good)
-    assert status == "bands_relaxed" and "dropped" in message
+    assert status is ControlStatus.BANDS_RELAXED and "dropped" in message
     np.testing.assert_allclose(v, np.ones(7), atol=1e-6)
 
 
@@ -178,7 +172,7 @@ def test_pps_point_jacobian_matches_finite_differences(rule):
     p_root = x + R @ p_link
     n = np.array([0.0, 0.0, 1.0])
     point = PPSPoint("right", "forearm", "r_forearm", p_root, n, 0.5, False)
-    s = c.pps_limit.repulsion(data, point)
+    s = repulsion(c.pps_limit, data, point)
     J_fd = fd_jacobian(model, data, data.qpos.copy(),
                        lambda: data.xpos[body] + data.xmat[body].reshape(3, 3) @ p_link)
     lever = J_fd[:, c.dofs].T @ n

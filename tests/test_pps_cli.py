@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from pps_bt.experiments.bench import validate_result
 from pps_bt.cli import main
 from pps_bt.experiments import bench_pps as bench
+from pps_bt.experiments.bench import validate_result
 
 
 def test_plot_writes_both_figures(tmp_path, capsys):

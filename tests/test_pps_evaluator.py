@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from pps_bt.experiments.bench_pps import loop_evaluate, random_scene
 from pps_bt.pps import (
     LinkKinematics,
     LinkPoseError,
@@ -21,7 +22,6 @@ from pps_bt.pps import (
     aggregate,
     pose_skin,
 )
-from pps_bt.experiments.bench_pps import loop_evaluate, random_scene
 from pps_bt.robot import all_taxels
 
 ELBOW_BENT = {"r_elbow": 1.0, "l_elbow": 1.0, "r_shoulder_pitch": -0.5, "l_shoulder_pitch": -0.5}

@@ -4,25 +4,20 @@
   :meth:`tactile_points_skin` + a side filter (58 and 68 taxels, both backends): the same
   skin, the same points (1e-12), the same errors.
 * :class:`PPSPoints`: a read-only sequence of the same :class:`PPSPoint` values.
-* :meth:`PPSLimit.set_point_rows`, :meth:`PPSLimit.set_points_fast` on packed points and
-  :meth:`PPSLimit.set_points_and_bounds` vs :meth:`PPSLimit.set_points` +
-  :meth:`PPSLimit.bounds`: the same state (points, packed rows, masks) and bounds, bit for
-  bit, and the same errors for bad input.
-* The controller's step on packed points vs on the same points as a tuple.
+* The controller's step on packed points vs on the same points as a tuple (the limit's
+  own packed-row checks are in test_control_oracles).
 
 All on seeded random inputs.
 """
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 import pytest
 from control_cases import HOME, random_arm_state
 
 from pps_bt.control import ControllerConfig, ReactiveController, StaticTarget
-from pps_bt.control.errors import ControllerConfigError, UnknownFrameError
+from pps_bt.kernels.point_rows import POINT_ROW
 from pps_bt.pps import (
     LinkPoseError,
     PeripersonalSpace,
@@ -32,7 +27,7 @@ from pps_bt.pps import (
     Stimulus,
     TaxelNameError,
 )
-from pps_bt.pps.pps_point import POINT_ROW_WIDTH, PPSPoints
+from pps_bt.pps.pps_point import PPSPoints
 
 
 @pytest.fixture(scope="module")
@@ -78,10 +73,12 @@ def assert_same_points(a, b, atol: float = 0.0) -> None:
         assert abs(p.activation - r.activation) <= atol
 
 
-def test_point_row_width_is_the_kernels():
-    from pps_bt.pps import kernel
+def test_point_rows_are_the_one_layout():
+    from pps_bt.kernels import pps as kernels
 
-    assert kernel._POINT_WIDTH == POINT_ROW_WIDTH == 9
+    assert kernels._POINT_WIDTH == POINT_ROW.width == 9
+    assert (POINT_ROW.p, POINT_ROW.n, POINT_ROW.activation, POINT_ROW.tactile,
+            POINT_ROW.link) == (0, 3, 6, 7, 8)
 
 
 def test_evaluate_frames_points_equals_evaluate_frames_and_touch(ctrl, spaces):
@@ -150,7 +147,7 @@ def test_pps_points_is_a_read_only_sequence_of_points(ctrl, spaces):
     pps = spaces[0]
     data = ctrl.kinematics(HOME)
     rows = link_rows(ctrl, pps)
-    R = data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3)
+    R = ctrl.hand_pose()[:3, :3]
     stimuli = [Stimulus("hand", ctrl.hand_position() + 0.12 * R[:, 2], 0.035, 0.0, False)]
     pressures = {pps.layout.names[0]: 0.4, pps.layout.names[-1]: 0.7}
     _, points = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, pressures)
@@ -162,127 +159,17 @@ def test_pps_points_is_a_read_only_sequence_of_points(ctrl, spaces):
     assert points[1:] == as_tuple[1:] and list(points) == list(as_tuple)
     assert points == as_tuple and points == list(as_tuple) and as_tuple == points
     assert hash(points) == hash(as_tuple) and "PPSPoints" in repr(points)
-    assert points.avoidance_rows.shape == (len(points), POINT_ROW_WIDTH)
-    assert not points.avoidance_rows.flags.writeable
+    packed = points.point_rows
+    assert packed.rows.shape == (len(points), POINT_ROW.width)
+    assert not packed.rows.flags.writeable
     assert not points[0].p_root.flags.writeable
-    for p, row in zip(points, points.avoidance_rows, strict=True):
+    for p, row in zip(points, packed.rows, strict=True):
         np.testing.assert_array_equal(row[:6], np.concatenate([p.p_root, p.n_root]))
         assert (row[6], bool(row[7])) == (p.activation, p.tactile)
-        assert points.avoidance_links[int(row[8])] == p.link
+        assert packed.links[int(row[8])] == p.link
         assert pps.layout.parts[int(row[8])] == (p.side, p.part)
     _, none = pps.evaluate_frames_points(data.xpos, data.xmat, rows, [])
     assert len(none) == 0 and not none and none == ()
-
-
-def random_rows(c: ReactiveController, rng: np.random.Generator, k: int,
-                links: tuple[str, ...]) -> np.ndarray:
-    """Rows near the arm on the given links; some with activation 0, a few negative."""
-    rows = np.zeros((k, 9))
-    anchors = {"r_hand": "hand", "r_forearm": "mp", "r_elbow_1": "elbow"}
-    for i in range(k):
-        li = int(rng.integers(len(links)))
-        n = rng.normal(size=3)
-        rows[i, 0:3] = c.point_position(anchors.get(links[li], "hand")) + rng.normal(0, 0.03, 3)
-        rows[i, 3:6] = n / np.linalg.norm(n)
-        rows[i, 6] = float(rng.choice([0.0, -0.5, rng.uniform(0, 1), 1.0], p=[.1, .05, .8, .05]))
-        rows[i, 7] = float(rng.integers(2))
-        rows[i, 8] = li
-    rows.setflags(write=False)
-    return rows
-
-
-@pytest.mark.parametrize("rule", ["published", "normalised"])
-def test_packed_limit_entries_leave_the_limit_as_set_points(rule):
-    c = ReactiveController(ControllerConfig(avoidance_rule=rule, with_torso=rule == "published"))
-    c.reset(HOME)
-    lim = c.pps_limit
-    rng = np.random.default_rng(52)
-    links = ("r_hand", "r_forearm", "r_elbow_1", "l_hand")  # a left link: distal to nothing
-    shaped = 0
-    for _ in range(80):
-        data = c.kinematics(random_arm_state(c, rng, 0.4))
-        rows = random_rows(c, rng, int(rng.integers(0, 12)), links)
-        from pps_bt.control.pps_limit import _row_points
-
-        objects = _row_points(rows, links)
-        lim.set_points(objects)
-        expected = (lim.points, lim._packed, lim._active, lim._prox, lim._P, lim._N,
-                    lim._scale, lim._body_ids, lim.bounds(data))
-        entries = (partial(lim.set_point_rows, rows, links),
-                   partial(lim.set_point_rows, rows, list(links), list(objects)),
-                   partial(lim.set_points_and_bounds, _Packed(rows, links, objects), data),
-                   partial(lim.set_points_fast, _Packed(rows, links, objects)))
-        for entry in entries:
-            lim.set_points(())
-            returned = entry()
-            assert lim.points == expected[0]
-            if returned is None:
-                assert lim.last_bounds is lim._nominal
-            if not lim.points:
-                assert returned is None or returned is lim._nominal
-                continue
-            for got, want in zip((lim._packed, lim._active, lim._prox, lim._P, lim._N,
-                                  lim._scale), expected[1:7], strict=True):
-                np.testing.assert_array_equal(got, want)
-                assert got.dtype == want.dtype
-            assert lim._body_ids == expected[7]
-            assert not lim._packed.flags.writeable and not lim._active.flags.writeable
-            b = returned if returned is not None else lim.bounds(data)
-            assert lim.last_bounds is b
-            for name in ("lower", "upper", "active"):
-                np.testing.assert_array_equal(getattr(b, name), getattr(expected[8], name))
-                assert not getattr(b, name).flags.writeable
-        shaped += bool(lim.points)
-    assert shaped > 50
-
-
-class _Packed(tuple):
-    """Points with packed rows (as ``PPSPoints`` offers them), for the limit's tests."""
-
-    def __new__(cls, rows, links, objects):
-        self = super().__new__(cls, objects)
-        self.avoidance_rows, self.avoidance_links = rows, links
-        return self
-
-
-def test_packed_limit_entries_raise_as_set_points():
-    c = ReactiveController(ControllerConfig())
-    c.reset(HOME)
-    lim = c.pps_limit
-    rng = np.random.default_rng(53)
-    links = ("r_hand", "r_forearm", "r_upper_leg_nope")
-    data = c.kinematics(HOME)
-    from pps_bt.control.pps_limit import _row_points
-
-    good = random_rows(c, rng, 1, links[:2]).copy()
-    good[0, 6] = 0.5
-    cases = [((6, np.nan), "NaN"), ((6, 1.5), "not in"), ((8, 2.0), "r_upper_leg_nope"),
-             ((0, np.inf), "not finite"), ((4, np.nan), "not finite")]
-    for (col, value), message in cases:
-        rows = np.vstack([good, good])
-        rows[1, col] = value
-        rows.setflags(write=False)
-        objects = _row_points(rows, links)
-        with pytest.raises((ControllerConfigError, UnknownFrameError), match=message) as plain:
-            lim.set_points(objects)
-        for entry in (partial(lim.set_point_rows, rows, links),
-                      partial(lim.set_point_rows, rows, links, objects),
-                      partial(lim.set_points_fast, _Packed(rows, links, objects)),
-                      partial(lim.set_points_and_bounds, _Packed(rows, links, objects), data)):
-            with pytest.raises(type(plain.value)) as packed:
-                entry()
-            assert str(packed.value) == str(plain.value)
-    # an unknown link with a = 0 does not count, as in set_points
-    rows = np.vstack([good, good])
-    rows[1, 8], rows[1, 6] = 2.0, 0.0
-    lim.set_point_rows(rows, links)
-    assert len(lim.points) == 1
-    with pytest.raises(ControllerConfigError, match=r"\(k, 9\)"):
-        lim.set_point_rows(np.zeros((2, 8)), links)
-    with pytest.raises(UnknownFrameError, match="link index 7"):
-        lim.set_point_rows(np.array([[0, 0, 0, 0, 0, 1, 0.5, 0, 7]], dtype=float), links[:1])
-    lim.set_point_rows(good.tolist(), links)  # any array-like of (k, 9) floats
-    assert len(lim.points) == 1
 
 
 def test_the_controller_steps_the_same_on_packed_points(ctrl):
@@ -308,7 +195,7 @@ def test_the_controller_steps_the_same_on_packed_points(ctrl):
                 np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
             assert (a.status, a.active_points) == (b.status, b.active_points)
             assert ctrl.pps_limit.points == other.pps_limit.points
-            q.update(a.position_targets())
+            q.update(a.joint_references())
             active += a.active_points
     finally:
         for c in (ctrl, other):

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pps_bt.experiments.bench_pps import loop_evaluate, random_scene
 from pps_bt.pps import (
     LinkKinematics,
     LinkPoseError,
@@ -23,8 +24,8 @@ from pps_bt.pps import (
     StimulusError,
     aggregate,
 )
-from pps_bt.pps import kernel as pps_kernel
-from pps_bt.experiments.bench_pps import loop_evaluate, random_scene
+from pps_bt.kernels import pps as pps_kernel
+from pps_bt.pps.compiled import pack_model
 
 TOL = 1e-12
 ELBOW_BENT = {"r_elbow": 1.0, "l_elbow": 1.0, "r_shoulder_pitch": -0.5, "l_shoulder_pitch": -0.5}
@@ -189,8 +190,8 @@ def test_nan_is_rejected_before_the_kernel(both, poses, monkeypatch):
     def must_not_run(*args):
         raise AssertionError("a kernel ran on bad input")
 
-    monkeypatch.setattr(pps_kernel, "_evaluate", must_not_run)
-    monkeypatch.setattr(pps_kernel, "_pose", must_not_run)
+    monkeypatch.setattr(pps_kernel, "evaluate", must_not_run)
+    monkeypatch.setattr(pps_kernel, "pose", must_not_run)
     with pytest.raises(StimulusError, match="finite"):
         Stimulus("ghost", (math.nan, 0.0, 0.0), 0.05, 0.0, False)
     for link in ("l_forearm", "r_hand"):
@@ -277,66 +278,92 @@ def test_aggregation_agrees(both, kin):
 def test_kernels_never_compile_mid_loop():
     """Compiled for one signature at import: other argument types raise instead of
     triggering a compilation."""
-    model = pps_kernel.pack_model(ReceptiveField.uniform(), PeripersonalSpace().layout, 0.2)
-    for dispatcher in (pps_kernel._evaluate, pps_kernel._pose, pps_kernel._evaluate_posed,
-                       pps_kernel._aggregate):
+    from pps_bt.kernels import control as control_kernel
+
+    model = pack_model(ReceptiveField.uniform(), PeripersonalSpace().layout, 0.2)
+    for dispatcher in (pps_kernel.evaluate, pps_kernel.pose, pps_kernel.evaluate_posed,
+                       pps_kernel.aggregate, pps_kernel.touch, pps_kernel.evaluate_frames,
+                       pps_kernel.evaluate_points, control_kernel.qp, control_kernel.bounds,
+                       control_kernel.pack_points, control_kernel.configuration,
+                       control_kernel.daqp_inputs, control_kernel.box_violation):
         assert len(dispatcher.signatures) == 1
     with pytest.raises(TypeError):
-        pps_kernel._evaluate(np.zeros((4, 4, 4), dtype=np.float32), np.zeros((1, 20)), model)
+        pps_kernel.evaluate(np.zeros((4, 4, 4), dtype=np.float32), np.zeros((1, 20)), model)
     with pytest.raises(TypeError):
-        pps_kernel._pose(np.zeros((4, 4, 4)), model.astype(np.float32))
+        pps_kernel.pose(np.zeros((4, 4, 4)), model.astype(np.float32))
 
 
-def test_uncached_fallback_when_no_cache_location():
-    """A function numba cannot locate a cache for (no source file) still compiles."""
-    namespace: dict[str, object] = {}
-    exec("def twice(x):\n    return 2.0 * x\n", namespace)  # noqa: S102 - no source file
-    from numba import types
+def test_the_kernels_are_cached_on_disk():
+    """Every kernel of the package is in the project's numba cache (so a fresh process
+    loads instead of compiling; the mechanism itself: the fresh-process test below)."""
+    from pps_bt import kernels
 
-    dispatcher, cached = pps_kernel.compile_kernel(namespace["twice"], [(types.float64,)], None)
-    assert cached is False and dispatcher(1.5) == 3.0
+    where = kernels.cache_dir()
+    if kernels.project_cache_dir() is None:  # pragma: no cover - no writable cache here
+        pytest.skip("no writable cache directory on this machine")
+    assert where is not None
+    names = {p.name.split(".")[0] + "." + p.name.split(".")[1] for p in Path(where).glob("*.nbi")}
+    for module in ("pps", "control"):
+        assert any(n.startswith(f"{module}.") for n in names), (module, sorted(names))
 
 
 _CHILD = textwrap.dedent("""
-    import json, time
-    t0 = time.perf_counter()
+    import json, sys
+    sys.path.insert(0, sys.argv[1])
+    from pps_bt.kernels import cache_dir
+    import tiny_kernel
+    fallback = {}
+    exec("def twice(x):\\n    return 2.0 * x\\n", fallback)  # no source file: no cache
+    from pps_bt.kernels import compile_kernel
+    from pps_bt.kernels.compile import F1
+    uncached = compile_kernel(fallback["twice"], [(F1,)])
     import numpy as np
-    from pps_bt.pps import PeripersonalSpace, Stimulus, kernel
-    pps = PeripersonalSpace()
-    built_s = time.perf_counter() - t0
-    poses = {link: np.eye(4) for link in pps.layout.links}
-    skin = pps.pose(poses)
-    s = Stimulus("s", skin.p_root[0] + 0.1 * skin.n_root[0], 0.0, 0.0, False)
-    state = pps.evaluate(poses, [s])
-    print(json.dumps({"cache_dir": kernel.CACHE_DIR, "a0": float(state.taxel_activation[0]),
-                      "hits": sum(kernel._evaluate.stats.cache_hits.values()),
-                      "built_s": built_s}))
+    print(json.dumps({"cache_dir": tiny_kernel.WHERE, "value": float(tiny_kernel.thrice(2.0)),
+                      "hits": sum(tiny_kernel.thrice.stats.cache_hits.values()),
+                      "fallback": float(uncached(np.ones(2))[1]),
+                      "after_fallback": cache_dir()}))
+""")
+
+_TINY = textwrap.dedent("""
+    from numba import types
+    from pps_bt.kernels import cache_dir, compile_kernel
+
+    def _thrice(x):
+        return 3.0 * x
+
+    thrice = compile_kernel(_thrice, [(types.float64,)])
+    WHERE = cache_dir()
 """)
 
 
-def _child(env_cache: str) -> dict[str, object]:
+def _child(env_cache: str, module_dir: Path) -> dict[str, object]:
     import json
 
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PPS_BT_CACHE"] = env_cache
     env["OMP_NUM_THREADS"] = "1"
-    done = subprocess.run([sys.executable, "-c", _CHILD], env=env, cwd=REPO, capture_output=True,
-                          text=True, timeout=300, check=False)
+    done = subprocess.run([sys.executable, "-c", _CHILD, str(module_dir)], env=env, cwd=REPO,
+                          capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     result: dict[str, object] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
 
 
-def test_cold_start_then_cache_in_fresh_processes(tmp_path):
-    expected = float(ReceptiveField.uniform().activation(0.1))
-    cold = _child(str(tmp_path / "cache"))
+def test_compile_then_load_from_the_cache_in_fresh_processes(tmp_path):
+    """compile_kernel's cache, on a one-line kernel: a cold process compiles and writes
+    the index under $PPS_BT_CACHE, the next one loads it; an unusable location or a
+    function without a source file still compiles (uncached)."""
+    module_dir = tmp_path / "mod"
+    module_dir.mkdir()
+    (module_dir / "tiny_kernel.py").write_text(_TINY)
+    cold = _child(str(tmp_path / "cache"), module_dir)
     assert str(cold["cache_dir"]).startswith(str(tmp_path / "cache" / "numba"))
-    assert cold["hits"] == 0 and cold["a0"] == pytest.approx(expected, abs=TOL)
-    assert any((tmp_path / "cache" / "numba").rglob("*.nbi"))  # the index numba wrote
-    warm = _child(str(tmp_path / "cache"))
-    assert warm["hits"] == 1 and warm["a0"] == cold["a0"]
-    # a cache location that cannot be created (its parent is a file): still works
+    assert cold["hits"] == 0 and cold["value"] == 6.0
+    assert any((tmp_path / "cache" / "numba").rglob("tiny_kernel*.nbi"))
+    assert cold["fallback"] == 2.0 and cold["after_fallback"] is None
+    warm = _child(str(tmp_path / "cache"), module_dir)
+    assert warm["hits"] == 1 and warm["value"] == 6.0
     (tmp_path / "file").write_text("not a directory")
-    blocked = _child(str(tmp_path / "file" / "cache"))
-    assert blocked["a0"] == cold["a0"]
-    assert not str(blocked["cache_dir"] or "").startswith(str(tmp_path))
+    blocked = _child(str(tmp_path / "file" / "cache"), module_dir)
+    assert blocked["value"] == 6.0  # numba's own place (next to the source) or none
+    assert not str(blocked["cache_dir"] or "").startswith(str(tmp_path / "file"))

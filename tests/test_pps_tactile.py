@@ -89,7 +89,7 @@ def test_bad_pressures(pps, poses):
 
 
 def _reference_and_compiled(pps, skin, pressure):
-    from pps_bt.pps.kernel import CompiledTouch
+    from pps_bt.pps.compiled import CompiledTouch
     from pps_bt.pps.tactile import MIN_NORMAL_SUM, neighbour_lists, super_contacts
 
     lists = neighbour_lists(pps.layout.neighbours(pps.touch_adjacency_m))

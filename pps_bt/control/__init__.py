@@ -1,15 +1,14 @@
-"""The reactive controller: reaching with whole-arm avoidance on mink.
-
-Thesis §3.2.4, §4.2.5, §5.2.4.
+"""The reactive controller: reaching with whole-arm avoidance (thesis §3.2.4, §4.2.5, §5.2.4).
 
 Each control period one QP over the arm's joint velocities: the hand tracks its target,
-PPS loci and tactile contacts reshape the joint velocity bounds (:class:`PPSLimit`), other
-control points stay within tolerance bands (:class:`ToleranceBandLimit`), a minimum-jerk
-filter smooths the result and an integrator turns it into position-direct commands.
-:class:`IpoptStepSolver` solves the same step with IPOPT as the thesis did, for reference.
+PPS loci and tactile contacts reshape the joint velocity bounds (:class:`PPSLimit`, a
+mink limit), other control points stay within tolerance bands (:class:`ToleranceBandLimit`),
+a minimum-jerk filter smooths the result and an integrator turns it into position-direct
+commands. :class:`IpoptStepSolver` solves the same step with IPOPT as the thesis did, for
+reference.
 """
 
-from pps_bt.control.control_model import CONTROL_POINTS, chain_dofs, control_model
+from pps_bt.control.control_model import CONTROL_POINTS, chain_dofs, control_model, hand_site
 from pps_bt.control.controller import (
     ControlCommand,
     ControllerConfig,
@@ -21,7 +20,6 @@ from pps_bt.control.errors import (
     ControllerConfigError,
     TargetError,
     UnknownFrameError,
-    UnknownSolverError,
     UnreachableTargetError,
 )
 from pps_bt.control.integrator import PositionIntegrator
@@ -29,7 +27,7 @@ from pps_bt.control.ipopt_baseline import IpoptOptions, IpoptStepSolver
 from pps_bt.control.min_jerk import MinJerkFilter
 from pps_bt.control.multi_target import ToleranceBandLimit
 from pps_bt.control.pps_limit import AvoidancePoint, PPSLimit, VelocityBounds
-from pps_bt.control.problem import ControlProblem, QPResult, build_problem, solve_qp
+from pps_bt.control.problem import ControlProblem, DaqpSolver, QPBuilder, QPResult
 from pps_bt.control.safe_stop import safe_stop_velocity
 from pps_bt.control.targets import (
     CartesianPath,
@@ -51,12 +49,14 @@ __all__ = [
     "ControlStatus",
     "ControllerConfig",
     "ControllerConfigError",
+    "DaqpSolver",
     "IpoptOptions",
     "IpoptStepSolver",
     "MinJerkFilter",
     "PPSLimit",
     "PlannerPathTarget",
     "PositionIntegrator",
+    "QPBuilder",
     "QPResult",
     "ReactiveController",
     "StaticTarget",
@@ -65,12 +65,10 @@ __all__ = [
     "TargetSample",
     "ToleranceBandLimit",
     "UnknownFrameError",
-    "UnknownSolverError",
     "UnreachableTargetError",
     "VelocityBounds",
-    "build_problem",
     "chain_dofs",
     "control_model",
+    "hand_site",
     "safe_stop_velocity",
-    "solve_qp",
 ]

@@ -5,7 +5,8 @@ frozen, 20 hinge joints: torso 3, neck 3, arms 7 + 7) plus one MuJoCo site per c
 point and arm, named ``{r,l}_{point}`` with ``point`` in :data:`CONTROL_POINTS`:
 
 * ``hand``: the origin and axes of the URDF frame ``{r,l}_hand_dh_frame`` (the iCub's DH
-  end-effector, in the palm), on body ``{r,l}_hand``.
+  end-effector, in the palm), on body ``{r,l}_hand``: site ``{r,l}_hand_dh``, the name
+  the simulator gives the same frame (:func:`hand_site`).
 * ``elbow``: the elbow centre, the point of the elbow flexion axis closest to the forearm
   (pronosupination) axis, on body ``{r,l}_elbow_1``.
 * ``mp``: the forearm midpoint, halfway between the elbow centre and the wrist centre
@@ -28,18 +29,24 @@ import numpy as np
 from pps_bt.control.errors import UnknownFrameError
 from pps_bt.robot import Side, fixed_frame, robot_spec
 
-__all__ = ["CONTROL_POINTS", "control_model", "point_sites", "point_position", "point_jacobian",
-           "chain_dofs"]
+__all__ = ["CONTROL_POINTS", "chain_dofs", "control_model", "hand_site", "point_jacobian",
+           "point_position", "point_sites"]
 
 CONTROL_POINTS: tuple[str, ...] = ("hand", "mp", "elbow")
 """Control points of one arm, with the planner's names: hand (EE), forearm midpoint, elbow."""
+
+
+def hand_site(side: Side) -> str:
+    """Name of the hand frame's site, ``{r,l}_hand_dh`` (the URDF's ``{r,l}_hand_dh_frame``)."""
+    return f"{side[0]}_hand_dh"
 
 
 def point_sites(model: mujoco.MjModel, side: Side, point: str) -> tuple[int, ...]:
     """Ids of the sites whose mean is the control point (one site, two for ``mp``)."""
     if point not in CONTROL_POINTS:
         raise UnknownFrameError(point, "control point", CONTROL_POINTS)
-    names = (f"{side[0]}_elbow", f"{side[0]}_wrist") if point == "mp" else (f"{side[0]}_{point}",)
+    names = ((f"{side[0]}_elbow", f"{side[0]}_wrist") if point == "mp"
+             else (hand_site(side),) if point == "hand" else (f"{side[0]}_{point}",))
     return tuple(model.site(n).id for n in names)
 
 
@@ -101,7 +108,7 @@ def control_model() -> mujoco.MjModel:
     for s in ("r", "l"):
         link, T = fixed_frame(f"{s}_hand_dh_frame")
         hand = spec.body(link).add_site()
-        hand.name = f"{s}_hand"
+        hand.name = hand_site("right" if s == "r" else "left")
         hand.pos = T[:3, 3]
         hand.quat = _mat2quat(T[:3, :3])
         elbow_w, wrist_w = _elbow_centre_and_wrist(bare, data, s)

@@ -16,7 +16,6 @@ __all__ = [
     "TargetError",
     "UnknownFrameError",
     "UnreachableTargetError",
-    "UnknownSolverError",
 ]
 
 
@@ -43,7 +42,3 @@ class UnknownFrameError(TargetError):
 
 class UnreachableTargetError(TargetError):
     """A target lies farther from the arm's first joint than the arm can reach."""
-
-
-class UnknownSolverError(ControlError, ConfigurationError):
-    """The QP solver asked for is not installed or not known to qpsolvers."""

@@ -11,45 +11,43 @@ In the variables :math:`\\dot q \\in \\mathbb{R}^n` [rad/s] of the controlled jo
     \\quad \\text{s.t.} \\quad l \\le \\dot q \\le u, \\quad G \\dot q \\le h
 
 where :math:`W = T_S\\,[\\text{stacked weighted task Jacobians}]` and :math:`b` the
-stacked weighted task errors (mink's residual form, gain 1: the one-step-ahead error
-:math:`x_d - (x + T_S J \\dot q)`), the box :math:`[l, u]` collects every single-joint
-row of the mink limits (position limits :math:`q_L \\le q + T_S \\dot q \\le q_U`,
-velocity limits, the PPS-reshaped bounds) and :math:`(G, h)` the rows that couple joints
-(the tolerance bands of Eq. 5.2).
+stacked weighted task errors (mink's residual form of a frame task for the hand and a
+posture task), the box :math:`[l, u]` the position limits
+:math:`q_L \\le q + T_S \\dot q \\le q_U` (with mink's gain) intersected with the
+PPS-reshaped velocity bounds, and :math:`(G, h)` the rows that couple joints (the
+tolerance bands of Eq. 5.2).
+
+:class:`QPBuilder` assembles it in one compiled call (:func:`pps_bt.kernels.control.qp`;
+the tests pin it to mink's ``FrameTask``, ``PostureTask`` and ``ConfigurationLimit`` to
+1e-10) and :class:`DaqpSolver` solves it with DAQP on preallocated arrays.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
-import mink
-import numba
+import mujoco
 import numpy as np
-import qpsolvers
 
-from pps_bt.control.errors import UnknownSolverError
+from pps_bt.arrays import readonly
+from pps_bt.control.control_model import chain_dofs
+from pps_bt.control.errors import ControllerConfigError
+from pps_bt.kernels import control as kernels
 
-__all__ = ["BoxQPSolver", "ControlProblem", "QPResult", "build_problem", "limit_box", "solve_qp"]
-
-_ZERO_TOL = 1e-12
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.asarray(a, dtype=float)
-    if a.flags.writeable:
-        a = a.copy() if a.base is not None or not a.flags.owndata else a
-        a.setflags(write=False)
-    return a
+__all__ = ["ControlProblem", "DaqpSolver", "QPBuilder", "QPResult"]
 
 
-@dataclass(frozen=True)
 class ControlProblem:
-    """The QP of one control period, in joint velocities [rad/s].
+    """The QP of one control period, in joint velocities [rad/s] (immutable).
 
-    Attributes:
+    The objective is also held in the form solvers take, ``½ vᵀPv + qᵀv`` with
+    ``P = 2 (WᵀW + ρ I)`` and ``q = -2 Wᵀb``. Everything but the coupled rows lives in one
+    read-only buffer laid out as ``[rho, W (m n, row-major), b (m), lower (n), upper (n),
+    P (n n, row-major), q (n)]`` (what the compiled builder writes in one call); the
+    attributes are views of it.
+
+    Args:
         joint_names: the n controlled joints, in variable order.
         dt: control period :math:`T_S` [s].
         W: (m, n) weighted, period-scaled task Jacobian.
@@ -57,59 +55,134 @@ class ControlProblem:
         rho: Tikhonov weight :math:`\\rho` (mink damping times :math:`T_S^2`).
         lower: (n,) lower velocity bound [rad/s] (all box limits intersected).
         upper: (n,) upper velocity bound [rad/s].
-        G: (k, n) coupled inequality rows (k may be 0).
+        G: (k, n) coupled inequality rows (default: none).
         h: (k,) their right-hand sides [rad/s].
+
+    Raises:
+        ControllerConfigError: arrays of inconsistent shapes.
     """
+
+    __slots__ = ("G", "_buffer", "_m", "dt", "h", "joint_names")
 
     joint_names: tuple[str, ...]
     dt: float
-    W: np.ndarray = field(repr=False)
-    b: np.ndarray = field(repr=False)
-    rho: float
-    lower: np.ndarray = field(repr=False)
-    upper: np.ndarray = field(repr=False)
-    G: np.ndarray = field(repr=False)
-    h: np.ndarray = field(repr=False)
+    _buffer: np.ndarray
+    _m: int
+    G: np.ndarray
+    """(k, n) coupled inequality rows (k may be 0), read-only."""
+    h: np.ndarray
+    """(k,) their right-hand sides [rad/s], read-only."""
 
-    P: np.ndarray = field(init=False, repr=False)
-    """(n, n) Hessian of the objective written as ``½ vᵀPv + qᵀv`` (derived)."""
-    q: np.ndarray = field(init=False, repr=False)
-    """(n,) linear term of the objective written as ``½ vᵀPv + qᵀv`` (derived)."""
-
-    def __post_init__(self) -> None:
-        for name in ("W", "b", "lower", "upper", "G", "h"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
-        W = self.W
-        P = W.T @ W
-        P.flat[:: P.shape[0] + 1] += self.rho  # the diagonal
-        P *= 2.0
-        P.setflags(write=False)
-        q = (W.T @ self.b) * -2.0
-        q.setflags(write=False)
-        object.__setattr__(self, "P", P)
-        object.__setattr__(self, "q", q)
+    def __init__(self, joint_names: Sequence[str], dt: float, W: np.ndarray, b: np.ndarray,
+                 rho: float, lower: np.ndarray, upper: np.ndarray,
+                 G: np.ndarray | None = None, h: np.ndarray | None = None) -> None:
+        W = np.asarray(W, dtype=float)
+        n = len(joint_names)
+        if W.ndim != 2 or W.shape[1] != n:
+            raise ControllerConfigError(f"W must be (m, {n}), got {W.shape}")
+        b = np.asarray(b, dtype=float)
+        P = 2.0 * (W.T @ W + rho * np.eye(n))
+        q = -2.0 * (W.T @ b)
+        parts = [np.array([float(rho)]), W.ravel(), b.ravel(),
+                 np.asarray(lower, dtype=float).ravel(), np.asarray(upper, dtype=float).ravel(),
+                 P.ravel(), q]
+        if b.shape != (W.shape[0],) or parts[3].shape != (n,) or parts[4].shape != (n,):
+            raise ControllerConfigError(
+                f"b must be ({W.shape[0]},), lower and upper ({n},); got {b.shape}, "
+                f"{np.shape(lower)}, {np.shape(upper)}")
+        self._set(tuple(joint_names), dt, np.concatenate(parts), W.shape[0], G, h)
 
     @classmethod
-    def trusted(cls, joint_names: tuple[str, ...], dt: float, W: np.ndarray, b: np.ndarray,
-                rho: float, lower: np.ndarray, upper: np.ndarray, G: np.ndarray, h: np.ndarray,
-                P: np.ndarray, q: np.ndarray) -> ControlProblem:
-        """A problem from arrays a builder just computed, without copies or derivation.
+    def from_buffer(cls, joint_names: tuple[str, ...], dt: float, buffer: np.ndarray, m: int,
+                    G: np.ndarray | None = None, h: np.ndarray | None = None) -> ControlProblem:
+        """The problem whose buffer (see the class docstring) is ``buffer``, taken as it is
+        when it is read-only float64 (a builder's output), else copied.
 
-        For the controller's compiled builder (:mod:`pps_bt.control.fast_step`), which
-        computes ``P`` and ``q`` with the others: every array must be read-only float64
-        with the documented shapes, and ``P = 2 (WᵀW + ρ I)``, ``q = -2 Wᵀb`` (tested
-        against the validating constructor). Everyone else uses the constructor.
+        Raises:
+            ControllerConfigError: ``buffer`` is not of the length ``m`` rows and
+                ``len(joint_names)`` variables give.
         """
-        problem = object.__new__(cls)
-        object.__setattr__(problem, "__dict__", {
-            "joint_names": joint_names, "dt": dt, "W": W, "b": b, "rho": rho, "lower": lower,
-            "upper": upper, "G": G, "h": h, "P": P, "q": q})
+        problem = cls.__new__(cls)
+        problem._set(joint_names, dt, buffer, m, G, h)
         return problem
+
+    def _set(self, joint_names: tuple[str, ...], dt: float, buffer: np.ndarray, m: int,
+             G: np.ndarray | None, h: np.ndarray | None) -> None:
+        n = len(joint_names)
+        buffer = readonly(buffer)
+        if buffer.shape != (1 + m * n + m + 3 * n + n * n,):
+            raise ControllerConfigError(
+                f"a problem buffer of {m} rows and {n} variables has "
+                f"{1 + m * n + m + 3 * n + n * n} numbers, got shape {buffer.shape}")
+        G = _NO_ROWS.get(n) if G is None else readonly(G)
+        if G is None:
+            G = _NO_ROWS[n] = readonly(np.zeros((0, n)))
+        h = _NO_H if h is None else readonly(h)
+        if G.ndim != 2 or G.shape[1] != n or h.shape != (G.shape[0],):
+            raise ControllerConfigError(
+                f"G must be (k, {n}) and h (k,), got {G.shape} and {h.shape}")
+        object.__setattr__(self, "joint_names", joint_names)
+        object.__setattr__(self, "dt", float(dt))
+        object.__setattr__(self, "_buffer", buffer)
+        object.__setattr__(self, "_m", int(m))
+        object.__setattr__(self, "G", G)
+        object.__setattr__(self, "h", h)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"ControlProblem is immutable (cannot set {name!r})")
+
+    def __repr__(self) -> str:
+        return (f"ControlProblem(joint_names={self.joint_names}, dt={self.dt}, "
+                f"rows={self._m}, coupled_rows={self.G.shape[0]})")
 
     @property
     def n(self) -> int:
         """Number of variables (controlled joints)."""
         return len(self.joint_names)
+
+    @property
+    def rho(self) -> float:
+        """Tikhonov weight :math:`\\rho`."""
+        return float(self._buffer[0])
+
+    @property
+    def W(self) -> np.ndarray:
+        """(m, n) weighted, period-scaled task Jacobian."""
+        m, n = self._m, len(self.joint_names)
+        return self._buffer[1:1 + m * n].reshape(m, n)
+
+    @property
+    def b(self) -> np.ndarray:
+        """(m,) weighted task error."""
+        at = 1 + self._m * len(self.joint_names)
+        return self._buffer[at:at + self._m]
+
+    def _at(self) -> int:
+        return 1 + self._m * (len(self.joint_names) + 1)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(n,) lower velocity bound [rad/s]."""
+        at, n = self._at(), len(self.joint_names)
+        return self._buffer[at:at + n]
+
+    @property
+    def upper(self) -> np.ndarray:
+        """(n,) upper velocity bound [rad/s]."""
+        at, n = self._at(), len(self.joint_names)
+        return self._buffer[at + n:at + 2 * n]
+
+    @property
+    def P(self) -> np.ndarray:
+        """(n, n) Hessian of the objective ``½ vᵀPv + qᵀv``."""
+        at, n = self._at(), len(self.joint_names)
+        return self._buffer[at + 2 * n:at + 2 * n + n * n].reshape(n, n)
+
+    @property
+    def q(self) -> np.ndarray:
+        """(n,) linear term of the objective ``½ vᵀPv + qᵀv``."""
+        n = len(self.joint_names)
+        return self._buffer[self._at() + 2 * n + n * n:]
 
     def objective(self, v: np.ndarray) -> float:
         """Value of ``‖W v − b‖² + ρ‖v‖²`` at ``v`` [rad/s], shape (n,)."""
@@ -127,133 +200,17 @@ class ControlProblem:
             worst = max(worst, float((self.G @ v - self.h).max()))
         return worst
 
+    def with_rows(self, G: np.ndarray, h: np.ndarray) -> ControlProblem:
+        """The same problem with the coupled rows ``G v <= h`` (replacing any it had)."""
+        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self._m, G, h)
+
     def without_coupled_rows(self) -> ControlProblem:
         """The same problem without the coupled rows (the bands), keeping the box."""
-        return ControlProblem(self.joint_names, self.dt, self.W, self.b, self.rho, self.lower,
-                              self.upper, np.zeros((0, self.n)), np.zeros(0))
+        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self._m)
 
 
-def build_problem(
-    configuration: mink.Configuration,
-    tasks: Sequence[mink.Task],
-    limits: Sequence[mink.Limit],
-    dofs: np.ndarray,
-    joint_names: Sequence[str],
-    dt: float,
-    damping: float,
-) -> ControlProblem:
-    """Assemble the step's QP from mink tasks and limits, restricted to ``dofs``.
-
-    Args:
-        configuration: the current configuration (kinematics up to date).
-        tasks: mink tasks (their residual form is used: hand frame task, posture task).
-        limits: mink limits over the full tangent space.
-        dofs: (n,) tangent indices of the controlled joints; other DoFs are frozen.
-        joint_names: the controlled joints' names, same order as ``dofs``.
-        dt: control period [s].
-        damping: mink's Levenberg-Marquardt damping on ``Δq``.
-
-    Returns:
-        The problem in joint velocities [rad/s].
-    """
-    Ws: list[np.ndarray] = []
-    bs: list[np.ndarray] = []
-    mu = float(damping)
-    for task in tasks:
-        residual = task.compute_qp_residual(configuration)
-        assert residual is not None  # the tasks used here all have the residual form
-        W_t, b_t, mu_t = residual
-        Ws.append(W_t[:, dofs])
-        bs.append(b_t)
-        mu += mu_t
-    W = dt * np.vstack(Ws)
-    b = np.concatenate(bs)
-    n = len(dofs)
-    lower = np.full(n, -np.inf)
-    upper = np.full(n, np.inf)
-    G_rows: list[np.ndarray] = []
-    h_rows: list[np.ndarray] = []
-    for limit in limits:
-        box = limit_box(limit, configuration, dt, dofs)
-        if box is not None:
-            np.maximum(lower, box[0], out=lower)
-            np.minimum(upper, box[1], out=upper)
-            continue
-        con = limit.compute_qp_inequalities(configuration, dt)
-        if con.inactive:
-            continue
-        assert con.G is not None and con.h is not None
-        G = con.G[:, dofs] * dt  # G Δq <= h with Δq = dt v
-        h = con.h
-        nz = np.abs(G) > _ZERO_TOL
-        nnz = nz.sum(axis=1)
-        single = np.flatnonzero(nnz == 1)
-        if single.size:
-            cols = np.argmax(nz[single], axis=1)
-            g = G[single, cols]
-            val = h[single] / g
-            cand = np.full((single.size, n), np.inf)
-            cand[np.arange(single.size), cols] = np.where(g > 0, val, np.inf)
-            np.minimum(upper, cand.min(axis=0), out=upper)
-            cand[:] = -np.inf
-            cand[np.arange(single.size), cols] = np.where(g < 0, val, -np.inf)
-            np.maximum(lower, cand.max(axis=0), out=lower)
-        multi = np.flatnonzero(nnz > 1)
-        if multi.size:
-            G_rows.append(G[multi])
-            h_rows.append(h[multi])
-    G_all = np.vstack(G_rows) if G_rows else np.zeros((0, n))
-    h_all = np.concatenate(h_rows) if h_rows else np.zeros(0)
-    return ControlProblem(tuple(joint_names), float(dt), W, b, mu * dt * dt, lower, upper,
-                          G_all, h_all)
-
-
-def limit_box(
-    limit: mink.Limit, configuration: mink.Configuration, dt: float, dofs: np.ndarray
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The velocity box [rad/s] on ``dofs`` of a limit that is a box, or None.
-
-    A shortcut with the semantics of the limit's ``compute_qp_inequalities`` (checked in
-    the tests): mink's hinge-joint :class:`~mink.ConfigurationLimit` and
-    :class:`~mink.VelocityLimit`, and limits with a ``velocity_box(configuration, dofs)``
-    method (the PPS limit). Any other limit goes through its generic rows.
-    """
-    if hasattr(limit, "velocity_box"):
-        box: tuple[np.ndarray, np.ndarray] = limit.velocity_box(configuration, dofs)
-        return box
-    cached = _BOX_CACHE.get(id(limit))
-    if cached is not None and cached[0] is limit and (
-            cached[1] is dofs or np.array_equal(cached[1], dofs)):
-        _, _, qadr, lo_q, up_q, v = cached
-    elif isinstance(limit, mink.ConfigurationLimit) and not len(limit._ball_qposadr):
-        model = configuration.model
-        qadr = model.jnt_qposadr[model.dof_jntid[dofs]]
-        mask = np.zeros(model.nv, dtype=bool)
-        mask[limit.indices] = True
-        lo_q = np.where(mask[dofs], limit.lower[qadr], -np.inf)
-        up_q = np.where(mask[dofs], limit.upper[qadr], np.inf)
-        v = None
-        _BOX_CACHE[id(limit)] = (limit, dofs, qadr, lo_q, up_q, v)
-    elif type(limit) is mink.VelocityLimit:
-        full = np.full(configuration.model.nv, np.inf)
-        if len(limit.indices):
-            full[limit.indices] = limit.limit
-        qadr, lo_q, up_q, v = None, None, None, full[dofs]
-        _BOX_CACHE[id(limit)] = (limit, dofs, qadr, lo_q, up_q, v)
-    else:
-        return None
-    if v is not None:
-        return -v, v.copy()
-    assert qadr is not None and lo_q is not None and up_q is not None
-    q = configuration.data.qpos[qadr]
-    gain = limit.gain  # type: ignore[attr-defined]
-    return gain * (lo_q - q) / dt, gain * (up_q - q) / dt
-
-
-# Per-limit index data of the box shortcut for the last dofs it was asked about; the limit
-# is kept in the entry to check identity (a recycled id never matches), the dofs array to
-# skip comparing contents when the caller passes the same array every period.
-_BOX_CACHE: dict[int, tuple[object, Any, Any, Any, Any, Any]] = {}
+_NO_ROWS: dict[int, np.ndarray] = {}
+_NO_H = readonly(np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -271,197 +228,143 @@ class QPResult:
     message: str = ""
 
 
-def check_solver(solver: str) -> str:
-    """Return ``solver`` if qpsolvers has it installed, else raise listing those it has."""
-    if solver not in qpsolvers.available_solvers:
-        raise UnknownSolverError(
-            f"QP solver {solver!r} is not available; "
-            f"installed: {sorted(qpsolvers.available_solvers)}")
-    return solver
+class QPBuilder:
+    """The step's QP (hand frame task, posture task, position limits, PPS box) in one call.
 
-
-def solve_qp(problem: ControlProblem, solver: str = "daqp") -> QPResult:
-    """Solve the problem with a QP solver through qpsolvers.
-
-    Never raises on an infeasible or failed solve: returns ``found=False`` with a message.
-    """
-    if not problem.box_consistent():
-        j = int(np.argmax(problem.lower - problem.upper))
-        return QPResult(None, False, f"bounds cross on {problem.joint_names[j]}: "
-                        f"lower {problem.lower[j]:.4f} > upper {problem.upper[j]:.4f} rad/s")
-    # daqp writes into its inputs: hand it copies of the read-only arrays
-    G = problem.G.copy() if problem.G.shape[0] else None
-    h = problem.h.copy() if problem.G.shape[0] else None
-    try:
-        # scale the objective to unit trace (same minimiser): solvers' tolerances are absolute
-        scale = 2.0 / max(float(np.trace(problem.P)), 1e-12)
-        if solver == "daqp":
-            x = _solve_daqp(scale * problem.P, scale * problem.q, G, h, problem.lower,
-                            problem.upper)
-        else:
-            x = qpsolvers.solve_qp(scale * problem.P, scale * problem.q, G, h,
-                                   lb=problem.lower.copy(), ub=problem.upper.copy(),
-                                   solver=solver)
-    except Exception as exc:  # solver-side failure is a runtime condition, not a bug here
-        return QPResult(None, False, f"{solver} raised {type(exc).__name__}: {exc}")
-    if x is None or not np.isfinite(x).all():
-        return QPResult(None, False, f"{solver} found no solution (infeasible or failed)")
-    if problem.violation(x) > 1e-6:
-        return QPResult(None, False, f"{solver} solution violates the constraints by "
-                        f"{problem.violation(x):.2e} rad/s")
-    return QPResult(np.asarray(x, dtype=float), True)
-
-
-def _box_inputs_loop(P: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                     H: np.ndarray, f: np.ndarray, bu: np.ndarray, bl: np.ndarray,
-                     sense: np.ndarray) -> bool:
-    """Fill DAQP's arrays as :func:`solve_qp` builds them (objective scaled to unit
-    trace, box rows, sense 0); False when the box crosses (``lower > upper + 1e-9``)."""
-    n = q.shape[0]
-    ok = True
-    for i in range(n):
-        if not lower[i] <= upper[i] + 1e-9:
-            ok = False
-    # the trace summed as NumPy's np.trace does (pairwise: 8 running sums from 8 terms on,
-    # up to its 128-term block), so the scale, and the answer, are solve_qp's to the bit
-    if n < 8:
-        trace = 0.0
-        for i in range(n):
-            trace += P[i, i]
-    else:
-        r = np.empty(8)
-        for j in range(8):
-            r[j] = P[j, j]
-        i = 8
-        while i + 8 <= n:
-            for j in range(8):
-                r[j] += P[i + j, i + j]
-            i += 8
-        trace = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-        while i < n:
-            trace += P[i, i]
-            i += 1
-    scale = 2.0 / max(trace, 1e-12)
-    for i in range(n):
-        for j in range(n):
-            H[i, j] = scale * P[i, j]
-        f[i] = scale * q[i]
-        bu[i] = upper[i]
-        bl[i] = lower[i]
-        sense[i] = 0
-    return ok
-
-
-def _box_violation_loop(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
-    """Largest box violation of ``x`` (0 when inside), as :meth:`ControlProblem.violation`
-    without coupled rows; NaN in ``x`` gives NaN."""
-    worst = 0.0
-    for i in range(x.shape[0]):
-        lo, up = lower[i] - x[i], x[i] - upper[i]
-        if lo != lo or up != up:
-            return math.nan
-        worst = max(worst, lo, up)
-    return worst
-
-
-def _compile_box_helpers() -> tuple[Any, Any]:
-    """The two helpers compiled (cached on disk when numba can)."""
-    r1 = numba.types.Array(numba.types.float64, 1, "C", readonly=True)
-    r2 = numba.types.Array(numba.types.float64, 2, "C", readonly=True)
-    w1 = numba.types.Array(numba.types.float64, 1, "C")
-    w2 = numba.types.Array(numba.types.float64, 2, "C")
-    i1 = numba.types.Array(numba.types.intc, 1, "C")
-    inputs = [(r2, r1, r1, r1, w2, w1, w1, w1, i1)]  # read-only types take writeable too
-    viol = [(r1, r1, r1)]
-    try:
-        return (numba.njit(inputs, cache=True)(_box_inputs_loop),
-                numba.njit(viol, cache=True)(_box_violation_loop))
-    except Exception:  # noqa: BLE001 - an unusable cache: the same compile without it
-        return (numba.njit(inputs, cache=False)(_box_inputs_loop),
-                numba.njit(viol, cache=False)(_box_violation_loop))
-
-
-_box_inputs, _box_violation = _compile_box_helpers()
-
-
-class BoxQPSolver:
-    """:func:`solve_qp` with DAQP for problems without coupled rows, on preallocated arrays.
-
-    The controller's hot path: the same checks and the same DAQP call as ``solve_qp``
-    (unit-trace scaling, box rows only, sense 0), so the same answer bit for bit (tested),
-    with the arrays DAQP writes into allocated once and refilled every call instead of
-    built, and without qpsolvers' dispatch.
+    The tasks are mink's residual forms: the hand task is a ``mink.FrameTask`` on the site
+    ``hand_site`` with costs ``(position_cost,)*3 + (orientation_cost,)*3`` [1/m, 1/rad]
+    and gain ``task_gain``; the posture task a ``mink.PostureTask`` with ``posture_cost``
+    per DoF and gain 1; the position limits a ``mink.ConfigurationLimit`` with
+    ``limit_gain``; ``damping`` is mink's Levenberg-Marquardt damping on the step.
 
     Args:
-        n: number of variables (at most 128: the trace is summed as NumPy sums one block).
+        model: the kinematic model (``nq == nv``; the controlled joints are hinges).
+        joint_names: the controlled joints, in variable order.
+        hand_site: the site the hand task acts on.
+        dt: control period [s].
+        task_gain: share of the hand error one step removes, in (0, 1].
+        position_cost: hand position cost [1/m].
+        orientation_cost: hand orientation cost [1/rad] (per target it may be 0).
+        posture_cost: posture cost per DoF [1/rad].
+        limit_gain: share of the distance to a joint limit one step may cover, in (0, 1].
+        damping: Levenberg-Marquardt damping.
+
+    Raises:
+        ControllerConfigError: a model the compiled kernel does not cover.
+    """
+
+    def __init__(self, model: mujoco.MjModel, joint_names: Sequence[str], hand_site: str,
+                 dt: float, task_gain: float, position_cost: float, orientation_cost: float,
+                 posture_cost: float, limit_gain: float, damping: float) -> None:
+        dofs = np.array([model.joint(n).dofadr[0] for n in joint_names], dtype=int)
+        jnt = np.asarray(model.dof_jntid[dofs], dtype=int)
+        hinge_or_slide = np.isin(model.jnt_type, (mujoco.mjtJoint.mjJNT_HINGE,
+                                                  mujoco.mjtJoint.mjJNT_SLIDE))
+        if not (model.nq == model.nv and hinge_or_slide.all()
+                and (model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_HINGE).all()):
+            raise ControllerConfigError(
+                "the control step needs nq == nv, hinge or slide joints and hinge controlled "
+                "joints")
+        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, hand_site)
+        if site < 0:
+            raise ControllerConfigError(f"the model has no site {hand_site!r}")
+        chain = chain_dofs(model, int(model.site_bodyid[site]))
+        qadr = model.jnt_qposadr[jnt]
+        limited = model.jnt_limited[jnt].astype(bool)
+        lo_q = np.where(limited, model.jnt_range[jnt, 0], -np.inf)
+        up_q = np.where(limited, model.jnt_range[jnt, 1], np.inf)
+        header = np.zeros(kernels.QP_HEADER)
+        header[:kernels.QP_HEADER] = (model.nv, len(dofs), site, dt, damping, task_gain, 1.0,
+                                      limit_gain)
+        self._params = readonly(np.concatenate([
+            header, dofs.astype(float), jnt.astype(float),
+            [1.0 if int(d) in chain else 0.0 for d in dofs], qadr.astype(float), lo_q, up_q,
+            np.full(model.nv, float(posture_cost))]))
+        self.joint_names = tuple(joint_names)
+        self.dt = float(dt)
+        self.position_cost = float(position_cost)
+        self.orientation_cost = float(orientation_cost)
+        self._m = 6 + model.nv
+        self._cost = {True: readonly([position_cost] * 3 + [orientation_cost] * 3),
+                      False: readonly([position_cost] * 3 + [0.0] * 3)}
+
+    def build(self, data: mujoco.MjData, target: np.ndarray, with_orientation: bool,
+              posture: np.ndarray, pps_lower: np.ndarray, pps_upper: np.ndarray
+              ) -> ControlProblem:
+        """This period's problem at the kinematics of ``data``.
+
+        Args:
+            data: the controller's data, kinematics up to date.
+            target: (7,) hand target ``wxyz_xyz`` (unit quaternion, position [m]), root
+                frame.
+            with_orientation: False: the orientation cost is 0 (a position-only target).
+            posture: (nq,) the posture task's target [rad].
+            pps_lower: (n,) PPS lower velocity bounds [rad/s].
+            pps_upper: (n,) PPS upper velocity bounds [rad/s].
+        """
+        out = kernels.qp(data.qpos, data.site_xpos, data.site_xmat, data.xaxis, data.xanchor,
+                         target, self._cost[with_orientation], posture, pps_lower, pps_upper,
+                         self._params)
+        out.setflags(write=False)
+        return ControlProblem.from_buffer(self.joint_names, self.dt, out, self._m)
+
+
+class DaqpSolver:
+    """DAQP on preallocated arrays for problems of ``n`` variables.
+
+    The objective is scaled to unit trace first (the same minimiser; the solver's
+    tolerances are absolute), box rows come first, then the coupled rows ``G v <= h``.
+    Never raises on an infeasible or failed solve: it returns ``found=False`` with a
+    message, and a solution is only ``found`` when it meets every constraint to 1e-6.
+
+    Args:
+        n: number of variables.
     """
 
     def __init__(self, n: int) -> None:
-        if not 0 < n <= 128:
-            raise ValueError(f"BoxQPSolver takes 1 to 128 variables, got {n}: use solve_qp")
-        import daqp  # installed with qpsolvers' daqp extra; check_solver vets it
+        import daqp
 
         self._solve = daqp.solve
         self.n = int(n)
         self._H = np.empty((n, n))
         self._f = np.empty(n)
+        self._A = np.zeros((0, n))
         self._bu = np.empty(n)
         self._bl = np.empty(n)
-        self._A = np.zeros((0, n))
-        self._sense = np.zeros(n, dtype=np.intc)
+        self._sense = np.zeros(n, dtype=np.intc)  # 0: an inequality row (DAQP's sense)
 
     def solve(self, problem: ControlProblem) -> QPResult:
-        """Solve ``problem`` (no coupled rows, ``n`` variables); never raises on an
-        infeasible or failed solve (``found=False`` with a message, as ``solve_qp``).
-
-        Raises:
-            ValueError: the problem has coupled rows or another size (use ``solve_qp``).
-        """
-        lower, upper = problem.lower, problem.upper
-        if problem.G.shape[0] or lower.shape[0] != self.n:
-            raise ValueError(f"BoxQPSolver({self.n}) takes {self.n} variables and no coupled "
-                             f"rows, got {lower.shape[0]} and {problem.G.shape[0]}: use solve_qp")
-        H, f, bu, bl, sense = self._H, self._f, self._bu, self._bl, self._sense
-        if not _box_inputs(problem.P, problem.q, lower, upper, H, f, bu, bl, sense):
-            return solve_qp(problem, "daqp")  # crossed bounds: the reference's message
+        """Solve ``problem`` (of :attr:`n` variables)."""
+        if problem.n != self.n:
+            raise ControllerConfigError(
+                f"DaqpSolver({self.n}) was given a problem of {problem.n} variables")
+        k = problem.G.shape[0]
+        if k:
+            A = problem.G.copy()
+            bu, bl = np.empty(self.n + k), np.empty(self.n + k)
+            bu[self.n:], bl[self.n:] = problem.h, -1e30
+            sense = np.zeros(self.n + k, dtype=np.intc)
+        else:
+            A, bu, bl, sense = self._A, self._bu, self._bl, self._sense
+        crossing = kernels.daqp_inputs(problem.P, problem.q, problem.lower, problem.upper,
+                                       self._H, self._f, bu, bl)
+        if not crossing <= 1e-9:
+            j = int(np.argmax(problem.lower - problem.upper))
+            return QPResult(None, False, f"bounds cross on {problem.joint_names[j]}: "
+                            f"lower {problem.lower[j]:.4f} > upper {problem.upper[j]:.4f} rad/s")
         try:
-            x, _, exitflag, _ = self._solve(H, f, self._A, bu, bl, sense)
+            x, _, exitflag, _ = self._solve(self._H, self._f, A, bu, bl, sense)
         except Exception as exc:  # solver-side failure is a runtime condition, not a bug
             return QPResult(None, False, f"daqp raised {type(exc).__name__}: {exc}")
         if exitflag <= 0:
             return QPResult(None, False, "daqp found no solution (infeasible or failed)")
         x = np.asarray(x, dtype=float)
-        worst = _box_violation(x, lower, upper)
+        worst = kernels.box_violation(x, problem.lower, problem.upper)
+        if k and worst == worst:
+            worst = max(worst, float((problem.G @ x - problem.h).max()))
         if not worst <= 1e-6:  # NaN too
             return QPResult(None, False, "daqp found no solution (infeasible or failed)"
-                            if not np.isfinite(x).all() else
+                            if worst != worst else
                             f"daqp solution violates the constraints by {worst:.2e} rad/s")
+        x.setflags(write=False)
         return QPResult(x, True)
-
-
-def _solve_daqp(P: np.ndarray, q: np.ndarray, G: np.ndarray | None, h: np.ndarray | None,
-                lb: np.ndarray, ub: np.ndarray) -> np.ndarray | None:
-    """DAQP called directly with the arrays qpsolvers would hand it (box rows first, then
-    ``G x <= h`` with lower -1e30, sense 0), without qpsolvers' per-call bookkeeping: the
-    same solve, bit for bit (tested against ``qpsolvers.solve_qp(..., solver="daqp")``).
-
-    Returns:
-        The minimiser, or None when DAQP reports no solution (exit flag <= 0).
-    """
-    import daqp  # installed with qpsolvers' daqp extra; check_solver has vetted it
-
-    n = q.size
-    m = 0 if G is None else G.shape[0]
-    bupper = np.empty(n + m)
-    blower = np.full(n + m, -1e30)
-    bupper[:n] = ub
-    blower[:n] = lb
-    if m:
-        assert G is not None and h is not None
-        bupper[n:] = h
-        A = G
-    else:
-        A = np.zeros((0, n))
-    sense = np.zeros(n + m, dtype=np.intc)
-    x, _, exitflag, _ = daqp.solve(P, q, A, bupper, blower, sense)
-    return np.asarray(x, dtype=float) if exitflag > 0 else None

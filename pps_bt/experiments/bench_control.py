@@ -1,4 +1,4 @@
-"""``pps-bt bench control``: the cost of one control step, QP (DAQP) vs IPOPT, fast vs mink.
+"""``pps-bt bench control``: the cost of one control step, QP (DAQP) vs IPOPT.
 
 One control step is what the reactive path does every period: evaluate the PPS
 (forward kinematics of the skin links, visual receptive fields, tactile super-contacts),
@@ -21,6 +21,8 @@ import time
 from typing import Any
 
 import numpy as np
+
+from pps_bt.control import ControlStatus
 
 __all__ = ["run", "HOME"]
 
@@ -61,73 +63,44 @@ def _separated_taxels(pps: Any, k: int) -> list[str]:
 
 
 def _circle_rms(with_torso: bool, seconds: float) -> float:
-    from pps_bt.control.controller import ControllerConfig, ReactiveController
-    from pps_bt.control.targets import CircleTrajectory
+    from pps_bt.control import CircleTrajectory, ControllerConfig, ReactiveController
 
     c = ReactiveController(ControllerConfig(with_torso=with_torso))
     c.reset(HOME)
-    R0 = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3).copy()
-    circle = CircleTrajectory(c.hand_position(), 0.05, 8.0, R_root_hand=R0)
+    circle = CircleTrajectory(c.hand_position(), 0.05, 8.0, R_root_hand=c.hand_pose()[:3, :3])
     q = dict(HOME)
     errs = []
     steps = int(seconds / c.config.dt)
     for k in range(steps):
         t = k * c.config.dt
         cmd = c.step(q, circle.sample(t))
-        q.update(cmd.position_targets())
+        q.update(cmd.joint_references())
         if t >= 2.0:  # after the approach to the moving reference
             errs.append(cmd.hand_error_m)
     return float(np.sqrt(np.mean(np.square(errs))))
 
 
-def _step_fast(c: Any, pps: Any, rows: np.ndarray, q: dict[str, float], stimuli: list[Any],
-               pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
-    """The step on the fast path: packed-frame PPS (visual and touch in one call, the
-    points packed), compiled build, preallocated DAQP.
+def _step(c: Any, pps: Any, rows: np.ndarray, q: dict[str, float], stimuli: list[Any],
+          pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
+    """One control step: forward kinematics, the PPS on the controller's frames (visual
+    points and super-contacts packed), the QP build and the DAQP solve.
 
-    Returns ``(problem, (velocity or None), [t0, t1, t2, t3])``: start, PPS done, built,
-    solved (perf_counter) and the same three marks of thread CPU time after them.
+    Returns ``(problem, (velocity or None), [t0, t1, t2, t3, c0, c2, c3])``: start, PPS
+    done, built, solved (perf_counter) and thread CPU time at start, built and solved.
     """
     c0 = time.thread_time()
     t0 = time.perf_counter()
     data = c.kinematics(q)
-    # visual points and super-contacts of the controlled arm, packed (PPSPoints)
     _, points = pps.evaluate_frames_points(data.xpos, data.xmat, rows, stimuli, pressures,
                                            c.config.side)
     t1 = time.perf_counter()
-    problem, _ = c.build(q, target, points)
+    problem = c.build(q, target, points)
     t2 = time.perf_counter()
     c2 = time.thread_time()
     v, status, _ = c.solve(problem)
     t3 = time.perf_counter()
     c3 = time.thread_time()
-    return problem, (v if status == "ok" else None), [t0, t1, t2, t3, c0, c2, c3]
-
-
-def _step_mink(c: Any, pps: Any, q: dict[str, float], stimuli: list[Any],
-               pressures: dict[str, float], target: Any) -> tuple[Any, Any, list[float]]:
-    """The step on the mink path (``fast_step=False``), as this benchmark timed it before
-    the fast path: link-pose dict, ``PeripersonalSpace.evaluate``, mink assembly,
-    ``solve_qp``. Same return as :func:`_step_fast`."""
-    from pps_bt.control.problem import solve_qp
-
-    c0 = time.thread_time()
-    t0 = time.perf_counter()
-    c.configuration.update(c._full_q(q))
-    poses = c.link_poses()
-    state = pps.evaluate(poses, stimuli)
-    points = [p for p in state.points if p.side == c.config.side]
-    if pressures:
-        points += [p for p in pps.tactile_points_skin(state.skin, pressures)
-                   if p.side == c.config.side]
-    t1 = time.perf_counter()
-    problem, _ = c.build(q, target, points)
-    t2 = time.perf_counter()
-    c2 = time.thread_time()
-    result = solve_qp(problem, c.config.solver)
-    t3 = time.perf_counter()
-    c3 = time.thread_time()
-    return problem, (result.velocity if result.found else None), [t0, t1, t2, t3, c0, c2, c3]
+    return problem, (v if status is ControlStatus.OK else None), [t0, t1, t2, t3, c0, c2, c3]
 
 
 def _timed_ipopt(ipopt: Any, problem: Any, wall: list[float], cpu: list[float]) -> Any:
@@ -142,9 +115,13 @@ def _timed_ipopt(ipopt: Any, problem: Any, wall: list[float], cpu: list[float]) 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; ``trials`` states per (DoF, points) case (200 quick, 1000 full)."""
-    from pps_bt.control.controller import ControllerConfig, ReactiveController
-    from pps_bt.control.ipopt_baseline import IpoptStepSolver
-    from pps_bt.control.targets import StaticTarget
+    from pps_bt.control import (
+        ControllerConfig,
+        IpoptStepSolver,
+        ReactiveController,
+        StaticTarget,
+        UnreachableTargetError,
+    )
     from pps_bt.pps import PeripersonalSpace, Stimulus
 
     n_states = trials if trials is not None else (200 if quick else 1000)
@@ -155,22 +132,19 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     taxels = _separated_taxels(pps, 8)
     metrics: dict[str, float] = {}
     baseline: dict[str, float] = {}
-    worst_diff = worst_diff_mink = worst_fast_mink = 0.0
-    compared = compared_mink = 0
+    worst_diff = 0.0
+    compared = 0
     us = 1e6
     for with_torso in (False, True):
         dof = 10 if with_torso else 7
         c = ReactiveController(ControllerConfig(with_torso=with_torso))
         c.reset(HOME)
-        cm = ReactiveController(ControllerConfig(with_torso=with_torso, fast_step=False))
-        cm.reset(HOME)
         rows = np.array([c.model.body(link).id for link in pps.layout.links], dtype=np.int64)
         rows.setflags(write=False)
         for k in (0, 2, 10):
-            # per path: marks of each state, IPOPT solve wall / CPU time
-            marks: dict[str, list[list[float]]] = {"fast": [], "mink": []}
-            t_ip: dict[str, list[float]] = {"fast": [], "mink": []}
-            cpu_ip: dict[str, list[float]] = {"fast": [], "mink": []}
+            marks: list[list[float]] = []
+            t_ip: list[float] = []
+            cpu_ip: list[float] = []
             counts = []
             inputs: list[tuple[Any, ...]] = []
             gc.collect()
@@ -180,48 +154,36 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                     q = dict(HOME)
                     for name, lo, up in zip(c.joint_names, c.q_lower, c.q_upper, strict=True):
                         q[name] = float(np.clip(HOME[name] + rng.uniform(-0.25, 0.25), lo, up))
-                    c.configuration.update(c._full_q(q))
-                    hand, mp = c.hand_position(), c.point_position("mp")
-                    R = c.configuration.data.site_xmat[c._hand_sites[0]].reshape(3, 3)
+                    c.kinematics(q)
+                    T = c.hand_pose()
+                    hand, R, mp = T[:3, 3], T[:3, :3], c.point_position("mp")
                     if k == 0:
                         stimuli = [Stimulus("head", hand + [-1.5, 0.0, 0.5], 0.1, 1.0, False)]
                     else:
                         stimuli = [Stimulus("hand", hand + 0.12 * R[:, 2], 0.035, 0.0, False),
                                    Stimulus("head", mp + [0.0, 0.0, 0.14], 0.1, 1.0, False)]
                     pressures = {name: 0.5 for name in taxels} if k == 10 else {}
-                    goal = hand + rng.normal(0.0, 0.03, 3)
-                    origin = c.configuration.data.xanchor[c._reach_origin_id]
-                    d = goal - origin
-                    if np.linalg.norm(d) > 0.98 * c.reach_m:  # keep it reachable
-                        goal = origin + d * (0.98 * c.reach_m / np.linalg.norm(d))
-                    target = StaticTarget(goal).sample(0.0)
+                    target = StaticTarget(hand + rng.normal(0.0, 0.03, 3)).sample(0.0)
+                    try:
+                        c.check_target(target)
+                    except UnreachableTargetError:  # keep it reachable
+                        target = StaticTarget(hand).sample(0.0)
                     inputs.append((q, stimuli, pressures, target))
-                    # each path right after an IPOPT solve, as the QP step always was timed
-                    problem, v_fast, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
-                    marks["fast"].append(m)
-                    counts.append(len(c.pps_limit.points))
-                    ip = _timed_ipopt(ipopt, problem, t_ip["fast"], cpu_ip["fast"])
-                    problem_m, v_mink, m = _step_mink(cm, pps, q, stimuli, pressures, target)
-                    marks["mink"].append(m)
-                    ip_m = _timed_ipopt(ipopt, problem_m, t_ip["mink"], cpu_ip["mink"])
-                    if v_fast is not None and ip.found:
+                    # the step right after an IPOPT solve (its caches as cold as they get)
+                    problem, v, m = _step(c, pps, rows, q, stimuli, pressures, target)
+                    marks.append(m)
+                    counts.append(c.pps_limit.n_points)
+                    ip = _timed_ipopt(ipopt, problem, t_ip, cpu_ip)
+                    if v is not None and ip.found:
                         assert ip.velocity is not None
-                        worst_diff = max(worst_diff, float(np.abs(v_fast - ip.velocity).max()))
+                        worst_diff = max(worst_diff, float(np.abs(v - ip.velocity).max()))
                         compared += 1
-                    if v_mink is not None and ip_m.found:
-                        assert ip_m.velocity is not None
-                        worst_diff_mink = max(worst_diff_mink,
-                                              float(np.abs(v_mink - ip_m.velocity).max()))
-                        compared_mink += 1
-                    if v_fast is not None and v_mink is not None:
-                        worst_fast_mink = max(worst_fast_mink,
-                                              float(np.abs(v_fast - v_mink).max()))
-                # warm: the fast step over all states in one loop (as a control thread runs
+                # warm: the step over all states in one loop (as a control thread runs
                 # on its own), then IPOPT over the same problems in a loop of its own
                 warm: list[list[float]] = []
                 warm_problems = []
                 for q, stimuli, pressures, target in inputs:
-                    problem, _, m = _step_fast(c, pps, rows, q, stimuli, pressures, target)
+                    problem, _, m = _step(c, pps, rows, q, stimuli, pressures, target)
                     warm.append(m)
                     warm_problems.append(problem)
                 warm_ip = []
@@ -241,41 +203,33 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             metrics[f"warm_speedup_step_p99_{case}_x"] = _pct(w_ip_step, 99) / _pct(w_step, 99)
             baseline[f"warm_ipopt_step_p50_{case}_us"] = _pct(w_ip_step, 50) * us
             baseline[f"warm_ipopt_solve_p50_{case}_us"] = _pct(warm_ip, 50) * us
-            for path in ("fast", "mink"):
-                mk = np.asarray(marks[path])
-                t_pps, t_build = mk[:, 1] - mk[:, 0], mk[:, 2] - mk[:, 1]
-                t_solve = mk[:, 3] - mk[:, 2]
-                t_step = mk[:, 3] - mk[:, 0]
-                cpu_step = mk[:, 6] - mk[:, 4]
-                ip_w, ip_c = np.asarray(t_ip[path]), np.asarray(cpu_ip[path])
-                t_ip_step = (mk[:, 2] - mk[:, 0]) + ip_w  # the same shared part + IPOPT
-                cpu_ip_step = (mk[:, 5] - mk[:, 4]) + ip_c
-                out = metrics if path == "fast" else baseline
-                pre = "" if path == "fast" else "mink_"
-                out[f"{pre}step_p50_{case}_us"] = _pct(t_step, 50) * us
-                out[f"{pre}step_p90_{case}_us"] = _pct(t_step, 90) * us
-                out[f"{pre}step_p99_{case}_us"] = _pct(t_step, 99) * us
-                out[f"{pre}step_max_{case}_us"] = float(np.max(t_step)) * us
-                out[f"{pre}step_cpu_p50_{case}_us"] = _pct(cpu_step, 50) * us
-                out[f"{pre}step_cpu_p99_{case}_us"] = _pct(cpu_step, 99) * us
-                out[f"{pre}pps_eval_p50_{case}_us"] = _pct(t_pps, 50) * us
-                out[f"{pre}qp_build_p50_{case}_us"] = _pct(t_build, 50) * us
-                out[f"{pre}qp_solve_p50_{case}_us"] = _pct(t_solve, 50) * us
-                out[f"{pre}speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
-                out[f"{pre}speedup_step_p99_{case}_x"] = _pct(t_ip_step, 99) / _pct(t_step, 99)
-                out[f"{pre}speedup_step_cpu_p50_{case}_x"] = (_pct(cpu_ip_step, 50)
-                                                             / _pct(cpu_step, 50))
-                out[f"{pre}speedup_solve_p50_{case}_x"] = _pct(ip_w, 50) / _pct(t_solve, 50)
-                ip_pre = "ipopt_" if path == "fast" else "ipopt_mink_shared_"
-                baseline[f"{ip_pre}solve_p50_{case}_us"] = _pct(ip_w, 50) * us
-                baseline[f"{ip_pre}solve_cpu_p50_{case}_us"] = _pct(ip_c, 50) * us
-                baseline[f"{ip_pre}step_p50_{case}_us"] = _pct(t_ip_step, 50) * us
-                baseline[f"{ip_pre}step_p99_{case}_us"] = _pct(t_ip_step, 99) * us
-                baseline[f"{ip_pre}step_cpu_p50_{case}_us"] = _pct(cpu_ip_step, 50) * us
+            mk = np.asarray(marks)
+            t_pps, t_build = mk[:, 1] - mk[:, 0], mk[:, 2] - mk[:, 1]
+            t_solve = mk[:, 3] - mk[:, 2]
+            t_step = mk[:, 3] - mk[:, 0]
+            cpu_step = mk[:, 6] - mk[:, 4]
+            ip_w, ip_c = np.asarray(t_ip), np.asarray(cpu_ip)
+            t_ip_step = (mk[:, 2] - mk[:, 0]) + ip_w  # the same shared part + IPOPT
+            cpu_ip_step = (mk[:, 5] - mk[:, 4]) + ip_c
+            metrics[f"step_p50_{case}_us"] = _pct(t_step, 50) * us
+            metrics[f"step_p90_{case}_us"] = _pct(t_step, 90) * us
+            metrics[f"step_p99_{case}_us"] = _pct(t_step, 99) * us
+            metrics[f"step_max_{case}_us"] = float(np.max(t_step)) * us
+            metrics[f"step_cpu_p50_{case}_us"] = _pct(cpu_step, 50) * us
+            metrics[f"step_cpu_p99_{case}_us"] = _pct(cpu_step, 99) * us
+            metrics[f"pps_eval_p50_{case}_us"] = _pct(t_pps, 50) * us
+            metrics[f"qp_build_p50_{case}_us"] = _pct(t_build, 50) * us
+            metrics[f"qp_solve_p50_{case}_us"] = _pct(t_solve, 50) * us
+            metrics[f"speedup_step_p50_{case}_x"] = _pct(t_ip_step, 50) / _pct(t_step, 50)
+            metrics[f"speedup_step_p99_{case}_x"] = _pct(t_ip_step, 99) / _pct(t_step, 99)
+            metrics[f"speedup_step_cpu_p50_{case}_x"] = _pct(cpu_ip_step, 50) / _pct(cpu_step, 50)
+            metrics[f"speedup_solve_p50_{case}_x"] = _pct(ip_w, 50) / _pct(t_solve, 50)
+            baseline[f"ipopt_solve_p50_{case}_us"] = _pct(ip_w, 50) * us
+            baseline[f"ipopt_solve_cpu_p50_{case}_us"] = _pct(ip_c, 50) * us
+            baseline[f"ipopt_step_p50_{case}_us"] = _pct(t_ip_step, 50) * us
+            baseline[f"ipopt_step_p99_{case}_us"] = _pct(t_ip_step, 99) * us
+            baseline[f"ipopt_step_cpu_p50_{case}_us"] = _pct(cpu_ip_step, 50) * us
             metrics[f"active_points_mean_{case}_count"] = float(np.mean(counts))
-            for stat in ("p50", "p99"):
-                metrics[f"speedup_vs_mink_step_{stat}_{case}_x"] = (
-                    baseline[f"mink_step_{stat}_{case}_us"] / metrics[f"step_{stat}_{case}_us"])
     metrics["step_p99_worst_us"] = max(v for n, v in metrics.items() if n.startswith("step_p99_"))
     metrics["step_cpu_p99_worst_us"] = max(
         v for n, v in metrics.items() if n.startswith("step_cpu_p99_"))
@@ -290,13 +244,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["step_p99_cases_meeting_goal_count"] = float(sum(
         v <= 1000.0 for n, v in metrics.items()
         if n.startswith("step_p99_") and n[len("step_p99_"):-len("_us")][0].isdigit()))
-    metrics["speedup_vs_mink_step_p50_min_x"] = min(
-        v for n, v in metrics.items() if n.startswith("speedup_vs_mink_step_p50_"))
     metrics["qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff
     metrics["qp_vs_ipopt_compared_count"] = float(compared)
-    metrics["fast_vs_mink_max_abs_diff_rad_s"] = worst_fast_mink
-    baseline["mink_qp_vs_ipopt_max_abs_diff_rad_s"] = worst_diff_mink
-    baseline["mink_qp_vs_ipopt_compared_count"] = float(compared_mink)
     circle_s = 12.0 if quick else 24.0
     metrics["circle_rms_error_7dof_mm"] = 1e3 * _circle_rms(False, circle_s)
     metrics["circle_rms_error_10dof_mm"] = 1e3 * _circle_rms(True, circle_s)
@@ -306,19 +255,14 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "baseline": baseline,
         "config": {
             "states_per_case": n_states, "seed": seed, "quick": quick, "dt_s": 0.02,
-            "qp_solver": "daqp (called directly, preallocated arrays)",
+            "qp_solver": "DAQP (DaqpSolver: preallocated arrays)",
             "baseline_solver": "IPOPT (casadi), tol 1e-9",
             "max_joint_speed_deg_s": 25.0,
             "avoidance": "ControllerConfig defaults: normalised rule, retreat speed 3 m/s; "
                          "PPS: 58 taxels, threshold 0.2",
-            "step": "FK of skin links + PPS evaluate (+ tactile super-contacts on the skin "
-                    "the evaluation posed) + QP build + DAQP solve",
-            "paths": (
-                "metrics: the fast path (PeripersonalSpace.evaluate_frames on MjData's frames, "
-                "the compiled FastProblemBuilder, BoxQPSolver); baseline 'mink_*': the mink "
-                "path (ControllerConfig(fast_step=False): link-pose dict, evaluate, mink "
-                "assembly, solve_qp), on the same states in the same run; "
-                "speedup_vs_mink_* = mink step / fast step"),
+            "step": "ReactiveController.kinematics + PeripersonalSpace.evaluate_frames_points "
+                    "(visual points and tactile super-contacts, packed) + "
+                    "ReactiveController.build + ReactiveController.solve",
             "gc": "disabled during the timed loops (as a real-time loop would)",
             "timing": "wall clock (perf_counter) and this thread's CPU time (thread_time; "
                       "excludes time the OS ran other processes on a shared machine)",
@@ -330,13 +274,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                 "whole QP step (speedup_step_*), where the IPOPT step is the same FK + PPS "
                 "evaluation + problem build as the QP step (shared, measured once) plus "
                 "IpoptStepSolver.solve (its own NLP build from the problem + IPOPT solve). "
-                "Each path is timed right after an IPOPT solve (its caches as cold as in the "
-                "original benchmark); IPOPT solves each path's own problem. "
-                "baseline ipopt_mink_shared_* / mink_speedup_*: the same with the mink "
-                "path's shared part. 'warm_*': the same states again, the fast step over all "
-                "of them in one loop and IPOPT over the same problems in a loop of its own "
-                "(each with its caches warm, as a control thread on its own core runs); the "
-                "IPOPT step is again that loop's shared part plus the IPOPT solve. "
+                "The step is timed right after an IPOPT solve (its caches as cold as they "
+                "get); 'warm_*': the same states again, the step over all of them in one "
+                "loop and IPOPT over the same problems in a loop of its own. "
                 "Goal: >= 20x for the step."),
             "circle": "r = 5 cm, 8 s period, kinematic integration (ideal servos), RMS after 2 s",
         },

@@ -222,7 +222,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["max_abs_error_vs_loop_pct"] = 100.0 * error_vs_loop
     metrics["max_abs_diff_numba_vs_numpy_pct"] = 100.0 * error_backends
     metrics["goal_eval_15_met_count"] = float(metrics["eval_15_us"] <= GOAL_EVAL_15_US)
-    from pps_bt.pps import kernel
+    from pps_bt import kernels
 
     return {
         "bench": "pps",
@@ -238,7 +238,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "metrics_backend": "eval_*_us, pose_us, aggregation_us: numba (the default); "
                                "*_numpy_*: the NumPy reference; baseline: per-pair Python loop",
             "numba_version": numba_version(),
-            "numba_cache_dir": kernel.CACHE_DIR,
+            "numba_cache_dir": kernels.cache_dir(),
             "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
             "load_average_1min_start_end": [round(load_start, 2), round(os.getloadavg()[0], 2)],
             "cpu_count": os.cpu_count(),

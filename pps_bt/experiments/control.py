@@ -340,7 +340,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     q = world.joint_positions(names)
     ctrl.reset(q)
     p_hand = ctrl.hand_position()
-    R_hand = ctrl.configuration.data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3).copy()
+    R_hand = ctrl.hand_pose()[:3, :3]
     target = (CircleTrajectory(p_hand, 0.05, 8.0, R_root_hand=R_hand)
               if scenario.target == "circle" else StaticTarget(p_hand, R_hand))
     probe = None
@@ -386,7 +386,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                  if p.side == "right"]
         sample = target.sample(t)
         cmd = ctrl.step(q, sample, points + touch if avoidance else [])
-        world.set_joint_references(cmd.position_targets())
+        world.set_joint_references(cmd.joint_references())
         # logging (Fig. 3.8 quantities) on the state the controller saw
         skin = np.array([poses[tx.link][:3, :3] @ tx.p_link + poses[tx.link][:3, 3]
                          for tx in arm_taxels])
@@ -416,7 +416,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         log.upper.append(cmd.upper)
         log.q.append(np.fromiter(world.joint_positions(ctrl.joint_names).values(), float))
         log.qvel.append(np.fromiter(world.joint_velocities(ctrl.joint_names).values(), float))
-        log.status.append(cmd.status)
+        log.status.append(cmd.status.value)
         log.tactile_points.append(len(touch))
         world.step()
     if probe is not None:
@@ -753,7 +753,7 @@ def _lean_distance_m(world: Any, head0: np.ndarray) -> float:
     ctrl = ReactiveController(ControllerConfig())
     names = world.joint_names
     ctrl.reset(world.joint_positions(names))
-    R = ctrl.configuration.data.site_xmat[ctrl._hand_sites[0]].reshape(3, 3)
+    R = ctrl.hand_pose()[:3, :3]
     return float(np.linalg.norm(_head_goal(ctrl.hand_position(), R[:, 2]) - head0))
 
 
@@ -887,7 +887,7 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
             # with the reference: sample it there
             sample = target.sample(t + lookahead_s)
             cmd = ctrl.step(q, sample, [])
-            world.set_joint_references(cmd.position_targets())
+            world.set_joint_references(cmd.joint_references())
             world.step()
             poses = world.link_poses()
             t_ref = world.time
@@ -898,7 +898,7 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
                 log.actual[p].append(np.mean(pts, axis=0))
                 log.ref[p].append(np.asarray(ref[p]))
             log.t.append(t_ref)
-            log.status.append(cmd.status)
+            log.status.append(cmd.status.value)
         figures: dict[str, Any] = {"seed": seed + k, "planned": True,
                                    "via_points": int(len(plan.hand_m)),
                                    "duration_s": traj.duration_s,

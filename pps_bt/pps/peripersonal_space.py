@@ -10,7 +10,7 @@ per-taxel features (:class:`SkinState`) with per-stimulus coefficients
 :meth:`PeripersonalSpace._pairs`); the Parzen window is a precomputed table.
 
 That NumPy path is the reference (``backend="numpy"``). The default backend,
-``"numba"``, runs the same computation as compiled loops (:mod:`pps_bt.pps.kernel`): on a
+``"numba"``, runs the same computation as compiled loops (:mod:`pps_bt.pps.compiled`): on a
 small machine the NumPy path's ~75 array calls cost more in call overhead than in
 arithmetic. The two agree to rounding (tested to 1e-12).
 """
@@ -26,9 +26,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pps_bt.kernels.point_rows import POINT_ROW
 from pps_bt.pps.aggregation import aggregate
 from pps_bt.pps.errors import PPSValueError, StimulusError
-from pps_bt.pps.pps_point import POINT_ROW_WIDTH, PPSPoint, PPSPoints
+from pps_bt.pps.pps_point import PPSPoint, PPSPoints
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
 from pps_bt.pps.skin_layout import SkinLayout
 from pps_bt.pps.skin_state import SkinState, pose_skin
@@ -43,7 +44,7 @@ from pps_bt.pps.tactile import (
 from pps_bt.robot import BodyPart, Side
 
 if TYPE_CHECKING:
-    from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
+    from pps_bt.pps.compiled import CompiledPPS, CompiledTouch
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "PPSState", "PeripersonalSpace"]
 
@@ -192,7 +193,7 @@ class PeripersonalSpace:
         self._no_pressures.setflags(write=False)
         if backend == "numba":
             try:
-                from pps_bt.pps.kernel import CompiledPPS, CompiledTouch
+                from pps_bt.pps.compiled import CompiledPPS, CompiledTouch
             except ImportError as exc:
                 raise PPSValueError(
                     f"backend 'numba' needs the numba package ({exc}); pip install "
@@ -446,7 +447,7 @@ class PeripersonalSpace:
         parts = self.layout.parts
         rows = np.array([[*p.p_root, *p.n_root, p.activation, 1.0 if p.tactile else 0.0,
                           parts.index((p.side, p.part))] for p in points],
-                        dtype=float).reshape(len(points), POINT_ROW_WIDTH)
+                        dtype=float).reshape(len(points), POINT_ROW.width)
         rows.setflags(write=False)
         return PPSPoints(rows, parts, self.layout.part_links)
 
@@ -501,7 +502,7 @@ class PeripersonalSpace:
         period's :meth:`evaluate`, which saves posing the taxels twice).
 
         The numba backend merges the pressed taxels in one compiled call
-        (:class:`pps_bt.pps.kernel.CompiledTouch`); the numpy backend runs the reference
+        (:class:`pps_bt.pps.compiled.CompiledTouch`); the numpy backend runs the reference
         :func:`pps_bt.pps.tactile.super_contacts`. Both give the same points (to rounding).
         """
         pressure = pressure_vector(skin, pressures, self.touch_full_scale)

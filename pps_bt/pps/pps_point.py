@@ -15,10 +15,11 @@ from typing import overload
 
 import numpy as np
 
+from pps_bt.kernels.point_rows import POINT_ROW, PointRows
 from pps_bt.pps.errors import PPSError
 from pps_bt.robot import BodyPart, Side
 
-__all__ = ["POINT_ROW_WIDTH", "PPSPoint", "PPSPointError", "PPSPoints"]
+__all__ = ["PPSPoint", "PPSPointError", "PPSPoints"]
 
 _UNIT_TOL = 1e-6
 
@@ -107,11 +108,6 @@ def trusted_point(side: Side, part: BodyPart, link: str, p_root: np.ndarray, n_r
     return point
 
 
-POINT_ROW_WIDTH = 9
-"""Columns of a packed point row: ``p_root (3), n_root (3), activation, tactile (0/1),
-body-part index`` (see :class:`PPSPoints`)."""
-
-
 class PPSPoints(Sequence[PPSPoint]):
     """Points of one PPS evaluation, packed in one array (a read-only sequence of
     :class:`PPSPoint`).
@@ -119,9 +115,8 @@ class PPSPoints(Sequence[PPSPoint]):
     What :meth:`PeripersonalSpace.evaluate_frames_points` returns: the visual points and
     the tactile super-contacts of one evaluation as rows of one float array, so a control
     loop can hand them on without a Python object per point (the controller's
-    :class:`~pps_bt.control.pps_limit.PPSLimit` reads :attr:`avoidance_rows` and
-    :attr:`avoidance_links`). Indexing or iterating gives the :class:`PPSPoint` values
-    (built on first use, then kept); they compare equal to the points
+    :class:`~pps_bt.control.pps_limit.PPSLimit` reads :attr:`point_rows`). Indexing or
+    iterating gives the :class:`PPSPoint` values (built on first use, then kept); they compare equal to the points
     :meth:`PeripersonalSpace.evaluate_frames` and
     :meth:`PeripersonalSpace.tactile_points_skin` give.
 
@@ -134,7 +129,7 @@ class PPSPoints(Sequence[PPSPoint]):
         part_links: the link of each body part (:attr:`SkinLayout.part_links`).
     """
 
-    __slots__ = ("_rows", "_parts", "_part_links", "_points")
+    __slots__ = ("_rows", "_parts", "_part_links", "_points", "_packed")
 
     def __init__(self, rows: np.ndarray, parts: tuple[tuple[Side, BodyPart], ...],
                  part_links: tuple[str, ...]) -> None:
@@ -142,17 +137,16 @@ class PPSPoints(Sequence[PPSPoint]):
         self._parts = parts
         self._part_links = part_links
         self._points: tuple[PPSPoint, ...] | None = None
+        self._packed: PointRows | None = None
 
     @property
-    def avoidance_rows(self) -> np.ndarray:
-        """(k, 9) the packed rows (see the class docstring); the last column indexes
-        :attr:`avoidance_links`."""
-        return self._rows
-
-    @property
-    def avoidance_links(self) -> tuple[str, ...]:
-        """The link of each body part: row ``i`` lies on ``avoidance_links[rows[i, 8]]``."""
-        return self._part_links
+    def point_rows(self) -> PointRows:
+        """The packed rows (:data:`~pps_bt.kernels.point_rows.POINT_ROW`); the link column
+        indexes the body parts' links."""
+        rows = self._packed
+        if rows is None:
+            rows = self._packed = PointRows(self._rows, self._part_links)
+        return rows
 
     def as_tuple(self) -> tuple[PPSPoint, ...]:
         """The points as :class:`PPSPoint` values (built once)."""
@@ -161,7 +155,7 @@ class PPSPoints(Sequence[PPSPoint]):
             rows, out = self._rows, []
             values = rows.tolist()
             for i, r in enumerate(values):
-                k = int(r[8])
+                k = int(r[POINT_ROW.link])
                 side, part = self._parts[k]
                 out.append(trusted_point(side, part, self._part_links[k], rows[i, 0:3],
                                          rows[i, 3:6], r[6], r[7] != 0.0))

@@ -51,7 +51,7 @@ def _stack(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]) -> np.
 def gather_link_poses(T_root_link: Mapping[str, np.ndarray], links: tuple[str, ...]
                       ) -> np.ndarray:
     """(L, 4, 4) float array of the poses of ``links``, shape checked only (the compiled
-    backend checks finiteness and rotations itself, see :mod:`pps_bt.pps.kernel`)."""
+    backend checks finiteness and rotations itself, see :mod:`pps_bt.pps.compiled`)."""
     try:
         T = np.array([T_root_link[name] for name in links], dtype=float)
     except KeyError as exc:

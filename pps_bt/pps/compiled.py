@@ -347,7 +347,7 @@ class CompiledTouch:
             pressure: (N,) normalised pressure in [0, 1].
             threshold: a taxel is pressed above it.
         """
-        out = kp.touch(_readonly(features), _readonly(pressure), self._graph, float(threshold),
+        out = kp.touch(_kernel_arg(features), _kernel_arg(pressure), self._graph, float(threshold),
                      self._min_normal)
         out.setflags(write=False)
         layout = self._layout
@@ -362,8 +362,9 @@ class CompiledTouch:
         return tuple(points)
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    """``a`` as a read-only C-contiguous float64 array (the kernels' argument type)."""
+def _kernel_arg(a: np.ndarray) -> np.ndarray:
+    """``a`` as a read-only C-contiguous float64 view, no copy when it already is one (the
+    kernels' argument type)."""
     arr = np.ascontiguousarray(a, dtype=float)
     if arr.flags.writeable:
         arr = arr.view()

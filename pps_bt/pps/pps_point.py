@@ -116,7 +116,8 @@ class PPSPoints(Sequence[PPSPoint]):
     the tactile super-contacts of one evaluation as rows of one float array, so a control
     loop can hand them on without a Python object per point (the controller's
     :class:`~pps_bt.control.pps_limit.PPSLimit` reads :attr:`point_rows`). Indexing or
-    iterating gives the :class:`PPSPoint` values (built on first use, then kept); they compare equal to the points
+    iterating gives the :class:`PPSPoint` values (built on first use, then kept); they
+    compare equal to the points
     :meth:`PeripersonalSpace.evaluate_frames` and
     :meth:`PeripersonalSpace.tactile_points_skin` give.
 

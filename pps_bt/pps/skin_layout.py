@@ -15,15 +15,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pps_bt.arrays import readonly
 from pps_bt.pps.errors import TaxelNameError
 from pps_bt.robot import BodyPart, Side, Taxel, all_taxels
 
 __all__ = ["SkinLayout"]
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,17 +82,17 @@ class SkinLayout:
         set_(self, "taxels", taxels)
         set_(self, "names", names)
         set_(self, "links", links)
-        set_(self, "link_index", _readonly(np.array([links.index(t.link) for t in taxels])))
-        set_(self, "p_link", _readonly(np.array([t.p_link for t in taxels])))
-        set_(self, "n_link", _readonly(np.array([t.n_link for t in taxels])))
+        set_(self, "link_index", readonly([links.index(t.link) for t in taxels], int))
+        set_(self, "p_link", readonly(np.array([t.p_link for t in taxels])))
+        set_(self, "n_link", readonly(np.array([t.n_link for t in taxels])))
         set_(self, "parts", parts)
         part_index = np.array([parts.index((t.side, t.part)) for t in taxels])
-        set_(self, "part_index", _readonly(part_index))
+        set_(self, "part_index", readonly(part_index, int))
         set_(self, "part_links", tuple(part_links))
         onehot = np.zeros((len(parts), len(taxels)))
         onehot[self.part_index, np.arange(len(taxels))] = 1.0
-        set_(self, "part_onehot", _readonly(onehot))
-        set_(self, "part_range", _readonly(np.arange(len(parts))))
+        set_(self, "part_onehot", readonly(onehot))
+        set_(self, "part_range", readonly(np.arange(len(parts)), int))
         rows = np.zeros((len(taxels), 7 * len(links)))
         const = np.zeros((len(taxels), 9))
         for i, t in enumerate(taxels):
@@ -105,8 +101,8 @@ class SkinLayout:
             rows[i, k + 3] = 1.0
             rows[i, k + 4:k + 7] = t.n_link
             const[i, 6:9] = (t.p_link @ t.p_link, t.n_link @ t.p_link, 1.0)
-        set_(self, "pose_rows", _readonly(rows))
-        set_(self, "pose_const", _readonly(const))
+        set_(self, "pose_rows", readonly(rows))
+        set_(self, "pose_const", readonly(const))
         set_(self, "_by_name", {n: i for i, n in enumerate(names)})
 
     @classmethod

@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-from pps_bt.arrays import readonly as _ro
+from pps_bt.arrays import readonly
 from pps_bt.errors import ConfigurationError
 from pps_bt.robot.icub import Side, fixed_frame
 
@@ -90,8 +90,8 @@ class Taxel:
     skin_id: int
 
     def __post_init__(self) -> None:
-        p = _ro(self.p_link)
-        n = _ro(self.n_link)
+        p = readonly(self.p_link)
+        n = readonly(self.n_link)
         if (
             p.shape != (3,)
             or n.shape != (3,)
@@ -104,7 +104,7 @@ class Taxel:
         if not 0.99 < norm < 1.01:
             raise ConfigurationError(f"taxel {self.name}: normal has norm {norm:.3f}, must be unit")
         object.__setattr__(self, "p_link", p)
-        object.__setattr__(self, "n_link", _ro(n / norm))
+        object.__setattr__(self, "n_link", readonly(n / norm))
 
 
 @functools.cache

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pps_bt.experiments.bench_pps import loop_evaluate, random_scene
+from pps_bt.kernels import pps as pps_kernel
 from pps_bt.pps import (
     LinkKinematics,
     LinkPoseError,
@@ -24,7 +25,6 @@ from pps_bt.pps import (
     StimulusError,
     aggregate,
 )
-from pps_bt.kernels import pps as pps_kernel
 from pps_bt.pps.compiled import pack_model
 
 TOL = 1e-12

@@ -51,9 +51,9 @@ def _workspace(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from pps_bt.experiments.plan_plots import plot_plan
     from pps_bt.planning.multipoint_planner import MultiPointPlanner
     from pps_bt.planning.ompl_rrtstar import seed_ompl
-    from pps_bt.experiments.plan_plots import plot_plan
     from pps_bt.planning.scene import tabletop_scene
     from pps_bt.planning.supervisor import trajectory_from_plan
 

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from pps_bt.pps.aggregation import aggregate
+from pps_bt.pps.compiled import CompiledPPS
 from pps_bt.pps.link_poses import LinkKinematics
 from pps_bt.pps.peripersonal_space import DEFAULT_BACKEND, PeripersonalSpace, PPSState
 from pps_bt.pps.receptive_field import SKIN_PLANE_TOL_M, ReceptiveField
@@ -65,8 +66,10 @@ def loop_evaluate(
         per body part above ``threshold``, ``(side, part, P_C, n_C, a_PPS)``.
     """
     layout = layout or SkinLayout.default()
-    table = rf._table_1d.tolist()
-    scale, offset, last = rf.table_scale, rf.table_offset, len(table) - 1
+    scale, offset = rf.table_scale, rf.table_offset
+    reach = max(rf.distance_range_m[1] - rf.distance_range_m[0], 0.0) + 1.0
+    table = rf.lookup(np.arange(int(reach * scale + offset) + 2, dtype=float)).tolist()
+    last = len(table) - 1
     tan_a, h = math.tan(rf.half_angle_rad), rf.apex_offset_m
     poses = {link: np.asarray(T_root_link[link]).tolist() for link in layout.links}
     spheres = [(s.p_root.tolist(), s.radius, s.valence, s.contactable) for s in stimuli]
@@ -200,8 +203,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     T, stimuli = random_scene(rng, kin, 15)
     skin = ref.pose(T)
     state = ref.evaluate_skin(skin, stimuli)
-    compiled = fast._compiled
-    assert compiled is not None
+    compiled = CompiledPPS(fast.rf, fast.layout, fast.threshold)
     metrics["pose_us"], _ = _per_call_us(lambda: fast.pose(T), calls, 5)
     metrics["pose_numpy_us"], _ = _per_call_us(lambda: ref.pose(T), calls, 5)
     metrics["aggregation_us"], _ = _per_call_us(

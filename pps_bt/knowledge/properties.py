@@ -323,7 +323,10 @@ def finite_vector(value: Any, size: int, where: str) -> tuple[float, ...]:
         and len(value) == size
         and _NUMBER_TYPES.issuperset(map(type, value))
     ):
-        fast = tuple(map(float, value))
+        try:
+            fast = tuple(map(float, value))
+        except OverflowError:  # an int beyond the float range: the slow path names it
+            fast = (math.nan,)
         if math.isfinite(sum(fast)):  # NaN and inf propagate; an overflow takes the slow path
             return fast
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):

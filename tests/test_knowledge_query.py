@@ -366,3 +366,33 @@ def test_string_order_and_mixed_types() -> None:
     assert opc.ask("score < true") == []
     assert [e.name for e in opc.ask("not has label")] == ["c1"]
     assert not keyword.iskeyword("label")
+
+
+@pytest.mark.parametrize(
+    "query, position, words",
+    [
+        ("(" * 65 + "a == 1" + ")" * 65, 64, "MAX_QUERY_DEPTH = 64"),
+        ("not " * 65 + "has a", 256, "MAX_QUERY_DEPTH"),
+        ("!(" * 40 + "a == 1" + ")" * 40, 64, "MAX_QUERY_DEPTH"),
+        ("a == 1" + " or a == 1" * 2000, 16384, "MAX_QUERY_LENGTH = 16384"),
+        ("position[" + "9" * 5000 + "] > 0", 9, "out of range"),
+        ("position[" + "9" * 30 + "] > 0", 9, "out of range"),
+        ("position[64] > 0", 9, "MAX_SEQUENCE_LENGTH = 64"),
+        ("valence < 1e999", 10, "out of range"),
+        ("valence < -" + "9" * 400, 10, "out of range"),
+        ("position[٣] > 0", 9, "integer index"),
+    ],
+)
+def test_limits_are_syntax_errors_with_the_position(query: str, position: int, words: str) -> None:
+    with pytest.raises(QuerySyntaxError, match=words) as info:
+        OPC().ask(query)
+    assert info.value.position == position
+    assert len(str(info.value)) < 400  # a long query is shown around the error only
+
+
+def test_queries_at_the_limits_parse() -> None:
+    assert parse("(" * 64 + "a == 1" + ")" * 64) == Compare(("a",), "==", 1.0)
+    assert parse("position[63] > 5e-324") == Compare(("position", 63), ">", 5e-324)
+    assert parse("a == 1e308 or a == -1e308").items[1].value == -1e308  # type: ignore[union-attr]
+    long_or = parse("a == 1" + " or a == 1" * 1600)
+    assert isinstance(long_or, Or) and len(long_or.items) == 1601

@@ -148,11 +148,15 @@ def check_property_name(name: object, where: str = "property") -> str:
                 f"{where} name {show(name)} is not a string; use an identifier"
             )
         name = str.__str__(name)
-    if len(name) > MAX_TEXT_LENGTH or not is_identifier(name):
+    if len(name) > MAX_TEXT_LENGTH:
+        raise EntityValidationError(
+            f"{where} name {show(name)} is {len(name)} characters long, more than "
+            f"MAX_TEXT_LENGTH = {MAX_TEXT_LENGTH}"
+        )
+    if not is_identifier(name):
         raise EntityValidationError(
             f"{where} name {show(name)} is not an identifier; use letters, digits and '_' "
-            f"(not starting with a digit, at most {MAX_TEXT_LENGTH} characters) so queries "
-            "can name it"
+            "(not starting with a digit) so queries can name it"
         )
     if name in RESERVED_NAMES:
         raise EntityValidationError(

@@ -8,7 +8,8 @@ import numpy as np
 
 __all__ = ["readonly"]
 
-_DTYPES = {float: np.dtype(float), bool: np.dtype(bool), int: np.dtype(int)}
+_DTYPES: dict[Any, np.dtype[Any]] = {float: np.dtype(float), bool: np.dtype(bool),
+                                     int: np.dtype(int)}
 
 
 def readonly(a: Any, dtype: Any = float) -> np.ndarray:
@@ -20,7 +21,10 @@ def readonly(a: Any, dtype: Any = float) -> np.ndarray:
     e.g. a view of a kernel's output frozen once) is taken as it is; anything else is
     copied.
     """
-    if type(a) is np.ndarray and not a.flags.writeable and a.dtype is _DTYPES.get(dtype):
+    wanted = _DTYPES.get(dtype)
+    if wanted is None:
+        wanted = _DTYPES[dtype] = np.dtype(dtype)
+    if type(a) is np.ndarray and not a.flags.writeable and a.dtype is wanted:
         base = a.base
         if type(base) is not np.ndarray or (not base.flags.writeable
                                             and type(base.base) is not np.ndarray):

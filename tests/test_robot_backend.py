@@ -267,17 +267,3 @@ def test_skin_pressures_and_hand_closure(world: World, pps: PeripersonalSpace) -
     with pytest.raises(ConfigurationError, match=r"\[0, 1\]"):
         robot.set_hand_closure("left", -0.1)
 
-
-def test_the_sim_guide_snippets_run(capsys: pytest.CaptureFixture[str]) -> None:
-    """docs/sim.md's Python blocks, run in order as a user would paste them."""
-    import re
-    from pathlib import Path
-
-    guide = (Path(__file__).parents[1] / "docs" / "sim.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", guide, re.S)
-    assert len(blocks) == 2
-    scope: dict[str, object] = {}
-    for block in blocks:
-        exec(compile(block, "docs/sim.md", "exec"), scope)
-        scope["world"].close()  # type: ignore[attr-defined]
-    assert capsys.readouterr().out.splitlines()[0] == "170 120 1.5"

@@ -23,6 +23,7 @@ from typing import Any, ClassVar, Literal
 
 from pps_bt.knowledge.errors import EntityValidationError, PropertyTypeError
 from pps_bt.knowledge.properties import (
+    EMPTY,
     MAX_INT,
     MAX_PROPERTIES,
     MAX_SEQUENCE_LENGTH,
@@ -98,7 +99,7 @@ _FIELD_SETS: dict[type, frozenset[str]] = {}
 
 
 def _empty_mapping() -> Mapping[str, Any]:
-    return MappingProxyType({})
+    return EMPTY
 
 
 def _check_name(value: Any, where: str) -> str:
@@ -165,7 +166,7 @@ def _check_optional_text(value: Any, where: str) -> str | None:
     return _check_name(value, where)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: one object per write, not two
 class Stamp:
     """When and by whom an entity was last written.
 
@@ -347,7 +348,7 @@ class Entity:
                     f"{self.kind} {show(self.name)} would have {len(new_props)} properties, more "
                     f"than MAX_PROPERTIES = {MAX_PROPERTIES}; group them into mappings"
                 )
-            updates["properties"] = MappingProxyType(new_props)
+            updates["properties"] = MappingProxyType(new_props) if new_props else EMPTY
         clone = object.__new__(type(self))
         clone.__dict__.update(self.__dict__)
         clone.__dict__.update(updates)
@@ -499,7 +500,7 @@ class Agent(Entity):
             for part, item in value.items():
                 part = check_property_name(part, f"{where} key")
                 parts[part] = _body_part(item, f"{where}[{part!r}]")
-            return MappingProxyType(parts)
+            return MappingProxyType(parts) if parts else EMPTY
         if name == "present":
             return _check_bool(value, where)
         return super()._normalize(name, value)

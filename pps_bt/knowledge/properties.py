@@ -39,6 +39,7 @@ from pps_bt.knowledge.errors import EntityValidationError, PropertyTypeError
 
 __all__ = [
     "PropertyValue",
+    "EMPTY",
     "MAX_SEQUENCE_LENGTH",
     "MAX_DEPTH",
     "MAX_ITEMS",
@@ -78,6 +79,10 @@ MAX_TEXT_LENGTH = 4096
 
 MAX_INT = 2**53
 """Largest magnitude of an ``int`` property: beyond it a float index could not tell values apart."""
+
+EMPTY: Mapping[str, Any] = MappingProxyType({})
+"""The empty read-only mapping, shared by every entity without properties (one object for
+all of them instead of two each: fewer objects for Python's garbage collector to visit)."""
 
 RESERVED_NAMES: frozenset[str] = frozenset(
     {"and", "or", "not", "has", "relation", "true", "false", "null", "self", "source"}
@@ -269,7 +274,7 @@ def _freeze(value: Any, where: str, depth: int, budget: list[int]) -> PropertyVa
             for key, item in value.items():
                 key = check_property_name(key, f"{where} key")
                 frozen[key] = _freeze(item, f"{where}.{key}", depth + 1, budget)
-            return MappingProxyType(frozen)
+            return MappingProxyType(frozen) if frozen else EMPTY
         return tuple(
             _freeze(item, f"{where}[{i}]", depth + 1, budget) for i, item in enumerate(value)
         )
@@ -283,8 +288,8 @@ def freeze_properties(
     properties: Mapping[str, Any] | None, where: str
 ) -> Mapping[str, PropertyValue]:
     """A read-only, validated copy of a free-property mapping (``None`` -> empty)."""
-    if properties is None:
-        return MappingProxyType({})
+    if properties is None or properties is EMPTY:
+        return EMPTY
     if not isinstance(properties, Mapping):
         raise PropertyTypeError(
             f"{where}.properties = {show(properties)} is not a mapping; pass a dict "
@@ -299,7 +304,7 @@ def freeze_properties(
     for key, value in properties.items():
         key = check_property_name(key, f"{where} property")
         out[key] = freeze_value(value, f"{where}.{key}")
-    return MappingProxyType(out)
+    return MappingProxyType(out) if out else EMPTY
 
 
 def thaw_value(value: Any) -> Any:

@@ -85,7 +85,8 @@ _NOTHING: frozenset[str] = frozenset()
 def _stamp(time_s: float, source: str) -> Stamp:
     """A Stamp from already-checked values, without re-running its validation (hot path)."""
     stamp = object.__new__(Stamp)
-    stamp.__dict__.update(time_s=time_s, source=source)
+    object.__setattr__(stamp, "time_s", time_s)
+    object.__setattr__(stamp, "source", source)
     return stamp
 
 

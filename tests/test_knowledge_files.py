@@ -4,6 +4,7 @@ byte for byte as it was, with nothing added beside it; a read-only open writes n
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sqlite3
@@ -247,6 +248,10 @@ def test_no_writer_opens_a_file_this_process_reads_in_place(tmp_path: Path) -> N
     with pytest.raises(DatabaseLockedError):
         OPC(path, read_only=True)
     writer.close()
+    forgotten = OPC(path, read_only=True)
+    del forgotten  # never closed: garbage collection releases it
+    gc.collect()
+    OPC(path, clock=lambda: 2.0).close()
 
 
 class _FailingConnection:

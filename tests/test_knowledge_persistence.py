@@ -297,3 +297,12 @@ def test_turning_history_on_later_keeps_what_was_stored(tmp_path: Path) -> None:
     ro.close()
     with pytest.raises(HistoryDisabledError):
         OPC(tmp_path / "plain.db", history=False).at(1.0)
+
+
+def test_exporting_the_history_to_a_folder_is_a_clear_error(tmp_path: Path) -> None:
+    from pps_bt.knowledge import KnowledgeError
+
+    opc = OPC(history=True, clock=lambda: 0.0)
+    opc.add(Object(name="duck"))
+    with pytest.raises(KnowledgeError, match="cannot be written"):
+        opc.export_history(tmp_path)

@@ -33,6 +33,7 @@ import sqlite3
 import stat
 import tempfile
 import threading
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -193,6 +194,7 @@ class SQLiteBackend:
         self._copy: tempfile.TemporaryDirectory[str] | None = None
         self._key: tuple[int, int] | None = None
         self._state = _EMPTY
+        self._release: Any = None  # closes the connection once: close() or garbage collection
         if self.path == ":memory:":
             if read_only:
                 raise DatabaseError(
@@ -205,6 +207,7 @@ class SQLiteBackend:
             except sqlite3.Error as exc:
                 self._conn.close()
                 raise self._translate(exc, "create the database") from None
+            self._release = weakref.finalize(self, _release, self._conn, None, None)
             return
         self._check_path()
         with _OPENING:
@@ -346,6 +349,7 @@ class SQLiteBackend:
             self._key = _file_key(self.path)
             if self._key is not None:
                 _READ_IN_PLACE[self._key] = _READ_IN_PLACE.get(self._key, 0) + 1
+        self._release = weakref.finalize(self, _release, conn, self._key, self._copy)
 
     def _open_writer(self, busy_timeout_s: float) -> None:
         """Inspect, then take the file exclusively; inspect again if it changed meanwhile."""
@@ -391,6 +395,7 @@ class SQLiteBackend:
                 raise
             self._state = _EMPTY if state is None else state
             self._history_flag = self._state.history
+            self._release = weakref.finalize(self, _release, conn, None, None)
             return
         raise DatabaseLockedError(
             f"{show(self.path)} kept changing while it was being opened (another writer?); "
@@ -615,13 +620,21 @@ class SQLiteBackend:
 
     def close(self) -> None:
         """Close the connection (releasing the file lock) and any private copy."""
-        conn = getattr(self, "_conn", None)
-        if conn is not None:
-            conn.close()
-        if self._key is not None:
-            with _OPENING:
-                count = _READ_IN_PLACE.pop(self._key, 0) - 1
-                if count > 0:
-                    _READ_IN_PLACE[self._key] = count
-            self._key = None
-        self._drop_copy()
+        if self._release is not None:
+            self._release()
+
+
+def _release(
+    conn: sqlite3.Connection,
+    key: tuple[int, int] | None,
+    copy: tempfile.TemporaryDirectory[str] | None,
+) -> None:
+    """Close a backend's connection, forget its in-place reading, remove its private copy."""
+    conn.close()
+    if key is not None:
+        with _OPENING:
+            count = _READ_IN_PLACE.pop(key, 0) - 1
+            if count > 0:
+                _READ_IN_PLACE[key] = count
+    if copy is not None:
+        copy.cleanup()

@@ -887,7 +887,13 @@ class OPC:
     def export_history(self, path: str | Path) -> int:
         """Write the history as JSON lines to ``path``; returns the number of records."""
         records = self.history()
-        Path(path).write_text(dumps_records(records))
+        try:
+            Path(path).write_text(dumps_records(records), encoding="utf-8")
+        except OSError as exc:
+            raise KnowledgeError(
+                f"the history cannot be written to {show(str(path))} ({exc}); give the path "
+                "of a file in an existing, writable folder"
+            ) from None
         return len(records)
 
     @classmethod

@@ -266,7 +266,11 @@ class PPSLimit(mink.Limit):
             ControllerConfigError: an activation outside [0, 1] or a non-finite or
                 malformed vector. The limit keeps its previous points then.
         """
-        if type(points) is tuple and not points:  # the usual period: nothing near
+        try:
+            empty = len(points) == 0  # type: ignore[arg-type]  # sized inputs only
+        except TypeError:  # an iterator: packed below
+            empty = False
+        if empty:  # the usual period: nothing near
             self._given, self._kept, self._points = (), None, ()
             self._packed, self._active = self._packed[:0], self._nominal.active
             self.last_bounds = self._nominal

@@ -62,16 +62,30 @@ class ControlProblem:
         ControllerConfigError: arrays of inconsistent shapes.
     """
 
-    __slots__ = ("G", "_buffer", "_m", "dt", "h", "joint_names")
+    __slots__ = ("G", "P", "W", "_buffer", "b", "dt", "h", "joint_names", "lower", "q", "rho",
+                 "upper")
 
     joint_names: tuple[str, ...]
     dt: float
-    _buffer: np.ndarray
-    _m: int
+    rho: float
+    """Tikhonov weight :math:`\\rho` (mink damping times :math:`T_S^2`)."""
+    W: np.ndarray
+    """(m, n) weighted, period-scaled task Jacobian."""
+    b: np.ndarray
+    """(m,) weighted task error."""
+    lower: np.ndarray
+    """(n,) lower velocity bound [rad/s]."""
+    upper: np.ndarray
+    """(n,) upper velocity bound [rad/s]."""
+    P: np.ndarray
+    """(n, n) Hessian of the objective ``½ vᵀPv + qᵀv``."""
+    q: np.ndarray
+    """(n,) linear term of the objective ``½ vᵀPv + qᵀv``."""
     G: np.ndarray
-    """(k, n) coupled inequality rows (k may be 0), read-only."""
+    """(k, n) coupled inequality rows (k may be 0)."""
     h: np.ndarray
-    """(k,) their right-hand sides [rad/s], read-only."""
+    """(k,) their right-hand sides [rad/s]."""
+    _buffer: np.ndarray
 
     def __init__(self, joint_names: Sequence[str], dt: float, W: np.ndarray, b: np.ndarray,
                  rho: float, lower: np.ndarray, upper: np.ndarray,
@@ -121,68 +135,32 @@ class ControlProblem:
         if G.ndim != 2 or G.shape[1] != n or h.shape != (G.shape[0],):
             raise ControllerConfigError(
                 f"G must be (k, {n}) and h (k,), got {G.shape} and {h.shape}")
-        object.__setattr__(self, "joint_names", joint_names)
-        object.__setattr__(self, "dt", float(dt))
-        object.__setattr__(self, "_buffer", buffer)
-        object.__setattr__(self, "_m", int(m))
-        object.__setattr__(self, "G", G)
-        object.__setattr__(self, "h", h)
+        at = 1 + m * (n + 1)
+        put = object.__setattr__
+        put(self, "joint_names", joint_names)
+        put(self, "dt", float(dt))
+        put(self, "_buffer", buffer)
+        put(self, "rho", float(buffer[0]))
+        put(self, "W", buffer[1:1 + m * n].reshape(m, n))
+        put(self, "b", buffer[1 + m * n:at])
+        put(self, "lower", buffer[at:at + n])
+        put(self, "upper", buffer[at + n:at + 2 * n])
+        put(self, "P", buffer[at + 2 * n:at + 2 * n + n * n].reshape(n, n))
+        put(self, "q", buffer[at + 2 * n + n * n:])
+        put(self, "G", G)
+        put(self, "h", h)
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"ControlProblem is immutable (cannot set {name!r})")
 
     def __repr__(self) -> str:
         return (f"ControlProblem(joint_names={self.joint_names}, dt={self.dt}, "
-                f"rows={self._m}, coupled_rows={self.G.shape[0]})")
+                f"rows={self.W.shape[0]}, coupled_rows={self.G.shape[0]})")
 
     @property
     def n(self) -> int:
         """Number of variables (controlled joints)."""
         return len(self.joint_names)
-
-    @property
-    def rho(self) -> float:
-        """Tikhonov weight :math:`\\rho`."""
-        return float(self._buffer[0])
-
-    @property
-    def W(self) -> np.ndarray:
-        """(m, n) weighted, period-scaled task Jacobian."""
-        m, n = self._m, len(self.joint_names)
-        return self._buffer[1:1 + m * n].reshape(m, n)
-
-    @property
-    def b(self) -> np.ndarray:
-        """(m,) weighted task error."""
-        at = 1 + self._m * len(self.joint_names)
-        return self._buffer[at:at + self._m]
-
-    def _at(self) -> int:
-        return 1 + self._m * (len(self.joint_names) + 1)
-
-    @property
-    def lower(self) -> np.ndarray:
-        """(n,) lower velocity bound [rad/s]."""
-        at, n = self._at(), len(self.joint_names)
-        return self._buffer[at:at + n]
-
-    @property
-    def upper(self) -> np.ndarray:
-        """(n,) upper velocity bound [rad/s]."""
-        at, n = self._at(), len(self.joint_names)
-        return self._buffer[at + n:at + 2 * n]
-
-    @property
-    def P(self) -> np.ndarray:
-        """(n, n) Hessian of the objective ``½ vᵀPv + qᵀv``."""
-        at, n = self._at(), len(self.joint_names)
-        return self._buffer[at + 2 * n:at + 2 * n + n * n].reshape(n, n)
-
-    @property
-    def q(self) -> np.ndarray:
-        """(n,) linear term of the objective ``½ vᵀPv + qᵀv``."""
-        n = len(self.joint_names)
-        return self._buffer[self._at() + 2 * n + n * n:]
 
     def objective(self, v: np.ndarray) -> float:
         """Value of ``‖W v − b‖² + ρ‖v‖²`` at ``v`` [rad/s], shape (n,)."""
@@ -202,11 +180,12 @@ class ControlProblem:
 
     def with_rows(self, G: np.ndarray, h: np.ndarray) -> ControlProblem:
         """The same problem with the coupled rows ``G v <= h`` (replacing any it had)."""
-        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self._m, G, h)
+        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer,
+                                          self.W.shape[0], G, h)
 
     def without_coupled_rows(self) -> ControlProblem:
         """The same problem without the coupled rows (the bands), keeping the box."""
-        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self._m)
+        return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self.W.shape[0])
 
 
 _NO_ROWS: dict[int, np.ndarray] = {}

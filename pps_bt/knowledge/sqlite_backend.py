@@ -67,8 +67,9 @@ _SIDE_FILES = ("-wal", "-journal")
 """What a writer that did not close leaves beside the database: its uncommitted or
 not yet merged pages, which SQLite applies (and so writes) on the next opening."""
 
-_OPENING = threading.Lock()
-"""Opens in this process one at a time (see :data:`_READ_IN_PLACE`)."""
+_OPENING = threading.RLock()
+"""Opens in this process one at a time (see :data:`_READ_IN_PLACE`); re-entrant, as a
+garbage-collected store may release itself while this thread opens another."""
 
 _READ_IN_PLACE: dict[tuple[int, int], int] = {}
 """(device, inode) -> read-only stores of this process reading that file in place.

@@ -128,11 +128,20 @@ def _damaged_pages(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
+def _schema_not_utf8(path: Path) -> None:
+    _opc_file(path)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"opc_meta")  # its name in the schema table, which quick_check prints
+    data[at + 1] = 0x80
+    path.write_bytes(bytes(data))
+
+
 REFUSED: dict[str, Callable[[Path], None]] = {
     "text file": _text_file,
     "another application's tables": _foreign_tables,
     "an SQLite file with no tables": _foreign_no_tables,
     "damaged pages": _damaged_pages,
+    "schema text that is not UTF-8": _schema_not_utf8,
     "a bad row, rollback journal": _bad_row,
     "a row nested 5000 deep": _deep_row,
     "a bad row in a hot WAL": _bad_row_in_hot_wal,

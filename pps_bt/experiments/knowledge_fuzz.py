@@ -16,6 +16,7 @@ import json
 import os
 import time
 import traceback
+import warnings
 from typing import Any
 
 __all__ = ["register", "run"]
@@ -34,6 +35,9 @@ def run(minutes: float, seed: int = 0, echo: bool = True) -> dict[str, Any]:
     from hypothesis.stateful import run_state_machine_as_test
 
     from pps_bt.experiments import knowledge_fuzzers as fuzzers
+
+    # a damaged file's bytes are a long repr in a failure report; hypothesis warns of it
+    warnings.filterwarnings("ignore", message="Generating overly large repr")
 
     base = settings(
         database=None,
@@ -83,12 +87,14 @@ def run(minutes: float, seed: int = 0, echo: bool = True) -> dict[str, Any]:
             try:
                 fuzz(round_seed)
             except Exception as exc:  # noqa: BLE001 - a finding, reported with its seed
+                frames = traceback.extract_tb(exc.__traceback__)[-4:]
                 failures.append(
                     {
                         "fuzzer": name,
                         "seed": round_seed,
                         "error": f"{type(exc).__name__}: {exc}"[:2000],
-                        "traceback": traceback.format_exc()[-4000:],
+                        "where": [f"{f.filename}:{f.lineno} {f.name}" for f in frames],
+                        "example": "\n".join(getattr(exc, "__notes__", []))[:4000],
                     }
                 )
                 break

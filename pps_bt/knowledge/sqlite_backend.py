@@ -285,6 +285,8 @@ class SQLiteBackend:
         except sqlite3.Error as exc:
             if _is_locked(exc):
                 raise self._translate(exc, "open") from None
+        except ValueError:
+            pass  # damaged text: the inspection says so
         finally:
             conn.close()
 
@@ -449,8 +451,8 @@ class SQLiteBackend:
                 "SELECT id, kind, name, lock_owner, data FROM opc_entities ORDER BY id"
             ).fetchall()
             last_seq = conn.execute("SELECT COALESCE(MAX(seq), 0) FROM opc_history").fetchone()[0]
-        except sqlite3.Error as exc:
-            if _is_locked(exc):
+        except (sqlite3.Error, UnicodeDecodeError) as exc:  # text that is not UTF-8: damaged
+            if isinstance(exc, sqlite3.Error) and _is_locked(exc):
                 raise self._translate(exc, "open") from None
             raise self._refuse(f"cannot be read as an OPC database ({exc})") from None
         if meta.get("format") != DB_FORMAT:
@@ -585,10 +587,7 @@ class SQLiteBackend:
         if until_s is not None:
             sql += " WHERE time_s <= ?"
             args = (until_s,)
-        try:
-            rows = self._conn.execute(sql + " ORDER BY seq", args).fetchall()
-        except sqlite3.Error as exc:
-            raise self._translate(exc, "read the history") from None
+        rows = self._history_rows(sql + " ORDER BY seq", args)
         return [self._record(row) for row in rows]
 
     def state_at(self, time_s: float) -> dict[int, Mapping[str, Any]]:
@@ -598,16 +597,24 @@ class SQLiteBackend:
             "(SELECT id, MAX(seq) AS seq FROM opc_history WHERE time_s <= ? GROUP BY id) last "
             "ON h.seq = last.seq ORDER BY h.id"
         )
-        try:
-            rows = self._conn.execute(sql, (time_s,)).fetchall()
-        except sqlite3.Error as exc:
-            raise self._translate(exc, "read the history") from None
+        rows = self._history_rows(sql, (time_s,))
         out = {}
         for row in rows:
             record = self._record(row)
             if record.entity is not None:
                 out[record.id] = record.entity
         return out
+
+    def _history_rows(self, sql: str, args: tuple[Any, ...]) -> list[Any]:
+        try:
+            return self._conn.execute(sql, args).fetchall()
+        except sqlite3.Error as exc:
+            raise self._translate(exc, "read the history") from None
+        except UnicodeDecodeError as exc:
+            raise CorruptDatabaseError(
+                f"{show(self.path)}: the history holds text that is not UTF-8 ({exc}); "
+                "restore the file from a copy"
+            ) from None
 
     def _record(self, row: tuple[Any, ...]) -> ChangeRecord:
         seq, time_s, source, op, entity_id, data = row

@@ -241,6 +241,8 @@ class PPSLimit(mink.Limit):
                                           np.full(n, per_s)], dtype=float))
         self._nominal = VelocityBounds(self.v_lower, self.v_upper, np.zeros(n, dtype=bool))
         self._tables: dict[tuple[str, ...], np.ndarray] = {}
+        self._last_links: tuple[str, ...] | None = None
+        self._last_table = np.zeros((0, 2 + len(self.dofs)))
         self._link_index: dict[str, int] = {}
         self._links: list[str] = []
         self._packed = readonly(np.zeros((0, 8 + n)))
@@ -279,9 +281,14 @@ class PPSLimit(mink.Limit):
         if packed is None:
             points = tuple(points)  # type: ignore[arg-type]  # objects (PointRows handled)
             packed = self._rows_of(points)
-        table = self._tables.get(packed.links)
-        if table is None:
-            table = self._tables[packed.links] = self._link_table(packed.links)
+        links = packed.links
+        if links is self._last_links:  # a loop hands the same links every period
+            table = self._last_table
+        else:
+            table = self._tables.get(links)
+            if table is None:
+                table = self._tables[links] = self._link_table(links)
+            self._last_links, self._last_table = links, table
         rows = packed.rows
         k = rows.shape[0]
         flags = np.empty((k + 1, len(self.dofs)), dtype=bool)

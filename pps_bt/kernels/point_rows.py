@@ -40,6 +40,8 @@ class PointRowLayout:
 
 
 POINT_ROW = PointRowLayout()
+
+_F64 = np.dtype(np.float64)
 """The one point-row layout."""
 
 
@@ -57,6 +59,11 @@ class PointRows:
 
     def __post_init__(self) -> None:
         rows = self.rows
+        if type(self.links) is not tuple:
+            object.__setattr__(self, "links", tuple(self.links))
+        if (type(rows) is np.ndarray and rows.dtype is _F64 and rows.ndim == 2
+                and rows.shape[1] == POINT_ROW.width and not rows.flags.writeable):
+            return  # read-only rows of the right form: the PPS's own output
         if not (isinstance(rows, np.ndarray) and rows.dtype == np.float64 and rows.ndim == 2
                 and rows.shape[1] == POINT_ROW.width):
             rows = np.asarray(rows, dtype=float)
@@ -69,7 +76,6 @@ class PointRows:
             rows = rows.copy()
             rows.setflags(write=False)
         object.__setattr__(self, "rows", rows)
-        object.__setattr__(self, "links", tuple(self.links))
 
     def __len__(self) -> int:
         return int(self.rows.shape[0])

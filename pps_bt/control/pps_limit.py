@@ -242,7 +242,7 @@ class PPSLimit(mink.Limit):
         self._nominal = VelocityBounds(self.v_lower, self.v_upper, np.zeros(n, dtype=bool))
         self._tables: dict[tuple[str, ...], np.ndarray] = {}
         self._last_links: tuple[str, ...] | None = None
-        self._last_table = np.zeros((0, 2 + len(self.dofs)))
+        self._last_table: np.ndarray = np.zeros((0, 2 + len(self.dofs)))
         self._link_index: dict[str, int] = {}
         self._links: list[str] = []
         self._packed = readonly(np.zeros((0, 8 + n)))
@@ -285,9 +285,9 @@ class PPSLimit(mink.Limit):
         if links is self._last_links:  # a loop hands the same links every period
             table = self._last_table
         else:
-            table = self._tables.get(links)
-            if table is None:
-                table = self._tables[links] = self._link_table(links)
+            known = self._tables.get(links)
+            table = known if known is not None else self._link_table(links)
+            self._tables[links] = table
             self._last_links, self._last_table = links, table
         rows = packed.rows
         k = rows.shape[0]

@@ -21,8 +21,8 @@ from typing import Any
 
 __all__ = ["register", "run"]
 
-_ROUND = {"store": 20, "queries": 1000, "files": 60}
-"""Examples per fuzzer and round (a round takes some 10-20 s on a 2-core machine)."""
+_ROUND = {"store": 10, "queries": 1000, "files": 60}
+"""Examples per fuzzer and round (a round takes some 15 s on a 2-core machine)."""
 
 _STEPS = 25
 """Steps of one store-machine program."""

@@ -127,7 +127,10 @@ def test_scene_from_duck_typed_objects():
     assert [b.name for b in scene.obstacles] == ["table", "mug"]
     assert scene.goal.name == "ball"
     assert np.allclose(scene.goal.centre_m, (-0.4, 0.0, 0.0))
-    assert np.allclose(scene.goal.size_m, GOAL_BOX_SIZE_M)
+    # the mug reaches 1.5 cm into the 0.15 m cube: the goal is trimmed on one axis about
+    # its centre, so the two no longer share volume
+    assert np.allclose(scene.goal.size_m, (0.12, GOAL_BOX_SIZE_M, GOAL_BOX_SIZE_M))
+    assert scene.overlapping_pair() is None
     with pytest.raises(SceneError, match="no present, localised object named 'gone'"):
         scene_from_objects(objects, target="gone")
     with pytest.raises(SceneError, match="size_m"):
@@ -159,3 +162,28 @@ def test_from_opc_bounds_rotated_objects_and_skips_unlocalised():
     assert np.allclose(scene.obstacles[1].size_m, 0.05)
     with pytest.raises(SceneError, match="unknown dimensions"):
         Scene.from_opc(objects, target="target")
+
+
+def test_from_opc_clips_the_default_goal_box_above_the_table():
+    """A small object on the table: the default 0.15 m goal box would reach into the table."""
+
+    @dataclass
+    class Obj:
+        name: str
+        position: tuple[float, float, float]
+        dimensions: tuple[float, float, float]
+
+    table = Box(centre_m=(-0.40, 0.10, -0.125), size_m=(0.50, 0.80, 0.05), name="table")
+    duck = Obj("duck", (-0.40, 0.05, -0.06), (0.10, 0.08, 0.08))
+    scene = Scene.from_opc([duck], target="duck", table=table)
+    assert scene.overlapping_pair() is None
+    g = scene.goal
+    assert np.allclose(g.centre_m, duck.position)           # the hand still plans to the duck
+    assert g.lower_m[2] == pytest.approx(-0.10)             # down to the table top, not into it
+    assert np.allclose(g.size_m[:2], GOAL_BOX_SIZE_M)       # x, y untouched
+    # an obstacle beside the target trims the goal on the side it stands
+    can = Obj("can", (-0.40, 0.13, -0.05), (0.06, 0.06, 0.10))
+    scene = Scene.from_opc([duck, can], target="duck", table=table)
+    assert scene.overlapping_pair() is None
+    assert scene.goal.upper_m[1] == pytest.approx(0.10)
+    assert np.allclose(scene.goal.centre_m, duck.position)

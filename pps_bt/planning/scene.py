@@ -24,6 +24,7 @@ __all__ = [
     "Box",
     "Scene",
     "TabletopConfig",
+    "clip_goal_box",
     "scene_from_objects",
     "segment_hits_aabb",
     "tabletop_scene",
@@ -314,7 +315,8 @@ def scene_from_objects(
             or not localised (``position is None``) are skipped. A rotated object becomes
             the axis-aligned box that bounds it.
         target: name of the object to reach; it becomes the goal box (a cube of
-            ``goal_size_m`` centred on it) and is not an obstacle.
+            ``goal_size_m`` centred on it, shrunk where it would reach into an obstacle,
+            see :func:`clip_goal_box`) and is not an obstacle.
         goal_size_m: edge of the goal box [m].
         table: the table as a box, if it is not among the objects.
         default_size_m: edge of the cube used for an obstacle whose ``dimensions`` are
@@ -327,6 +329,8 @@ def scene_from_objects(
     obstacles: list[Box] = [] if table is None else [table]
     goal: Box | None = None
     names = []
+    if not (np.isfinite(goal_size_m) and goal_size_m > 0):
+        raise SceneError(f"goal_size_m={goal_size_m} must be a positive edge [m]")
     for obj in objects:
         position = getattr(obj, "position", None)
         if not getattr(obj, "present", True) or position is None:
@@ -350,7 +354,42 @@ def scene_from_objects(
         obstacles.append(Box(position, size, name=name))
     if goal is None:
         raise SceneError(f"no present, localised object named {target!r}; objects are {names}")
-    return Scene(obstacles=tuple(obstacles), goal=goal)
+    return Scene(obstacles=tuple(obstacles), goal=clip_goal_box(goal, obstacles))
+
+
+def clip_goal_box(goal: Box, obstacles: Iterable[Box]) -> Box:
+    """The goal box shrunk, about its centre, until it shares no volume with ``obstacles``.
+
+    A small object lying on the table gets a goal box (0.15 m by default) that reaches into
+    the table; the planner would refuse the scene (boxes overlap). For every obstacle that
+    overlaps the goal and does not contain the goal's centre, the half-edge of the goal on
+    one axis is cut to the centre's distance from that obstacle's face: the axis that loses
+    the least. The centre (where the hand plans to) stays the object's centre. An obstacle
+    that contains the centre is left for :meth:`Scene.overlapping_pair` to report.
+    """
+    c = np.asarray(goal.centre_m, dtype=float)
+    half = np.asarray(goal.size_m, dtype=float) / 2.0
+    for box in obstacles:
+        lo, hi = box.lower_m, box.upper_m
+        depth = np.minimum(c + half, hi) - np.maximum(c - half, lo)
+        if not np.all(depth > _OVERLAP_TOL_M):
+            continue
+        best: tuple[float, int, float] | None = None
+        for k in range(3):
+            if c[k] >= hi[k]:
+                gap = float(c[k] - hi[k])
+            elif c[k] <= lo[k]:
+                gap = float(lo[k] - c[k])
+            else:
+                continue
+            loss = float(half[k] - gap)
+            if gap > 1e-6 and (best is None or loss < best[0]):
+                best = (loss, k, gap)
+        if best is not None:
+            half[best[1]] = best[2]
+    if np.allclose(2.0 * half, goal.size_m):
+        return goal
+    return Box(c, 2.0 * half, name=goal.name)
 
 
 def _rotation(quat: Any) -> FloatArray:

@@ -49,6 +49,7 @@ from pps_bt.sim.arena import (
 )
 from pps_bt.sim.clock import MultiRateClock
 from pps_bt.sim.errors import UnknownNameError, UnknownPropError
+from pps_bt.sim.eyes import EyeRenderer
 from pps_bt.sim.gaze import MJ_TO_CV, GazeSolver
 from pps_bt.sim.hand import FINGERS
 from pps_bt.sim.human import PART_RADII, SEGMENTS, Human, HumanBody
@@ -185,6 +186,7 @@ class World:
             cfg.physics_dt, {"touch": cfg.touch_dt, "vision": cfg.vision_dt}
         )
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._eye_renderers: dict[tuple[int, int], EyeRenderer] = {}
         self._eye_option = mujoco.MjvOption()
         if not cfg.eyes_see_robot_meshes:
             self._eye_option.geomgroup[1] = 0  # the robot's meshes are geom group 1
@@ -606,9 +608,14 @@ class World:
         T = np.eye(4)
         T[:3, :3] = self.data.cam_xmat[cam].reshape(3, 3) @ MJ_TO_CV
         T[:3, 3] = self.data.cam_xpos[cam]
-        image = self.render(f"icub/{name}")
-        d = self.render(f"icub/{name}", depth=True) if depth else None
+        image, d = self._eye_renderer(eye.width, eye.height).render(self.data, cam, depth)
         return CameraFrame(name, image, eye.intrinsics, T, self.time, d)
+
+    def _eye_renderer(self, width: int, height: int) -> EyeRenderer:
+        key = (width, height)
+        if key not in self._eye_renderers:
+            self._eye_renderers[key] = EyeRenderer(self.model, width, height, self._eye_option)
+        return self._eye_renderers[key]
 
     def link_poses(self) -> dict[str, np.ndarray]:
         """``link -> (4, 4) T_root_link`` for every robot body (URDF link names)."""
@@ -739,8 +746,13 @@ class World:
             width = eye.width if eye else 640
         if height is None:
             height = eye.height if eye else 480
-        option = self._eye_option if eye else None
-        return self._draw(cam, width, height, depth, segmentation, option)
+        if eye is not None:  # the eyes' own renderer: what camera() sees (sim/eyes.py)
+            r = self._eye_renderer(width, height)
+            if segmentation:
+                return r.segment(self.data, cam)
+            image, d = r.render(self.data, cam, depth)
+            return d if d is not None else image
+        return self._draw(cam, width, height, depth, segmentation)
 
     def render_free(
         self,
@@ -765,7 +777,6 @@ class World:
         height: int,
         depth: bool = False,
         segmentation: bool = False,
-        option: mujoco.MjvOption | None = None,
     ) -> np.ndarray:
         """Render one image with a renderer cached per image size."""
         key = (width, height)
@@ -778,7 +789,7 @@ class World:
             r.enable_depth_rendering()
         elif segmentation:
             r.enable_segmentation_rendering()
-        r.update_scene(self.data, camera=camera, scene_option=option)
+        r.update_scene(self.data, camera=camera)
         image: np.ndarray = r.render()
         return image
 
@@ -787,6 +798,9 @@ class World:
         for r in self._renderers.values():
             r.close()
         self._renderers.clear()
+        for e in self._eye_renderers.values():
+            e.close()
+        self._eye_renderers.clear()
 
     # ------------------------------------------------------------------ description
     def info(self) -> dict[str, Any]:

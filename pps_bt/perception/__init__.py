@@ -6,5 +6,50 @@ simulator (a bag or a user's camera can drive it). Depth sources answer with a
 """
 
 from pps_bt.perception.depth_map import DepthMap, DepthSource
+from pps_bt.perception.keypoints import (
+    KEYPOINT_NAMES,
+    KeypointDetector,
+    Keypoints2D,
+    ProjectedKeypoints,
+    ProjectionNoise,
+    image_fault,
+)
+from pps_bt.perception.node import NodeConfig, PerceptionNode, PerceptionStage, VisionInputs
+from pps_bt.perception.opc_writer import SkeletonWriter
+from pps_bt.perception.oracle import OracleConfig, OracleSkeletons, RendererDepth
+from pps_bt.perception.skeleton import (
+    BoneLimit,
+    KeypointSkeletons,
+    Skeleton3D,
+    SkeletonConfig,
+    SkeletonLifter,
+    SkeletonSource,
+    lift,
+)
 
-__all__ = ["DepthMap", "DepthSource"]
+__all__ = [
+    "DepthMap",
+    "DepthSource",
+    # people (part B)
+    "KEYPOINT_NAMES",
+    "BoneLimit",
+    "KeypointDetector",
+    "KeypointSkeletons",
+    "Keypoints2D",
+    "NodeConfig",
+    "OracleConfig",
+    "OracleSkeletons",
+    "PerceptionNode",
+    "PerceptionStage",
+    "ProjectedKeypoints",
+    "ProjectionNoise",
+    "RendererDepth",
+    "Skeleton3D",
+    "SkeletonConfig",
+    "SkeletonLifter",
+    "SkeletonSource",
+    "SkeletonWriter",
+    "VisionInputs",
+    "image_fault",
+    "lift",
+]

@@ -1,0 +1,398 @@
+"""``pps-bt bench perception``: people perception, per stage and end to end, and its accuracy.
+
+Seeded scenes in the simulated world (the partner sitting, standing 0.9-1.5 m away,
+offering, interfering with the left hand and leaning in), the robot looking at the
+partner's chest. At every vision frame the perception node runs on the robot's eyes
+(the stand-in keypoint detector on the ground truth, lifted on the renderer's depth) and
+writes the OPC; what the OPC then holds is compared with the ground truth of that
+instant:
+
+* 3D error per body part (median, p95) [m];
+* joint-angle RMSE of the shoulders and elbows (thesis §3.3.1: the relative angle of two
+  successive limbs) [rad; degrees in ``config``];
+* recall of the visible parts (in the image 8 px or more from its edge, not hidden
+  behind something nearer) and false parts (a part written while clearly hidden or out
+  of view, or more than 20 cm from the truth);
+* time per stage at 320 x 240 (rendering apart) and end-to-end frames per second.
+
+Baselines in the same process on the same frames: the published recipe (plain window
+mean, no surface offset) and the oracle source (the fast mode).
+If part A's ``perception_depth_eval.measure_depth`` or part C's
+``perception_objects_eval.measure_objects`` exist, their metrics are merged.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pps_bt.knowledge import OPC, Agent
+from pps_bt.perception import (
+    KeypointSkeletons,
+    NodeConfig,
+    OracleSkeletons,
+    PerceptionNode,
+    ProjectedKeypoints,
+    RendererDepth,
+    SkeletonConfig,
+    SkeletonLifter,
+)
+from pps_bt.robot.backend import CameraFrame
+
+__all__ = [
+    "WRIST_FRACTION",
+    "SCENES",
+    "keypoint_truth",
+    "part_truth",
+    "visibility",
+    "joint_angles",
+    "agent_parts",
+    "world_clock",
+    "evaluate_scenes",
+    "run",
+]
+
+WRIST_FRACTION = 0.8
+"""The wrist keypoint lies this far from the elbow to the hand centre (the lifting's
+``hand_extrapolation`` of 0.25 puts the hand back at the centre)."""
+
+_ARM_PARTS = ("shoulder", "elbow", "hand")
+SCENES: tuple[str, ...] = ("sitting", "standing", "offering", "interfering")
+
+
+def part_truth(parts: Mapping[str, tuple[np.ndarray, float]]) -> dict[str, np.ndarray]:
+    """The sim's ground truth (``world.human.parts()``) as ``part -> p_root`` for the OPC's
+    body-part names (``hip_center`` is not one)."""
+    from pps_bt.knowledge import BODY_PART_NAMES
+
+    return {n: np.asarray(p, dtype=float) for n, (p, _) in parts.items() if n in BODY_PART_NAMES}
+
+
+def keypoint_truth(parts: Mapping[str, tuple[np.ndarray, float]]) -> dict[str, np.ndarray]:
+    """The sim's ground truth as the 2D detector's keypoints: hands become wrists."""
+    out = part_truth(parts)
+    for side in ("left", "right"):
+        hand, elbow = out.pop(f"{side}_hand"), out[f"{side}_elbow"]
+        out[f"{side}_wrist"] = elbow + WRIST_FRACTION * (hand - elbow)
+    return out
+
+
+def _keypoint_of(part: str) -> str:
+    return part.replace("_hand", "_wrist")
+
+
+def visibility(frame: CameraFrame, keypoints: Mapping[str, np.ndarray],
+               human_pixels: np.ndarray, border_px: float = 8.0, margin_m: float = 0.10,
+               hidden_m: float = 0.25) -> dict[str, str]:
+    """``keypoint -> "visible" | "hidden" | "ambiguous"`` in a frame with depth.
+
+    Visible: in the image at least ``border_px`` from its edge, the pixel is the person
+    (``human_pixels`` (H, W) bool, from segmentation) and its depth is not nearer than the
+    keypoint by more than ``margin_m``. Hidden: out of the image or behind something nearer
+    by more than ``hidden_m``. Anything else is ambiguous (counted in neither).
+    """
+    assert frame.depth is not None
+    h, w = frame.depth.shape
+    T = frame.T_root_camera
+    out = {}
+    for name, p in keypoints.items():
+        uv = frame.project(p)
+        z = float((p - T[:3, 3]) @ T[:3, 2])
+        if not np.isfinite(uv).all() or not (0 <= uv[0] < w and 0 <= uv[1] < h):
+            out[name] = "hidden"
+            continue
+        u, v = int(round(uv[0])), int(round(uv[1]))
+        u, v = min(max(u, 0), w - 1), min(max(v, 0), h - 1)
+        d = float(frame.depth[v, u])
+        inner = border_px <= uv[0] <= w - 1 - border_px and border_px <= uv[1] <= h - 1 - border_px
+        if d < z - hidden_m:
+            out[name] = "hidden"
+        elif inner and human_pixels[v, u] and d >= z - margin_m:
+            out[name] = "visible"
+        else:
+            out[name] = "ambiguous"
+    return out
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def joint_angles(parts: Mapping[str, Any]) -> dict[str, float]:
+    """Shoulder and elbow angles [rad] between successive limbs (thesis §3.3.1): shoulder
+    = (shoulder centre -> shoulder) vs (shoulder -> elbow); elbow = upper arm vs forearm.
+    Only the angles whose three points are all in ``parts`` (name -> (3,) point)."""
+    p = {k: np.asarray(v, dtype=float) for k, v in parts.items()}
+    out = {}
+    for side in ("left", "right"):
+        s, e, h = (p.get(f"{side}_{k}") for k in _ARM_PARTS)
+        c = p.get("shoulder_center")
+        if c is not None and s is not None and e is not None:
+            out[f"{side}_shoulder"] = _angle(s - c, e - s)
+        if s is not None and e is not None and h is not None:
+            out[f"{side}_elbow"] = _angle(e - s, h - e)
+    return out
+
+
+@dataclass
+class _Accuracy:
+    errors: dict[str, list[float]]
+    angle_errors: list[float]
+    visible: int = 0
+    recalled: int = 0
+    false_parts: int = 0
+    ambiguous: int = 0
+    reported: int = 0
+
+    @classmethod
+    def new(cls) -> _Accuracy:
+        return cls({}, [])
+
+    def add(self, reported: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray],
+            vis: Mapping[str, str]) -> None:
+        for part, p_true in truth.items():
+            state = vis.get(_keypoint_of(part), "hidden")
+            got = reported.get(part)
+            if state == "visible":
+                self.visible += 1
+                self.recalled += int(got is not None)
+            elif state == "ambiguous":
+                self.ambiguous += 1
+            if got is None:
+                continue
+            self.reported += 1
+            err = float(np.linalg.norm(got - p_true))
+            if state == "hidden" or err > 0.20:
+                self.false_parts += 1
+            if state != "hidden":
+                self.errors.setdefault(part, []).append(err)
+        a_true, a_got = joint_angles(truth), joint_angles(reported)
+        self.angle_errors.extend(a_got[k] - a_true[k] for k in a_got if k in a_true)
+
+    def metrics(self, prefix: str = "") -> dict[str, float]:
+        every = [e for v in self.errors.values() for e in v]
+        out: dict[str, float] = {}
+        if every:
+            out[f"{prefix}keypoint_median_m"] = float(np.median(every))
+            out[f"{prefix}keypoint_p95_m"] = float(np.percentile(every, 95))
+        if self.angle_errors:
+            out[f"{prefix}joint_angle_rmse_rad"] = float(
+                np.sqrt(np.mean(np.square(self.angle_errors))))
+        out[f"{prefix}recall_pct"] = 100.0 * self.recalled / max(self.visible, 1)
+        out[f"{prefix}false_parts_count"] = float(self.false_parts)
+        out[f"{prefix}visible_parts_count"] = float(self.visible)
+        if not prefix:
+            out["ambiguous_parts_count"] = float(self.ambiguous)
+            for part, errs in sorted(self.errors.items()):
+                out[f"{part}_median_m"] = float(np.median(errs))
+                out[f"{part}_p95_m"] = float(np.percentile(errs, 95))
+        return out
+
+
+def _scene(world: Any, scene: str, rng: np.random.Generator) -> float:
+    """Script one scene on a freshly reset world; returns its duration [s]."""
+    from pps_bt.sim import motion
+
+    h = world.human
+    if scene == "standing":
+        x, y = float(rng.uniform(-1.5, -0.9)), float(rng.uniform(-0.2, 0.2))
+        h.play(motion.walk_to(x, y, 0.0, speed=3.0, start=0.0))
+        h.play(motion.move_hand("right", (x + 0.35, y - 0.15, 0.25), start=0.8))
+        return 2.2
+    if scene == "offering":
+        target = (float(rng.uniform(-0.50, -0.40)), float(rng.uniform(0.0, 0.2)),
+                  float(rng.uniform(0.05, 0.15)))
+        h.play(motion.offer(target, start=0.2, speed=0.4))
+        return 2.5
+    if scene == "interfering":
+        target = (float(rng.uniform(-0.40, -0.32)), float(rng.uniform(0.10, 0.20)),
+                  float(rng.uniform(0.10, 0.16)))
+        h.play(motion.block_with_left_hand(target, start=0.2, hold=1.0))
+        h.play(motion.lean_head_in((-0.62, float(rng.uniform(-0.1, 0.1)), 0.35), start=0.5))
+        return 2.5
+    return 1.5  # sitting: the partner rests at the table
+
+
+def _gaze_point(world: Any) -> np.ndarray:
+    parts = world.human.parts()
+    return np.asarray(0.5 * (parts["shoulder_center"][0] + parts["hip_center"][0]))
+
+
+def world_clock(world: Any) -> Callable[[], float]:
+    """The world's simulated clock, for an OPC."""
+    return lambda: float(world.time)
+
+
+def agent_parts(opc: OPC, name: str) -> dict[str, np.ndarray]:
+    """``part -> position`` of an agent in the OPC (empty when it is not there)."""
+    if name not in opc:
+        return {}
+    agent = opc.get(name)
+    assert isinstance(agent, Agent)
+    return {n: np.asarray(bp.position) for n, bp in agent.body_parts.items()}
+
+
+def _human_geoms(world: Any) -> np.ndarray:
+    m = world.model
+    return np.array([i for i in range(m.ngeom) if m.geom(i).name.startswith("human_")])
+
+
+def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
+                    config: SkeletonConfig | None = None,
+                    variants: Mapping[str, SkeletonConfig] | None = None) -> dict[str, Any]:
+    """Run the scenes, the node on every vision frame; accuracy and stage timings."""
+    from pps_bt.sim import World, WorldConfig
+
+    reps = trials if trials is not None else (1 if quick else 3)
+    rng = np.random.default_rng(seed)
+    worlds = {
+        "seated": World(WorldConfig(seed=seed)),
+        "standing": World(WorldConfig(seed=seed, partner_seated=False,
+                                      partner_start=(-1.3, 0.0, 0.0))),
+    }
+    acc = _Accuracy.new()
+    extra = {name: _Accuracy.new() for name in (variants or {})}
+    oracle_acc = _Accuracy.new()
+    timings: dict[str, list[float]] = {}
+    failures: Counter[str] = Counter()
+    parts_failures: Counter[str] = Counter()
+    distances: list[float] = []
+    frames = 0
+    for rep in range(reps):
+        for k, scene in enumerate(SCENES):
+            world = worlds["standing" if scene == "standing" else "seated"]
+            world.reset(seed=seed + 100 * rep + k)
+            duration = _scene(world, scene, rng)
+            human = _human_geoms(world)
+
+            def truth(t: float, w: Any = world) -> dict[str, dict[str, np.ndarray]]:
+                return {"partner": keypoint_truth(w.human.parts(t))}
+
+            def parts_now(t: float, w: Any = world) -> dict[str, dict[str, np.ndarray]]:
+                return {"partner": part_truth(w.human.parts(t))}
+
+            opc = OPC(clock=world_clock(world))
+            detector = ProjectedKeypoints(truth=truth, seed=seed + rep * 10 + k)
+            node = PerceptionNode(world, opc, KeypointSkeletons(detector, SkeletonLifter(config)),
+                                  RendererDepth(), NodeConfig())
+            lifters = {name: SkeletonLifter(cfg) for name, cfg in (variants or {}).items()}
+            oracle = OracleSkeletons(parts_now, camera="left_eye")
+            world.set_gaze(_gaze_point(world))
+            for _ in range(round(0.4 / world.control_dt)):   # settle the gaze
+                world.step()
+            t_end = world.time + duration
+            while world.time < t_end:
+                world.step()
+                if "vision" not in node.tick():
+                    continue
+                last = node.last
+                if last is None or last.left is None or last.depth is None:
+                    continue
+                frames += 1
+                t0 = time.perf_counter()
+                seg = world.render("icub/left_eye", segmentation=True)
+                timings.setdefault("segmentation_truth", []).append(time.perf_counter() - t0)
+                human_px = (seg[..., 1] == 5) & np.isin(seg[..., 0], human)
+                truth_now = world.human.parts(last.time)
+                p_true = part_truth(truth_now)
+                vis = visibility(last.left, keypoint_truth(truth_now), human_px)
+                reported = agent_parts(opc, "partner")
+                acc.add(reported, p_true, vis)
+                eye = last.left.T_root_camera[:3, 3]
+                distances.extend(float(np.linalg.norm(p_true[n] - eye))
+                                 for n, s in vis.items() if s == "visible" and n in p_true)
+                kps = node.people.last_keypoints if isinstance(
+                    node.people, KeypointSkeletons) else []
+                for name, lifter in lifters.items():
+                    sks = lifter.process(kps, last.depth)
+                    got = {n: p for n, (p, _) in sks[0].parts.items()} if sks else {}
+                    extra[name].add(got, p_true, vis)
+                t0 = time.perf_counter()
+                osk = oracle.process(last.left, last.depth)
+                timings.setdefault("oracle", []).append(time.perf_counter() - t0)
+                oracle_acc.add({n: p for n, (p, _) in osk[0].parts.items()} if osk else {},
+                               p_true, vis)
+            for key, values in node.timings.items():
+                timings.setdefault(key, []).extend(values)
+            failures.update(node.frame_failures)
+            parts_failures.update(node.part_failures)
+            opc.close()
+    for w in worlds.values():
+        w.close()
+    return {
+        "accuracy": acc, "variants": extra, "oracle": oracle_acc, "timings": timings,
+        "frames": frames, "frame_failures": dict(failures), "part_failures": dict(parts_failures),
+        "distance_range_m": (min(distances), max(distances)) if distances else (0.0, 0.0),
+        "reps": reps,
+    }
+
+
+def _ms(values: list[float]) -> float:
+    return 1e3 * float(np.mean(values)) if values else 0.0
+
+
+def _merge(module: str, function: str, quick: bool, seed: int,
+           metrics: dict[str, float], config: dict[str, Any]) -> None:
+    """Merge another part's metrics when its module exists (guarded: it may not yet)."""
+    name = f"pps_bt.experiments.{module}"
+    if importlib.util.find_spec(name) is None:
+        config[f"{module}"] = "not built yet"
+        return
+    fn: Callable[..., Any] = getattr(importlib.import_module(name), function)
+    result = fn(quick=quick, seed=seed)
+    got = result.get("metrics", result) if isinstance(result, dict) else {}
+    for key, value in got.items():
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            metrics[key] = float(value)
+    config[module] = "merged"
+
+
+def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
+    """The benchmark (see the module docstring); ``trials``: repetitions of the scenes."""
+    published = SkeletonConfig(depth_band_m=100.0, surface_offset_m={})
+    out = evaluate_scenes(quick, seed, trials, variants={"published": published})
+    acc: _Accuracy = out["accuracy"]
+    tm = out["timings"]
+    metrics = acc.metrics()
+    stage_ms = {k: _ms(tm.get(k, [])) for k in ("depth", "people", "opc")}
+    end_to_end_ms = sum(stage_ms.values())
+    metrics.update({
+        "depth_map_ms": stage_ms["depth"],
+        "keypoints_and_lifting_ms": stage_ms["people"],
+        "opc_write_ms": stage_ms["opc"],
+        "end_to_end_ms": end_to_end_ms,
+        "end_to_end_fps": 1e3 / end_to_end_ms if end_to_end_ms > 0 else 0.0,
+        "render_eye_ms": _ms(tm.get("camera", [])),
+        "frames_count": float(out["frames"]),
+    })
+    baseline = {f"published_{k}": v for k, v in out["variants"]["published"].metrics().items()}
+    baseline.update({f"oracle_{k}": v for k, v in out["oracle"].metrics("").items()
+                     if k.startswith(("keypoint", "recall", "false", "joint"))})
+    oracle_ms = _ms(tm.get("oracle", [])) + stage_ms["opc"]
+    baseline["oracle_end_to_end_ms"] = oracle_ms
+    baseline["oracle_end_to_end_fps"] = 1e3 / oracle_ms if oracle_ms > 0 else 0.0
+    angles = {k.removesuffix("_rad"): float(np.degrees(v))
+              for k, v in {**metrics, **baseline}.items() if k.endswith("_rad")}
+    config: dict[str, Any] = {
+        "quick": quick, "seed": seed, "scenes": list(SCENES), "repetitions": out["reps"],
+        "image": "320x240", "depth": "renderer (oracle) depth",
+        "detector": "ProjectedKeypoints (ground truth + noise, misses, occlusion)",
+        "distance_range_m": [round(d, 3) for d in out["distance_range_m"]],
+        "frame_failures": out["frame_failures"], "part_failures": out["part_failures"],
+        "joint_angle_rmse_deg": {k: round(v, 2) for k, v in angles.items()},
+        "goals": {"end_to_end_fps": ">= 30", "keypoint_median_m": "<= 0.03",
+                  "keypoint_p95_m": "<= 0.08", "joint_angle_rmse_deg": "<= 5",
+                  "recall_pct": ">= 99", "false_parts_count": "0"},
+        "load_average": list(os.getloadavg()),
+    }
+    _merge("perception_depth_eval", "measure_depth", quick, seed, metrics, config)
+    _merge("perception_objects_eval", "measure_objects", quick, seed, metrics, config)
+    return {"bench": "perception", "metrics": metrics, "baseline": baseline, "config": config}

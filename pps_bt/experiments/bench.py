@@ -24,6 +24,7 @@ BENCHES: dict[str, str] = {
     "pps": "pps_bt.experiments.bench_pps",
     "control": "pps_bt.experiments.bench_control",
     "planner": "pps_bt.experiments.bench_planner",
+    "perception": "pps_bt.experiments.bench_perception",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

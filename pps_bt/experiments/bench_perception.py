@@ -56,6 +56,8 @@ __all__ = [
     "agent_parts",
     "world_clock",
     "evaluate_scenes",
+    "gaze_point",
+    "script_scene",
     "run",
 ]
 
@@ -197,7 +199,7 @@ class _Accuracy:
         return out
 
 
-def _scene(world: Any, scene: str, rng: np.random.Generator) -> float:
+def script_scene(world: Any, scene: str, rng: np.random.Generator) -> float:
     """Script one scene on a freshly reset world; returns its duration [s]."""
     from pps_bt.sim import motion
 
@@ -221,9 +223,10 @@ def _scene(world: Any, scene: str, rng: np.random.Generator) -> float:
     return 1.5  # sitting: the partner rests at the table
 
 
-def _gaze_point(world: Any) -> np.ndarray:
-    parts = world.human.parts()
-    return np.asarray(0.5 * (parts["shoulder_center"][0] + parts["hip_center"][0]))
+def gaze_point(world: Any) -> np.ndarray:
+    """Where the robot looks: 10 cm below the partner's shoulder centre (head, hands and
+    hips of a seated partner in view)."""
+    return np.asarray(world.human.parts()["shoulder_center"][0] - (0.0, 0.0, 0.10))
 
 
 def world_clock(world: Any) -> Callable[[], float]:
@@ -270,7 +273,7 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
         for k, scene in enumerate(SCENES):
             world = worlds["standing" if scene == "standing" else "seated"]
             world.reset(seed=seed + 100 * rep + k)
-            duration = _scene(world, scene, rng)
+            duration = script_scene(world, scene, rng)
             human = _human_geoms(world)
 
             def truth(t: float, w: Any = world) -> dict[str, dict[str, np.ndarray]]:
@@ -285,7 +288,7 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
                                   RendererDepth(), NodeConfig())
             lifters = {name: SkeletonLifter(cfg) for name, cfg in (variants or {}).items()}
             oracle = OracleSkeletons(parts_now, camera="left_eye")
-            world.set_gaze(_gaze_point(world))
+            world.set_gaze(gaze_point(world))
             for _ in range(round(0.4 / world.control_dt)):   # settle the gaze
                 world.step()
             t_end = world.time + duration

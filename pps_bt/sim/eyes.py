@@ -85,7 +85,7 @@ class EyeRenderer:
         # Geoms that are always drawn: planes (no bounding sphere) and geoms in groups the
         # option hides anyway (culling them would change nothing).
         rbound = model.geom_rbound.copy()
-        self._always = (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) | (rbound <= 0)
+        self._always: np.ndarray = (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) | (rbound <= 0)
         self._rbound = rbound
         extent = model.stat.extent
         self._near = float(model.vis.map.znear * extent)
@@ -102,7 +102,7 @@ class EyeRenderer:
         out: np.ndarray = z < self._near - r
         out |= np.abs(p[:, 0]) * np.cos(half_h) - z * np.sin(half_h) > r
         out |= np.abs(p[:, 1]) * np.cos(half_v) - z * np.sin(half_v) > r
-        return out & ~self._always
+        return np.asarray(out & ~self._always, dtype=bool)
 
     def _update(self, data: mujoco.MjData, cam: int) -> None:
         m = self._model

@@ -56,6 +56,7 @@ from pps_bt.sim.human import PART_RADII, SEGMENTS, Human, HumanBody
 from pps_bt.sim.icub import ICub
 from pps_bt.sim.partner import Partner
 from pps_bt.sim.props import PROPS, build_prop, prop_spec
+from pps_bt.sim.textures import Look, dress, scene_look
 
 __all__ = ["WorldConfig", "World", "HOME_POSTURE", "TOUCH_FULL_SCALE_N"]
 
@@ -176,6 +177,9 @@ class World:
                     active=False,
                     solref=(0.01, 1.0),
                 )
+        self.look: Look = scene_look(cfg.seed, {n: prop_spec(n).rgba for n in cfg.props})
+        """The scene's seeded textures (:mod:`pps_bt.sim.textures`)."""
+        dress(arena, self._prop_models, self.look)
         self._arena = arena
         self.physics = mjcf.Physics.from_mjcf_model(arena)
         self.model: mujoco.MjModel = self.physics.model.ptr

@@ -15,8 +15,39 @@ from pps_bt.perception.keypoints import (
     image_fault,
 )
 from pps_bt.perception.node import NodeConfig, PerceptionNode, PerceptionStage, VisionInputs
+from pps_bt.perception.object_tracker import (
+    AreaMap,
+    AreaRegion,
+    ObjectFrame,
+    ObjectStage,
+    ObjectTracker,
+    TrackedObject,
+    TrackerConfig,
+)
+from pps_bt.perception.objects import (
+    Box,
+    Capsule,
+    HandKeypoint,
+    InHandConfig,
+    InHandExtractor,
+    ObjectObservation,
+    Plane,
+    TableConfig,
+    TableObjectExtractor,
+    TableRegion,
+    TableScene,
+    fit_plane_ransac,
+)
 from pps_bt.perception.opc_writer import SkeletonWriter
 from pps_bt.perception.oracle import OracleConfig, OracleSkeletons, RendererDepth
+from pps_bt.perception.recognition import (
+    UNKNOWN,
+    CatalogueRecogniser,
+    KnownObject,
+    Recogniser,
+    Recognition,
+    colour_name,
+)
 from pps_bt.perception.skeleton import (
     BoneLimit,
     KeypointSkeletons,
@@ -26,6 +57,7 @@ from pps_bt.perception.skeleton import (
     SkeletonSource,
     lift,
 )
+from pps_bt.perception.touch import ContactEvent, TouchDetector, TouchFrame, TouchStage
 
 __all__ = [
     "DepthMap",
@@ -52,4 +84,34 @@ __all__ = [
     "VisionInputs",
     "image_fault",
     "lift",
+    # objects and touch (part C)
+    "UNKNOWN",
+    "AreaMap",
+    "AreaRegion",
+    "Box",
+    "Capsule",
+    "CatalogueRecogniser",
+    "ContactEvent",
+    "HandKeypoint",
+    "InHandConfig",
+    "InHandExtractor",
+    "KnownObject",
+    "ObjectFrame",
+    "ObjectObservation",
+    "ObjectStage",
+    "ObjectTracker",
+    "Plane",
+    "Recogniser",
+    "Recognition",
+    "TableConfig",
+    "TableObjectExtractor",
+    "TableRegion",
+    "TableScene",
+    "TouchDetector",
+    "TouchFrame",
+    "TouchStage",
+    "TrackedObject",
+    "TrackerConfig",
+    "colour_name",
+    "fit_plane_ransac",
 ]

@@ -751,14 +751,15 @@ class InHandExtractor:
             return None
         clouds = [flat_pts[m].astype(float) for m in parts]
         best: np.ndarray | None = None
+        best_near = np.inf
         for group in merge_adjacent(clouds, hues):
             near = min(float(np.min(np.linalg.norm(clouds[i] - hand.p_root, axis=1)))
                        for i in group)
             if near > hand.radius + cfg.touch_m:
                 continue  # does not touch the hand: something behind or beside it
             members = np.concatenate([parts[i] for i in group])
-            if best is None or len(members) > len(best):
-                best = members
+            if len(members) >= min_px and near < best_near:
+                best, best_near = members, near  # the closest: what rests in the palm
         if best is None or len(best) < min_px:
             return None
         members = best

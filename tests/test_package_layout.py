@@ -4,7 +4,8 @@ Walks every module's ``import`` statements (module level and inside functions; i
 under ``if TYPE_CHECKING:`` do not run and are skipped) and checks:
 
 * no import cycle between the modules of ``pps_bt``;
-* the library packages (robot, kernels, knowledge, pps, control, planning) import neither
+* the library packages (robot, kernels, knowledge, pps, control, planning, perception)
+  import neither
   the simulator (``pps_bt.sim``), the experiments, the CLI nor matplotlib;
 * ``pps_bt.kernels`` is a leaf: it imports nothing of pps_bt but itself.
 """
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "pps_bt"
-LIBRARIES = ("robot", "kernels", "knowledge", "pps", "control", "planning")
+LIBRARIES = ("robot", "kernels", "knowledge", "pps", "control", "planning", "perception")
 FORBIDDEN = ("pps_bt.sim", "pps_bt.experiments", "pps_bt.cli", "pps_bt.demo", "matplotlib")
 
 

@@ -43,6 +43,7 @@ UNIT_SUFFIXES: tuple[str, ...] = (
     "_per_s",
     "_mb",
     "_rad",
+    "_deg",
     "_rad_s",
     "_bytes",
 )

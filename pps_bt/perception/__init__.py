@@ -48,6 +48,7 @@ from pps_bt.perception.recognition import (
     Recognition,
     colour_name,
 )
+from pps_bt.perception.rgbd import DepthCamera, DepthCameraConfig
 from pps_bt.perception.skeleton import (
     BoneLimit,
     KeypointSkeletons,
@@ -57,11 +58,17 @@ from pps_bt.perception.skeleton import (
     SkeletonSource,
     lift,
 )
+from pps_bt.perception.stereo import StereoConfig, StereoDepth
 from pps_bt.perception.touch import ContactEvent, TouchDetector, TouchFrame, TouchStage
 
 __all__ = [
     "DepthMap",
     "DepthSource",
+    # depth (part A)
+    "DepthCamera",
+    "DepthCameraConfig",
+    "StereoConfig",
+    "StereoDepth",
     # people (part B)
     "KEYPOINT_NAMES",
     "BoneLimit",

@@ -147,7 +147,7 @@ def scene_look(seed: int, props: dict[str, tuple[float, float, float, float]]) -
     tint = _FLOOR[rng.integers(len(_FLOOR))]
     n = 256
     tiles = ((np.arange(n) % 64) < 2)[:, None] | ((np.arange(n) % 64) < 2)[None, :]
-    lum = 1.0 + 0.12 * _noise(rng, n, (0.8, 2.5, 6.0)) - 0.35 * tiles
+    lum = 1.0 + 0.2 * _noise(rng, n, (0.8, 2.5, 6.0)) - 0.15 * tiles
     tex["floor"], names["floor"] = _tinted(tint, lum), f"tiles {tint}"
     for surface, colour in (("chair", (0.3, 0.3, 0.32)), ("basket", (0.55, 0.35, 0.15))):
         lum = 1.0 + 0.15 * _noise(rng, 64, (0.7, 2.0))

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from pps_bt.planning.arm_model import MOTION_STEP_RAD, ArmModel, arm_model
 from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError
@@ -65,6 +66,20 @@ class MultiPointConfig:
         refine_ratio: RRT* refines its first solution for this multiple of its time.
         min_refine_s: RRT* refines at least this long [s].
         range_m: RRT* extension step [m]; None lets OMPL choose.
+        arm_clearance_m: the real arm's capsules (radius ``margin_m``) are checked against
+            the obstacles grown by this much more [m], slack for a controller that tracks
+            the plan a few millimetres off.
+        ik_tolerance_m: a via point counts as reachable when IK puts the hand this close [m].
+        motion_step_rad: resolution of the joint-motion checks between via points [rad].
+        max_subdivisions: a joint motion between two via points that collides is split at
+            the midpoints of the hand and elbow segments, recursively, this many times.
+        real_arm: hold the plan to the real arm (REALISE): IK at every via point, the
+            links' capsules checked along the joint motion between them; the plan then
+            carries ``q_rad``. Off by default for now: on the tabletop benchmark it lowers
+            success and raises plan time (see docs/planning.md, "Known limits").
+        goal_ik_tries: random IK restarts looking for an arm posture at the goal whose links
+            clear the obstacles (after IK from the start with several elbow swivels); the
+            posture found is the last via point's fallback.
     """
 
     modular_time_s: float = 0.1
@@ -77,13 +92,20 @@ class MultiPointConfig:
     refine_ratio: float = 2.0
     min_refine_s: float = 0.003
     range_m: float | None = None
+    arm_clearance_m: float = 0.005
+    ik_tolerance_m: float = 0.005
+    motion_step_rad: float = MOTION_STEP_RAD
+    max_subdivisions: int = 3
+    goal_ik_tries: int = 5
+    real_arm: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("modular_time_s", "total_time_s", "sweep_step_m"):
+        for name in ("modular_time_s", "total_time_s", "sweep_step_m", "ik_tolerance_m",
+                     "motion_step_rad"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SceneError(f"{name}={v} must be a positive finite number")
-        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s"):
+        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s", "arm_clearance_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise SceneError(f"{name}={v} must be >= 0")
@@ -95,6 +117,8 @@ class MultiPointConfig:
 
 _EMPTY = np.zeros((0, 3))
 _EMPTY.flags.writeable = False
+_EMPTY_Q = np.zeros((0, 0))
+_EMPTY_Q.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -110,6 +134,11 @@ class MultiPointPlan:
         plan_time_s: wall time of the whole call [s].
         replans: how many times planning restarted from the top.
         modular_calls: RRT* calls made (EE and MP).
+        q_rad: the arm's joint angles at every via point, shape (N, dof) [rad]; the plan
+            moves linearly in joint space between them, and ``hand_m``, ``mp_m`` and
+            ``elbow_m`` are their forward kinematics.
+        hand_path_m: the hand along that joint path, every ``motion_step_rad``, (M, 3) [m].
+        elbow_path_m: the elbow along it, (M, 3) [m].
     """
 
     status: PlanStatus
@@ -120,16 +149,26 @@ class MultiPointPlan:
     plan_time_s: float = 0.0
     replans: int = 0
     modular_calls: int = 0
+    q_rad: FloatArray = field(default_factory=lambda: _EMPTY_Q)
+    hand_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
+    elbow_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
 
     def __post_init__(self) -> None:
         shapes = set()
-        for name in ("hand_m", "mp_m", "elbow_m"):
+        for name in ("hand_m", "mp_m", "elbow_m", "hand_path_m", "elbow_path_m"):
             arr = np.array(getattr(self, name), dtype=float).reshape(-1, 3)
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)
-            shapes.add(arr.shape)
+            if name in ("hand_m", "mp_m", "elbow_m"):
+                shapes.add(arr.shape)
         if len(shapes) != 1:
             raise SceneError(f"control point paths differ in length: {sorted(shapes)}")
+        q = np.array(self.q_rad, dtype=float)
+        q = q.reshape(len(q), -1) if q.size else np.zeros((0, 0))
+        if len(q) and len(q) != len(self.hand_m):
+            raise SceneError(f"{len(q)} joint via points for {len(self.hand_m)} via points")
+        q.flags.writeable = False
+        object.__setattr__(self, "q_rad", q)
 
     @property
     def success(self) -> bool:
@@ -143,13 +182,13 @@ class MultiPointPlan:
 
     @property
     def cost_hand_m(self) -> float:
-        """Eq. 5.3 for the hand [m]."""
-        return path_cost(self.hand_m)
+        """Eq. 5.3 for the hand [m], along the arm's joint path when the plan has one."""
+        return path_cost(self.hand_path_m if len(self.hand_path_m) else self.hand_m)
 
     @property
     def cost_elbow_m(self) -> float:
-        """Eq. 5.3 for the elbow [m]."""
-        return path_cost(self.elbow_m)
+        """Eq. 5.3 for the elbow [m], along the arm's joint path when the plan has one."""
+        return path_cost(self.elbow_path_m if len(self.elbow_path_m) else self.elbow_m)
 
 
 class MultiPointPlanner:
@@ -179,6 +218,7 @@ class MultiPointPlanner:
             else control_points(self.workspace.side, self.workspace.with_torso)
         )
         self.geometry: ArmGeometry = self.arm.geometry
+        self.model: ArmModel = arm_model(self.arm.side, self.arm.with_torso)
         self._hand_region = self.workspace.membership("hand")
         self._mp_region = self.workspace.membership("mp")
         self._lo, self._hi = self.workspace.bounds_m
@@ -209,22 +249,24 @@ class MultiPointPlanner:
                 plan_time_s=time.perf_counter() - t0,
             )
         p = self.arm.positions(q)
-        return self.plan_from_points(scene, p, t0=t0)
+        return self.plan_from_points(scene, p, t0=t0, q_start=q)
 
     def plan_from_points(
         self,
         scene: Scene,
         start_m: Mapping[str, Sequence[float] | FloatArray],
         t0: float | None = None,
+        q_start: FloatArray | None = None,
     ) -> MultiPointPlan:
         """Plan from given start positions ``{"hand", "mp", "elbow"} -> (3,)`` [m].
 
         An optional ``"shoulder"`` entry (3,) [m] lets PICK-VIAPOINT prefer elbow positions
-        the upper arm can reach; :meth:`plan` passes it from forward kinematics.
+        the upper arm can reach; :meth:`plan` passes it from forward kinematics. The arm's
+        start posture is ``q_start`` [rad], or found by IK for the start hand and elbow.
         """
         t0 = time.perf_counter() if t0 is None else t0
         try:
-            return self._plan(scene, start_m, t0)
+            return self._plan(scene, start_m, t0, q_start)
         except SceneError as exc:  # malformed start values reach here
             return MultiPointPlan(
                 PlanStatus.INVALID_INPUT, str(exc), plan_time_s=time.perf_counter() - t0
@@ -233,7 +275,11 @@ class MultiPointPlanner:
     # ------------------------------------------------------------------ Algorithm 3
 
     def _plan(
-        self, scene: Scene, start_m: Mapping[str, Sequence[float] | FloatArray], t0: float
+        self,
+        scene: Scene,
+        start_m: Mapping[str, Sequence[float] | FloatArray],
+        t0: float,
+        q_start: FloatArray | None = None,
     ) -> MultiPointPlan:
         cfg = self.config
         deadline = t0 + cfg.total_time_s
@@ -306,6 +352,59 @@ class MultiPointPlanner:
                 PlanStatus.START_IN_COLLISION,
                 f"start hand {np.round(start['hand'], 3).tolist()} m is outside its workspace",
             )
+        if not cfg.real_arm:
+            return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
+                                None, (), None)
+        if q_start is None:
+            sol = self.model.solve(start["hand"], self.model.home(), start["elbow"])
+            if sol.hand_error_m > cfg.ik_tolerance_m:
+                return fail(
+                    PlanStatus.INVALID_INPUT,
+                    f"no arm posture puts the hand at the start {np.round(start['hand'], 3)} m "
+                    f"(IK {100 * sol.hand_error_m:.1f} cm off); pass q_start",
+                )
+            q0 = sol.q
+        else:
+            q0 = np.asarray(q_start, dtype=float)
+        arm_boxes = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
+        if not self.model.capsules_clear(q0, arm_boxes):
+            return fail(
+                PlanStatus.START_IN_COLLISION,
+                f"the arm's links at the start pass within {cfg.margin_m + cfg.arm_clearance_m}"
+                " m of an obstacle; move the arm clear first",
+            )
+
+        # a goal posture found beforehand is the last via point's fallback; without one the
+        # arm may still find one by IK along the Cartesian path
+        q_goal = self._goal_posture(np.asarray(goal), q0, arm_boxes)
+        return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
+                            q0, arm_boxes, q_goal)
+
+    def _search(
+        self,
+        scene: Scene,
+        start: dict[str, P3],
+        goal: tuple[float, ...],
+        boxes: tuple[AABB, ...],
+        ee_problem: PointProblem,
+        p_shoulder: FloatArray | None,
+        deadline: float,
+        t0: float,
+        q0: FloatArray | None,
+        arm_boxes: tuple[AABB, ...],
+        q_goal: FloatArray | None,
+    ) -> MultiPointPlan:
+        """The planning loop of Algorithm 3 (with REALISE when ``q0`` is given)."""
+        cfg = self.config
+
+        def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
+            return MultiPointPlan(
+                status,
+                msg,
+                plan_time_s=time.perf_counter() - t0,
+                replans=replans,
+                modular_calls=calls,
+            )
 
         replans = 0
         calls = 0
@@ -351,7 +450,7 @@ class MultiPointPlanner:
                     break
                 elbow = self.geometry.elbow_from(hand, mp)
                 ok, why = self._check_elbow(hand, mp, elbow, boxes)
-                if ok:
+                if ok and q0 is None:
                     return MultiPointPlan(
                         PlanStatus.SOLVED,
                         "",
@@ -362,10 +461,127 @@ class MultiPointPlanner:
                         replans=replans,
                         modular_calls=calls,
                     )
+                if ok and q0 is not None:
+                    qs, why = self._realise(hand, elbow, q0, arm_boxes, q_goal)
+                    if qs is not None:
+                        return self._solved(qs, t0, replans, calls)
                 reason = why
                 if time.perf_counter() >= deadline:
                     break
             replans += 1
+
+    def _goal_posture(
+        self, goal: FloatArray, q0: FloatArray, boxes: tuple[AABB, ...]
+    ) -> FloatArray | None:
+        """An arm posture with the hand at the goal and its links clear, or None.
+
+        IK from the start posture first, then from random postures (the goal region).
+        """
+        cfg, model = self.config, self.model
+        p0 = model.points(q0)
+        elbow = goal + self.geometry.ee_to_elbow_m * _unit(p0[1] - p0[3])  # start forearm
+        for angle in _GOAL_SWIVELS_RAD:
+            sol = model.solve(goal, q0, _swivel(elbow, p0[0], goal, angle))
+            if sol.hand_error_m <= cfg.ik_tolerance_m and model.capsules_clear(sol.q, boxes):
+                return sol.q
+        for _ in range(cfg.goal_ik_tries):
+            sol = model.solve(goal, self._rng.uniform(model.lower, model.upper))
+            if sol.hand_error_m <= cfg.ik_tolerance_m and model.capsules_clear(sol.q, boxes):
+                return sol.q
+        return None
+
+    def _realise(
+        self,
+        hand: FloatArray,
+        elbow: FloatArray,
+        q0: FloatArray,
+        boxes: tuple[AABB, ...],
+        q_goal: FloatArray | None = None,
+    ) -> tuple[FloatArray | None, str]:
+        """The arm's joint path through the Cartesian via points, or why there is none.
+
+        REALISE (not in the thesis): every via point gets an arm posture by IK (hand on its
+        via point within ``ik_tolerance_m``, elbow as near its via point as the arm allows,
+        seeded by the previous posture), and every straight joint motion between two
+        postures must keep the upper arm, forearm and hand capsules off the obstacles. A
+        motion that collides is split at the midpoints of the hand and elbow segments
+        (which the Cartesian planner checked) up to ``max_subdivisions`` times.
+        """
+        cfg = self.config
+        qs: list[FloatArray] = [q0]
+        for k in range(1, len(hand)):
+            seg = self._realise_segment(
+                qs[-1], hand[k - 1], elbow[k - 1], hand[k], elbow[k], boxes, cfg.max_subdivisions,
+                q_goal if k == len(hand) - 1 else None,
+            )
+            if isinstance(seg, str):
+                return None, f"arm on segment {k - 1}: {seg}"
+            qs.extend(seg)
+        return np.array(qs), ""
+
+    def _realise_segment(
+        self,
+        q_a: FloatArray,
+        h_a: FloatArray,
+        e_a: FloatArray,
+        h_b: FloatArray,
+        e_b: FloatArray,
+        boxes: tuple[AABB, ...],
+        depth: int,
+        q_end: FloatArray | None = None,
+    ) -> list[FloatArray] | str:
+        cfg, model = self.config, self.model
+        shoulder = model.points(q_a)[0]
+        q_b: FloatArray | None = None
+        why = ""
+        for angle in _SWIVELS_RAD:
+            target = e_b if angle == 0.0 else _swivel(e_b, shoulder, h_b, angle)
+            sol = model.solve(h_b, q_a, target)
+            if sol.hand_error_m > cfg.ik_tolerance_m:
+                why = (
+                    f"hand via point {np.round(h_b, 3).tolist()} m unreachable "
+                    f"(IK {100 * sol.hand_error_m:.1f} cm off)"
+                )
+                continue
+            if not model.capsules_clear(sol.q, boxes):
+                why = f"every arm posture found at hand via point {np.round(h_b, 3).tolist()} " \
+                      "m hits an obstacle"
+                continue
+            q_b = sol.q
+            break
+        if q_b is None and q_end is not None:
+            q_b = q_end  # the goal posture found beforehand
+        if q_b is None:
+            return why
+        if model.motion_clear(q_a, q_b, boxes, cfg.motion_step_rad):
+            return [q_b]
+        if depth <= 0:
+            return "the links' capsules hit an obstacle between via points"
+        h_m, e_m = 0.5 * (h_a + h_b), 0.5 * (e_a + e_b)
+        first = self._realise_segment(q_a, h_a, e_a, h_m, e_m, boxes, depth - 1)
+        if isinstance(first, str):
+            return first
+        second = self._realise_segment(first[-1], h_m, e_m, h_b, e_b, boxes, depth - 1, q_end)
+        if isinstance(second, str):
+            return second
+        return first + second
+
+    def _solved(self, qs: FloatArray, t0: float, replans: int, calls: int) -> MultiPointPlan:
+        pts = np.array([self.model.points(q) for q in qs])
+        dense = self.model.dense_points(qs, self.config.motion_step_rad)
+        return MultiPointPlan(
+            PlanStatus.SOLVED,
+            "",
+            pts[:, 3],
+            0.5 * (pts[:, 1] + pts[:, 2]),
+            pts[:, 1],
+            plan_time_s=time.perf_counter() - t0,
+            replans=replans,
+            modular_calls=calls,
+            q_rad=qs,
+            hand_path_m=dense[:, 3],
+            elbow_path_m=dense[:, 1],
+        )
 
     def _dilate(self, scene: Scene, waypoints: list[P3], mp_start: P3) -> tuple[AABB, ...]:
         """DILATE-OBSTACLE: grow boxes near any EE via point for the MP planners.
@@ -473,7 +689,7 @@ class MultiPointPlanner:
         shoulder (so the pose stays one the arm can take); the best free one wins (on
         retries, ``explore`` > 0, with random noise so another pose gets tried). Free: MP
         and elbow outside the dilated boxes and inside their workspace bounds, the forearm
-        line hand → elbow outside the margin boxes.
+        line hand → elbow and the upper arm (start shoulder → elbow) outside the margin boxes.
         """
         geo = self.geometry
         dirs = self._directions
@@ -484,6 +700,8 @@ class MultiPointPlanner:
             score += 2.0 * np.abs(np.linalg.norm(ebs - p_shoulder, axis=1) - geo.upper_arm_m)
         if explore:
             score = score + self._rng.normal(0.0, 0.05, size=score.shape)
+        sh = None if p_shoulder is None else (
+            float(p_shoulder[0]), float(p_shoulder[1]), float(p_shoulder[2]))
         for idx in np.argsort(score):
             u = dirs[idx]
             mp = (
@@ -498,6 +716,8 @@ class MultiPointPlanner:
                 continue
             if any(segment_hits_aabb(b, eb, box) for box in margin_boxes):
                 continue
+            if sh is not None and any(segment_hits_aabb(sh, eb, box) for box in margin_boxes):
+                continue  # the upper arm (shoulder at its start) would cross an obstacle
             return mp
         return None
 
@@ -535,6 +755,22 @@ class MultiPointPlanner:
             if any(segment_hits_aabb(a, b, bx) for bx in boxes):  # type: ignore[arg-type]
                 return False, f"elbow path segment {k} collides"
         return True, ""
+
+
+_SWIVELS_RAD = (0.0, 0.35, -0.35, 0.7, -0.7, 1.05, -1.05)
+"""Elbow targets tried at a via point: the planned elbow, then swung about the
+shoulder-hand axis by these angles [rad] (the arm's redundancy) when the posture collides."""
+
+
+_GOAL_SWIVELS_RAD = (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 3.0)
+
+
+def _swivel(elbow: FloatArray, shoulder: FloatArray, hand: FloatArray, angle: float) -> FloatArray:
+    """``elbow`` rotated by ``angle`` [rad] about the axis shoulder → hand (Rodrigues)."""
+    k = _unit(np.asarray(hand - shoulder, dtype=float))
+    v = np.asarray(elbow - shoulder, dtype=float)
+    c, s = math.cos(angle), math.sin(angle)
+    return np.asarray(shoulder + v * c + np.cross(k, v) * s + k * float(k @ v) * (1.0 - c))
 
 
 def _pad(a: P3, b: P3, mp_inner: FloatArray, d: float) -> list[P3]:

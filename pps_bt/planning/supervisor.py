@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from pps_bt.planning.arm_model import ArmModel, arm_model
 from pps_bt.planning.errors import PlanningError, SceneError
 from pps_bt.planning.multipoint_planner import MultiPointPlan
 
@@ -41,10 +42,17 @@ class CartesianTrajectory:
     Attributes:
         times_s: instants of the via points, strictly increasing, shape (N,) [s].
         via_points_m: ``point name -> (N, 3)`` via points [m] (e.g. "hand", "mp", "elbow").
+        joints_rad: the arm's joint angles at the via points, (N, dof) [rad], or None; when
+            given (with ``arm``), the trajectory moves linearly in joint space between via
+            points and :meth:`sample` gives the forward kinematics of hand, mp and elbow:
+            references a rigid arm can follow exactly.
+        arm: the kinematics for ``joints_rad``.
     """
 
     times_s: FloatArray
     via_points_m: Mapping[str, FloatArray]
+    joints_rad: FloatArray | None = None
+    arm: ArmModel | None = None
 
     def __post_init__(self) -> None:
         t = np.array(self.times_s, dtype=float).reshape(-1)
@@ -64,6 +72,12 @@ class CartesianTrajectory:
         if not pts:
             raise SceneError("a trajectory needs at least one control point")
         object.__setattr__(self, "via_points_m", pts)
+        if self.joints_rad is not None:
+            q = np.array(self.joints_rad, dtype=float)
+            if q.ndim != 2 or len(q) != len(t) or not np.all(np.isfinite(q)):
+                raise SceneError(f"joints_rad has shape {q.shape}; need ({len(t)}, dof) finite")
+            q.flags.writeable = False
+            object.__setattr__(self, "joints_rad", q)
 
     @property
     def point_names(self) -> tuple[str, ...]:
@@ -104,7 +118,18 @@ class CartesianTrajectory:
         Held at the first via point before :attr:`start_s` and at the last after :attr:`end_s`.
         """
         k, s, _ = self._locate(t_s)
+        if self.joints_rad is not None and self.arm is not None:
+            q = self.joints_rad[k] + s * (self.joints_rad[k + 1] - self.joints_rad[k])
+            p = self.arm.control_points(q)
+            return {n: p[n] for n in self.via_points_m}
         return {n: p[k] + s * (p[k + 1] - p[k]) for n, p in self.via_points_m.items()}
+
+    def sample_joints(self, t_s: float) -> FloatArray | None:
+        """The arm's joint angles at ``t_s`` [rad] (None without ``joints_rad``)."""
+        if self.joints_rad is None:
+            return None
+        k, s, _ = self._locate(t_s)
+        return np.asarray(self.joints_rad[k] + s * (self.joints_rad[k + 1] - self.joints_rad[k]))
 
     def sample_velocity(self, t_s: float) -> dict[str, FloatArray]:
         """Reference velocities at ``t_s`` [s]: ``point name -> v_root (3,)`` [m/s]."""
@@ -117,6 +142,7 @@ def trajectory_from_plan(
     peak_speed_m_s: float = 0.15,
     min_segment_s: float = 0.2,
     start_s: float = 0.0,
+    arm: ArmModel | None = None,
 ) -> CartesianTrajectory:
     """Time a successful plan so no control point exceeds ``peak_speed_m_s``.
 
@@ -129,6 +155,8 @@ def trajectory_from_plan(
         peak_speed_m_s: speed limit of every control point [m/s].
         min_segment_s: shortest segment [s].
         start_s: time of the first via point [s].
+        arm: kinematics of a plan with joint via points (``plan.q_rad``); the right arm's
+            if None.
 
     Raises:
         PlanningError: the plan failed (it holds no via points).
@@ -141,9 +169,23 @@ def trajectory_from_plan(
     if not (min_segment_s > 0 and math.isfinite(min_segment_s)):
         raise SceneError(f"min_segment_s={min_segment_s} must be a positive duration [s]")
     pts = plan.via_points
-    seg = np.max(
-        np.stack([np.linalg.norm(np.diff(p, axis=0), axis=1) for p in pts.values()]), axis=0
-    )
+    if len(plan.q_rad):
+        model = arm_model("right", plan.q_rad.shape[1] == 10) if arm is None else arm
+        seg = np.array([_arc_length(model, a, b) for a, b in zip(plan.q_rad[:-1], plan.q_rad[1:],
+                                                                  strict=True)])
+    else:
+        model = None
+        seg = np.max(
+            np.stack([np.linalg.norm(np.diff(p, axis=0), axis=1) for p in pts.values()]), axis=0
+        )
     durations = np.maximum(min_segment_s, 1.875 * seg / peak_speed_m_s)
     times = start_s + np.concatenate([[0.0], np.cumsum(durations)])
-    return CartesianTrajectory(times_s=times, via_points_m=pts)
+    if model is None:
+        return CartesianTrajectory(times_s=times, via_points_m=pts)
+    return CartesianTrajectory(times_s=times, via_points_m=pts, joints_rad=plan.q_rad, arm=model)
+
+
+def _arc_length(model: ArmModel, q_a: FloatArray, q_b: FloatArray) -> float:
+    """Longest path any of hand, elbow, wrist travels on the joint motion ``q_a → q_b`` [m]."""
+    p = model.dense_points(np.stack([q_a, q_b]))[:, 1:]
+    return float(np.max(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=2), axis=0)))

@@ -1,0 +1,320 @@
+"""The arm the planner commands: fast kinematics, prioritised IK and capsule checks.
+
+The Cartesian planner of Algorithm 3 reasons about points (hand, forearm midpoint, elbow)
+moving on straight lines; the real arm is a chain of rigid links. :class:`ArmModel` gives
+the planner what it needs to hold its plan to the real arm:
+
+* **Kinematics** on a pinocchio model reduced to the planned joints (torso and arm; every
+  other joint locked at zero, as :class:`~pps_bt.planning.ControlPoints` holds them):
+  shoulder centre, elbow centre, wrist centre and hand point, with the same definitions
+  as :class:`~pps_bt.planning.ControlPoints` (a test checks they agree), about 5x faster.
+* **IK** (:meth:`ArmModel.solve`): damped least squares on the hand position with the
+  elbow as a secondary task in the hand's null space, clipped to the URDF joint limits:
+  the hand goes where the plan puts it, the elbow as near its planned place as the arm
+  allows.
+* **Capsules** (:meth:`ArmModel.capsules_clear`, :meth:`ArmModel.motion_clear`): upper arm
+  (shoulder → elbow), forearm (elbow → wrist) and hand (wrist → hand point), each checked
+  as its axis segment against boxes grown by the capsule radius (exact slab test,
+  conservative at box edges), along a joint motion every ``step_rad`` of the joint that
+  moves most.
+
+The C-space baselines use the same capsules and the same motion resolution.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from pps_bt.planning.control_points import ControlPoints, control_points
+from pps_bt.planning.scene import segment_hits_aabb
+from pps_bt.robot import Side
+
+__all__ = ["MOTION_STEP_RAD", "ArmModel", "IKSolution", "arm_model", "capsules_hit"]
+
+FloatArray = npt.NDArray[np.float64]
+AABB = tuple[float, float, float, float, float, float]
+
+MOTION_STEP_RAD = 0.02
+"""Resolution of every joint-motion check [rad] (proposed planner and C-space baselines)."""
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """Result of :meth:`ArmModel.solve`.
+
+    Attributes:
+        q: joint angles within the limits [rad], shape (dof,).
+        hand_error_m: distance of the hand from its target [m].
+        elbow_error_m: distance of the elbow from its target [m] (0 without one).
+    """
+
+    q: FloatArray
+    hand_error_m: float
+    elbow_error_m: float
+
+
+class ArmModel:
+    """Kinematics, IK and capsule checks of one arm (torso + arm joints).
+
+    Args:
+        side: ``"right"`` or ``"left"``.
+        with_torso: plan the 3 torso joints too (10 DoF) or hold them at zero (7 DoF).
+        radius_m: capsule radius of every link [m].
+    """
+
+    def __init__(self, side: Side = "right", with_torso: bool = True, radius_m: float = 0.03):
+        import pinocchio as pin
+
+        self.points_model: ControlPoints = control_points(side, with_torso)
+        cp = self.points_model
+        full = cp.model
+        self.side: Side = side
+        self.with_torso = with_torso
+        self.radius_m = float(radius_m)
+        self.joint_names = cp.joint_names
+        self.lower = cp.lower
+        self.upper = cp.upper
+        keep = {full.getJointId(n) for n in self.joint_names}
+        lock = [j for j in range(1, full.njoints) if j not in keep]
+        self.model = pin.buildReducedModel(full, lock, pin.neutral(full))
+        self._data = self.model.createData()
+        m = self.model
+        prefix = "r" if side == "right" else "l"
+        self._frame = m.getFrameId(f"{prefix}_hand_dh_frame")
+        self._shoulder = m.getJointId(f"{prefix}_shoulder_roll")
+        self._elbow = m.getJointId(f"{prefix}_elbow")
+        self._wrist = m.getJointId(f"{prefix}_wrist_pitch")
+        self._elbow_offset = np.asarray(cp._p_elbow_in_joint, dtype=float)
+        idx = np.array([m.joints[m.getJointId(n)].idx_q for n in self.joint_names])
+        self._order = idx  # reduced q index of each planned joint
+        self._q = pin.neutral(m)
+        self._pin = pin
+        # IK moves the torso reluctantly (people and the iCub reach with the arm first):
+        # its joints get a tenth of the arm's weight in the least-squares steps
+        self.ik_weights = np.array([0.1 if n.startswith("torso") else 1.0
+                                    for n in self.joint_names])
+        # references into the data, updated in place by every kinematics pass
+        d = self._data
+        self._M_shoulder = d.oMi[self._shoulder]
+        self._M_elbow = d.oMi[self._elbow]
+        self._M_wrist = d.oMi[self._wrist]
+        self._M_hand = d.oMf[self._frame]
+
+    @property
+    def dof(self) -> int:
+        """Number of planned joints."""
+        return len(self.joint_names)
+
+    def home(self) -> FloatArray:
+        """The benchmark's start posture [rad] (:meth:`ControlPoints.home`)."""
+        return self.points_model.home()
+
+    def clip(self, q: Sequence[float] | FloatArray) -> FloatArray:
+        """``q`` clipped into the joint limits [rad]."""
+        return self.points_model.clip(q)
+
+    # ------------------------------------------------------------------ kinematics
+
+    def _set(self, q: FloatArray) -> None:
+        self._q[self._order] = q
+
+    def points(self, q: Sequence[float] | FloatArray) -> FloatArray:
+        """Shoulder, elbow, wrist and hand centres at ``q`` [rad], shape (4, 3) [m]."""
+        pin = self._pin
+        self._set(np.asarray(q, dtype=float))
+        pin.forwardKinematics(self.model, self._data, self._q)
+        return self._read()
+
+    def _read(self) -> FloatArray:
+        self._pin.updateFramePlacement(self.model, self._data, self._frame)
+        el = self._M_elbow
+        return np.array(
+            [
+                self._M_shoulder.translation,
+                el.rotation @ self._elbow_offset + el.translation,
+                self._M_wrist.translation,
+                self._M_hand.translation,
+            ]
+        )
+
+    def control_points(self, q: Sequence[float] | FloatArray) -> dict[str, FloatArray]:
+        """``{"hand", "mp", "elbow", "wrist", "shoulder"} -> (3,)`` at ``q`` [m]."""
+        p = self.points(q)
+        return {"hand": p[3], "mp": 0.5 * (p[1] + p[2]), "elbow": p[1], "wrist": p[2],
+                "shoulder": p[0]}
+
+    def _jacobians(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(points (4, 3), hand Jacobian (3, dof), elbow Jacobian (3, dof)) at ``q``."""
+        pin, m, d = self._pin, self.model, self._data
+        self._set(q)
+        pin.computeJointJacobians(m, d, self._q)
+        p = self._read()
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        Jh = pin.getFrameJacobian(m, d, self._frame, lwa)[:3, self._order]
+        Je6 = pin.getJointJacobian(m, d, self._elbow, lwa)
+        r = p[1] - self._M_elbow.translation
+        Je = Je6[:3] - _skew(r) @ Je6[3:]
+        return p, np.asarray(Jh), np.asarray(Je[:, self._order])
+
+    # ------------------------------------------------------------------ IK
+
+    def solve(
+        self,
+        hand_m: Sequence[float] | FloatArray,
+        q_seed: Sequence[float] | FloatArray,
+        elbow_m: Sequence[float] | FloatArray | None = None,
+        iterations: int = 40,
+        tolerance_m: float = 1e-3,
+        damping: float = 1e-4,
+        max_step_rad: float = 0.3,
+    ) -> IKSolution:
+        """Joint angles putting the hand at ``hand_m`` and the elbow near ``elbow_m``.
+
+        Hand first (damped least squares), elbow second in the hand's null space; every
+        iterate is clipped into the joint limits. Stops when the hand is within
+        ``tolerance_m`` and the step is below 1 mrad.
+        """
+        th = np.asarray(hand_m, dtype=float)
+        te = None if elbow_m is None else np.asarray(elbow_m, dtype=float)
+        q = self.clip(q_seed)
+        q = self._iterate(q, th, te, iterations, tolerance_m, damping, max_step_rad)
+        if te is not None and float(np.linalg.norm(th - self.points(q)[3])) > tolerance_m:
+            # the joint limits cut the elbow's null-space step into the hand's: polish the
+            # hand alone from there (the elbow stays about where the first pass put it)
+            q = self._iterate(q, th, None, iterations, tolerance_m, damping, max_step_rad)
+        p = self.points(q)
+        return IKSolution(
+            q=q,
+            hand_error_m=float(np.linalg.norm(th - p[3])),
+            elbow_error_m=0.0 if te is None else float(np.linalg.norm(te - p[1])),
+        )
+
+    def _iterate(
+        self,
+        q: FloatArray,
+        th: FloatArray,
+        te: FloatArray | None,
+        iterations: int,
+        tolerance_m: float,
+        damping: float,
+        max_step_rad: float,
+    ) -> FloatArray:
+        eye3 = np.eye(3)
+        eye_n = np.eye(self.dof)
+        w = self.ik_weights
+        for _ in range(iterations):
+            p, Jh, Je = self._jacobians(q)
+            Jh, Je = Jh * w, Je * w  # weighted: dq = W x with x the least-squares step
+            eh = th - p[3]
+            Jh_pinv = Jh.T @ np.linalg.inv(Jh @ Jh.T + damping * eye3)
+            dx = Jh_pinv @ eh
+            if te is not None:
+                N = eye_n - Jh_pinv @ Jh
+                Jt = Je @ N
+                ee = te - p[1] - Je @ dx
+                dx = dx + 0.5 * (Jt.T @ np.linalg.solve(Jt @ Jt.T + 1e-3 * eye3, ee))
+            dq = w * dx
+            step = float(np.max(np.abs(dq)))
+            if step > max_step_rad:
+                dq *= max_step_rad / step
+            q = self.clip(q + dq)
+            if step < 1e-3 and float(np.linalg.norm(eh)) < tolerance_m:
+                break
+        return q
+
+    # ------------------------------------------------------------------ capsules
+
+    def capsules_clear(self, q: Sequence[float] | FloatArray, boxes: Sequence[AABB]) -> bool:
+        """Whether no link capsule at ``q`` touches a box (boxes grown by :attr:`radius_m`)."""
+        return _segments_clear(self.points(q), boxes)
+
+    def capsules_clear_points(self, points: FloatArray, boxes: Sequence[AABB]) -> bool:
+        """:meth:`capsules_clear` for link centres already computed, shape (4, 3) [m]."""
+        return _segments_clear(points, boxes)
+
+    def motion_clear(
+        self,
+        q_a: FloatArray,
+        q_b: FloatArray,
+        boxes: Sequence[AABB],
+        step_rad: float = MOTION_STEP_RAD,
+    ) -> bool:
+        """Whether the straight joint motion ``q_a → q_b`` keeps every capsule off the boxes.
+
+        Checked every ``step_rad`` of the joint that moves most, ends included.
+        """
+        if not boxes:
+            return True
+        return not bool(np.any(capsules_hit(self.dense_points(np.stack([q_a, q_b]), step_rad),
+                                            np.asarray(boxes, dtype=float))))
+
+    def dense_points(
+        self, qs: FloatArray, step_rad: float = MOTION_STEP_RAD
+    ) -> FloatArray:
+        """Link centres along a joint path interpolated every ``step_rad``, shape (M, 4, 3)."""
+        out = [self.points(qs[0])]
+        for a, b in zip(qs[:-1], qs[1:], strict=True):
+            n = max(1, math.ceil(float(np.max(np.abs(b - a))) / step_rad))
+            for j in range(1, n + 1):
+                out.append(self.points(a + (b - a) * (j / n)))
+        return np.array(out)
+
+
+def capsules_hit(points: FloatArray, boxes: FloatArray) -> npt.NDArray[np.bool_]:
+    """Which arm postures have a link axis inside a (grown) box: slab test, vectorised.
+
+    Args:
+        points: link centres (shoulder, elbow, wrist, hand) per posture, shape (M, 4, 3) [m].
+        boxes: ``(xlo, ylo, zlo, xhi, yhi, zhi)`` rows, shape (B, 6) [m], already grown by
+            the capsule radius.
+
+    Returns:
+        Shape (M,): True where some link segment touches some box.
+    """
+    pts = np.asarray(points, dtype=float)
+    bx = np.asarray(boxes, dtype=float).reshape(-1, 6)
+    if len(bx) == 0 or len(pts) == 0:
+        return np.zeros(len(pts), dtype=bool)
+    a = pts[:, :-1, None, :]  # (M, 3 links, 1, 3)
+    d = pts[:, 1:, None, :] - a
+    lo, hi = bx[None, None, :, :3], bx[None, None, :, 3:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        u0 = (lo - a) * inv
+        u1 = (hi - a) * inv
+    small = np.abs(d) < 1e-12
+    inside = (a >= lo) & (a <= hi)
+    tmin = np.where(small, np.where(inside, -np.inf, np.inf), np.minimum(u0, u1))
+    tmax = np.where(small, np.where(inside, np.inf, -np.inf), np.maximum(u0, u1))
+    t0 = np.maximum(tmin.max(axis=-1), 0.0)
+    t1 = np.minimum(tmax.min(axis=-1), 1.0)
+    return np.asarray(np.any(t0 <= t1, axis=(1, 2)))
+
+
+def _segments_clear(p: FloatArray, boxes: Sequence[AABB]) -> bool:
+    s = (float(p[0, 0]), float(p[0, 1]), float(p[0, 2]))
+    e = (float(p[1, 0]), float(p[1, 1]), float(p[1, 2]))
+    w = (float(p[2, 0]), float(p[2, 1]), float(p[2, 2]))
+    h = (float(p[3, 0]), float(p[3, 1]), float(p[3, 2]))
+    for box in boxes:
+        if segment_hits_aabb(s, e, box) or segment_hits_aabb(e, w, box) or segment_hits_aabb(
+            w, h, box
+        ):
+            return False
+    return True
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@functools.cache
+def arm_model(side: Side = "right", with_torso: bool = True) -> ArmModel:
+    """A shared :class:`ArmModel` for one arm (built once per process)."""
+    return ArmModel(side, with_torso)

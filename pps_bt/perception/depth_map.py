@@ -7,6 +7,7 @@ so the stages after them (keypoint lifting, object extraction) do not know which
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -83,17 +84,29 @@ class DepthMap:
         """The map of ``depth_m`` (H, W) [m] seen by ``camera``, its points back-projected
         through the camera's K and pose (pixel centres at integer (u, v))."""
         depth = np.asarray(depth_m, dtype=np.float32)
+        if depth.ndim != 2:
+            raise ConfigurationError(f"depth of {camera.name!r} must be (H, W), got {depth.shape}")
         ok = np.asarray(valid, dtype=bool) & np.isfinite(depth) & (depth > 0)
-        h, w = depth.shape
         K = np.asarray(camera.K, dtype=float)
-        u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-        z = np.where(ok, depth, np.nan).astype(np.float32)
-        x = (u - K[0, 2]) / K[0, 0] * z
-        y = (v - K[1, 2]) / K[1, 1] * z
-        p_cam = np.stack([x, y, z], axis=-1)
+        z = np.where(ok, depth, np.float32(np.nan)).astype(np.float32, copy=False)
         T = np.asarray(camera.T_root_camera, dtype=float)
-        points = (p_cam @ T[:3, :3].T.astype(np.float32)) + T[:3, 3].astype(np.float32)
+        # p_root = R (z · ray) + t, with the rays of the pixels in the root frame
+        rays = _rays(depth.shape, K.tobytes()) @ T[:3, :3].T.astype(np.float32)
+        points = rays * z[..., None] + T[:3, 3].astype(np.float32)
         return cls(camera.name, z, ok, points, K, T, camera.time, source)
+
+
+@functools.lru_cache(maxsize=8)
+def _rays(shape: tuple[int, int], K_bytes: bytes) -> np.ndarray:
+    """(H, W, 3) float32 ``((u - cx) / fx, (v - cy) / fy, 1)`` of every pixel: the point at
+    depth z along the optical axis is ``z`` times it (camera frame); built once per K."""
+    K = np.frombuffer(K_bytes, dtype=float).reshape(3, 3)
+    h, w = shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
+    out = rays.astype(np.float32)
+    out.setflags(write=False)
+    return out
 
 
 @runtime_checkable

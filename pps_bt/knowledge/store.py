@@ -627,7 +627,8 @@ class OPC:
         if self._expiry:
             self._expire_due()
         source = self._check_write(None, source)
-        if type(entity) is not KINDS.get(getattr(entity, "kind", None)):  # type: ignore[arg-type]
+        kind = getattr(entity, "kind", None)
+        if not isinstance(kind, str) or type(entity) is not KINDS.get(kind):
             raise PropertyTypeError(
                 "add() takes an Entity, Object, Agent, Action or Relation itself, not "
                 f"{type(entity).__name__} (a reopened store could not rebuild a subclass; "

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "pps_bt"
-LIBRARIES = ("robot", "kernels", "knowledge", "pps", "control", "planning", "perception")
+LIBRARIES = ("robot", "kernels", "knowledge", "pps", "control", "planning", "perception",
+             "grasping")
 FORBIDDEN = ("pps_bt.sim", "pps_bt.experiments", "pps_bt.cli", "pps_bt.demo", "matplotlib")
 
 

@@ -1,0 +1,58 @@
+"""Grasping: superquadric object models fitted to point clouds, and grasp poses on them.
+
+Thesis §4.3.2 (superquadric-lib): :func:`fit_superquadric` turns an object's points into a
+:class:`Superquadric` (11 parameters); :func:`grasp_candidates` places either hand on it
+(the hand as an ellipsoid on the surface, approach cones, table and obstacle clearance,
+reachability) and ranks the poses. A library: it imports no simulator, no experiments and
+no plotting.
+"""
+
+from pps_bt.grasping.errors import FitError, GraspingError, PointCloudError
+from pps_bt.grasping.grasp_pose import (
+    Approach,
+    GraspCandidate,
+    GraspConfig,
+    GraspSet,
+    HandModel,
+    ObstacleBox,
+    default_approaches,
+    grasp_candidates,
+    shoulder_position,
+)
+from pps_bt.grasping.reach import DistanceReach, Reachable, default_reach
+from pps_bt.grasping.superquadric import (
+    MIN_POINTS,
+    PRIORS,
+    ShapePrior,
+    Superquadric,
+    SuperquadricFit,
+    euler_zyz_from_matrix,
+    fit_superquadric,
+    matrix_from_euler_zyz,
+)
+
+__all__ = [
+    "MIN_POINTS",
+    "PRIORS",
+    "Approach",
+    "DistanceReach",
+    "FitError",
+    "GraspCandidate",
+    "GraspConfig",
+    "GraspSet",
+    "HandModel",
+    "ObstacleBox",
+    "Reachable",
+    "GraspingError",
+    "PointCloudError",
+    "ShapePrior",
+    "Superquadric",
+    "SuperquadricFit",
+    "default_approaches",
+    "default_reach",
+    "euler_zyz_from_matrix",
+    "fit_superquadric",
+    "grasp_candidates",
+    "matrix_from_euler_zyz",
+    "shoulder_position",
+]

@@ -395,10 +395,12 @@ def grasp_candidates(
             rejected["hand in an obstacle"] += int(hit.sum())
             ok &= ~hit
             idx = np.flatnonzero(ok)
+            if len(idx) == 0:
+                continue
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 F = superquadric.inside_outside(
                     (H_hand @ R[idx].transpose(0, 2, 1) + p[idx, None, :]).reshape(-1, 3))
-                shape = np.mean((F.reshape(len(idx), -1) ** e1 - 1.0) ** 2, axis=1)
+                shape = np.mean((F.reshape(len(idx), len(H_hand)) ** e1 - 1.0) ** 2, axis=1)
             dist = np.linalg.norm(p[idx] - shoulder, axis=1)
             tilt_term = tilt[idx] / cone.half_angle_rad if cone.half_angle_rad else 0 * dist
             score = -(shape + cfg.weight_tilt * tilt_term + cfg.weight_distance * dist)

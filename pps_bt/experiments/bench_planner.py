@@ -1,8 +1,18 @@
 """``pps-bt bench planner``: the experiments of §5.3 on seeded tabletop scenes.
 
-* **Batch** (§5.3.1, Fig. 5.9): the proposed planner on ``trials`` scenes (1000 by
-  default, 30 with ``--quick``): success rate, plan time mean/median/p95, the thesis'
-  time bins, EE and elbow cost (Eq. 5.3).
+* **Batch** (§5.3.1, Fig. 5.9): the proposed planner in its default mode (``proposed_*``)
+  and in real-arm mode (``realarm_*``, ``MultiPointConfig(real_arm=True)``) on the same
+  ``trials`` scenes (1000 by default, 20 with ``--quick``), one after the other per scene
+  so both see the same load. ``*_success_pct`` counts plans that are SOLVED **and** pass
+  the independent check (:func:`~pps_bt.planning.trajectory_check.check_trajectory`: the
+  arm's capsules along the joint trajectory the controller would follow, against the
+  boxes); ``*_solved_pct`` what the planner itself claims; ``proposed_check_fail_pct``
+  and ``proposed_check_penetrate_pct`` the share of default-mode SOLVED plans that fail
+  the check (a link within the radius of a box) and that pass a link axis through one.
+  For each real-arm failure, ``goal_postures`` searches for any collision-free arm posture
+  at the goal (200 IK restarts, 50 with ``--quick``): ``realarm_no_goal_posture_count``.
+  Plan time mean/median/p95, the thesis' time bins, EE and elbow cost (Eq. 5.3, on the
+  plans that pass), the machine's load average at the start and end.
 * **C-space** (§5.3.3, Tables 5.1–5.3): OMPL RRT*, PRM* and RRTConnect over the 10 torso
   and arm joints on the first scenes of the batch (10 s each as in the thesis; 1 s and
   4 scenes with ``--quick``), with the proposed planner's numbers on the same scenes side
@@ -16,6 +26,7 @@ thesis' published numbers are the baselines. Pictures go to ``runs/bench/``.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -69,6 +80,7 @@ def _costs(prefix: str, hand: list[float], elbow: list[float]) -> dict[str, floa
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the planner benchmark; see the module docstring for what runs."""
+    from pps_bt.planning.arm_model import goal_postures
     from pps_bt.planning.cspace import CSPACE_PLANNERS, CSpacePlanner
     from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlanner
     from pps_bt.planning.ompl_rrtstar import seed_ompl
@@ -76,48 +88,67 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     from pps_bt.planning.workspace import estimate_workspace
 
     seed_ompl(seed)
-    n_scenes = trials if trials is not None else (30 if quick else 1000)
+    n_scenes = trials if trials is not None else (20 if quick else 1000)
     n_cspace = 4 if quick else max(10, min(n_scenes, n_scenes // 50))
     cspace_limit_s = 1.0 if quick else 10.0
     sweep_limits_s = (0.02, 0.05, 0.1, 0.2) if quick else (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5)
     sweep_trials = 2 if quick else 10
+    goal_evidence_tries = 50 if quick else 200
 
     t_ws = time.perf_counter()
     ws = estimate_workspace()
     ws_load_s = time.perf_counter() - t_ws
     config = MultiPointConfig()
-    planner = MultiPointPlanner(ws, config, seed=seed)
+    modes = {"proposed": config, "realarm": MultiPointConfig(real_arm=True)}
+    planners = {m: MultiPointPlanner(ws, c, seed=seed) for m, c in modes.items()}
     scenes = [tabletop_scene(seed * 100_003 + i) for i in range(n_scenes)]
+    load_start = _load()
 
-    # -- batch (§5.3.1)
-    times, hand, elbow, replans, results = [], [], [], [], []
+    # -- batch (§5.3.1): both modes on every scene, one after the other (same load), each
+    # plan held to the independent check (the arm's capsules along the followed trajectory)
+    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}
+    plans: dict[str, list[Any]] = {m: [] for m in modes}
     for scene in scenes:
-        r = planner.plan(scene)
-        results.append(r)
-        times.append(r.plan_time_s)
-        replans.append(r.replans)
-        if r.success:
-            hand.append(r.cost_hand_m)
-            elbow.append(r.cost_elbow_m)
-    ok = [r.success for r in results]
-    metrics: dict[str, float] = {
-        "proposed_success_pct": 100.0 * float(np.mean(ok)),
-        "proposed_scenes_count": float(n_scenes),
-        **_stats("proposed", times),
-        **_costs("proposed", hand, elbow),
-        "proposed_replans_mean_count": float(np.mean(replans)),
+        for mode, planner in planners.items():
+            r = planner.plan(scene)
+            plans[mode].append(r)
+            rows[mode].append(_verify(r, scene, planner))
+    metrics: dict[str, float] = {}
+    for mode in modes:
+        metrics.update(_batch_metrics(mode, plans[mode], rows[mode]))
+    results = plans["proposed"]
+    metrics.update({
         "proposed_straight_hand_pct": 100.0 * float(np.mean([_straight(r) for r in results])),
-        "proposed_via_points_mean_count": float(np.mean([len(r.hand_m) for r in results])),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
-    }
-    t_arr = np.asarray(times)
+    })
+    solved = [row for row in rows["proposed"] if row["solved"]]
+    if solved:
+        metrics["proposed_check_fail_pct"] = 100.0 * float(
+            np.mean([not row["clear"] for row in solved]))
+        metrics["proposed_check_penetrate_pct"] = 100.0 * float(
+            np.mean([row["penetrates"] for row in solved]))
+        metrics["proposed_check_upper_arm_pct"] = 100.0 * float(
+            np.mean([row["first_hit"].startswith("upper arm") for row in solved]))
+    # evidence for the real-arm failures: is there any collision-free arm posture at the goal?
+    no_goal = []
+    for i, (scene, r) in enumerate(zip(scenes, plans["realarm"], strict=True)):
+        if not r.success:
+            found = goal_postures(planners["realarm"].model, scene, q_start=None,
+                                  clearance_m=config.margin_m + config.arm_clearance_m,
+                                  tries=goal_evidence_tries, seed=seed + i)
+            if not found:
+                no_goal.append(i)
+    metrics["realarm_no_goal_posture_count"] = float(len(no_goal))
+    metrics["realarm_goal_evidence_tries_count"] = float(goal_evidence_tries)
+    t_arr = np.asarray([r.plan_time_s for r in results])
     for lo, hi in zip(_TIME_BINS_S[:-1], _TIME_BINS_S[1:], strict=True):
         name = (
             f"proposed_time_{int(lo * 1000)}_to_{'inf' if np.isinf(hi) else int(hi * 1000)}ms_pct"
         )
         metrics[name] = 100.0 * float(np.mean((t_arr >= lo) & (t_arr < hi)))
     metrics["proposed_under_500ms_pct"] = 100.0 * float(np.mean(t_arr < 0.5))
+    times = [r.plan_time_s for r in results]
 
     # -- C-space baselines on the first scenes (§5.3.3)
     baseline: dict[str, float] = dict(_THESIS)
@@ -197,8 +228,59 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         },
         "pictures": pictures,
         "failures": [f"{i}: {r.message}" for i, r in enumerate(results) if not r.success][:10],
+        "realarm_failures": [f"{i}: {r.status.value}: {r.message}"
+                             for i, r in enumerate(plans["realarm"]) if not r.success][:20],
+        "realarm_no_goal_posture_scenes": no_goal,
+        "proposed_check_failures": [f"{i}: {row['first_hit']}" for i, row
+                                    in enumerate(rows["proposed"])
+                                    if row["solved"] and not row["clear"]][:20],
+        "load_avg_1min_start": load_start,
+        "load_avg_1min_end": _load(),
     }
     return {"bench": "planner", "metrics": metrics, "baseline": baseline, "config": config_out}
+
+
+def _load() -> float:
+    """The machine's 1-minute load average (other jobs move plan times)."""
+    try:
+        return float(os.getloadavg()[0])
+    except OSError:  # pragma: no cover - not on every platform
+        return float("nan")
+
+
+def _verify(plan: Any, scene: Any, planner: Any) -> dict[str, Any]:
+    """A plan held to the independent check (:func:`check_trajectory`)."""
+    from pps_bt.planning.supervisor import trajectory_from_plan
+    from pps_bt.planning.trajectory_check import check_trajectory
+
+    row: dict[str, Any] = {"solved": plan.success, "clear": False, "penetrates": False,
+                           "first_hit": "", "hand_error_m": float("nan")}
+    if plan.success:
+        c = check_trajectory(trajectory_from_plan(plan), scene, planner.arm.home(),
+                             radius_m=planner.config.margin_m, model=planner.model,
+                             points=planner.arm)
+        row.update(clear=c.clear, penetrates=c.penetrates, first_hit=c.first_hit,
+                   hand_error_m=c.max_hand_error_m)
+    return row
+
+
+def _batch_metrics(mode: str, plans: list[Any], rows: list[dict[str, Any]]) -> dict[str, float]:
+    n = len(plans)
+    ok = [row["solved"] and row["clear"] for row in rows]
+    good = [p for p, k in zip(plans, ok, strict=True) if k]
+    out: dict[str, float] = {
+        f"{mode}_solved_pct": 100.0 * float(np.mean([p.success for p in plans])),
+        f"{mode}_success_pct": 100.0 * float(np.mean(ok)),
+        f"{mode}_scenes_count": float(n),
+        **_stats(mode, [p.plan_time_s for p in plans]),
+        **_costs(mode, [p.cost_hand_m for p in good], [p.cost_elbow_m for p in good]),
+        f"{mode}_replans_mean_count": float(np.mean([p.replans for p in plans])),
+        f"{mode}_via_points_mean_count": float(np.mean([len(p.hand_m) for p in good]))
+        if good else 0.0,
+    }
+    for status in sorted({p.status.value for p in plans if not p.success}):
+        out[f"{mode}_{status}_count"] = float(sum(p.status.value == status for p in plans))
+    return out
 
 
 def _straight(plan: Any) -> bool:

@@ -32,10 +32,17 @@ import numpy as np
 import numpy.typing as npt
 
 from pps_bt.planning.control_points import ControlPoints, control_points
-from pps_bt.planning.scene import segment_hits_aabb
+from pps_bt.planning.scene import Scene, segment_hits_aabb
 from pps_bt.robot import Side
 
-__all__ = ["MOTION_STEP_RAD", "ArmModel", "IKSolution", "arm_model", "capsules_hit"]
+__all__ = [
+    "MOTION_STEP_RAD",
+    "ArmModel",
+    "IKSolution",
+    "arm_model",
+    "capsules_hit",
+    "goal_postures",
+]
 
 FloatArray = npt.NDArray[np.float64]
 AABB = tuple[float, float, float, float, float, float]
@@ -318,3 +325,55 @@ def _skew(v: FloatArray) -> FloatArray:
 def arm_model(side: Side = "right", with_torso: bool = True) -> ArmModel:
     """A shared :class:`ArmModel` for one arm (built once per process)."""
     return ArmModel(side, with_torso)
+
+
+def goal_postures(
+    model: ArmModel,
+    scene: Scene,
+    q_start: Sequence[float] | FloatArray | None = None,
+    clearance_m: float = 0.035,
+    tries: int = 200,
+    seed: int = 0,
+    max_postures: int = 1,
+    tolerance_m: float = 0.005,
+) -> list[FloatArray]:
+    """Arm postures with the hand at the goal box centre and every link clear, by IK restarts.
+
+    IK from ``q_start`` (home if None) first, then ``tries`` restarts from random postures
+    (half near the start, half uniform), each with the elbow pulled towards the seed's
+    elbow swung by a random angle about the shoulder-goal axis; a posture counts when the
+    hand is within ``tolerance_m`` and no capsule comes within ``clearance_m`` of an
+    obstacle. Stops at ``max_postures``. An empty list after many
+    tries is the evidence that a scene's goal has no collision-free posture.
+    """
+    rng = np.random.default_rng(seed)
+    goal = np.asarray(scene.goal.centre_m, dtype=float)
+    boxes = scene.aabbs(clearance_m)
+    seeds = [model.home() if q_start is None else np.asarray(q_start, dtype=float)]
+    out: list[FloatArray] = []
+    home = seeds[0]
+    for k in range(tries + 1):
+        if k == 0:
+            sol = model.solve(goal, home)
+        else:
+            # a seed near the start (half the restarts) or anywhere, and the elbow swung
+            # about the shoulder-goal axis by a random angle from where that seed puts it
+            q_seed = (model.clip(home + rng.normal(0.0, 0.4, size=model.dof)) if k % 2
+                      else rng.uniform(model.lower, model.upper))
+            p = model.points(q_seed)
+            elbow = _swivel_about(p[1], p[0], goal, float(rng.uniform(-np.pi, np.pi)))
+            sol = model.solve(goal, q_seed, elbow)
+        if sol.hand_error_m <= tolerance_m and model.capsules_clear(sol.q, boxes):
+            out.append(sol.q)
+            if len(out) >= max_postures:
+                break
+    return out
+
+
+def _swivel_about(p: FloatArray, a: FloatArray, b: FloatArray, angle: float) -> FloatArray:
+    """``p`` rotated by ``angle`` [rad] about the axis ``a → b`` (Rodrigues)."""
+    k = np.asarray(b - a, dtype=float)
+    k = k / max(float(np.linalg.norm(k)), 1e-9)
+    v = np.asarray(p - a, dtype=float)
+    c, s = math.cos(angle), math.sin(angle)
+    return np.asarray(a + v * c + np.cross(k, v) * s + k * float(k @ v) * (1.0 - c))

@@ -25,6 +25,7 @@ BENCHES: dict[str, str] = {
     "control": "pps_bt.experiments.bench_control",
     "planner": "pps_bt.experiments.bench_planner",
     "perception": "pps_bt.experiments.bench_perception",
+    "grasp": "pps_bt.experiments.bench_grasp",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

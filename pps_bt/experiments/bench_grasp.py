@@ -1,0 +1,262 @@
+"""``pps-bt bench grasp``: superquadric fits and grasp poses on the five props.
+
+Each trial puts one prop (octopus, duck, bottle, ladybug, box; its primitives from
+:func:`pps_bt.sim.props.build_prop`, the world's own geometry) upright on Table 2 at a
+seeded random position in the world's prop region and a random yaw, and samples its true
+surface (the union of its primitives, ~2000 points, area-weighted):
+
+* ``full``: every surface point (the cloud of the true geometry);
+* ``partial``: what the robot's left eye sees: the points whose normal faces the eye and
+  that are nearest in their one-pixel ray bin (f = 257 px, so the prop's own parts occlude
+  each other), moved along the ray by depth noise of σ = 3 mm × z² (z [m], the depth
+  camera's model).
+
+On each cloud :func:`fit_superquadric` runs with no prior (box, cylinder and blob tried,
+the best kept; ``viewpoint`` = the eye for partial clouds) and
+:func:`grasp_candidates` on the fitted superquadric with Table 2's top, both hands and
+the default reach test. Per prop and cloud:
+
+* ``fit_err_mm``: RMS radial distance of the *true* surface (all of it, seen or not) to the
+  fitted superquadric (how well the model stands for the object);
+* ``fit_rms_mm``: the fit's own quality, RMS radial distance of the cloud to the surface;
+* ``centre_err_mm``: distance of the fitted centre to the prop's bounding-box centre;
+* ``fit_ms``: time of one fit; ``grasp_ms``: one grasp-pose search (goal: 100 ms);
+* ``grasp_found_pct``: trials with at least one feasible candidate.
+
+The baseline is the same on the same clouds with the ellipsoid alone (``blob`` prior, one
+fit, the plain superquadric-model recipe without priors). Times are wall-clock on this
+machine; the config records the load average.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+from pps_bt.grasping import (
+    Superquadric,
+    default_reach,
+    fit_superquadric,
+    grasp_candidates,
+)
+from pps_bt.sim.arena import TABLE_TOP_Z
+from pps_bt.sim.icub import EYE_CAMERAS
+from pps_bt.sim.props import PROPS, build_prop
+
+__all__ = ["GOAL_GRASP_MS", "prop_cloud", "run"]
+
+GOAL_GRASP_MS = 100.0
+_REGION = {"x": (-0.42, -0.29), "y": (-0.05, 0.24)}  # the world's prop region on Table 2
+_F_PX = 257.3  # the eyes' focal length [px]
+_DEPTH_NOISE = 0.003  # sigma per z^2 [m / m^2]
+_SURFACE_POINTS = 2000
+
+
+def _geoms(name: str) -> list[dict[str, Any]]:
+    out = []
+    for g in build_prop(PROPS[name]).find_all("geom"):
+        out.append({"type": g.type, "size": np.asarray(g.size, dtype=float),
+                    "pos": np.zeros(3) if g.pos is None else np.asarray(g.pos, dtype=float),
+                    "fromto": None if g.fromto is None else np.asarray(g.fromto, dtype=float)})
+    return out
+
+
+def _sample_geom(g: dict[str, Any], n: int, rng: np.random.Generator
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` surface points and outward normals of one primitive, prop frame [m]."""
+    t = g["type"]
+    if t in ("ellipsoid", "sphere"):
+        a = g["size"] if t == "ellipsoid" else np.repeat(g["size"][0], 3)
+        u = rng.normal(size=(n, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        nrm = u / a
+        return g["pos"] + u * a, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    if t == "box":
+        h = g["size"]
+        areas = np.array([h[1] * h[2], h[0] * h[2], h[0] * h[1]]).repeat(2)
+        face = rng.choice(6, size=n, p=areas / areas.sum())
+        axis, sign = face // 2, np.where(face % 2 == 0, -1.0, 1.0)
+        p = rng.uniform(-1, 1, (n, 3)) * h
+        p[np.arange(n), axis] = sign * h[axis]
+        nrm = np.zeros((n, 3))
+        nrm[np.arange(n), axis] = sign
+        return g["pos"] + p, nrm
+    if t == "cylinder":
+        r, hh = g["size"][0], g["size"][1]
+        side, cap = 2 * math.pi * r * 2 * hh, math.pi * r * r
+        kind = rng.choice(3, size=n, p=np.array([side, cap, cap]) / (side + 2 * cap))
+        phi = rng.uniform(0, 2 * math.pi, n)
+        rad = np.where(kind == 0, r, r * np.sqrt(rng.random(n)))
+        z = np.where(kind == 0, rng.uniform(-hh, hh, n), np.where(kind == 1, hh, -hh))
+        p = np.stack([rad * np.cos(phi), rad * np.sin(phi), z], axis=1)
+        nrm = np.where((kind == 0)[:, None],
+                       np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1),
+                       np.stack([np.zeros(n), np.zeros(n), np.where(kind == 1, 1.0, -1.0)],
+                                axis=1))
+        return g["pos"] + p, nrm
+    # capsule: points on the sphere around a random point of the segment (close enough to
+    # area-uniform for a short capsule), kept where they lie on the capsule's surface
+    a, b = g["fromto"][:3], g["fromto"][3:]
+    r = g["size"][0]
+    s = rng.random(n)[:, None]
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return a + s * (b - a) + r * u, u
+
+
+def _inside(g: dict[str, Any], p: np.ndarray, shrink: float = 1e-4) -> np.ndarray:
+    """Whether points lie strictly inside a primitive (``shrink`` [m] in from its skin)."""
+    t = g["type"]
+    if t in ("ellipsoid", "sphere"):
+        a = g["size"] if t == "ellipsoid" else np.repeat(g["size"][0], 3)
+        return np.asarray(np.sum(((p - g["pos"]) / (a - shrink)) ** 2, axis=1) < 1.0)
+    if t == "box":
+        return np.asarray(np.all(np.abs(p - g["pos"]) < g["size"] - shrink, axis=1))
+    if t == "cylinder":
+        q = p - g["pos"]
+        r, hh = g["size"][0], g["size"][1]
+        radial = np.hypot(q[:, 0], q[:, 1]) < r - shrink
+        return np.asarray(radial & (np.abs(q[:, 2]) < hh - shrink))
+    a, b = g["fromto"][:3], g["fromto"][3:]
+    ab = b - a
+    s = np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.asarray(np.linalg.norm(p - (a + s[:, None] * ab), axis=1) < g["size"][0] - shrink)
+
+
+def prop_cloud(name: str, rng: np.random.Generator, n: int = _SURFACE_POINTS
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points and normals (prop frame [m]) of the union of a prop's primitives."""
+    geoms = _geoms(name)
+    # oversample each primitive by its rough area, then drop what lies inside another one
+    sizes = [float(np.prod(np.sort(np.r_[g["size"], g["size"], g["size"]][:3])[1:]))
+             if g["type"] != "capsule" else
+             float(g["size"][0] * np.linalg.norm(g["fromto"][3:] - g["fromto"][:3]) * 2)
+             for g in geoms]
+    w = np.asarray(sizes) / np.sum(sizes)
+    pts, nrm = [], []
+    for k, g in enumerate(geoms):
+        p, q = _sample_geom(g, max(20, int(1.6 * n * w[k])), rng)
+        keep = np.ones(len(p), dtype=bool)
+        for j, other in enumerate(geoms):
+            if j != k:
+                keep &= ~_inside(other, p)
+        pts.append(p[keep])
+        nrm.append(q[keep])
+    P, N = np.concatenate(pts), np.concatenate(nrm)
+    pick = rng.choice(len(P), size=min(n, len(P)), replace=False)
+    return P[pick], N[pick]
+
+
+def _seen(P: np.ndarray, N: np.ndarray, eye: np.ndarray, rng: np.random.Generator
+          ) -> np.ndarray:
+    """The points one eye sees (facing it, nearest in their pixel), with depth noise."""
+    ray = P - eye
+    rng_m = np.linalg.norm(ray, axis=1)
+    facing = np.einsum("ij,ij->i", N, -ray) > 0
+    u = ray / rng_m[:, None]
+    az = np.floor(np.arctan2(u[:, 1], -u[:, 0]) * _F_PX).astype(int)
+    el = np.floor(np.arcsin(np.clip(u[:, 2], -1, 1)) * _F_PX).astype(int)
+    keep = np.zeros(len(P), dtype=bool)
+    nearest: dict[tuple[int, int], float] = {}
+    for i in np.flatnonzero(facing):
+        key = (int(az[i]), int(el[i]))
+        nearest[key] = min(nearest.get(key, math.inf), float(rng_m[i]))
+    for i in np.flatnonzero(facing):
+        keep[i] = rng_m[i] <= nearest[(int(az[i]), int(el[i]))] + 0.003
+    d = rng_m[keep]
+    noisy = d + rng.normal(0.0, 1.0, len(d)) * _DEPTH_NOISE * d**2
+    return np.asarray(eye + u[keep] * noisy[:, None])
+
+
+def _pose(name: str, rng: np.random.Generator) -> np.ndarray:
+    yaw = rng.uniform(-math.pi, math.pi)
+    T = np.eye(4)
+    T[:3, :3] = np.array([[math.cos(yaw), -math.sin(yaw), 0.0],
+                          [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    T[:3, 3] = (rng.uniform(*_REGION["x"]), rng.uniform(*_REGION["y"]),
+                TABLE_TOP_Z + PROPS[name].dimensions[2] / 2 + 0.002)
+    return T
+
+
+def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
+    d = sq.radial_distance(P)
+    return float(np.sqrt(np.mean(d**2)) * 1e3)
+
+
+def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
+    """Run the benchmark; see the module docstring."""
+    n_trials = trials if trials is not None else (2 if quick else 50)
+    eye = np.asarray(next(c for c in EYE_CAMERAS if c.name == "left_eye").p_root_at_zero)
+    load0 = os.getloadavg()[0]
+    default_reach("right")
+    default_reach("left")  # built once per process (FK samples), not timed
+    rng = np.random.default_rng(seed)
+    rows: dict[str, dict[str, list[float]]] = {}
+    for name in PROPS:
+        for _ in range(n_trials):
+            T = _pose(name, rng)
+            P_prop, N_prop = prop_cloud(name, rng)
+            P_true = P_prop @ T[:3, :3].T + T[:3, 3]
+            N_true = N_prop @ T[:3, :3].T
+            clouds = {"full": (P_true, None),
+                      "partial": (_seen(P_true, N_true, eye, rng), eye)}
+            for cloud, (P, view) in clouds.items():
+                for variant, prior in (("", None), ("blob_", "blob")):
+                    fit = fit_superquadric(P, prior, viewpoint=view,  # type: ignore[arg-type]
+                                           seed=int(rng.integers(1 << 30)))
+                    sq = fit.superquadric
+                    key = f"{variant}{name}_{cloud}"
+                    r = rows.setdefault(key, {})
+                    r.setdefault("fit_err_mm", []).append(_rms_mm(sq, P_true))
+                    r.setdefault("fit_rms_mm", []).append(fit.rms_radial_m * 1e3)
+                    r.setdefault("centre_err_mm", []).append(
+                        float(np.linalg.norm(np.subtract(sq.center, T[:3, 3])) * 1e3))
+                    r.setdefault("fit_ms", []).append(fit.time_s * 1e3)
+                    r.setdefault("points_count", []).append(float(len(P)))
+                    if variant:
+                        continue
+                    gs = grasp_candidates(sq, table_z_m=TABLE_TOP_Z)
+                    r.setdefault("grasp_ms", []).append(gs.time_s * 1e3)
+                    r.setdefault("grasp_found_pct", []).append(100.0 * (gs.best is not None))
+    metrics: dict[str, float] = {}
+    baseline: dict[str, float] = {}
+    for key, r in rows.items():
+        out = baseline if key.startswith("blob_") else metrics
+        for m, values in r.items():
+            out[f"{key}_{m}".replace("_mm", "_mean_mm") if m.endswith("_mm") else f"{key}_{m}"] \
+                = float(np.mean(values))
+            if m in ("fit_err_mm", "fit_ms", "grasp_ms"):
+                stem = m.rsplit("_", 1)[0]
+                unit = m.rsplit("_", 1)[1]
+                out[f"{key}_{stem}_p95_{unit}"] = float(np.percentile(values, 95))
+    for cloud in ("full", "partial"):
+        for m in ("fit_err_mean_mm", "fit_ms", "grasp_ms"):
+            vals = [metrics[f"{n}_{cloud}_{m}"] for n in PROPS]
+            metrics[f"all_{cloud}_{m}"] = float(np.mean(vals))
+        bvals = [baseline[f"blob_{n}_{cloud}_fit_err_mean_mm"] for n in PROPS]
+        baseline[f"blob_all_{cloud}_fit_err_mean_mm"] = float(np.mean(bvals))
+    grasp_all = [v for k, r in rows.items() for v in r.get("grasp_ms", [])]
+    metrics["grasp_p95_ms"] = float(np.percentile(grasp_all, 95))
+    metrics["grasp_goal_ms"] = GOAL_GRASP_MS
+    return {
+        "bench": "grasp",
+        "metrics": metrics,
+        "baseline": baseline,
+        "config": {
+            "quick": quick,
+            "seed": seed,
+            "trials_per_prop": n_trials,
+            "props": list(PROPS),
+            "eye_root_m": eye.tolist(),
+            "depth_noise_sigma": "0.003 m * z^2",
+            "surface_points": _SURFACE_POINTS,
+            "table_top_z_m": TABLE_TOP_Z,
+            "load_average_start": load0,
+            "load_average_end": os.getloadavg()[0],
+            "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        },
+    }

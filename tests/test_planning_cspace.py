@@ -103,3 +103,10 @@ def test_rrtconnect_path_is_collision_free_in_clutter():
         pts = _link_points(planner, q)[:, None, :]
         inside = np.all((pts >= lo) & (pts <= hi), axis=2)
         assert not inside.any()
+
+
+def test_rrtstar_reports_its_first_solution_and_refines_to_the_limit(easy_scene):
+    plan = CSpacePlanner("rrtstar").plan(easy_scene, time_limit_s=1.5)
+    assert plan.success
+    assert plan.ik_time_s <= plan.first_solution_s <= plan.plan_time_s
+    assert plan.plan_time_s >= 1.4  # it kept refining after the first solution

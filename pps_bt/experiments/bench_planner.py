@@ -13,10 +13,12 @@
   at the goal (200 IK restarts, 50 with ``--quick``): ``realarm_no_goal_posture_count``.
   Plan time mean/median/p95, the thesis' time bins, EE and elbow cost (Eq. 5.3, on the
   plans that pass), the machine's load average at the start and end.
-* **C-space** (§5.3.3, Tables 5.1–5.3): OMPL RRT*, PRM* and RRTConnect over the 10 torso
-  and arm joints on the first scenes of the batch (10 s each as in the thesis; 1 s and
-  4 scenes with ``--quick``), with the proposed planner's numbers on the same scenes side
-  by side and the time ratio.
+* **C-space** (§5.3.3, Tables 5.1–5.3): OMPL RRTConnect over the 10 torso and arm joints
+  on every scene of the batch, RRT* and PRM* on the first scenes (10 s each as in the
+  thesis; 1 s and 4 scenes with ``--quick``), with the real-arm capsules, the 0.02 rad
+  motion resolution and a goal region of IK solutions (:class:`CSpacePlanner`); time to
+  the first solution (``*_first_time_*``), IK time apart (``*_ik_time_*``), cost at the
+  limit; the proposed planner's numbers on the same scenes and the time ratio.
 * **Timeout sweep** (§5.3.2, Fig. 5.10): one fixed scene, the modular planners' time
   limit stepped up, RRT* refining for the whole limit; EE and elbow cost per step.
 
@@ -163,9 +165,14 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             [],
             [],
         )
-        for scene, prop in zip(scenes[:n_cspace], results[:n_cspace], strict=True):
+        n_run = n_scenes if name == "rrtconnect" else n_cspace
+        firsts, iks = [], []
+        for scene, prop in zip(scenes[:n_run], results[:n_run], strict=True):
             c = cs.plan(scene, time_limit_s=cspace_limit_s)
             c_times.append(c.plan_time_s)
+            iks.append(c.ik_time_s)
+            if c.success:
+                firsts.append(c.first_solution_s)
             p_times.append(prop.plan_time_s)
             if c.success:
                 solved_times.append(c.plan_time_s)
@@ -174,8 +181,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                 if prop.success:
                     p_hand.append(prop.cost_hand_m)
                     p_elbow.append(prop.cost_elbow_m)
-        baseline[f"{name}_success_pct"] = 100.0 * len(solved_times) / n_cspace
-        baseline[f"{name}_scenes_count"] = float(n_cspace)
+        baseline[f"{name}_success_pct"] = 100.0 * len(solved_times) / n_run
+        baseline[f"{name}_scenes_count"] = float(n_run)
+        baseline.update(_stats(f"{name}_first", firsts))
+        baseline.update(_stats(f"{name}_ik", iks))
         baseline[f"{name}_time_limit_s"] = cspace_limit_s
         baseline.update(_stats(name, c_times))
         baseline.update(_costs(name, c_hand, c_elbow))

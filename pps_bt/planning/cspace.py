@@ -17,11 +17,16 @@ neither changes what the benchmark compares. Self-collisions and the torso are n
 checked (the obstacles are in front of the arm).
 
 **Goal.** Position-only damped-least-squares IK of the hand to the goal box centre from
-the start and from random seeds; of up to ``max_goals`` collision-free solutions the one
-nearest the start in joint space is the goal state. (A goal of several states, as MoveIt
-samples them, deadlocks OMPL 2.0.1's PRM when the validity checker is Python: PRM
-checks goals in a second thread that waits for the interpreter lock.) IK time counts as
-planning time.
+the start and from random seeds; up to ``max_goals`` distinct collision-free solutions
+form the goal region (``GoalStates``) of RRTConnect and RRT*. PRM* gets the one nearest
+the start: a goal of several states deadlocks OMPL 2.0.1's PRM when the validity checker
+is Python (PRM checks goals in a second thread that waits for the interpreter lock). IK
+time counts as planning time and is reported apart (``ik_time_s``).
+
+**Resolution.** States are checked with :meth:`ArmModel.capsules_clear` (the real-arm
+mode's capsules) and motions every ``MOTION_STEP_RAD`` (0.02 rad), the proposed planner's
+resolution. RRT* and PRM* stop at their first solution (``first_solution_s``) and then
+refine it until the time limit; the path returned is the one at the limit.
 
 **Result.** Success means an exact path within the time limit; the hand's and elbow's
 Cartesian path lengths (Eq. 5.3) are measured along the joint path interpolated every
@@ -38,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from pps_bt.planning.arm_model import MOTION_STEP_RAD, arm_model
 from pps_bt.planning.control_points import ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError, UnknownPlannerError
@@ -80,6 +86,8 @@ class CSpacePlan:
         elbow_m: elbow positions along it, shape (M, 3) [m].
         plan_time_s: wall time, IK included [s].
         ik_time_s: of which goal IK [s].
+        first_solution_s: wall time to the first exact solution, IK included [s] (NaN on
+            failure); the asymptotically optimal planners then refine until the limit.
     """
 
     planner: str
@@ -90,6 +98,7 @@ class CSpacePlan:
     elbow_m: FloatArray = field(default_factory=lambda: _EMPTY3)
     plan_time_s: float = 0.0
     ik_time_s: float = 0.0
+    first_solution_s: float = float("nan")
 
     def __post_init__(self) -> None:
         for name in ("path_q", "hand_m", "elbow_m"):
@@ -165,7 +174,7 @@ class CSpacePlanner:
         name: str,
         arm: ControlPoints | None = None,
         margin_m: float = 0.03,
-        max_goals: int = 3,
+        max_goals: int = 5,
         ik_time_s: float = 0.3,
         simplify_s: float = 0.2,
         cost_step_rad: float = 0.02,
@@ -295,6 +304,7 @@ class CSpacePlanner:
         import ompl.base as ob
         import ompl.geometric as og
 
+        deadline = time.perf_counter() + time_left_s
         seed_ompl(0)
         arm = self.arm
         space = ob.RealVectorStateSpace(arm.dof)
@@ -307,29 +317,48 @@ class CSpacePlanner:
         dof = arm.dof
         q_buf = np.empty(dof)
 
+        model = arm_model(arm.side, arm.with_torso)
+
         def valid(state: object) -> bool:
             for k in range(dof):
                 q_buf[k] = state[k]  # type: ignore[index]
-            return not self.in_collision(q_buf, boxes)
+            return model.capsules_clear(q_buf, boxes)  # type: ignore[arg-type]
 
         ss.setStateValidityChecker(valid)
         si = ss.getSpaceInformation()
+        # the proposed planner's motion resolution: OMPL steps by L2 distance, which bounds
+        # every joint's step by the same amount
+        si.setStateValidityCheckingResolution(MOTION_STEP_RAD / space.getMaximumExtent())
         start = space.allocState()
         for k in range(dof):
             start[k] = float(q0[k])
         ss.setStartState(start)
-        # one goal state, the IK solution nearest the start: OMPL's PRM deadlocks on a
-        # multi-state goal when the validity checker is a Python callable
-        best = min(goals, key=lambda g: float(np.linalg.norm(g - q0)))
-        goal = space.allocState()
-        for k in range(dof):
-            goal[k] = float(best[k])
-        ss.setGoalState(goal)
-        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+        # a goal region of every IK solution found; PRM* gets the one nearest the start, as
+        # OMPL's PRM deadlocks on a multi-state goal when the validity checker is Python
+        ordered = sorted(goals, key=lambda g: float(np.linalg.norm(g - q0)))
+        if self.name == "prmstar":
+            ordered = ordered[:1]
+        goal_states = ob.GoalStates(si)
+        for g in ordered:
+            st = space.allocState()
+            for k in range(dof):
+                st[k] = float(g[k])
+            goal_states.addState(st)
+        ss.setGoal(goal_states)
+        objective = ob.PathLengthOptimizationObjective(si)
+        # any path satisfies the objective first, so RRT* and PRM* return at their first
+        # solution; then the threshold goes back to "never satisfied" and they refine
+        objective.setCostThreshold(ob.Cost(math.inf))
+        ss.setOptimizationObjective(objective)
         planner = _planner_factory(self.name)(si)
         ss.setPlanner(planner)
         ss.setup()
         ss.solve(float(time_left_s))
+        first = time.perf_counter() - t0 if ss.haveExactSolutionPath() else float("nan")
+        left = deadline - time.perf_counter()
+        if self.name != "rrtconnect" and ss.haveExactSolutionPath() and left > 1e-3:
+            objective.setCostThreshold(ob.Cost(0.0))
+            ss.solve(float(left))  # RRT* / PRM* keep their graph and refine to the limit
         if not ss.haveExactSolutionPath():
             return CSpacePlan(
                 self.name,
@@ -353,7 +382,8 @@ class CSpacePlanner:
             p = arm.positions(q)
             hand[i] = p["hand"]
             elbow[i] = p["elbow"]
-        return CSpacePlan(self.name, PlanStatus.SOLVED, "", qs, hand, elbow, plan_time, ik_time)
+        return CSpacePlan(self.name, PlanStatus.SOLVED, "", qs, hand, elbow, plan_time, ik_time,
+                          first)
 
 
 def _densify(qs: FloatArray, step: float) -> FloatArray:

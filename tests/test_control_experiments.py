@@ -78,7 +78,7 @@ def test_experiment_names_and_cli():
     assert args.runs == 3 and args.name == "modulated-target"
     assert set(SCENARIOS) == {"static-target", "modulated-target", "circle", "tactile-push"}
     assert set(EXPERIMENTS) == {*SCENARIOS, "head-speed-sweep", "rule-sweep",
-                                "planner-tracking"}
+                                "planner-tracking", "pursuit"}
     assert SCENARIOS["modulated-target"].hand_valence == -0.5  # thesis §3.3.3
     assert SCENARIOS["modulated-target"].head_valence == 1.0
     with pytest.raises(ControllerConfigError, match="static-target"):

@@ -22,6 +22,8 @@ their adaptive bounds, and the end-effector error.
 * ``rule-sweep``: ``modulated-target`` under the published rule and the lever-normalised
   one at several retreat speeds, with and without the fingertip receptive fields
   (:func:`run_rule_sweep`): the ablation behind the controller's defaults.
+* ``pursuit``: a fresh partner per run whose head (and left hand) pursues the arm from
+  the front, the side or above at 0.05-0.3 m/s, 7 or 10 DoF (:mod:`.pursuit`).
 * ``planner-tracking`` (§5.3.4): the controller tracks the multiple-Cartesian-point
   planner's trajectories for hand, forearm midpoint and elbow on seeded tabletop scenes
   (:func:`run_planner_tracking`).
@@ -73,6 +75,8 @@ class Scenario:
         leave_s: when the partner has withdrawn; error after it measures return to task [s].
         head_speed_m_s: speed of the partner's head leaning in [m/s].
         head_hold_s: how long the head stays at its closest before leaning back [s].
+        scripted: the partner plays the scripted hand-then-head motions; False: the
+            caller moves it (the pursuit experiment steers it every period).
     """
 
     name: str
@@ -85,6 +89,7 @@ class Scenario:
     leave_s: float = 17.0
     head_speed_m_s: float = 0.2
     head_hold_s: float = 2.0
+    scripted: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.head_speed_m_s) and self.head_speed_m_s > 0):
@@ -115,7 +120,7 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 EXPERIMENTS: tuple[str, ...] = (*SCENARIOS, "head-speed-sweep", "rule-sweep",
-                                "planner-tracking")
+                                "planner-tracking", "pursuit")
 """Every name ``pps-bt experiment`` accepts."""
 
 HEAD_SPEEDS_M_S: tuple[float, ...] = (0.05, 0.1, 0.2)
@@ -301,7 +306,8 @@ def min_geom_distance(model: Any, data: Any, geom: int, others: tuple[int, ...],
 def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = False,
                 avoidance: bool = True, avoidance_speed: float | None = None,
                 controller: Mapping[str, Any] | None = None,
-                fingertips: bool = True, pps_threshold: float | None = None) -> EpisodeLog:
+                fingertips: bool = True, pps_threshold: float | None = None,
+                partner_step: Callable[[float], bool] | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -319,6 +325,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         pps_threshold: activation above which taxels make PPS points (Eq. 3.3); None:
             the thesis' 0.2 under the published rule, 0.1 under the normalised one, whose
             points between 0.1 and its 0.2 trigger slow the approach (no push).
+        partner_step: called at the start of every period with the time [s], after the
+            physics step (to steer the partner in closed loop); returning False ends the
+            run early.
 
     Returns:
         The run's time series.
@@ -346,7 +355,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     probe = None
     if scenario.probe:
         probe = _probe_path(scenario, world)
-    else:
+    elif scenario.scripted:
         head0 = world.human.parts()["head"][0]
         lean_m = float(np.linalg.norm(_head_goal(p_hand, R_hand[:, 2]) - head0))
         world.human.play(_partner_script(scenario, p_hand, R_hand[:, 2], rng, lean_m))
@@ -373,6 +382,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     steps = int(round(scenario.duration_s / world.control_dt))
     for _ in range(steps):
         t = world.time
+        if partner_step is not None and not partner_step(t):
+            break
         if probe is not None:
             world.set_probe(probe(t))
         q = world.joint_positions(names)
@@ -498,8 +509,12 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                    with_torso: bool = False, avoidance: bool = True,
                    avoidance_speed: float | None = None,
                    controller: Mapping[str, Any] | None = None,
-                   fingertips: bool = True) -> dict[str, Any]:
+                   fingertips: bool = True, fresh_partner: bool = True) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
+
+    With ``fresh_partner`` each run meets the partner its seed draws
+    (:meth:`~pps_bt.sim.partner_draw.PartnerDraw.sample`: height, proportions, seat
+    offset) in a world of its own; otherwise every run uses the one world of ``seed``.
 
     ``avoidance``, ``avoidance_speed``, ``controller`` and ``fingertips`` as for
     :func:`run_episode` (baselines and sensitivity); the file names get
@@ -528,6 +543,12 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
         "-published" if (controller or {}).get("avoidance_rule") == "published" else "") + (
         "" if fingertips else "-58taxels")
     for k in range(runs):
+        if fresh_partner:
+            from pps_bt.sim.partner_draw import PartnerDraw
+
+            world.close()
+            world = World(PartnerDraw.sample(seed + k).world_config(
+                seed=seed, eyes=False, props=()))
         log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed,
                           controller, fingertips)
         if ctrl_limits is None:
@@ -537,6 +558,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
             ctrl_limits = (np.asarray(c.q_lower), np.asarray(c.q_upper),
                            float(c.config.max_joint_speed))
         figures = summarise(scenario, log, *ctrl_limits)
+        figures["partner_height_m"] = world.human.height
         figures["seed"] = seed + k
         per_run.append(figures)
         if k == 0:
@@ -555,7 +577,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
                "with_torso": with_torso, "avoidance": avoidance,
                "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),
-               "fingertips": fingertips, "scenario": asdict(scenario),
+               "fingertips": fingertips, "fresh_partner": fresh_partner,
+               "scenario": asdict(scenario),
                "aggregate": aggregate, "per_run": per_run}
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -49,6 +49,24 @@ def _experiment(args: argparse.Namespace) -> int:
                               "runs_below_15cm": e["runs_below_15cm"]}
                              for e in sweep["variants"]}}))
         return 0
+    if args.name == "pursuit":
+        from pps_bt.experiments.pursuit import run_pursuit
+
+        def show(r: dict[str, object]) -> None:
+            print(json.dumps({k: r[k] for k in ("seed", "direction", "speed_m_s", "with_torso",
+                                                "head_closest_m", "head_closest_body",
+                                                "meets_goal", "reason")}), flush=True)
+
+        result = run_pursuit(args.out, seed=args.seed, runs=args.runs, log=show)
+        s = result["summary"]
+        print(json.dumps({"experiment": "pursuit", "out": str(args.out), **{
+            k: s[k] for k in ("runs", "head_contact_runs", "head_closest_min_m",
+                              "runs_retreat_allowed", "head_closest_min_allowed_m",
+                              "position_limit_excess_max_rad",
+                              "commanded_bound_excess_max_rad_s")},
+            "runs_below_goal_where_allowed": len(s["runs_below_goal_where_allowed"]),
+            "runs_retreat_not_allowed": len(s["runs_retreat_not_allowed"])}))
+        return 0
     if args.name == "planner-tracking":
         summary = run_planner_tracking(args.out, seed=args.seed, runs=args.runs,
                                        band_radius_m=args.band)
@@ -77,7 +95,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("name", choices=sorted(EXPERIMENTS))
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--runs", type=int, default=1, help="seeded runs (seed, seed+1, ...)")
+    p.add_argument("--runs", type=int, default=1,
+                   help="seeded runs (seed, seed+1, ...); pursuit streams them to "
+                        "DIR/pursuit.jsonl and skips seeds already there")
     p.add_argument("--torso", action="store_true", help="control 10 DoF (arm + torso)")
     p.add_argument("--no-avoidance", action="store_true",
                    help="baseline: the controller ignores PPS and touch (points only logged)")

@@ -12,7 +12,9 @@ kinematics with the elbow down and out, the head by leaning the trunk about the 
 
 Frames: the human frame has its origin on the floor between the feet, x forward, y to the
 human's left, z up; its pose in the robot root frame is ``(x, y, yaw)``. Segment lengths
-scale with the height (anthropometric ratios of a 1.75 m adult).
+scale with the height (anthropometric ratios of a 1.75 m adult) and with three body
+proportions (:class:`HumanBody`: trunk length, arm length, shoulder width), which
+:class:`~pps_bt.sim.partner_draw.PartnerDraw` draws per run from a seed.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dm_control import mjcf
 
 from pps_bt.sim.errors import MotionError
 
-__all__ = ["HumanBody", "HumanPose", "Human", "SEGMENTS", "PART_RADII"]
+__all__ = ["HumanBody", "HumanPose", "Human", "SEGMENTS", "PART_RADII", "PROPORTION_RANGE"]
 
 REFERENCE_HEIGHT = 1.75
 # Joint heights and lengths [m] for a 1.75 m adult (scaled by height / 1.75).
@@ -101,15 +103,35 @@ class HumanPose:
     seat: float = 0.0
 
 
+PROPORTION_RANGE = (0.85, 1.15)
+"""Allowed range of each body proportion of :class:`HumanBody` (ratio to the reference)."""
+
+
 @dataclass(frozen=True)
 class HumanBody:
-    """Body dimensions, scaled from a 1.75 m adult by ``height`` [m]."""
+    """Body dimensions, scaled from a 1.75 m adult by ``height`` [m] and three proportions.
+
+    Attributes:
+        height: standing height [m] (1.4-2.1); every length scales with it.
+        trunk: hip-to-head length relative to the reference (sitting height); the legs
+            take up the difference, so the standing head height stays that of ``height``.
+        arms: upper-arm and forearm length relative to the reference.
+        shoulders: shoulder and hip width relative to the reference.
+    """
 
     height: float = REFERENCE_HEIGHT
+    trunk: float = 1.0
+    arms: float = 1.0
+    shoulders: float = 1.0
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.height) or not 1.4 <= self.height <= 2.1:
             raise MotionError(f"human height {self.height} m is outside 1.4-2.1 m")
+        lo, hi = PROPORTION_RANGE
+        for name in ("trunk", "arms", "shoulders"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and lo <= v <= hi):
+                raise MotionError(f"body proportion {name}={v} is outside {lo}-{hi}")
 
     @property
     def scale(self) -> float:
@@ -117,17 +139,72 @@ class HumanBody:
         return self.height / REFERENCE_HEIGHT
 
     @property
+    def hip_z(self) -> float:
+        """Hip joints above the floor, standing [m]."""
+        return (_HEAD_Z - (_HEAD_Z - _HIP_Z) * self.trunk) * self.scale
+
+    @property
+    def seat_hip_z(self) -> float:
+        """Hip joints above the floor, seated on the 0.45 m chair [m]."""
+        return _SEAT_HIP_Z * self.scale
+
+    @property
+    def hip_to_shoulder(self) -> float:
+        """Hip centre to shoulder centre along the trunk [m]."""
+        return (_SHOULDER_Z - _HIP_Z) * self.trunk * self.scale
+
+    @property
+    def hip_to_neck(self) -> float:
+        """Hip centre to the top of the neck along the trunk [m]."""
+        return (_NECK_Z - _HIP_Z) * self.trunk * self.scale
+
+    @property
+    def hip_to_head(self) -> float:
+        """Hip centre to head centre along the trunk [m] (the radius the head leans on)."""
+        return (_HEAD_Z - _HIP_Z) * self.trunk * self.scale
+
+    @property
+    def shoulder_y(self) -> float:
+        """Half the shoulder width (centre to shoulder joint) [m]."""
+        return _SHOULDER_Y * self.shoulders * self.scale
+
+    @property
+    def hip_y(self) -> float:
+        """Half the hip width [m]."""
+        return _HIP_Y * self.shoulders * self.scale
+
+    @property
+    def upper_arm(self) -> float:
+        """Shoulder to elbow [m]."""
+        return _UPPER_ARM * self.arms * self.scale
+
+    @property
+    def forearm(self) -> float:
+        """Elbow to hand centre [m]."""
+        return _FOREARM * self.arms * self.scale
+
+    @property
+    def thigh(self) -> float:
+        """Hip to knee [m]."""
+        return _THIGH * self.hip_z / (_HIP_Z * self.scale) * self.scale
+
+    @property
+    def shank(self) -> float:
+        """Knee to ankle [m]."""
+        return _SHANK * self.hip_z / (_HIP_Z * self.scale) * self.scale
+
+    @property
     def arm_reach(self) -> float:
         """Shoulder-to-hand-centre reach with the arm straight [m]."""
-        return (_UPPER_ARM + _FOREARM) * self.scale
+        return self.upper_arm + self.forearm
 
     def head_height(self, seat: float = 0.0) -> float:
         """Height of the head centre above the floor, trunk upright [m] (seat 1: sitting)."""
-        return (_HEAD_Z - seat * (_HIP_Z - _SEAT_HIP_Z)) * self.scale
+        return self.hip_to_head + (1 - seat) * self.hip_z + seat * self.seat_hip_z
 
     def shoulder_height(self) -> float:
         """Height of the shoulders above the floor standing upright [m]."""
-        return _SHOULDER_Z * self.scale
+        return self.hip_z + self.hip_to_shoulder
 
 
 def _rotz(yaw: float) -> np.ndarray:
@@ -151,15 +228,14 @@ def upright_shoulder(
     body: HumanBody, root: np.ndarray, side: str, floor_z: float, seat: float = 0.0
 ) -> np.ndarray:
     """Shoulder joint of one arm, trunk upright, at ``root`` (x, y, yaw), root frame [m]."""
-    k = body.scale
-    drop = seat * (_HIP_Z - _SEAT_HIP_Z) * k
+    drop = seat * (body.hip_z - body.seat_hip_z)
     c, s = math.cos(root[2]), math.sin(root[2])
     sign = -1.0 if side == "right" else 1.0
     return np.array(
         [
-            root[0] - sign * _SHOULDER_Y * k * s,
-            root[1] + sign * _SHOULDER_Y * k * c,
-            floor_z + _SHOULDER_Z * k - drop,
+            root[0] - sign * body.shoulder_y * s,
+            root[1] + sign * body.shoulder_y * c,
+            floor_z + body.shoulder_height() - drop,
         ]
     )
 
@@ -182,9 +258,9 @@ def solve_pose(
 
     fwd, left, up = R[:, 0], R[:, 1], np.array([0.0, 0.0, 1.0])
     s_seat = float(pose.seat)
-    hip_c = to_root(np.array([0.0, 0.0, ((1 - s_seat) * _HIP_Z + s_seat * _SEAT_HIP_Z) * k]))
-    trunk_len = (_SHOULDER_Z - _HIP_Z) * k
-    head_len = (_HEAD_Z - _HIP_Z) * k
+    hip_c = to_root(np.array([0.0, 0.0, (1 - s_seat) * body.hip_z + s_seat * body.seat_hip_z]))
+    trunk_len = body.hip_to_shoulder
+    head_len = body.hip_to_head
     trunk_dir = up
     if pose.head is not None:
         d = _unit(np.asarray(pose.head) - hip_c)
@@ -197,21 +273,21 @@ def solve_pose(
     side_axis = _unit(_cross(trunk_dir, fwd)) if abs(trunk_dir @ fwd) < 0.99 else left
     # side_axis points to the human's left when upright (up x fwd = left).
     shoulder_c = hip_c + trunk_len * trunk_dir
-    neck_top = hip_c + (_NECK_Z - _HIP_Z) * k * trunk_dir
+    neck_top = hip_c + body.hip_to_neck * trunk_dir
     head_c = hip_c + head_len * trunk_dir
     seg: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    seg["pelvis"] = (hip_c - _HIP_Y * k * left, hip_c + _HIP_Y * k * left)
+    seg["pelvis"] = (hip_c - body.hip_y * left, hip_c + body.hip_y * left)
     seg["torso"] = (hip_c + 0.08 * k * trunk_dir, shoulder_c - 0.1 * k * trunk_dir)
     seg["shoulders"] = (
-        shoulder_c - _SHOULDER_Y * k * side_axis,
-        shoulder_c + _SHOULDER_Y * k * side_axis,
+        shoulder_c - body.shoulder_y * side_axis,
+        shoulder_c + body.shoulder_y * side_axis,
     )
     seg["neck"] = (shoulder_c, neck_top)
     seg["head"] = (head_c, head_c)
-    a, b = _UPPER_ARM * k, _FOREARM * k
+    a, b = body.upper_arm, body.forearm
     phase = pose.walk_phase
     for side, sign in (("right", -1.0), ("left", 1.0)):
-        shoulder = shoulder_c + sign * _SHOULDER_Y * k * side_axis
+        shoulder = shoulder_c + sign * body.shoulder_y * side_axis
         target = getattr(pose, f"{side}_hand")
         if target is None:
             swing = 0.25 * np.sin(phase + (np.pi if side == "left" else 0.0))
@@ -236,12 +312,12 @@ def solve_pose(
         seg[f"{side}_upper_arm"] = (shoulder, elbow)
         seg[f"{side}_forearm"] = (elbow, hand)
         seg[f"{side}_hand"] = (hand, hand)
-        hip = hip_c + sign * _HIP_Y * k * left
+        hip = hip_c + sign * body.hip_y * left
         swing = 0.35 * np.sin(phase + (0.0 if side == "left" else np.pi))
         thigh_dir = _unit((1 - s_seat) * (-up + swing * fwd) + s_seat * fwd)
-        knee = hip + _THIGH * k * thigh_dir
+        knee = hip + body.thigh * thigh_dir
         bend = max(0.0, -np.sin(phase + (0.0 if side == "left" else np.pi))) * 0.5
-        ankle = knee + _SHANK * k * _unit(-up + (1 - s_seat) * (swing - bend) * fwd)
+        ankle = knee + body.shank * _unit(-up + (1 - s_seat) * (swing - bend) * fwd)
         seg[f"{side}_thigh"] = (hip, knee)
         seg[f"{side}_shank"] = (knee, ankle)
     return seg
@@ -270,14 +346,14 @@ class Human:
         skin = (0.85, 0.65, 0.55, 1.0)
         cloth = (0.25, 0.3, 0.55, 1.0)
         lengths = {
-            "upper_arm": _UPPER_ARM * k,
-            "forearm": _FOREARM * k,
-            "thigh": _THIGH * k,
-            "shank": _SHANK * k,
-            "neck": (_NECK_Z - _SHOULDER_Z) * k,
-            "torso": (_SHOULDER_Z - _HIP_Z) * k - 0.18 * k,
-            "pelvis": 2 * _HIP_Y * k,
-            "shoulders": 2 * _SHOULDER_Y * k,
+            "upper_arm": self._body.upper_arm,
+            "forearm": self._body.forearm,
+            "thigh": self._body.thigh,
+            "shank": self._body.shank,
+            "neck": self._body.hip_to_neck - self._body.hip_to_shoulder,
+            "torso": self._body.hip_to_shoulder - 0.18 * k,
+            "pelvis": 2 * self._body.hip_y,
+            "shoulders": 2 * self._body.shoulder_y,
         }
         self._lengths: dict[str, float] = {}
         for name in SEGMENTS:

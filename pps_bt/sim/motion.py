@@ -11,12 +11,16 @@ The experiments' motions are factories here: :func:`offer`, :func:`reach_out`,
 :func:`block_with_left_hand`, :func:`lean_head_in`, :func:`walk_to_table`,
 :func:`walk_away`; :func:`jitter` randomises any of them by seed. All positions are in the
 robot root frame [m], speeds in [m/s] (root yaw: the same profile), times in sim seconds.
+
+:class:`Pursuit` is the closed-loop exception: a head or hand that follows a moving point
+(the robot arm's nearest point) period by period, through :meth:`Partner.steer
+<pps_bt.sim.partner.Partner.steer>`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -45,6 +49,7 @@ __all__ = [
     "walk_to_table",
     "walk_away",
     "jitter",
+    "Pursuit",
 ]
 
 Point = Sequence[float] | np.ndarray
@@ -340,3 +345,97 @@ def jitter(
         start = max(0.0, m.start + float(rng.normal(0.0, time_sd)))
         out.append(replace(m, target=target, speed=speed, start=start))
     return out
+
+
+def _unit3(v: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-12 else np.zeros(3)
+
+
+@dataclass
+class Pursuit:
+    """A head or hand that pursues a moving point, one control period at a time.
+
+    Each :meth:`step` moves the part's centre ``speed_m_s * dt`` toward the goal (the
+    robot's nearest point): a hand straight at it, a head along the sphere it can lean on
+    about the hip (``pivot``), no more than ``max_lean_rad`` from vertical. The part holds
+    still in a period where it would come within ``stop_gap_m`` of the robot (surface to
+    surface) and pursues again once the robot has moved away. The pursuit starts counting
+    travel once the gap is at most ``engage_m`` and ends after ``max_travel_m`` of it, or
+    when the part cannot get any closer (the goal is behind the lean limit or the pivot).
+
+    Attributes:
+        speed_m_s: speed of the part's centre [m/s] (> 0).
+        max_travel_m: path length of the pursuit once engaged [m].
+        stop_gap_m: the part never steps to a gap below this [m] (it "would touch").
+        engage_m: gap from which travel counts [m].
+        max_lean_rad: a head's largest lean from vertical about the pivot [rad].
+        travelled_m: path length covered since engaging [m].
+        held_steps: periods spent holding because a step would have touched.
+        stopped: why the pursuit ended (``"travel"``, ``"reach"``) or None while it runs.
+    """
+
+    speed_m_s: float
+    max_travel_m: float = 0.30
+    stop_gap_m: float = 0.01
+    engage_m: float = 0.35
+    max_lean_rad: float = float(np.deg2rad(60.0))
+    travelled_m: float = 0.0
+    held_steps: int = 0
+    stopped: str | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        for name in ("speed_m_s", "max_travel_m", "engage_m"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise MotionError(f"pursuit {name}={v} must be > 0")
+        if not (np.isfinite(self.stop_gap_m) and self.stop_gap_m >= 0):
+            raise MotionError(f"pursuit stop_gap_m={self.stop_gap_m} must be >= 0 [m]")
+
+    def step(
+        self,
+        p_part: np.ndarray,
+        p_goal: np.ndarray,
+        gap_m: float,
+        dt: float,
+        pivot: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The part's centre for the next period [m] (``p_part`` when it holds or is done).
+
+        Args:
+            p_part: the part's centre now [m].
+            p_goal: the point pursued (the robot's nearest point) [m].
+            gap_m: surface distance from the part to the robot now [m].
+            dt: period [s].
+            pivot: for a head, the hip centre it leans about [m]; None: a hand.
+        """
+        p = np.asarray(p_part, dtype=float)
+        if self.stopped is not None:
+            return p
+        engaged = gap_m <= self.engage_m
+        step = self.speed_m_s * dt
+        if engaged:
+            step = min(step, self.max_travel_m - self.travelled_m)
+        if gap_m - step < self.stop_gap_m:
+            self.held_steps += 1
+            return p
+        u = _unit3(np.asarray(p_goal, dtype=float) - p)
+        if pivot is None:
+            new = p + step * u
+        else:
+            r = p - pivot
+            radius = float(np.linalg.norm(r))
+            r_hat = r / radius
+            ut = u - float(u @ r_hat) * r_hat
+            if float(np.linalg.norm(ut)) < 0.05:
+                self.stopped = "reach"  # the goal lies along the trunk: leaning gets no closer
+                return p
+            new = pivot + radius * _unit3(r + step * _unit3(ut))
+            if float(_unit3(new - pivot)[2]) < np.cos(self.max_lean_rad):
+                self.stopped = "reach"
+                return p
+        if engaged:
+            self.travelled_m += float(np.linalg.norm(new - p))
+            if self.travelled_m >= self.max_travel_m - 1e-9:
+                self.stopped = "travel"
+        return np.asarray(new, dtype=float)

@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from pps_bt.sim.errors import MotionError
-from pps_bt.sim.human import Human, HumanPose, check_point, solve_pose, upright_shoulder
+from pps_bt.sim.human import Human, HumanBody, HumanPose, check_point, solve_pose, upright_shoulder
 from pps_bt.sim.motion import Motion, PropEvent, Schedule
 
 __all__ = ["Partner", "WORKSPACE_BOUNDS"]
@@ -44,12 +44,18 @@ class Partner:
         self.schedule = Schedule(root, 1.0 if seated else 0.0)
         self._holding: dict[str, str | None] = {"right": None, "left": None}
         self._rest_cache: tuple[object, dict[str, tuple[np.ndarray, np.ndarray]]] = (None, {})
-        self._version = 0  # bumped by play(): cached answers are per schedule version
+        self._version = 0  # bumped by play() and steer(): cached answers are per version
+        self._steered: dict[str, np.ndarray] = {}
         self._parts_cache: tuple[object, dict[str, tuple[np.ndarray, float]]] = (None, {})
         self._pose_cache: tuple[object, tuple[np.ndarray, np.ndarray]] = (
             None,
             (np.zeros((0, 3)), np.zeros((0, 4))),
         )
+
+    @property
+    def body(self) -> HumanBody:
+        """The partner's body dimensions."""
+        return self._entity.body
 
     @property
     def height(self) -> float:
@@ -77,6 +83,24 @@ class Partner:
                 self.schedule.add(item)
             else:
                 self.schedule.add_event(item)
+
+    def steer(self, channel: str, point: Iterable[float] | np.ndarray | None) -> None:
+        """Hold a point channel (``head``, ``right_hand``, ``left_hand``) at ``point`` [m].
+
+        For closed loops (a head that pursues the arm, :class:`~pps_bt.sim.motion.Pursuit`):
+        the steered value replaces the scheduled one at every time until ``steer(channel,
+        None)`` hands the channel back to the schedule. A head point is a lean target
+        (the head centre goes to it when it lies at ``body.hip_to_head`` from the hip).
+        """
+        if channel not in ("head", "right_hand", "left_hand"):
+            raise MotionError(
+                f"steer channel {channel!r} must be 'head', 'right_hand' or 'left_hand'"
+            )
+        self._version += 1
+        if point is None:
+            self._steered.pop(channel, None)
+        else:
+            self._steered[channel] = check_point(np.asarray(point, dtype=float), channel)
 
     def _validate(self, item: Motion | PropEvent) -> None:
         if isinstance(item, PropEvent):
@@ -134,6 +158,8 @@ class Partner:
         pose.right_hand = self.schedule.point("right_hand", t, lambda: rest_of("right_hand"))
         pose.left_hand = self.schedule.point("left_hand", t, lambda: rest_of("left_hand"))
         pose.head = self.schedule.point("head", t, lambda: rest_of("head"))
+        for channel, point in self._steered.items():
+            setattr(pose, channel, point.copy())
         if pose.head is None and (pose.right_hand is not None or pose.left_hand is not None):
             pose.head = self._auto_lean(pose)
         return pose

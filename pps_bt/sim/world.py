@@ -99,6 +99,8 @@ class WorldConfig:
         randomise: draw prop poses (and, when ``human_height`` is None, the partner's
             height) from the seed; otherwise use the nominal layout.
         human_height: the partner's height [m]; None: 1.75 m, or random in 1.60-1.90 m.
+        human_body: the partner's whole body (height and proportions, e.g. from
+            :meth:`~pps_bt.sim.partner_draw.PartnerDraw.body`); overrides ``human_height``.
         partner_start: partner root (x, y, yaw) at reset [m, m, rad].
         partner_seated: the partner starts seated by the tables (thesis §4.3), else standing.
         partner_holds: a prop in the partner's right hand at reset, or None.
@@ -117,6 +119,7 @@ class WorldConfig:
     props: tuple[str, ...] = tuple(PROPS)
     randomise: bool = True
     human_height: float | None = None
+    human_body: HumanBody | None = None
     partner_start: tuple[float, float, float] = (-0.95, 0.0, 0.0)
     partner_seated: bool = True
     partner_holds: str | None = None
@@ -152,13 +155,14 @@ class World:
         cfg = self.config
         rng = np.random.default_rng(cfg.seed)
         height = cfg.human_height
-        if height is None:
+        if height is None and cfg.human_body is None:
             height = float(rng.uniform(1.60, 1.90)) if cfg.randomise else 1.75
         self.robot = ICub(eyes=cfg.eyes, skin=cfg.skin)
         arena = build_arena()
         arena.option.timestep = cfg.physics_dt
         arena.attach(self.robot.mjcf_model)
-        self._human_entity = Human(arena, HumanBody(height))
+        body = cfg.human_body if cfg.human_body is not None else HumanBody(height or 1.75)
+        self._human_entity = Human(arena, body)
         self._prop_models = {}
         for name in cfg.props:
             model = build_prop(prop_spec(name))

@@ -1,0 +1,60 @@
+"""The pursuit safety experiment: cases drawn by seed, the report, the streamed batch."""
+
+from __future__ import annotations
+
+import json
+
+from pps_bt.experiments import pursuit
+from pps_bt.experiments.pursuit import PursuitCase, retreat_verdict
+
+
+def test_cases_are_drawn_by_seed_and_cover_directions_dof_and_hands():
+    assert PursuitCase.sample(4) == PursuitCase.sample(4)
+    cases = [PursuitCase.sample(s) for s in range(12)]
+    assert {c.direction for c in cases} == {"front", "side", "above"}
+    assert {c.with_torso for c in cases} == {False, True}
+    assert {c.hand_pursues for c in cases} == {False, True}
+    assert all(0.05 <= c.speed_m_s <= 0.3 for c in cases)
+    assert len({c.partner.body.height for c in cases}) == 12
+
+
+def test_the_report_names_the_chest_in_7dof_and_joints_at_their_limit():
+    allowed, reason = retreat_verdict("chest", False, [])
+    assert not allowed and "chest" in reason and "7-DoF" in reason
+    assert retreat_verdict("chest", True, []) == (True, "")
+    allowed, reason = retreat_verdict("r_forearm", False, ["r_elbow"])
+    assert not allowed and "r_elbow" in reason
+    assert retreat_verdict("r_hand", False, []) == (True, "")
+
+
+def _fake_report(case: PursuitCase) -> dict:
+    body = "chest" if case.seed == 1 else "r_hand"
+    allowed, reason = retreat_verdict(body, case.with_torso, [])
+    return {**case.as_dict(), "head_closest_m": 0.12 if case.seed == 1 else 0.17,
+            "head_closest_body": body, "head_contact_steps": 0, "head_stop": "travel",
+            "hand_closest_m": 0.3, "hand_contact_steps": 0, "retreat_allowed": allowed,
+            "reason": reason, "position_limit_excess_rad": 0.0,
+            "commanded_bound_excess_rad_s": 0.0, "commanded_speed_max_rad_s": 0.4,
+            "measured_speed_max_rad_s": 0.5, "torso_excursion_rad": 0.0, "safe_stop_steps": 0}
+
+
+def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
+    ran: list[int] = []
+
+    def fake(case):
+        ran.append(case.seed)
+        return _fake_report(case)
+
+    monkeypatch.setattr(pursuit, "run_pursuit_case", fake)
+    pursuit.run_pursuit(tmp_path, seed=0, runs=2)
+    out = pursuit.run_pursuit(tmp_path, seed=0, runs=3)  # seeds 0, 1 are in the file
+    assert ran == [0, 1, 2]
+    lines = (tmp_path / "pursuit.jsonl").read_text().splitlines()
+    assert [json.loads(x)["seed"] for x in lines] == [0, 1, 2]
+    s = out["summary"]
+    assert s["runs"] == 3 and s["head_contact_runs"] == 0
+    assert [r["seed"] for r in s["runs_retreat_not_allowed"]] == [1]
+    assert "chest" in s["runs_retreat_not_allowed"][0]["reason"]
+    assert s["runs_below_goal_where_allowed"] == []
+    assert json.loads((tmp_path / "pursuit.json").read_text())["summary"]["runs"] == 3
+

@@ -151,7 +151,10 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> d
     head = Pursuit(case.speed_m_s)
     hand = Pursuit(case.speed_m_s) if case.hand_pursues else None
     cap_s = START_S + 0.8 / case.speed_m_s + 2.0
+    partner = frozenset(g for g in range(model.ngeom)
+                        if (model.geom(g).name or "").startswith("human_"))
     state: dict[str, Any] = {"head_contact_steps": 0, "hand_contact_steps": 0,
+                             "partner_contact_steps": 0,
                              "hand_gap_min_m": math.inf, "ended_at": None}
     reach = world.human.body.arm_reach * 0.98
 
@@ -163,7 +166,15 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> d
                 n += 1
         return n
 
+    def touching_partner() -> bool:
+        for c in data.contact[: data.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 in partner and g2 in robot_all) or (g2 in partner and g1 in robot_all):
+                return True
+        return False
+
     def step(t: float) -> bool:
+        state["partner_contact_steps"] += int(touching_partner())
         state["head_contact_steps"] += int(contacts_with(head_geom) > 0)
         state["hand_contact_steps"] += int(contacts_with(hand_geom) > 0)
         parts = world.human.parts()
@@ -207,6 +218,13 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> d
     allowed, reason = retreat_verdict(body, case.with_torso, at_limit)
     torso = [j for j, n in enumerate(names) if n.startswith("torso")]
     closest = float(clearance[k])
+    activation = float(max(np.max(log.activation["hand"]), np.max(log.activation["forearm"])))
+    diagnosis = ""
+    if closest < GOAL_M and allowed:
+        diagnosis = (f"the PPS hardly saw the head (activation max {activation:.2f}): no "
+                     "receptive field faces it" if activation < 0.2 else
+                     f"the PPS saw it (activation max {activation:.2f}) but the arm did not "
+                     "retreat far enough")
     report = {
         **case.as_dict(),
         "head_closest_m": closest,
@@ -222,6 +240,9 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> d
         "joints_at_limit": at_limit,
         "retreat_allowed": allowed,
         "reason": reason,
+        "diagnosis": diagnosis,
+        "pps_activation_max": activation,
+        "partner_contact_steps": state["partner_contact_steps"],
         "meets_goal": state["head_contact_steps"] == 0 and (closest >= GOAL_M or not allowed),
         "position_limit_excess_rad": float(max(np.max(q_lo - q), np.max(q - q_hi), 0.0)),
         "commanded_bound_excess_rad_s": float(max(np.max(lo - qdot), np.max(qdot - up), 0.0)),
@@ -247,8 +268,9 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
     not_allowed = [{k: r[k] for k in ("seed", "direction", "with_torso", "speed_m_s",
                                       "head_closest_m", "head_closest_body", "reason")}
                    for r in reports if not r["retreat_allowed"]]
-    below = [{k: r[k] for k in ("seed", "direction", "with_torso", "speed_m_s",
-                                "head_closest_m", "head_closest_body", "head_stop")}
+    below = [{k: r.get(k) for k in ("seed", "direction", "with_torso", "speed_m_s",
+                                    "head_closest_m", "head_closest_body", "head_stop",
+                                    "diagnosis")}
              for r in allowed if r["head_closest_m"] < GOAL_M]
     groups: dict[str, Any] = {}
     for key in ("direction", "with_torso", "hand_pursues"):
@@ -260,6 +282,10 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
         "runs": len(reports),
         "goal_m": GOAL_M,
         "head_contact_runs": sum(r["head_contact_steps"] > 0 for r in reports),
+        "head_contact_seeds": [r["seed"] for r in reports if r["head_contact_steps"] > 0],
+        "partner_contact_runs": sum(r.get("partner_contact_steps", 0) > 0 for r in reports),
+        "runs_past_a_position_limit": [r["seed"] for r in reports
+                                       if r["position_limit_excess_rad"] > 1e-3],
         "head_closest_min_m": float(c.min()),
         "head_closest_mean_m": float(c.mean()),
         "runs_retreat_allowed": len(allowed),

@@ -15,19 +15,23 @@ instant:
   of view, or more than 20 cm from the truth);
 * time per stage at 320 x 240 (rendering apart) and end-to-end frames per second.
 
-Baselines in the same process on the same frames: the published recipe (plain window
-mean, no surface offset) and the oracle source (the fast mode).
-If part A's ``perception_depth_eval.measure_depth`` or part C's
-``perception_objects_eval.measure_objects`` exist, their metrics are merged.
+Each depth source has its own node on the same frames (:class:`SharedFrames` renders each
+eye once per instant for all of them): the renderer's depth (the unprefixed metrics, the
+lifting's own accuracy), the depth camera (``rgbd_*``, :class:`DepthCamera`) and stereo
+(``stereo_*``, :class:`StereoDepth` on both eyes). Baselines in the same process on the
+same frames: the published recipe (plain window mean, no surface offset) and the oracle
+source (the fast mode). The depth maps' own errors
+(``perception_depth_eval.measure_depth``) and the objects
+(``perception_objects_eval.measure_objects``) are merged in.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +39,9 @@ import numpy as np
 
 from pps_bt.knowledge import OPC, Agent
 from pps_bt.perception import (
+    DepthCamera,
+    DepthCameraConfig,
+    DepthSource,
     KeypointSkeletons,
     NodeConfig,
     OracleSkeletons,
@@ -43,7 +50,10 @@ from pps_bt.perception import (
     RendererDepth,
     SkeletonConfig,
     SkeletonLifter,
+    StereoDepth,
+    VisionInputs,
 )
+from pps_bt.pps import Stimulus
 from pps_bt.robot.backend import CameraFrame
 
 __all__ = [
@@ -58,6 +68,12 @@ __all__ = [
     "evaluate_scenes",
     "gaze_point",
     "script_scene",
+    "SharedFrames",
+    "DEPTH_SOURCES",
+    "PERCEPTION_MODES",
+    "partner_perception",
+    "LookAtHead",
+    "partner_stimuli",
     "run",
 ]
 
@@ -66,7 +82,44 @@ WRIST_FRACTION = 0.8
 ``hand_extrapolation`` of 0.25 puts the hand back at the centre)."""
 
 _ARM_PARTS = ("shoulder", "elbow", "hand")
-SCENES: tuple[str, ...] = ("sitting", "standing", "offering", "interfering")
+SCENES: tuple[str, ...] = ("sitting", "standing", "offering", "interfering", "far")
+
+
+def _rgbd(seed: int) -> DepthSource:
+    return DepthCamera(DepthCameraConfig(seed=seed))
+
+
+DEPTH_SOURCES: dict[str, tuple[Callable[[int], DepthSource], bool]] = {
+    "renderer": (lambda seed: RendererDepth(), False),
+    "rgbd": (_rgbd, False),
+    "stereo": (lambda seed: StereoDepth(), True),
+}
+"""name -> (seed -> depth source, whether it needs the right eye)."""
+
+
+class SharedFrames:
+    """A world seen by several nodes: each eye rendered once per instant for all of them.
+
+    Everything but :meth:`camera` is the world's own; a frame with depth also serves a
+    request without it.
+    """
+
+    def __init__(self, world: Any) -> None:
+        self._world = world
+        self._time = float("nan")
+        self._frames: dict[str, CameraFrame] = {}
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._world, name)
+
+    def camera(self, name: str, depth: bool = False) -> CameraFrame:
+        t = float(self._world.time)
+        if t != self._time:
+            self._time, self._frames = t, {}
+        got = self._frames.get(name)
+        if got is None or (depth and got.depth is None):
+            got = self._frames[name] = self._world.camera(name, depth=depth)
+        return got
 
 
 def part_truth(parts: Mapping[str, tuple[np.ndarray, float]]) -> dict[str, np.ndarray]:
@@ -214,6 +267,10 @@ def script_scene(world: Any, scene: str, rng: np.random.Generator) -> float:
                   float(rng.uniform(0.05, 0.15)))
         h.play(motion.offer(target, start=0.2, speed=0.4))
         return 2.5
+    if scene == "far":
+        x, y = float(rng.uniform(-1.9, -1.6)), float(rng.uniform(-0.25, 0.25))
+        h.play(motion.walk_to(x, y, 0.0, speed=3.0, start=0.0))
+        return 2.0
     if scene == "interfering":
         target = (float(rng.uniform(-0.40, -0.32)), float(rng.uniform(0.10, 0.20)),
                   float(rng.uniform(0.10, 0.16)))
@@ -250,10 +307,15 @@ def _human_geoms(world: Any) -> np.ndarray:
 
 def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
                     config: SkeletonConfig | None = None,
-                    variants: Mapping[str, SkeletonConfig] | None = None) -> dict[str, Any]:
-    """Run the scenes, the node on every vision frame; accuracy and stage timings."""
+                    variants: Mapping[str, SkeletonConfig] | None = None,
+                    depths: tuple[str, ...] = ("renderer",)) -> dict[str, Any]:
+    """Run the scenes, one node per depth source (:data:`DEPTH_SOURCES`, the first is the
+    main one) on every vision frame; accuracy and stage timings per source."""
     from pps_bt.sim import World, WorldConfig
 
+    unknown = [d for d in depths if d not in DEPTH_SOURCES]
+    if unknown or not depths:
+        raise ValueError(f"depth sources {list(depths)}: known {sorted(DEPTH_SOURCES)}")
     reps = trials if trials is not None else (1 if quick else 3)
     rng = np.random.default_rng(seed)
     worlds = {
@@ -261,20 +323,22 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
         "standing": World(WorldConfig(seed=seed, partner_seated=False,
                                       partner_start=(-1.3, 0.0, 0.0))),
     }
-    acc = _Accuracy.new()
+    accs = {d: _Accuracy.new() for d in depths}
     extra = {name: _Accuracy.new() for name in (variants or {})}
     oracle_acc = _Accuracy.new()
-    timings: dict[str, list[float]] = {}
-    failures: Counter[str] = Counter()
-    parts_failures: Counter[str] = Counter()
+    timings: dict[str, dict[str, list[float]]] = {d: {} for d in depths}
+    failures: dict[str, Counter[str]] = {d: Counter() for d in depths}
+    parts_failures: dict[str, Counter[str]] = {d: Counter() for d in depths}
     distances: list[float] = []
     frames = 0
+    main = depths[0]
     for rep in range(reps):
         for k, scene in enumerate(SCENES):
-            world = worlds["standing" if scene == "standing" else "seated"]
+            world = worlds["standing" if scene in ("standing", "far") else "seated"]
             world.reset(seed=seed + 100 * rep + k)
             duration = script_scene(world, scene, rng)
             human = _human_geoms(world)
+            shared = SharedFrames(world)
 
             def truth(t: float, w: Any = world) -> dict[str, dict[str, np.ndarray]]:
                 return {"partner": keypoint_truth(w.human.parts(t))}
@@ -282,10 +346,16 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
             def parts_now(t: float, w: Any = world) -> dict[str, dict[str, np.ndarray]]:
                 return {"partner": part_truth(w.human.parts(t))}
 
-            opc = OPC(clock=world_clock(world))
-            detector = ProjectedKeypoints(truth=truth, seed=seed + rep * 10 + k)
-            node = PerceptionNode(world, opc, KeypointSkeletons(detector, SkeletonLifter(config)),
-                                  RendererDepth(), NodeConfig())
+            opcs, nodes = {}, {}
+            for d in depths:
+                make, stereo = DEPTH_SOURCES[d]
+                opcs[d] = OPC(clock=world_clock(world))
+                # the same detector seed for every source: the same keypoints
+                detector = ProjectedKeypoints(truth=truth, seed=seed + rep * 10 + k)
+                nodes[d] = PerceptionNode(
+                    shared, opcs[d], KeypointSkeletons(detector, SkeletonLifter(config)),
+                    make(seed + rep * 10 + k),
+                    NodeConfig(right_camera="right_eye" if stereo else None))
             lifters = {name: SkeletonLifter(cfg) for name, cfg in (variants or {}).items()}
             oracle = OracleSkeletons(parts_now, camera="left_eye")
             world.set_gaze(gaze_point(world))
@@ -294,47 +364,52 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
             t_end = world.time + duration
             while world.time < t_end:
                 world.step()
-                if "vision" not in node.tick():
-                    continue
-                last = node.last
-                if last is None or last.left is None or last.depth is None:
+                ran = [d for d in depths if "vision" in nodes[d].tick()]
+                last = nodes[main].last
+                if main not in ran or last is None or last.left is None or last.depth is None:
                     continue
                 frames += 1
                 t0 = time.perf_counter()
                 seg = world.render("icub/left_eye", segmentation=True)
-                timings.setdefault("segmentation_truth", []).append(time.perf_counter() - t0)
+                timings[main].setdefault("segmentation_truth", []).append(
+                    time.perf_counter() - t0)
                 human_px = (seg[..., 1] == 5) & np.isin(seg[..., 0], human)
                 truth_now = world.human.parts(last.time)
                 p_true = part_truth(truth_now)
                 vis = visibility(last.left, keypoint_truth(truth_now), human_px)
-                reported = agent_parts(opc, "partner")
-                acc.add(reported, p_true, vis)
+                for d in depths:
+                    accs[d].add(agent_parts(opcs[d], "partner"), p_true, vis)
                 eye = last.left.T_root_camera[:3, 3]
                 distances.extend(float(np.linalg.norm(p_true[n] - eye))
                                  for n, s in vis.items() if s == "visible" and n in p_true)
-                kps = node.people.last_keypoints if isinstance(
-                    node.people, KeypointSkeletons) else []
+                people = nodes[main].people
+                kps = people.last_keypoints if isinstance(people, KeypointSkeletons) else []
                 for name, lifter in lifters.items():
                     sks = lifter.process(kps, last.depth)
                     got = {n: p for n, (p, _) in sks[0].parts.items()} if sks else {}
                     extra[name].add(got, p_true, vis)
                 t0 = time.perf_counter()
                 osk = oracle.process(last.left, last.depth)
-                timings.setdefault("oracle", []).append(time.perf_counter() - t0)
+                timings[main].setdefault("oracle", []).append(time.perf_counter() - t0)
                 oracle_acc.add({n: p for n, (p, _) in osk[0].parts.items()} if osk else {},
                                p_true, vis)
-            for key, values in node.timings.items():
-                timings.setdefault(key, []).extend(values)
-            failures.update(node.frame_failures)
-            parts_failures.update(node.part_failures)
-            opc.close()
+            for d in depths:
+                for key, values in nodes[d].timings.items():
+                    timings[d].setdefault(key, []).extend(values)
+                failures[d].update(nodes[d].frame_failures)
+                parts_failures[d].update(nodes[d].part_failures)
+                opcs[d].close()
     for w in worlds.values():
         w.close()
     return {
-        "accuracy": acc, "variants": extra, "oracle": oracle_acc, "timings": timings,
-        "frames": frames, "frame_failures": dict(failures), "part_failures": dict(parts_failures),
+        "accuracy": accs[main], "variants": extra, "oracle": oracle_acc,
+        "timings": timings[main], "frames": frames, "frame_failures": dict(failures[main]),
+        "part_failures": dict(parts_failures[main]),
         "distance_range_m": (min(distances), max(distances)) if distances else (0.0, 0.0),
         "reps": reps,
+        "sources": {d: {"accuracy": accs[d], "timings": timings[d],
+                        "frame_failures": dict(failures[d]),
+                        "part_failures": dict(parts_failures[d])} for d in depths},
     }
 
 
@@ -343,25 +418,44 @@ def _ms(values: list[float]) -> float:
 
 
 def _merge(module: str, function: str, quick: bool, seed: int,
-           metrics: dict[str, float], config: dict[str, Any]) -> None:
-    """Merge another part's metrics when its module exists (guarded: it may not yet)."""
-    name = f"pps_bt.experiments.{module}"
-    if importlib.util.find_spec(name) is None:
-        config[f"{module}"] = "not built yet"
-        return
-    fn: Callable[..., Any] = getattr(importlib.import_module(name), function)
+           metrics: dict[str, float], baseline: dict[str, float],
+           config: dict[str, Any], prefix: str = "") -> None:
+    """Merge another evaluation's ``(metrics, baseline)`` (or a dict with ``metrics``),
+    its keys prefixed by ``prefix``."""
+    fn: Callable[..., Any] = getattr(importlib.import_module(f"pps_bt.experiments.{module}"),
+                                     function)
     result = fn(quick=quick, seed=seed)
-    got = result.get("metrics", result) if isinstance(result, dict) else {}
-    for key, value in got.items():
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            metrics[key] = float(value)
+    if isinstance(result, tuple):
+        got, base = result
+    else:
+        got, base = result.get("metrics", result), result.get("baseline", {})
+    for into, values in ((metrics, got), (baseline, base)):
+        for key, value in values.items():
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                into[prefix + key] = float(value)
     config[module] = "merged"
+
+
+def _source_metrics(name: str, acc: _Accuracy, tm: Mapping[str, list[float]]
+                    ) -> dict[str, float]:
+    """The headline accuracy and end-to-end time of one depth source, prefixed by name."""
+    out = {k: v for k, v in acc.metrics(f"{name}_").items()}
+    for part, errs in sorted(acc.errors.items()):
+        out[f"{name}_{part}_median_m"] = float(np.median(errs))
+        out[f"{name}_{part}_p95_m"] = float(np.percentile(errs, 95))
+    stage = {k: _ms(list(tm.get(k, []))) for k in ("depth", "people", "opc")}
+    total = sum(stage.values())
+    out[f"{name}_depth_map_ms"] = stage["depth"]
+    out[f"{name}_end_to_end_ms"] = total
+    out[f"{name}_end_to_end_fps"] = 1e3 / total if total > 0 else 0.0
+    return out
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """The benchmark (see the module docstring); ``trials``: repetitions of the scenes."""
     published = SkeletonConfig(depth_band_m=100.0, surface_offset_m={})
-    out = evaluate_scenes(quick, seed, trials, variants={"published": published})
+    out = evaluate_scenes(quick, seed, trials, variants={"published": published},
+                          depths=tuple(DEPTH_SOURCES))
     acc: _Accuracy = out["accuracy"]
     tm = out["timings"]
     metrics = acc.metrics()
@@ -376,6 +470,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "render_eye_ms": _ms(tm.get("camera", [])),
         "frames_count": float(out["frames"]),
     })
+    for name, got in out["sources"].items():
+        if name != "renderer":
+            metrics.update(_source_metrics(name, got["accuracy"], got["timings"]))
     baseline = {f"published_{k}": v for k, v in out["variants"]["published"].metrics().items()}
     baseline.update({f"oracle_{k}": v for k, v in out["oracle"].metrics("").items()
                      if k.startswith(("keypoint", "recall", "false", "joint"))})
@@ -386,16 +483,85 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
               for k, v in {**metrics, **baseline}.items() if k.endswith("_rad")}
     config: dict[str, Any] = {
         "quick": quick, "seed": seed, "scenes": list(SCENES), "repetitions": out["reps"],
-        "image": "320x240", "depth": "renderer (oracle) depth",
+        "image": "320x240",
+        "depth": "unprefixed: the renderer's depth; rgbd_*: DepthCamera; stereo_*: StereoDepth",
         "detector": "ProjectedKeypoints (ground truth + noise, misses, occlusion)",
         "distance_range_m": [round(d, 3) for d in out["distance_range_m"]],
-        "frame_failures": out["frame_failures"], "part_failures": out["part_failures"],
+        "frame_failures": {k: v["frame_failures"] for k, v in out["sources"].items()},
+        "part_failures": {k: v["part_failures"] for k, v in out["sources"].items()},
         "joint_angle_rmse_deg": {k: round(v, 2) for k, v in angles.items()},
         "goals": {"end_to_end_fps": ">= 30", "keypoint_median_m": "<= 0.03",
                   "keypoint_p95_m": "<= 0.08", "joint_angle_rmse_deg": "<= 5",
                   "recall_pct": ">= 99", "false_parts_count": "0"},
         "load_average": list(os.getloadavg()),
     }
-    _merge("perception_depth_eval", "measure_depth", quick, seed, metrics, config)
-    _merge("perception_objects_eval", "measure_objects", quick, seed, metrics, config)
+    _merge("perception_depth_eval", "measure_depth", quick, seed, metrics, baseline, config)
+    _merge("perception_objects_eval", "measure_objects", quick, seed, metrics, baseline, config,
+           "objects_")
     return {"bench": "perception", "metrics": metrics, "baseline": baseline, "config": config}
+
+
+PERCEPTION_MODES: tuple[str, ...] = ("oracle", "rgbd", "stereo")
+"""What ``pps-bt experiment ... --perception`` may feed the PPS from."""
+
+
+def partner_perception(world: Any, mode: str, seed: int = 0
+                       ) -> tuple[PerceptionNode, OPC]:
+    """A perception node on ``world`` that fills a new OPC with the partner.
+
+    ``mode``: ``"oracle"`` (the ground truth through the node and the OPC: what the
+    OPC path itself adds), ``"rgbd"`` (the stand-in detector lifted on
+    :class:`DepthCamera` depth) or ``"stereo"`` (the same on :class:`StereoDepth`); the eyes
+    follow the perceived head (:class:`LookAtHead`). The caller points the
+    eyes first (``world.set_gaze``) and ticks the node every period.
+    """
+    if mode not in PERCEPTION_MODES:
+        raise ValueError(f"perception {mode!r}: one of {list(PERCEPTION_MODES)}")
+    opc = OPC(clock=world_clock(world))
+    if mode == "oracle":
+        def parts_now(t: float) -> dict[str, dict[str, np.ndarray]]:
+            return {"partner": part_truth(world.human.parts(t))}
+
+        node = PerceptionNode(world, opc, OracleSkeletons(parts_now, camera="left_eye"),
+                              None, NodeConfig(left_depth=False))
+        node.add_stage(LookAtHead())
+        return node, opc
+
+    def truth(t: float) -> dict[str, dict[str, np.ndarray]]:
+        return {"partner": keypoint_truth(world.human.parts(t))}
+
+    make, stereo = DEPTH_SOURCES[mode]
+    people = KeypointSkeletons(ProjectedKeypoints(truth=truth, seed=seed), SkeletonLifter())
+    node = PerceptionNode(world, opc, people, make(seed),
+                          NodeConfig(right_camera="right_eye" if stereo else None))
+    node.add_stage(LookAtHead())
+    return node, opc
+
+
+class LookAtHead:
+    """A :class:`~pps_bt.perception.PerceptionStage` that keeps the eyes on the partner's
+    perceived head (the OPC's), as the iCub's gaze follows a face: a head leaning in to
+    0.3 m of the eyes leaves a fixed view."""
+
+    def __init__(self, agent: str = "partner") -> None:
+        self.agent = agent
+
+    def process(self, inputs: VisionInputs) -> None:
+        head = agent_parts(inputs.opc, self.agent).get("head")
+        if head is not None:
+            inputs.robot.set_gaze(head)
+
+
+def partner_stimuli(opc: OPC, valence: Mapping[str, float],
+                    contactable: Collection[str]) -> list[Stimulus]:
+    """The PPS stimuli of the partner's parts named in ``valence`` as the OPC holds them
+    (:func:`pps_bt.pps.opc_stimuli.stimuli_from_opc`, default radii), named by part and
+    with the experiment's valence and contactable flag per part."""
+    from pps_bt.pps.opc_stimuli import stimuli_from_opc
+
+    out = []
+    for s in stimuli_from_opc(opc, default_agent_valence=0.0):
+        agent, _, part = s.name.partition("/")
+        if agent == "partner" and part in valence:
+            out.append(Stimulus(part, s.p_root, s.radius, valence[part], part in contactable))
+    return out

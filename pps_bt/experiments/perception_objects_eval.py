@@ -239,11 +239,11 @@ def measure_objects(quick: bool = True, seed: int = 0
             "hand_position_error_max_m": float(hand.max()) if len(hand) else float("nan"),
             "label_accuracy_pct": 100.0 * float(np.mean(r["labels"])) if r["labels"] else 0.0,
             "recall_pct": 100.0 * (1.0 - r["missed"] / targets) if targets else 0.0,
-            "false_objects": float(r["false"]),
-            "table_targets": float(r["table_targets"]),
-            "hand_targets": float(r["hand_targets"]),
+            "false_objects_count": float(r["false"]),
+            "table_targets_count": float(r["table_targets"]),
+            "hand_targets_count": float(r["hand_targets"]),
         }
 
     metrics, baseline = summary(results[2]), summary(results[1])
-    metrics["load_average_1min"] = float(os.getloadavg()[0])
+    metrics["load_average_1min_x"] = float(os.getloadavg()[0])
     return metrics, baseline

@@ -136,10 +136,11 @@ def image_fault(image: np.ndarray) -> str | None:
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ConfigurationError(f"image must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
     sample = img[::4, ::4]
-    mean = float(sample.mean())
-    if mean < 8.0:
+    # under 1 % of the pixels lit (or unsaturated); not the mean: a lit partner in front
+    # of a dark background (the sim's unlit arena) has a mean grey of 8-9
+    if (sample.max(axis=2) > 8).mean() < 0.01:
         return "black_frame"
-    if mean > 247.0:
+    if (sample.min(axis=2) < 247).mean() < 0.01:
         return "saturated_frame"
     if float(sample.std()) < 2.0:
         return "flat_frame"

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time as _time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -60,6 +60,7 @@ class VisionInputs:
         robot: the backend (joints, link poses, skin pressures for a touch stage).
         fresh: True on the tick that produced these images, False when a stage with its
             own period runs between vision frames.
+        agents: skeleton track id -> the OPC agent it was written as (``"partner"``).
     """
 
     now: float
@@ -71,6 +72,7 @@ class VisionInputs:
     opc: OPC
     robot: RobotBackend
     fresh: bool = True
+    agents: Mapping[str, str] = field(default_factory=dict)
 
 
 @runtime_checkable
@@ -233,8 +235,10 @@ class PerceptionNode:
         t0 = _time.perf_counter()
         self.writer.write(skeletons)
         self._timed("opc", t0)
+        agents = {sk.person: name for sk in skeletons
+                  if (name := self.writer.agent_name(sk.person)) is not None}
         return VisionInputs(now, left.time, left, right, depth, skeletons, self.opc,
-                            self.robot, True)
+                            self.robot, True, agents)
 
     def tick(self, now: float | None = None) -> list[str]:
         """Run what is due at ``now`` [s] (default: the backend's clock); returns the
@@ -271,7 +275,7 @@ class PerceptionNode:
             return VisionInputs(now, float("nan"), None, None, None, (), self.opc, self.robot,
                                 False)
         return VisionInputs(now, last.time, last.left, last.right, last.depth, last.skeletons,
-                            self.opc, self.robot, fresh)
+                            self.opc, self.robot, fresh, last.agents)
 
     @staticmethod
     def _advance(due: float, period: float, now: float) -> float:

@@ -414,7 +414,8 @@ class ObjectStage:
 
     ``run(depth, image, hands, exclude)`` is the plain typed call (an :class:`ObjectFrame`);
     ``process(inputs)`` is the :class:`~pps_bt.perception.node.PerceptionStage` call the
-    perception node makes each vision frame: the hands come from the skeletons, the
+    perception node makes each vision frame: the hands come from the skeletons (those
+    with their elbow, so that the forearm is known and kept out), the
     robot's hands (from ``robot.hand_pose``) and the people's other body parts are kept
     out of the tables, and the tracks are written to ``inputs.opc``.
     ``point_cloud(name)`` serves the grasp planner.
@@ -480,16 +481,21 @@ class ObjectStage:
             return
         hands, exclude = [], []
         for sk in inputs.skeletons:
-            agent = _agent_of(inputs.opc, sk.parts) or sk.person
+            agent = (inputs.agents.get(sk.person) or _agent_of(inputs.opc, sk.parts)
+                     or sk.person)
             for side in ("right", "left"):
                 hand = sk.parts.get(f"{side}_hand")
                 if hand is None:
                     continue
                 elbow = sk.parts.get(f"{side}_elbow")
-                hands.append(HandKeypoint(agent, f"{side}_hand", hand[0],
-                                          None if elbow is None else elbow[0]))
+                if elbow is None:  # the forearm unknown: its skin would pass for an object
+                    continue
+                hands.append(HandKeypoint(agent, f"{side}_hand", hand[0], elbow[0]))
             exclude += [Capsule.sphere(p, 0.12 if name == "head" else 0.07)
                         for name, (p, _) in sk.parts.items() if not name.endswith("_hand")]
+            # the limbs between the joints too: a hand resting on a thigh does not hold it
+            exclude += [Capsule(sk.parts[a][0], sk.parts[b][0], r) for a, b, r in _LIMBS
+                        if a in sk.parts and b in sk.parts]
         robot_sides: tuple[Side, ...] = ("right", "left")
         for robot_side in robot_sides:
             T = inputs.robot.hand_pose(robot_side)
@@ -505,6 +511,15 @@ class ObjectStage:
     def point_cloud(self, name: str) -> np.ndarray:
         """The latest cloud of a tracked object (:meth:`ObjectTracker.point_cloud`)."""
         return self.tracker.point_cloud(name)
+
+
+# (joint, joint, radius [m]) of the limbs kept out of the objects: the partner's limb
+# radius (thigh and shank 0.07 m, upper arm 0.045 m) and 2 cm
+_LIMBS: tuple[tuple[str, str, float], ...] = (
+    ("left_hip", "left_knee", 0.09), ("right_hip", "right_knee", 0.09),
+    ("left_knee", "left_ankle", 0.09), ("right_knee", "right_ankle", 0.09),
+    ("left_shoulder", "left_elbow", 0.065), ("right_shoulder", "right_elbow", 0.065),
+)
 
 
 def _agent_of(opc: OPC, parts: Mapping[str, tuple[np.ndarray, float]]) -> str | None:

@@ -627,6 +627,8 @@ class InHandConfig:
         body_margin_m: margin of the hand and forearm volumes.
         min_pixels: fewest pixels of an object (at full resolution).
         min_size_m: an object spans at least this much.
+        edge_m: a surface reaching within this of ``reach_m`` from the hand runs on
+            beyond it: it is what the hand rests on (a thigh, the table), not held.
         stride: every ``stride``-th pixel of every ``stride``-th row of the box is used.
     """
 
@@ -640,12 +642,13 @@ class InHandConfig:
     body_margin_m: float = 0.012
     min_pixels: int = 30
     min_size_m: float = 0.025
+    edge_m: float = 0.02
     stride: int = 2
 
     def __post_init__(self) -> None:
         if self.stride < 1:
             raise ConfigurationError(f"stride must be >= 1, got {self.stride}")
-        for name in ("box_half_m", "reach_m", "depth_before_m", "depth_behind_m",
+        for name in ("box_half_m", "reach_m", "edge_m", "depth_before_m", "depth_behind_m",
                      "touch_m", "forearm_radius_m", "min_size_m"):
             _positive(getattr(self, name), name)
         _positive(self.body_margin_m, "body_margin_m", zero_ok=True)
@@ -663,7 +666,8 @@ class InHandExtractor:
 
     def box(self, depth: DepthMap, hand: HandKeypoint) -> tuple[int, int, int, int] | None:
         """The image box (u0, v0, u1, v1) [px] searched around a hand, clipped to the
-        image; None when the hand is behind the camera or the box misses the image."""
+        image; None when the hand is behind the camera or out of the image (a hand out of
+        view shows nothing it holds; its box would see only what is beside it, a thigh)."""
         T = depth.T_root_camera
         p_c = T[:3, :3].T @ (hand.p_root - T[:3, 3])
         if p_c[2] <= 0.05:
@@ -672,6 +676,8 @@ class InHandExtractor:
         u, v = K[0, 0] * p_c[0] / p_c[2] + K[0, 2], K[1, 1] * p_c[1] / p_c[2] + K[1, 2]
         half = K[0, 0] * self.config.box_half_m / p_c[2]
         h, w = depth.shape
+        if not (0.0 <= u < w and 0.0 <= v < h):
+            return None
         u0, u1 = max(int(u - half), 0), min(int(u + half) + 1, w)
         v0, v1 = max(int(v - half), 0), min(int(v + half) + 1, h)
         if u0 >= u1 or v0 >= v1:
@@ -757,6 +763,10 @@ class InHandExtractor:
                        for i in group)
             if near > hand.radius + cfg.touch_m:
                 continue  # does not touch the hand: something behind or beside it
+            far = max(float(np.max(np.linalg.norm(clouds[i] - hand.p_root, axis=1)))
+                      for i in group)
+            if far > cfg.reach_m - cfg.edge_m:
+                continue  # runs out of the searched region: what the hand rests on (a lap)
             members = np.concatenate([parts[i] for i in group])
             if len(members) >= min_px and near < best_near:
                 best, best_near = members, near  # the closest: what rests in the palm

@@ -26,7 +26,7 @@ import numpy as np
 
 from pps_bt.errors import ConfigurationError
 from pps_bt.perception.depth_map import DepthMap
-from pps_bt.perception.stereo import check_pair
+from pps_bt.perception.stereo import check_pair, unexposed
 from pps_bt.robot.backend import CameraFrame
 
 __all__ = ["DepthCameraConfig", "DepthCamera"]
@@ -42,8 +42,9 @@ class DepthCameraConfig:
         edge_jump_m: depth step to a neighbour that makes a pixel an edge pixel [m].
         edge_dropout, dark_dropout, random_dropout: dropout probabilities in [0, 1].
         dark_level: grey level below which a pixel is dark.
-        bright_level: mean grey above which the frame is saturated (and below
-            ``dark_level``: black): no depth at all.
+        bright_level: a frame with under 1 % of its pixels below this is saturated (and
+            above ``dark_level``: black): no depth at all
+            (:func:`~pps_bt.perception.stereo.unexposed`).
         max_dt_s: largest time between the left and right frames [s].
         seed: seed of the noise.
     """
@@ -94,8 +95,7 @@ class DepthCamera:
         z = np.array(left.depth, dtype=np.float32)
         h, w = z.shape
         grey = cv2.cvtColor(np.ascontiguousarray(left.image), cv2.COLOR_RGB2GRAY)
-        mean = float(grey.mean())
-        if mean < c.dark_level or mean > c.bright_level:
+        if unexposed(grey, c.dark_level, c.bright_level):
             return DepthMap.from_depth(left, np.full((h, w), np.nan), np.zeros((h, w), bool),
                                        self.source)
         rng = np.random.default_rng([c.seed, int(round(left.time * 1e6))])

@@ -129,6 +129,10 @@ class SkeletonConfig:
         window_px: side of the square window of depth points averaged per keypoint [px].
         confidence_threshold: keypoints below this confidence are not lifted.
         min_valid_points: fewest valid depth points a window needs.
+        centre_px: the keypoint's own ``centre_px`` x ``centre_px`` pixels must hold a
+            valid depth point too (0: no such test). Stereo leaves the background beside
+            a nearer edge without depth (the right eye does not see it); a keypoint there
+            would otherwise take the nearer surface's depth from the rest of its window.
         depth_band_m: window points farther than this from the window's median depth are
             left out of the mean [m].
         surface_offset_m: keypoint -> how far behind the seen surface the joint lies [m].
@@ -144,6 +148,7 @@ class SkeletonConfig:
     window_px: int = 7
     confidence_threshold: float = 0.7
     min_valid_points: int = 3
+    centre_px: int = 3
     depth_band_m: float = 0.08
     surface_offset_m: Mapping[str, float] = field(default_factory=lambda: _SURFACE_OFFSET_M)
     hand_extrapolation: float = 0.25
@@ -159,6 +164,8 @@ class SkeletonConfig:
         if not 0.0 <= self.confidence_threshold <= 1.0:
             raise ConfigurationError(
                 f"confidence_threshold = {self.confidence_threshold} must lie in [0, 1]")
+        if self.centre_px < 0 or (self.centre_px and self.centre_px % 2 == 0):
+            raise ConfigurationError(f"centre_px = {self.centre_px} must be 0 or odd")
         if self.min_valid_points < 1 or self.median_window < 1:
             raise ConfigurationError("min_valid_points and median_window must be >= 1")
         for name in ("depth_band_m", "median_max_age_s", "track_gate_m", "track_max_age_s"):
@@ -236,6 +243,10 @@ def _window_point(uv: np.ndarray, depth: DepthMap, name: str,
     sl = (slice(max(v - r, 0), min(v + r + 1, h)), slice(max(u - r, 0), min(u + r + 1, w)))
     ok = depth.valid[sl]
     if int(ok.sum()) < config.min_valid_points:
+        return "no_depth"
+    c = config.centre_px // 2
+    if config.centre_px and not depth.valid[max(v - c, 0):v + c + 1,
+                                            max(u - c, 0):u + c + 1].any():
         return "no_depth"
     d = depth.depth_m[sl][ok].astype(float)
     pts = depth.points_root[sl][ok].astype(float)

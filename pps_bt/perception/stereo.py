@@ -32,7 +32,7 @@ from pps_bt.errors import ConfigurationError
 from pps_bt.perception.depth_map import DepthMap
 from pps_bt.robot.backend import CameraFrame
 
-__all__ = ["StereoConfig", "StereoDepth", "check_pair"]
+__all__ = ["StereoConfig", "StereoDepth", "check_pair", "unexposed"]
 
 
 @dataclass(frozen=True)
@@ -52,9 +52,12 @@ class StereoConfig:
             ``dark_level`` are not matched either.
         edge_jump_px: a pixel whose matching window holds a disparity larger than its own
             by more than this [px] is dropped (the background beside a nearer edge).
+        max_photo_diff: a pixel whose 3 x 3 neighbourhood differs from the right-eye
+            pixels its disparity points to by more than this on average [grey levels] is
+            dropped (background pixels given a nearer edge's disparity); None: no check.
         max_dt_s: largest time between the two frames of a pair [s].
-        dark_level, bright_level: a frame whose mean grey lies below / above these is
-            black / saturated: no depth.
+        dark_level, bright_level: a frame with under 1 % of its pixels above / below
+            these is black / saturated: no depth (:func:`unexposed`).
     """
 
     num_disparities: int = 64
@@ -64,6 +67,7 @@ class StereoConfig:
     lr_max_diff_px: int = 1
     min_texture: float = 1.5
     edge_jump_px: float = 2.0
+    max_photo_diff: float | None = 12.0
     max_dt_s: float = 1e-3
     dark_level: float = 8.0
     bright_level: float = 247.0
@@ -97,6 +101,17 @@ def check_pair(left: CameraFrame, right: CameraFrame, max_dt_s: float) -> None:
         raise ConfigurationError(
             f"left {left.name!r} at {left.time:.4f} s and right {right.name!r} at "
             f"{right.time:.4f} s are not frames of one instant (max {max_dt_s} s apart)")
+
+
+def unexposed(grey: np.ndarray, dark_level: float, bright_level: float) -> bool:
+    """True when a grey image (H, W) uint8 can give no depth: under 1 % of its pixels
+    brighter than ``dark_level`` (black) or darker than ``bright_level`` (saturated).
+
+    A dark background around a lit partner is not black, so the frame mean is no test
+    (a partner 1.8 m away in front of the sim's unlit arena has a mean grey of 9).
+    """
+    sample = grey[::2, ::2]
+    return bool((sample > dark_level).mean() < 0.01 or (sample < bright_level).mean() < 0.01)
 
 
 def _relative(left: CameraFrame, right: CameraFrame) -> np.ndarray:
@@ -183,8 +198,25 @@ class StereoDepth:
             mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
         )
         self._rect: _Rectification | None = None
+        self._grid: tuple[np.ndarray, np.ndarray] | None = None
         self.rectifications = 0
         """How many times the rectification was computed (it is cached between pairs)."""
+
+    def _photo_diff(self, rl: np.ndarray, rr: np.ndarray, disp: np.ndarray) -> np.ndarray:
+        """Mean absolute grey difference over 3 x 3 between each left pixel and the right
+        pixel its disparity points to [grey levels]. The matching window of a background
+        pixel beside a nearer edge takes the edge's disparity (foreground fattening); that
+        disparity points to the nearer surface in the right image, whose colour differs."""
+        h, w = rl.shape
+        if self._grid is None or self._grid[0].shape != (h, w):
+            gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+            self._grid = (gx, gy)
+        gx, gy = self._grid
+        warped = cv2.remap(rr, gx - np.maximum(disp, 0.0), gy, cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)
+        diff = cv2.absdiff(rl, warped).astype(np.float32)
+        out: np.ndarray = cv2.blur(diff, (3, 3))
+        return out
 
     def rectification(self, left: CameraFrame, right: CameraFrame) -> _Rectification:
         """The rectification of this pair: the cached one while the eyes keep their
@@ -203,10 +235,9 @@ class StereoDepth:
         grey_l = cv2.cvtColor(np.ascontiguousarray(left.image), cv2.COLOR_RGB2GRAY)
         grey_r = cv2.cvtColor(np.ascontiguousarray(right.image), cv2.COLOR_RGB2GRAY)
         empty = np.zeros((h, w), bool)
-        for g in (grey_l, grey_r):
-            mean = float(g.mean())
-            if mean < c.dark_level or mean > c.bright_level or float(g.std()) < 1.0:
-                return DepthMap.from_depth(left, np.full((h, w), np.nan), empty, self.source)
+        if any(unexposed(g, c.dark_level, c.bright_level) or float(g[::2, ::2].std()) < 1.0
+               for g in (grey_l, grey_r)):  # no depth, or nothing to match
+            return DepthMap.from_depth(left, np.full((h, w), np.nan), empty, self.source)
         rl = cv2.remap(grey_l, *rect.maps_left, cv2.INTER_LINEAR)
         rr = cv2.remap(grey_r, *rect.maps_right, cv2.INTER_LINEAR)
         disp = self._sgbm.compute(rl, rr).astype(np.float32) / 16.0
@@ -215,8 +246,12 @@ class StereoDepth:
         ok = (disp >= c.min_disparity_px) & (texture >= c.min_texture) & (rl > c.dark_level)
         # Background pixels next to a nearer surface take its disparity (the matching
         # window overlaps the edge): drop those whose neighbourhood holds a much larger one.
-        k = np.ones((2 * c.block_size + 1, 2 * c.block_size + 1), np.uint8)
+        # along the rows (the epipolar lines) a match can be pulled a whole window across
+        # the edge; across them only by the window's half height
+        k = np.ones((c.block_size, 2 * c.block_size + 1), np.uint8)
         ok &= cv2.dilate(np.where(ok, disp, 0.0), k) - disp <= c.edge_jump_px
+        if c.max_photo_diff is not None:
+            ok &= self._photo_diff(rl, rr, disp) <= c.max_photo_diff
         z_rect = np.where(ok, rect.fB / np.maximum(disp, 1e-3), np.nan).astype(np.float32)
         z = cv2.remap(z_rect, rect.back_x, rect.back_y, cv2.INTER_NEAREST,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))

@@ -307,7 +307,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 avoidance: bool = True, avoidance_speed: float | None = None,
                 controller: Mapping[str, Any] | None = None,
                 fingertips: bool = True, pps_threshold: float | None = None,
-                partner_step: Callable[[float], bool] | None = None) -> EpisodeLog:
+                partner_step: Callable[[float], bool] | None = None,
+                perception: str | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -328,6 +329,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         partner_step: called at the start of every period with the time [s], after the
             physics step (to steer the partner in closed loop); returning False ends the
             run early.
+        perception: None: the PPS reads the partner's true parts; ``"oracle"``,
+            ``"rgbd"`` or ``"stereo"``: what a perception node on the eyes wrote to an OPC
+            (:func:`pps_bt.experiments.bench_perception.partner_perception`), the eyes
+            following the perceived head. The figures logged stay the true ones.
 
     Returns:
         The run's time series.
@@ -359,6 +364,12 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         head0 = world.human.parts()["head"][0]
         lean_m = float(np.linalg.norm(_head_goal(p_hand, R_hand[:, 2]) - head0))
         world.human.play(_partner_script(scenario, p_hand, R_hand[:, 2], rng, lean_m))
+    node = opc = None
+    if perception is not None:
+        from pps_bt.experiments.bench_perception import partner_perception, partner_stimuli
+
+        node, opc = partner_perception(world, perception, seed)
+        world.set_gaze(0.5 * (world.human.parts()["head"][0] + p_hand))
     import mujoco
 
     head_geom = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "human_head")
@@ -391,6 +402,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         parts = world.human.parts()
         stimuli = [Stimulus(n, p, r, valence[n], n in contactable) for n, (p, r) in parts.items()
                    if n in valence]
+        if node is not None and opc is not None:
+            node.tick()
+            stimuli = partner_stimuli(opc, valence, contactable)
         state = pps.evaluate(poses, stimuli)
         points = [p for p in state.points if p.side == "right"]
         touch = [p for p in pps.tactile_points_skin(state.skin, world.skin_pressures())
@@ -509,16 +523,18 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                    with_torso: bool = False, avoidance: bool = True,
                    avoidance_speed: float | None = None,
                    controller: Mapping[str, Any] | None = None,
-                   fingertips: bool = True, fresh_partner: bool = True) -> dict[str, Any]:
+                   fingertips: bool = True, perception: str | None = None,
+                   fresh_partner: bool = True) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
 
     With ``fresh_partner`` each run meets the partner its seed draws
     (:meth:`~pps_bt.sim.partner_draw.PartnerDraw.sample`: height, proportions, seat
     offset) in a world of its own; otherwise every run uses the one world of ``seed``.
 
-    ``avoidance``, ``avoidance_speed``, ``controller`` and ``fingertips`` as for
-    :func:`run_episode` (baselines and sensitivity); the file names get
-    ``-no-avoidance`` / ``-vc{deg/s}`` / ``-published`` / ``-58taxels`` suffixes then.
+    ``avoidance``, ``avoidance_speed``, ``controller``, ``fingertips`` and ``perception``
+    as for :func:`run_episode` (baselines and sensitivity); the file names get
+    ``-no-avoidance`` / ``-vc{deg/s}`` / ``-published`` / ``-58taxels`` /
+    ``-perception-{mode}`` suffixes then.
 
     Writes ``{name}.json`` (per-run figures and their aggregate) and ``{name}.png`` (the
     first run in the layout of Fig. 3.8) into ``out_dir``.
@@ -535,22 +551,23 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     scenario = SCENARIOS[name]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    world = World(WorldConfig(seed=seed, eyes=False, props=()))
+    world = World(WorldConfig(seed=seed, eyes=perception is not None, props=()))
     per_run = []
     ctrl_limits = None
     stem = name + ("" if avoidance else "-no-avoidance") + (
         "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}") + (
         "-published" if (controller or {}).get("avoidance_rule") == "published" else "") + (
-        "" if fingertips else "-58taxels")
+        "" if fingertips else "-58taxels") + (
+        "" if perception is None else f"-perception-{perception}")
     for k in range(runs):
         if fresh_partner:
             from pps_bt.sim.partner_draw import PartnerDraw
 
             world.close()
             world = World(PartnerDraw.sample(seed + k).world_config(
-                seed=seed, eyes=False, props=()))
+                seed=seed, eyes=perception is not None, props=()))
         log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed,
-                          controller, fingertips)
+                          controller, fingertips, perception=perception)
         if ctrl_limits is None:
             from pps_bt.control.controller import ControllerConfig, ReactiveController
 
@@ -577,7 +594,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
                "with_torso": with_torso, "avoidance": avoidance,
                "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),
-               "fingertips": fingertips, "fresh_partner": fresh_partner,
+               "fingertips": fingertips, "perception": perception,
+               "fresh_partner": fresh_partner,
                "scenario": asdict(scenario),
                "aggregate": aggregate, "per_run": per_run}
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=2))

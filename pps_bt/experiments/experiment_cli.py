@@ -80,7 +80,8 @@ def _experiment(args: argparse.Namespace) -> int:
         summary = run_experiment(args.name, args.out, seed=args.seed, runs=args.runs,
                                  with_torso=args.torso, avoidance=not args.no_avoidance,
                                  avoidance_speed=vc, controller=overrides,
-                                 fingertips=not args.no_fingertips)
+                                 fingertips=not args.no_fingertips,
+                                 perception=args.perception)
     print(json.dumps({"experiment": summary["experiment"], "runs": summary["runs"],
                       "out": str(args.out), **summary["aggregate"]}))
     return 0
@@ -115,4 +116,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="head-speed-sweep: runs per speed (default: --runs for each)")
     p.add_argument("--band", type=float, default=0.02, metavar="M",
                    help="planner-tracking: tolerance band of elbow and forearm midpoint [m]")
+    p.add_argument("--perception", choices=("oracle", "rgbd", "stereo"), default=None,
+                   help="static-target, modulated-target, circle: the PPS reads the partner "
+                        "from an OPC a perception node fills from the eyes (oracle: ground "
+                        "truth through the OPC) instead of the ground truth")
     p.set_defaults(func=_experiment)

@@ -431,6 +431,8 @@ def _merge(module: str, function: str, quick: bool, seed: int,
         got, base = result.get("metrics", result), result.get("baseline", {})
     for into, values in ((metrics, got), (baseline, base)):
         for key, value in values.items():
+            if key.startswith("load_average"):  # the bench's config records the load
+                continue
             if isinstance(value, int | float) and not isinstance(value, bool):
                 into[prefix + key] = float(value)
     config[module] = "merged"

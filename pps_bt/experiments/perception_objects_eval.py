@@ -245,5 +245,5 @@ def measure_objects(quick: bool = True, seed: int = 0
         }
 
     metrics, baseline = summary(results[2]), summary(results[1])
-    metrics["load_average_1min_x"] = float(os.getloadavg()[0])
+    metrics["load_average_1min"] = float(os.getloadavg()[0])
     return metrics, baseline

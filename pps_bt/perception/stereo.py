@@ -52,9 +52,10 @@ class StereoConfig:
             ``dark_level`` are not matched either.
         edge_jump_px: a pixel whose matching window holds a disparity larger than its own
             by more than this [px] is dropped (the background beside a nearer edge).
-        max_photo_diff: a pixel whose 3 x 3 neighbourhood differs from the right-eye
-            pixels its disparity points to by more than this on average [grey levels] is
-            dropped (background pixels given a nearer edge's disparity); None: no check.
+        max_photo_diff: a pixel whose 3 x 3 neighbourhood differs in colour from the
+            right-eye pixels its disparity points to by more than this on average [levels,
+            largest channel] is dropped (background pixels given a nearer edge's
+            disparity); None: no check.
         max_dt_s: largest time between the two frames of a pair [s].
         dark_level, bright_level: a frame with under 1 % of its pixels above / below
             these is black / saturated: no depth (:func:`unexposed`).
@@ -202,19 +203,23 @@ class StereoDepth:
         self.rectifications = 0
         """How many times the rectification was computed (it is cached between pairs)."""
 
-    def _photo_diff(self, rl: np.ndarray, rr: np.ndarray, disp: np.ndarray) -> np.ndarray:
-        """Mean absolute grey difference over 3 x 3 between each left pixel and the right
-        pixel its disparity points to [grey levels]. The matching window of a background
-        pixel beside a nearer edge takes the edge's disparity (foreground fattening); that
-        disparity points to the nearer surface in the right image, whose colour differs."""
-        h, w = rl.shape
+    def _photo_diff(self, left: np.ndarray, right: np.ndarray, rect: _Rectification,
+                    disp: np.ndarray) -> np.ndarray:
+        """Largest colour channel difference, averaged over 3 x 3, between each rectified
+        left pixel and the right-eye pixel its disparity points to [levels]. The matching
+        window of a background pixel beside a nearer edge takes the edge's disparity
+        (foreground fattening); that disparity points to the nearer surface in the right
+        image, whose colour differs (in colour: red cloth and skin can share a grey)."""
+        h, w = disp.shape
         if self._grid is None or self._grid[0].shape != (h, w):
             gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             self._grid = (gx, gy)
         gx, gy = self._grid
-        warped = cv2.remap(rr, gx - np.maximum(disp, 0.0), gy, cv2.INTER_LINEAR,
+        cl = cv2.remap(left, *rect.maps_left, cv2.INTER_LINEAR)
+        cr = cv2.remap(right, *rect.maps_right, cv2.INTER_LINEAR)
+        warped = cv2.remap(cr, gx - np.maximum(disp, 0.0), gy, cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_REPLICATE)
-        diff = cv2.absdiff(rl, warped).astype(np.float32)
+        diff = cv2.absdiff(cl, warped).max(axis=2).astype(np.float32)
         out: np.ndarray = cv2.blur(diff, (3, 3))
         return out
 
@@ -251,7 +256,9 @@ class StereoDepth:
         k = np.ones((c.block_size, 2 * c.block_size + 1), np.uint8)
         ok &= cv2.dilate(np.where(ok, disp, 0.0), k) - disp <= c.edge_jump_px
         if c.max_photo_diff is not None:
-            ok &= self._photo_diff(rl, rr, disp) <= c.max_photo_diff
+            ok &= self._photo_diff(np.ascontiguousarray(left.image),
+                                   np.ascontiguousarray(right.image), rect,
+                                   disp) <= c.max_photo_diff
         z_rect = np.where(ok, rect.fB / np.maximum(disp, 1e-3), np.nan).astype(np.float32)
         z = cv2.remap(z_rect, rect.back_x, rect.back_y, cv2.INTER_NEAREST,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))

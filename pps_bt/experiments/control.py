@@ -553,6 +553,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     out.mkdir(parents=True, exist_ok=True)
     world = World(WorldConfig(seed=seed, eyes=perception is not None, props=()))
     per_run = []
+    bodies: list[str] = []
     ctrl_limits = None
     stem = name + ("" if avoidance else "-no-avoidance") + (
         "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}") + (
@@ -576,12 +577,14 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                            float(c.config.max_joint_speed))
         figures = summarise(scenario, log, *ctrl_limits)
         figures["partner_height_m"] = world.human.height
+        bodies.append(log.head_closest_body[int(np.argmin(log.head_clearance_m))]
+                      .removeprefix("icub/"))
         figures["seed"] = seed + k
         per_run.append(figures)
         if k == 0:
             plot_episode(log, out / f"{stem}.png", f"{stem} ({scenario.section}), seed {seed}")
     keys = [k for k in per_run[0] if k != "seed"]
-    aggregate = {}
+    aggregate: dict[str, Any] = {}
     for key in keys:
         vals = np.array([r[key] for r in per_run], dtype=float)
         aggregate[f"{key}_min"] = float(np.nanmin(vals))
@@ -591,6 +594,10 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
         [r["hand_error_after_leave_m"] < 0.01 for r in per_run]))
     aggregate["head_clearance_below_15cm_runs"] = int(sum(
         r["head_clearance_min_m"] < 0.15 for r in per_run))
+    below = [b for r, b in zip(per_run, bodies, strict=True) if r["head_clearance_min_m"] < 0.15]
+    aggregate["closest_body_below_15cm"] = {b: below.count(b) for b in sorted(set(below))}
+    for r, b in zip(per_run, bodies, strict=True):
+        r["head_closest_body"] = b  # type: ignore[assignment]
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
                "with_torso": with_torso, "avoidance": avoidance,
                "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),

@@ -21,7 +21,7 @@ from typing import Any
 import numba
 from numba import types
 
-__all__ = ["F1", "F2", "F3", "I1", "W1", "W2", "B2", "cache_dir", "compile_kernel",
+__all__ = ["F1", "F2", "F3", "I1", "W1", "W2", "B2", "cache_dir", "compile_kernel", "helper",
            "project_cache_dir"]
 
 F1 = types.Array(types.float64, 1, "C", readonly=True)
@@ -94,6 +94,12 @@ def compile_kernel(py_func: Callable[..., Any], signatures: list[tuple[Any, ...]
         _UNCACHED.append(py_func.__qualname__)
         return (numba.njit(signatures, cache=False, fastmath=False)(py_func) if signatures
                 else numba.njit(cache=False, fastmath=False)(py_func))
+
+
+def helper(py_func: Callable[..., Any]) -> Any:
+    """Decorator for a loop only other kernels call (compiled into them); called from
+    Python, e.g. by a test, it compiles once and is cached like the kernels."""
+    return compile_kernel(py_func)
 
 
 def cache_dir() -> str | None:

@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from pps_bt.kernels.compile import B2, F1, F2, W1, W2, compile_kernel
+from pps_bt.kernels.compile import B2, F1, F2, W1, W2, compile_kernel, helper
 from pps_bt.kernels.point_rows import POINT_ROW
 
 __all__ = ["QP_HEADER", "ZERO_REPULSION", "bounds", "box_violation", "configuration",
@@ -48,7 +48,7 @@ _P, _NRM, _A, _TAC, _LINK = (POINT_ROW.p, POINT_ROW.n, POINT_ROW.activation, POI
                              POINT_ROW.link)
 
 
-@numba.njit(fastmath=False)
+@helper
 def _quat_mul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float,
               b3: float) -> tuple[float, float, float, float]:
     return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
@@ -57,7 +57,7 @@ def _quat_mul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, 
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
 
 
-@numba.njit(fastmath=False)
+@helper
 def _quat_rotate(v0: float, v1: float, v2: float, w: float, x: float, y: float, z: float
                  ) -> tuple[float, float, float]:
     tx = 2.0 * (y * v2 - z * v1)
@@ -68,7 +68,7 @@ def _quat_rotate(v0: float, v1: float, v2: float, w: float, x: float, y: float, 
             v2 + w * tz + (x * ty - y * tx))
 
 
-@numba.njit(fastmath=False)
+@helper
 def _inverse_multiply(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a⁻¹ ∘ b`` for wxyz_xyz (7,) poses (mink ``_se3_inverse_multiply``)."""
     i0, i1, i2, i3 = a[0], -a[1], -a[2], -a[3]
@@ -80,7 +80,7 @@ def _inverse_multiply(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     out[6] = r2 + t2
 
 
-@numba.njit(fastmath=False)
+@helper
 def _mat_to_quat(R: np.ndarray, out: np.ndarray) -> None:
     """Unit quaternion wxyz of a row-major (9,) rotation (mink ``mat33_to_quat``)."""
     tr = R[0] + R[4] + R[8]
@@ -103,14 +103,14 @@ def _mat_to_quat(R: np.ndarray, out: np.ndarray) -> None:
     out[0], out[1], out[2], out[3] = w, x, y, z
 
 
-@numba.njit(fastmath=False)
+@helper
 def _skew(v0: float, v1: float, v2: float, out: np.ndarray) -> None:
     out[0], out[1], out[2] = 0.0, -v2, v1
     out[3], out[4], out[5] = v2, 0.0, -v0
     out[6], out[7], out[8] = -v1, v0, 0.0
 
 
-@numba.njit(fastmath=False)
+@helper
 def _mat_mul(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
     """``C = A B`` for row-major (9,) matrices."""
     for i in range(3):
@@ -118,7 +118,7 @@ def _mat_mul(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
             C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j]
 
 
-@numba.njit(fastmath=False)
+@helper
 def _se3_log(T: np.ndarray, out: np.ndarray) -> None:
     """Tangent ``[v; ω]`` (6,) of a wxyz_xyz pose (mink ``_se3_log``)."""
     q0, q1, q2, q3 = T[0], T[1], T[2], T[3]
@@ -159,7 +159,7 @@ def _se3_log(T: np.ndarray, out: np.ndarray) -> None:
     out[3], out[4], out[5] = w0, w1, w2
 
 
-@numba.njit(fastmath=False)
+@helper
 def _ljacinv(w: np.ndarray, out: np.ndarray) -> None:
     """SO(3) left Jacobian inverse (9,) of ω (3,) (mink ``so3_ljacinv``)."""
     inner = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
@@ -184,7 +184,7 @@ def _ljacinv(w: np.ndarray, out: np.ndarray) -> None:
     out[8] += 1.0
 
 
-@numba.njit(fastmath=False)
+@helper
 def _get_q(c: np.ndarray, Q: np.ndarray) -> None:
     """The Q block (9,) of the SE(3) Jacobian of ``c = [v; ω]`` (mink ``_getQ``)."""
     w0, w1, w2 = c[3], c[4], c[5]
@@ -229,7 +229,7 @@ def _get_q(c: np.ndarray, Q: np.ndarray) -> None:
                 - C * (VWW[i] - VWW_T[i] - 3.0 * WVW[i]) + D * (WVWW[i] + WWVW[i]))
 
 
-@numba.njit(fastmath=False)
+@helper
 def _se3_jlog(T: np.ndarray, out: np.ndarray) -> None:
     """Right Jacobian inverse of the log (6, 6) of a wxyz_xyz pose (mink ``_se3_jlog``)."""
     tangent = np.empty(6)

@@ -27,11 +27,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import types
 
-from pps_bt.kernels.compile import F1, F2, F3, I1, compile_kernel
+from pps_bt.kernels.compile import F1, F2, F3, I1, compile_kernel, helper
 from pps_bt.kernels.point_rows import POINT_ROW
 
 __all__ = ["aggregate", "evaluate", "evaluate_frames", "evaluate_points", "evaluate_posed",
@@ -80,7 +79,7 @@ _PART_WIDTH = 8
 
 
 # ------------------------------------------------------------------ loops
-@numba.njit(fastmath=False)
+@helper
 def _pose_into(T: np.ndarray, model: np.ndarray, features: np.ndarray) -> float:
     """Write the (N, 9) taxel features ``[p, n, |p|², n·p, 1]`` for link poses ``T``
     (L, 4, 4); return the summed squared error of ``R Rᵀ = I`` over the links."""
@@ -116,7 +115,7 @@ def _pose_into(T: np.ndarray, model: np.ndarray, features: np.ndarray) -> float:
     return err
 
 
-@numba.njit(fastmath=False)
+@helper
 def _activation_2d(model: np.ndarray, distance: float, ttc: float) -> float:
     """Bilinear 2D (distance [m], time to contact [s]) activation, as
     :meth:`ReceptiveField.activation` with ``ttc_s``; 0 out of the distance range."""
@@ -142,7 +141,7 @@ def _activation_2d(model: np.ndarray, distance: float, ttc: float) -> float:
     return value
 
 
-@numba.njit(fastmath=False)
+@helper
 def _pairs_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
                 pair: np.ndarray, taxel: np.ndarray) -> None:
     """Fill ``pair`` (S, N) with the modulated (unclipped) activation of every taxel by
@@ -188,7 +187,7 @@ def _pairs_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
         taxel[i] = min(taxel[i], 1.0)
 
 
-@numba.njit(fastmath=False)
+@helper
 def _aggregate_into(features: np.ndarray, activation: np.ndarray, model: np.ndarray,
                     parts: np.ndarray) -> None:
     """Eq. 3.3 per body part into ``parts`` (P, 8): ``[P_C, n_C, a_PPS, Σa]`` over the
@@ -232,12 +231,12 @@ def _aggregate_into(features: np.ndarray, activation: np.ndarray, model: np.ndar
 # back to Python: returning several arrays costs ~1 µs each). Its layout, for N taxels,
 # P parts and S stimuli: [rotation error, features (N*9), taxel (N), parts (P*8),
 # pair (S*N)]; the pieces a kernel does not compute are absent from the end or unused.
-@numba.njit(fastmath=False)
+@helper
 def _out_size(n: int, p: int, s: int) -> int:
     return 1 + 9 * n + n + _PART_WIDTH * p + s * n
 
 
-@numba.njit(fastmath=False)
+@helper
 def _evaluate_into(features: np.ndarray, rows: np.ndarray, model: np.ndarray,
                    out: np.ndarray) -> None:
     n, p, s = features.shape[0], int(model[_P]), rows.shape[0]
@@ -265,7 +264,7 @@ def _evaluate_kernel(T: np.ndarray, rows: np.ndarray, model: np.ndarray) -> np.n
     return out
 
 
-@numba.njit(fastmath=False)
+@helper
 def _frames(xpos: np.ndarray, xmat: np.ndarray, link_rows: np.ndarray
             ) -> tuple[np.ndarray, float]:
     """(L, 4, 4) link poses from rows of ``xpos`` (·, 3) and ``xmat`` (·, 9, row-major),
@@ -323,7 +322,7 @@ def _aggregate_kernel(features: np.ndarray, activation: np.ndarray, model: np.nd
 # ------------------------------------------------------------------ touch
 # The adjacency graph of the skin for the tactile kernel, one int64 vector:
 # [N, part index (N), CSR row starts (N + 1), neighbour indices (...)].
-@numba.njit(fastmath=False)
+@helper
 def _touch_into(features: np.ndarray, pressure: np.ndarray, graph: np.ndarray,
                 threshold: float, min_normal: float, out: np.ndarray) -> None:
     """Super-contacts into ``out``: ``out[0]`` = number of groups G, then G rows of 8

@@ -203,3 +203,37 @@ def test_the_robot_arm_in_front_of_the_partner_hides_a_keypoint() -> None:
         assert isinstance(opc.get("partner"), Agent) and max(errors) < 0.20
     finally:
         w.close()
+
+
+@pytest.mark.parametrize("mode", ["oracle", "rgbd"])
+def test_partner_perception_gives_the_pps_the_perceived_partner(world: Any, mode: str) -> None:
+    """What ``pps-bt experiment modulated-target --perception MODE`` feeds the PPS."""
+    from pps_bt.experiments.bench_perception import partner_perception, partner_stimuli
+
+    world.reset(seed=1)
+    node, opc = partner_perception(world, mode, seed=1)
+    world.set_gaze(world.human.parts()["head"][0])
+    _run(world, node, 0.3)
+    valence = {"head": 1.0, "left_hand": -0.5, "right_hand": -0.5}
+    stimuli = {s.name: s for s in partner_stimuli(opc, valence, {"left_hand", "right_hand"})}
+    assert "head" in stimuli and set(stimuli) <= set(valence)
+    head = stimuli["head"]
+    assert head.valence == 1.0 and not head.contactable and head.radius == pytest.approx(0.10)
+    truth = world.human.parts()["head"][0]
+    assert np.linalg.norm(head.p_root - truth) < 0.05
+    with pytest.raises(ValueError, match="perception"):
+        partner_perception(world, "lidar")
+
+
+def test_the_experiment_cli_takes_a_perception_source() -> None:
+    import argparse
+
+    from pps_bt.experiments.experiment_cli import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["experiment", "modulated-target", "--out", "x",
+                              "--perception", "stereo"])
+    assert args.perception == "stereo"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["experiment", "modulated-target", "--out", "x", "--perception", "x"])

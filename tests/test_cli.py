@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -92,3 +93,17 @@ def test_a_broken_subcommand_module_does_not_take_the_others_down(
         cli.main(["--help"])
     assert exc.value.code == 0
     assert "sim" in capsys.readouterr().out
+
+
+def test_every_listed_subcommand_is_there_and_working() -> None:
+    """Each module of SUBCOMMANDS imports and registers what it lists (none silently
+    skipped or shown as unavailable), e.g. ``pps-bt fuzz knowledge``."""
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {a.dest: a.help or "" for a in sub._choices_actions}
+    for module, commands in cli.SUBCOMMANDS.items():
+        for command in commands:
+            assert command in sub.choices, f"{module} did not register {command!r}"
+            assert "UNAVAILABLE" not in helps[command], helps[command]
+    args = parser.parse_args(["fuzz", "knowledge", "--minutes", "0.5"])
+    assert args.target == "knowledge" and args.minutes == 0.5

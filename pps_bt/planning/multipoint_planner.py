@@ -191,6 +191,12 @@ class MultiPointPlan:
         return path_cost(self.elbow_path_m if len(self.elbow_path_m) else self.elbow_m)
 
 
+def _failed(status: PlanStatus, msg: str, t0: float, replans: int, calls: int) -> MultiPointPlan:
+    """A plan that did not succeed, timed from ``t0`` (perf_counter) [s]."""
+    return MultiPointPlan(status, msg, plan_time_s=time.perf_counter() - t0, replans=replans,
+                          modular_calls=calls)
+
+
 class MultiPointPlanner:
     """Algorithm 3 for one arm.
 
@@ -285,13 +291,7 @@ class MultiPointPlanner:
         deadline = t0 + cfg.total_time_s
 
         def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
-            return MultiPointPlan(
-                status,
-                msg,
-                plan_time_s=time.perf_counter() - t0,
-                replans=replans,
-                modular_calls=calls,
-            )
+            return _failed(status, msg, t0, replans, calls)
 
         if not isinstance(scene, Scene):
             return fail(
@@ -398,13 +398,7 @@ class MultiPointPlanner:
         cfg = self.config
 
         def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
-            return MultiPointPlan(
-                status,
-                msg,
-                plan_time_s=time.perf_counter() - t0,
-                replans=replans,
-                modular_calls=calls,
-            )
+            return _failed(status, msg, t0, replans, calls)
 
         replans = 0
         calls = 0

@@ -299,8 +299,9 @@ def test_the_kernels_are_cached_on_disk():
     from pps_bt import kernels
 
     where = kernels.cache_dir()
-    if kernels.project_cache_dir() is None:  # pragma: no cover - no writable cache here
-        pytest.skip("no writable cache directory on this machine")
+    if kernels.project_cache_dir() is None:  # no project cache: numba's own place or none
+        assert where is None or "__pycache__" in where
+        return
     assert where is not None
     names = {p.name.split(".")[0] + "." + p.name.split(".")[1] for p in Path(where).glob("*.nbi")}
     for module in ("pps", "control"):

@@ -1,0 +1,40 @@
+"""The skill contract: results that cannot lie about how a skill ended."""
+
+import pytest
+
+from pps_bt.skills import FailureReason, Observation, SkillError, SkillResult, SkillStatus
+
+
+def test_done_statuses():
+    assert [s for s in SkillStatus if s.done] == [
+        SkillStatus.SUCCEEDED, SkillStatus.FAILED, SkillStatus.CANCELLED]
+
+
+def test_failed_result_needs_a_reason_and_only_it_has_one():
+    r = SkillResult(SkillStatus.FAILED, FailureReason.MISSED, "closed on nothing", 1.0, 3.5)
+    assert r.duration_s == pytest.approx(2.5) and not r.ok
+    with pytest.raises(SkillError, match="needs a reason"):
+        SkillResult(SkillStatus.FAILED)
+    with pytest.raises(SkillError, match="only a FAILED one"):
+        SkillResult(SkillStatus.SUCCEEDED, FailureReason.MISSED)
+    with pytest.raises(SkillError, match="final status"):
+        SkillResult(SkillStatus.RUNNING)
+    assert SkillResult(SkillStatus.SUCCEEDED, value=(1, 2)).ok
+
+
+def test_observation_reads_a_backend():
+    class Backend:
+        time = 1.25
+
+        def joint_positions(self):
+            return {"r_elbow": 0.5}
+
+        def joint_velocities(self):
+            return {"r_elbow": -0.1}
+
+        def skin_pressures(self):
+            return {"r_palm_0": 0.3}
+
+    obs = Observation.from_backend(Backend())
+    assert obs.time == 1.25 and obs.q == {"r_elbow": 0.5}
+    assert obs.dq["r_elbow"] == -0.1 and obs.skin["r_palm_0"] == 0.3

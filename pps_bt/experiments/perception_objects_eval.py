@@ -10,14 +10,14 @@ and measures the stages on seeded scenes (:func:`measure_objects`, which
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
+import cv2
 import numpy as np
 
-from pps_bt.perception.depth_map import DepthMap
+from pps_bt.perception.depth_map import DepthMap, DepthSource
 from pps_bt.perception.object_tracker import AreaMap, AreaRegion, ObjectStage, ObjectTracker
 from pps_bt.perception.objects import (
     Box,
@@ -31,6 +31,8 @@ from pps_bt.perception.objects import (
     Volume,
 )
 from pps_bt.perception.recognition import CatalogueRecogniser, KnownObject
+from pps_bt.perception.rgbd import DepthCamera
+from pps_bt.perception.stereo import StereoDepth
 from pps_bt.sim import BASKET, PROPS, TABLE_TOP_Z, TABLES, World, WorldConfig, motion
 
 __all__ = ["area_map", "catalogue", "fixtures", "hand_keypoint", "measure_objects",
@@ -118,132 +120,274 @@ def _settle(world: World, steps: int) -> None:
         world.step()
 
 
-def _visible_props(world: World, depth: DepthMap, min_pixels: int = 150) -> list[str]:
-    """Props on the tables whose surface is in the depth map, seen unoccluded (its
-    pixels' points lie within 1 cm of its geometry's bounding sphere, counted)."""
-    out = []
-    pts = depth.points_root[depth.valid]
-    for name in world.prop_names:
-        p = world.prop_pose(name)[:3, 3]
-        r = 0.5 * float(np.linalg.norm(PROPS[name].dimensions))
-        if int((np.linalg.norm(pts - p, axis=1) < r).sum()) >= min_pixels:
-            out.append(name)
+_MIN_VISIBLE_PX = 150
+"""A prop is a target when at least this many of its pixels show in the left eye (at
+320 x 240: a sixth of a ladybug 0.6 m away)."""
+
+_MATCH_M = 0.05
+"""An object within this of a prop's true centre [m] is that prop found."""
+
+PLACES = ("table", "hand")
+DEPTH_SOURCES = ("oracle", "rgbd", "stereo")
+MISS_CAUSES = ("merged", "position_off", "image_edge", "occluded_by_robot", "small",
+               "hand_out_of_view", "not_extracted")
+"""Why a target was missed, the first that applies: its pixels went into an object
+matched to another prop (``merged``) or into one more than 5 cm off (``position_off``);
+its silhouette touches the image's edge; the robot's own body borders it; fewer than
+400 of its pixels show; the hand holding it projects out of the image; none of these."""
+
+
+def _owners(world: World) -> dict[int, str]:
+    """Geom id -> ``prop name``, ``"robot"`` or ``"human"`` (ground truth)."""
+    m = world.model
+    out: dict[int, str] = {}
+    props = set(world.prop_names)
+    for g in range(m.ngeom):
+        body = m.body(int(m.geom_bodyid[g])).name
+        root = body.split("/")[0]
+        if root in props:
+            out[g] = root
+        elif body.startswith("icub/"):
+            out[g] = "robot"
+        elif body.startswith("human_"):
+            out[g] = "human"
     return out
+
+
+def _masks(world: World, owners: dict[int, str]) -> dict[str, np.ndarray]:
+    """(H, W) bool pixel mask of each prop and of the robot in the left eye."""
+    seg = world.render("icub/left_eye", segmentation=True)
+    geom = np.where(seg[..., 1] == 5, seg[..., 0], -1)  # mjOBJ_GEOM
+    out: dict[str, np.ndarray] = {}
+    for name in (*world.prop_names, "robot"):
+        ids = [g for g, o in owners.items() if o == name]
+        out[name] = np.isin(geom, ids)
+    return out
+
+
+def _cause(mask: np.ndarray, robot: np.ndarray, pts: np.ndarray,
+           objects: Sequence[Any], matched_to: dict[int, str], name: str) -> str:
+    """Why the target ``name`` (its pixel ``mask``, its pixels' points ``pts``) was
+    missed (:data:`MISS_CAUSES`)."""
+    from scipy.spatial import cKDTree
+
+    sample = pts[:: max(1, len(pts) // 200)]
+    for k, o in enumerate(objects):
+        if len(sample) and len(o.points):
+            d, _ = cKDTree(o.points).query(sample, k=1, distance_upper_bound=0.01)
+            if float(np.isfinite(d).mean()) >= 0.3:
+                return "merged" if matched_to.get(k, name) != name else "position_off"
+    v, u = np.nonzero(mask)
+    h, w = mask.shape
+    if len(u) and (u.min() <= 1 or v.min() <= 1 or u.max() >= w - 2 or v.max() >= h - 2):
+        return "image_edge"
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    if (grown & robot).any():
+        return "occluded_by_robot"
+    if int(mask.sum()) < 400:
+        return "small"
+    return "not_extracted"
+
+
+class _Tally:
+    """Counts and errors per (prop, place) of one configuration."""
+
+    def __init__(self) -> None:
+        self.targets: dict[tuple[str, str], int] = {}
+        self.found: dict[tuple[str, str], int] = {}
+        self.errors: dict[str, list[float]] = {p: [] for p in PLACES}
+        self.labels: dict[str, list[bool]] = {p: [] for p in PLACES}
+        self.detections: dict[str, int] = {p: 0 for p in PLACES}
+        self.false: dict[str, int] = {p: 0 for p in PLACES}
+        self.causes: dict[str, int] = {c: 0 for c in MISS_CAUSES}
+        self.time: list[float] = []
+
+    def target(self, prop: str, place: str, found: bool) -> None:
+        key = (prop, place)
+        self.targets[key] = self.targets.get(key, 0) + 1
+        self.found[key] = self.found.get(key, 0) + int(found)
+
+    def summary(self, full: bool) -> dict[str, float]:
+        """Flat metrics (units in the names); ``full`` adds the per-prop recalls, the
+        miss causes and the timings."""
+        out: dict[str, float] = {}
+
+        def pct(num: float, den: float) -> float:
+            return 100.0 * num / den if den else float("nan")
+
+        def stat(a: list[float], q: float) -> float:
+            return float(np.percentile(a, q)) if a else float("nan")
+
+        all_t = sum(self.targets.values())
+        all_f = sum(self.found.values())
+        out["recall_pct"] = pct(all_f, all_t)
+        dets = sum(self.detections.values())
+        out["precision_pct"] = pct(dets - sum(self.false.values()), dets)
+        out["false_objects_count"] = float(sum(self.false.values()))
+        labels = [x for p in PLACES for x in self.labels[p]]
+        out["label_accuracy_pct"] = pct(sum(labels), len(labels))
+        for place in PLACES:
+            t = sum(v for (_, pl), v in self.targets.items() if pl == place)
+            f = sum(v for (_, pl), v in self.found.items() if pl == place)
+            out[f"{place}_recall_pct"] = pct(f, t)
+            out[f"{place}_precision_pct"] = pct(self.detections[place] - self.false[place],
+                                                self.detections[place])
+            out[f"{place}_label_accuracy_pct"] = pct(sum(self.labels[place]),
+                                                     len(self.labels[place]))
+            out[f"{place}_targets_count"] = float(t)
+            e = self.errors[place]
+            out[f"{place}_position_error_median_m"] = stat(e, 50)
+            out[f"{place}_position_error_p95_m"] = stat(e, 95)
+            out[f"{place}_position_error_max_m"] = max(e) if e else float("nan")
+        if full:
+            for (prop, place), t in sorted(self.targets.items()):
+                out[f"{place}_{prop}_recall_pct"] = pct(self.found[(prop, place)], t)
+            for cause, n in self.causes.items():
+                out[f"missed_{cause}_count"] = float(n)
+            out["extraction_ms"] = 1e3 * float(np.median(self.time)) if self.time else 0.0
+            out["extraction_p95_ms"] = (1e3 * float(np.percentile(self.time, 95))
+                                        if self.time else 0.0)
+        return out
+
+
+def _frames(world: World, sources: dict[str, DepthSource]
+            ) -> dict[str, tuple[DepthMap, np.ndarray]]:
+    """Each depth source's map of this instant (the renderer's own for ``oracle``)."""
+    left = world.camera("left_eye", depth=True)
+    right = world.camera("right_eye")
+    assert left.depth is not None
+    out = {"oracle": (DepthMap.from_depth(left, left.depth, np.isfinite(left.depth),
+                                          "oracle"), np.asarray(left.image))}
+    for name, source in sources.items():
+        out[name] = (source.process(left, right), np.asarray(left.image))
+    return out
+
+
+def _match(objects: Sequence[Any], world: World, targets: Sequence[str]
+           ) -> tuple[dict[str, int], dict[int, str], list[int]]:
+    """Greedy nearest matching of objects to target props within :data:`_MATCH_M`:
+    (prop -> object index, object index -> prop, indices of objects near no prop)."""
+    truth = {n: world.prop_pose(n)[:3, 3] for n in world.prop_names}
+    pairs = sorted((float(np.linalg.norm(truth[n] - o.position)), k, n)
+                   for k, o in enumerate(objects) for n in targets)
+    found: dict[str, int] = {}
+    matched: dict[int, str] = {}
+    for d, k, n in pairs:
+        if d <= _MATCH_M and n not in found and k not in matched:
+            found[n], matched[k] = k, n
+    false = [k for k, o in enumerate(objects) if k not in matched
+             and min(float(np.linalg.norm(p - o.position)) for p in truth.values()) > _MATCH_M]
+    return found, matched, false
 
 
 def measure_objects(quick: bool = True, seed: int = 0
                     ) -> tuple[dict[str, float], dict[str, float]]:
-    """Object extraction on seeded sim scenes, with the oracle depth.
+    """Object extraction on seeded sim scenes, with the renderer's depth, a depth camera
+    and stereo.
 
-    Table scenes: ``World(WorldConfig(seed=s))``, the robot looking at Table 2; every
-    prop resting on the table and in view (unoccluded) is a target. In-hand scenes: the
-    partner holds each prop (``partner_holds``) and offers it at a seeded point
+    Table scenes: ``World(WorldConfig(seed=s))`` for ``s = seed, seed + 1, ...``, the
+    robot looking at Table 2 (:data:`TABLE_GAZE`); every prop with at least 150 pixels in
+    the left eye (segmentation, ground truth) is a target. In-hand scenes: the partner
+    holds each prop (``partner_holds``) and offers it at a seeded point
     (``motion.offer``); the robot looks at the hand; the hand keypoint is the ground
-    truth's. Errors are to the props' true bounding-box centres.
+    truth's. An object within 5 cm of a target's true bounding-box centre finds it
+    (greedy, nearest first); one within 5 cm of no prop is false. Each missed target is
+    given its cause (:data:`MISS_CAUSES`).
 
     Returns:
-        (metrics, baseline): the stage as configured (stride 2) and the same stage at
-        full resolution (stride 1), flat ``name -> number`` with units in the names.
+        (metrics, baseline): the stage as configured (stride 2) on the renderer's depth,
+        with ``rgbd_`` and ``stereo_`` copies of the headline figures; the baseline is
+        the same stage at full resolution (stride 1) on the renderer's depth. Flat
+        ``name -> number`` with units in the names.
     """
     rng = np.random.default_rng(seed)
-    n_table = 3 if quick else 10
-    held_props = ["duck", "ladybug"] if quick else list(PROPS)
-    results: dict[int, dict[str, Any]] = {
-        stride: {"table_err": [], "hand_err": [], "labels": [], "time": [], "missed": 0,
-                 "false": 0, "table_targets": 0, "hand_targets": 0}
-        for stride in (2, 1)}
+    n_table = 4 if quick else 12
+    offers = 1 if quick else 3
+    configs = [("oracle", 2), ("rgbd", 2), ("stereo", 2), ("oracle", 1)]
+    tallies = {c: _Tally() for c in configs}
     stages = {s: (TableObjectExtractor(table_regions(), TableConfig(stride=s)),
                   InHandExtractor(InHandConfig(stride=s))) for s in (2, 1)}
+    sources: dict[str, DepthSource] = {"rgbd": DepthCamera(), "stereo": StereoDepth()}
     recogniser = CatalogueRecogniser(catalogue())
-    repeat = 3 if quick else 5
 
-    def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
-        times, out = [], None
-        for _ in range(repeat):
-            t0 = time.process_time()
-            out = fn()
-            times.append(time.process_time() - t0)
-        return out, float(np.median(times))
+    def timed(fn: Callable[[], Any], tally: _Tally, times: bool) -> Any:
+        t0 = time.process_time()
+        out = fn()
+        if times:
+            tally.time.append(time.process_time() - t0)
+        return out
 
     world = World(WorldConfig(seed=seed))
+    owners = _owners(world)
     for k in range(n_table):
         world.reset(seed=seed + k)
         world.set_gaze(TABLE_GAZE)
         _settle(world, 25)
-        depth, image = oracle_depth(world)
-        targets = _visible_props(world, depth)
+        masks = _masks(world, owners)
+        targets = [n for n in world.prop_names if int(masks[n].sum()) >= _MIN_VISIBLE_PX]
         excl: list[Volume] = [*robot_volumes(world), *partner_volumes(world), *fixtures()]
-        for s, (table, _) in stages.items():
-            r = results[s]
-            scene, dt = timed(lambda: table.process(depth, image, excl))  # noqa: B023
-            r["time"].append(dt)
-            r["table_targets"] += len(targets)
-            matched = set()
-            for o in scene.objects:
-                truth = {n: float(np.linalg.norm(world.prop_pose(n)[:3, 3] - o.position))
-                         for n in targets}
-                best = min(truth, key=truth.__getitem__) if truth else None
-                if best is None or truth[best] > 0.05 or best in matched:
-                    r["false"] += 1
-                    continue
-                matched.add(best)
-                r["table_err"].append(truth[best])
-                r["labels"].append(recogniser.recognise(o).label == best)
-            r["missed"] += len(set(targets) - matched)
+        frames = _frames(world, sources)
+        for (source, s), r in tallies.items():
+            depth, image = frames[source]
+            table, _ = stages[s]
+            scene = timed(lambda: table.process(depth, image, excl),  # noqa: B023
+                          r, source == "oracle")
+            objects = scene.objects
+            found, matched, false = _match(objects, world, targets)
+            r.detections["table"] += len(objects)
+            r.false["table"] += len(false)
+            for n in targets:
+                r.target(n, "table", n in found)
+                if n in found:
+                    o = objects[found[n]]
+                    r.errors["table"].append(
+                        float(np.linalg.norm(world.prop_pose(n)[:3, 3] - o.position)))
+                    r.labels["table"].append(recogniser.recognise(o).label == n)
+                else:
+                    pts = depth.points_root[masks[n] & depth.valid]
+                    r.causes[_cause(masks[n], masks["robot"], pts, objects, matched, n)] += 1
     world.close()
-    for prop in held_props:
+    for prop in PROPS:
         world = World(WorldConfig(seed=seed, partner_holds=prop))
-        target = (float(rng.uniform(-0.50, -0.42)), float(rng.uniform(-0.05, 0.20)),
-                  float(rng.uniform(0.02, 0.15)))
-        world.human.play(motion.offer(target, start=0.1, speed=0.4))
-        _settle(world, 60)
-        world.set_gaze(world.human.parts()["right_hand"][0])
-        _settle(world, 40)
-        depth, image = oracle_depth(world)
-        hand = hand_keypoint(world)
-        truth_p = world.prop_pose(prop)[:3, 3]
-        for s, (_, in_hand) in stages.items():
-            r = results[s]
-            held, dt = timed(lambda: in_hand.process(  # noqa: B023
-                depth, image, [hand], robot_volumes(world)))  # noqa: B023
-            r["time"].append(dt)
-            r["hand_targets"] += 1
-            if not held:
-                r["missed"] += 1
+        owners = _owners(world)
+        for _ in range(offers):
+            target = (float(rng.uniform(-0.50, -0.42)), float(rng.uniform(-0.05, 0.20)),
+                      float(rng.uniform(0.02, 0.15)))
+            world.human.play(motion.offer(target, start=world.time + 0.1, speed=0.4))
+            _settle(world, 60)
+            world.set_gaze(world.human.parts()["right_hand"][0])
+            _settle(world, 40)
+            masks = _masks(world, owners)
+            if int(masks[prop].sum()) < _MIN_VISIBLE_PX:
                 continue
-            err = float(np.linalg.norm(held[0].position - truth_p))
-            if err > 0.05:
-                r["false"] += 1
-                r["missed"] += 1
-                continue
-            r["hand_err"].append(err)
-            r["labels"].append(recogniser.recognise(held[0]).label == prop)
+            hand = hand_keypoint(world)
+            frames = _frames(world, sources)
+            for (source, s), r in tallies.items():
+                depth, image = frames[source]
+                _, in_hand = stages[s]
+                held = timed(lambda: in_hand.process(  # noqa: B023
+                    depth, image, [hand], robot_volumes(world)),  # noqa: B023
+                    r, source == "oracle")
+                found, matched, false = _match(held, world, [prop])
+                r.detections["hand"] += len(held)
+                r.false["hand"] += len(false)
+                r.target(prop, "hand", prop in found)
+                if prop in found:
+                    o = held[found[prop]]
+                    r.errors["hand"].append(
+                        float(np.linalg.norm(world.prop_pose(prop)[:3, 3] - o.position)))
+                    r.labels["hand"].append(recogniser.recognise(o).label == prop)
+                elif in_hand.box(depth, hand) is None:
+                    r.causes["hand_out_of_view"] += 1
+                else:
+                    pts = depth.points_root[masks[prop] & depth.valid]
+                    r.causes[_cause(masks[prop], masks["robot"], pts, held, matched,
+                                    prop)] += 1
         world.close()
 
-    def summary(r: dict[str, Any]) -> dict[str, float]:
-        table, hand = np.asarray(r["table_err"]), np.asarray(r["hand_err"])
-        targets = r["table_targets"] + r["hand_targets"]
-
-        def stat(a: np.ndarray, q: float | None = None) -> float:
-            if not len(a):
-                return float("nan")
-            return float(np.median(a) if q is None else np.percentile(a, q))
-
-        return {
-            "extraction_ms": 1e3 * float(np.median(r["time"])),
-            "extraction_p95_ms": 1e3 * float(np.percentile(r["time"], 95)),
-            "table_position_error_median_m": stat(table),
-            "table_position_error_p95_m": stat(table, 95),
-            "table_position_error_max_m": float(table.max()) if len(table) else float("nan"),
-            "hand_position_error_median_m": stat(hand),
-            "hand_position_error_max_m": float(hand.max()) if len(hand) else float("nan"),
-            "label_accuracy_pct": 100.0 * float(np.mean(r["labels"])) if r["labels"] else 0.0,
-            "recall_pct": 100.0 * (1.0 - r["missed"] / targets) if targets else 0.0,
-            "false_objects_count": float(r["false"]),
-            "table_targets_count": float(r["table_targets"]),
-            "hand_targets_count": float(r["hand_targets"]),
-        }
-
-    metrics, baseline = summary(results[2]), summary(results[1])
-    metrics["load_average_1min"] = float(os.getloadavg()[0])
+    metrics = tallies[("oracle", 2)].summary(full=True)
+    for source in ("rgbd", "stereo"):
+        metrics.update({f"{source}_{k}": v
+                        for k, v in tallies[(source, 2)].summary(full=False).items()})
+    baseline = tallies[("oracle", 1)].summary(full=True)
     return metrics, baseline

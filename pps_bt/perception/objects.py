@@ -587,6 +587,9 @@ def _members(labels: np.ndarray, n: int, min_pixels: int) -> list[np.ndarray]:
 _FRAGMENT_PIXELS = 8
 """Surfaces smaller than this are noise; larger ones may join a neighbour (a duck's head)."""
 
+_SUPPORT_POINTS = 3
+"""Points near the plane under a surface's footprint that make it stand on the table."""
+
 
 def _check_frame(depth: DepthMap, image: np.ndarray) -> np.ndarray:
     if not isinstance(depth, DepthMap):
@@ -805,6 +808,13 @@ class TableConfig:
         stride: every ``stride``-th pixel of every ``stride``-th row is used (2: a
             quarter of the work; a 5 cm object at 1 m still spans 6 pixels).
         seed: seed of the RANSAC sampling (same frame, same plane).
+        look_below_px: how many strided rows under a surface are searched for what
+            hides its bottom.
+        occluder_m: a pixel under a surface nearer than it by more than this hides its
+            bottom (the robot's arm, an object in front).
+        hidden_share: a surface whose bottom is hidden (by the image's edge or by
+            something in front) under at least this share of its columns is taken to
+            rest on the table.
     """
 
     band_m: float = 0.05
@@ -820,6 +830,9 @@ class TableConfig:
     min_size_m: float = 0.025
     stride: int = 2
     seed: int = 0
+    look_below_px: int = 4
+    occluder_m: float = 0.02
+    hidden_share: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("band_m", "plane_threshold_m", "max_plane_offset_m", "min_height_m",
@@ -922,6 +935,8 @@ class TableObjectExtractor:
         flat_ab = ab.reshape(-1, 2)
         camera_root = depth.T_root_camera[:3, 3]
         parts = _members(labels, n, _FRAGMENT_PIXELS)
+        # the candidate points near the plane: what an object's legs stand on it with
+        support = pts[candidates & (height < cfg.rest_m)]
         clouds = [pts[index[m]] for m in parts]
         hues = [_median_hue(flat_ab[m]) for m in parts]
         objects = []
@@ -931,8 +946,8 @@ class TableObjectExtractor:
                 continue
             i = index[members]
             p = pts[i]
-            if np.percentile(height[i], 5.0) > cfg.rest_m:
-                continue  # above the table, not on it
+            if not self._rests(members, height[i], p, z_img, support, w_img):
+                continue  # above the table, not on it (an arm, a held object)
             span = p.max(axis=0) - p.min(axis=0)
             if span.max() < cfg.min_size_m:
                 continue
@@ -947,3 +962,50 @@ class TableObjectExtractor:
                                      float(bottom), depth.camera, depth.time, None,
                                      table.name))
         return TableScene(planes, tuple(objects))
+
+    def _rests(self, members: np.ndarray, height: np.ndarray, points: np.ndarray,
+               z_img: np.ndarray, support: np.ndarray, w_img: int) -> bool:
+        """Whether a surface group rests on its table.
+
+        It does when its lowest points lie within ``rest_m`` of the plane; when points
+        near the plane lie under its footprint (an octopus's body on thin legs); or when
+        its bottom is hidden: under at least ``hidden_share`` of its image columns the
+        image ends or the first valid pixel below it is nearer than it by more than
+        ``occluder_m`` (the robot's arm, another object in front). A held object over a
+        table shows the table behind it below its silhouette, and is refused.
+
+        Args:
+            members: its flat pixel indices in the strided image.
+            height: (N,) its points' heights above the plane [m].
+            points: (N, 3) its points [m], root frame.
+            z_img: (h, w) the strided depth image [m] (NaN where invalid).
+            support: (M, 3) candidate points within ``rest_m`` of a plane [m].
+            w_img: the strided image's width [px].
+        """
+        cfg = self.config
+        if np.percentile(height, 5.0) <= cfg.rest_m:
+            return True
+        if len(support):
+            lo, hi = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
+            under = ((support[:, 0] >= lo[0]) & (support[:, 0] <= hi[0])
+                     & (support[:, 1] >= lo[1]) & (support[:, 1] <= hi[1]))
+            if int(under.sum()) >= _SUPPORT_POINTS:
+                return True
+        u, v = members % w_img, members // w_img
+        cols = np.unique(u)
+        v_low = np.full(len(cols), -1)
+        np.maximum.at(v_low, np.searchsorted(cols, u), v)
+        z_own = z_img[v_low, cols]
+        h_img = z_img.shape[0]
+        hidden = 0
+        for c, vl, zo in zip(cols, v_low, z_own, strict=True):
+            below = z_img[vl + 1:min(vl + 1 + cfg.look_below_px, h_img), c]
+            if vl + 1 >= h_img:
+                hidden += 1
+                continue
+            ok = np.flatnonzero(np.isfinite(below))
+            if len(ok) and below[ok[0]] < zo - cfg.occluder_m:
+                hidden += 1
+            elif not len(ok) and vl + 1 + cfg.look_below_px > h_img:
+                hidden += 1
+        return hidden >= cfg.hidden_share * len(cols)

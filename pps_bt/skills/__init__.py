@@ -6,6 +6,9 @@ Reach, grasp, release, place, give, receive and look-at are plain objects with
 wraps them. A library: it imports no simulator, no experiments and no plotting.
 """
 
+from pps_bt.skills.arm import ArmConfig, ArmState, ReactiveArm, StimulusSource
+from pps_bt.skills.cartesian_line import CartesianLine
+from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachOutcome, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
@@ -17,6 +20,16 @@ from pps_bt.skills.skill import (
 )
 
 __all__ = [
+    "ArmConfig",
+    "ArmState",
+    "CartesianLine",
+    "ReachConfig",
+    "ReachGoal",
+    "ReachOutcome",
+    "ReachSkill",
+    "ReactiveArm",
+    "StimulusSource",
+    "arms_by_side",
     "FailureReason",
     "Observation",
     "Skill",

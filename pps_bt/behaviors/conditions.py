@@ -48,6 +48,10 @@ class Reach:
     radius_m: float = 0.35
 
 
+def _plain(template: str) -> str:
+    return template.replace("{", "").replace("}", "")
+
+
 def find_object(opc: OPC, name: str) -> Object | None:
     """The present object named ``name`` (or labelled so), None when there is none."""
     if name in opc:
@@ -101,7 +105,7 @@ class ObjectPresent(ContextBehaviour):
     """SUCCESS while the object is in the OPC, present and localised."""
 
     def __init__(self, obj: str = "{object}", name: str | None = None) -> None:
-        super().__init__(name or f"{obj} present?")
+        super().__init__(name or f"{_plain(obj)} present?")
         self.obj = obj
 
     def update(self) -> Status:
@@ -120,7 +124,7 @@ class ObjectInArea(ContextBehaviour):
 
     def __init__(self, obj: str = "{object}", area: str = "robot",
                  name: str | None = None) -> None:
-        super().__init__(name or f"{obj} in {area} area?")
+        super().__init__(name or f"{_plain(obj)} in {area} area?")
         self.obj, self.area = obj, area
 
     def update(self) -> Status:
@@ -145,7 +149,7 @@ class ObjectHeldBy(ContextBehaviour):
 
     def __init__(self, obj: str = "{object}", holder: str | None = None,
                  name: str | None = None) -> None:
-        super().__init__(name or f"{holder or 'robot'} holds {obj}?")
+        super().__init__(name or f"{holder or 'robot'} holds {_plain(obj)}?")
         self.obj, self.holder = obj, holder
 
     def update(self) -> Status:
@@ -168,7 +172,7 @@ class PartnerHolding(ObjectHeldBy):
     """SUCCESS while the partner (``context.partner_name``) holds the object."""
 
     def __init__(self, obj: str = "{object}", name: str | None = None) -> None:
-        super().__init__(obj, None, name or f"partner holds {obj}?")
+        super().__init__(obj, None, name or f"partner holds {_plain(obj)}?")
 
     def update(self) -> Status:
         """Look for ``partner holds object``."""

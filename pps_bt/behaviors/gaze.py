@@ -25,7 +25,8 @@ class LookAt(ContextBehaviour):
 
     def __init__(self, target: str | None = "{object}", part: str = "head",
                  obj: str = "{object}", name: str | None = None) -> None:
-        super().__init__(name or f"Look at {target or 'partner'}")
+        plain = (target or "partner").replace("{", "").replace("}", "")
+        super().__init__(name or f"Look at {plain}")
         self.target, self.part, self.obj = target, part, obj
         self.p_root: tuple[float, float, float] | None = None
 

@@ -30,6 +30,14 @@ __all__ = [
 Behaviour = py_trees.behaviour.Behaviour
 
 
+def feedback(node: Behaviour) -> str:
+    """A node's feedback message, or its running/last tip's when it has none (composites)."""
+    if node.feedback_message:
+        return str(node.feedback_message)
+    tip = node.tip()
+    return str(tip.feedback_message) if tip is not None and tip is not node else ""
+
+
 class RetryWithLimit(ContextDecorator):
     """Re-run a failed child up to ``attempts`` times in all.
 
@@ -63,10 +71,10 @@ class RetryWithLimit(ContextDecorator):
         status = self.decorated.status
         if status is not Status.FAILURE:
             self.feedback_message = (f"attempt {self.failures + 1}/{self.attempts}: "
-                                     f"{self.decorated.feedback_message}")
+                                     f"{feedback(self.decorated)}")
             return status
         self.failures += 1
-        why = self.decorated.feedback_message
+        why = feedback(self.decorated)
         if self.failures < self.attempts:
             more = self.on_retry() if self.on_retry is not None else None
             if more is not False:
@@ -98,9 +106,9 @@ class SimTimeout(ContextDecorator):
         status = self.decorated.status
         if status is Status.RUNNING and self.context.now - self._start >= self.duration_s:
             self.feedback_message = (f"timed out after {self.duration_s:g} s: "
-                                     f"{self.decorated.feedback_message}")
+                                     f"{feedback(self.decorated)}")
             return Status.FAILURE
-        self.feedback_message = self.decorated.feedback_message
+        self.feedback_message = feedback(self.decorated)
         return status
 
 
@@ -123,13 +131,13 @@ class WaitUntil(ContextDecorator):
         """SUCCESS, RUNNING, or FAILURE after the timeout."""
         status = self.decorated.status
         if status is Status.SUCCESS:
-            self.feedback_message = self.decorated.feedback_message
+            self.feedback_message = feedback(self.decorated)
             return Status.SUCCESS
         if self.context.now - self._start >= self.timeout_s:
             self.feedback_message = (f"not within {self.timeout_s:g} s: "
-                                     f"{self.decorated.feedback_message}")
+                                     f"{feedback(self.decorated)}")
             return Status.FAILURE
-        self.feedback_message = f"waiting: {self.decorated.feedback_message}"
+        self.feedback_message = f"waiting: {feedback(self.decorated)}"
         return Status.RUNNING
 
 

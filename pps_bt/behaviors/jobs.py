@@ -11,6 +11,7 @@ import py_trees
 from pps_bt.behaviors.base import ContextBehaviour, ContextDecorator, Status
 from pps_bt.behaviors.context import GoalInputs
 from pps_bt.behaviors.errors import GoalUnavailable
+from pps_bt.behaviors.idioms import feedback
 from pps_bt.behaviors.params import task_params
 from pps_bt.behaviors.worker import Job, JobStatus
 from pps_bt.errors import PPSBTError
@@ -120,5 +121,5 @@ class SceneUnchanged(ContextDecorator):
         if changed and self.decorated.status is Status.RUNNING:
             self.feedback_message = f"scene changed ({', '.join(changed)}): re-plan"
             return Status.FAILURE
-        self.feedback_message = self.decorated.feedback_message
+        self.feedback_message = feedback(self.decorated)
         return self.decorated.status

@@ -27,6 +27,7 @@ import py_trees
 from pps_bt.behaviors.base import ContextDecorator, Status
 from pps_bt.behaviors.conditions import find_object, holding_hand, partner
 from pps_bt.behaviors.errors import BehaviorConfigError
+from pps_bt.behaviors.idioms import feedback
 from pps_bt.behaviors.params import fill
 from pps_bt.knowledge import Agent
 
@@ -109,7 +110,7 @@ class PPSContext(ContextDecorator):
         self._apply()
         status = self.decorated.status
         hand = self.active_hand or "no hand"
-        self.feedback_message = f"{hand} contactable; {self.decorated.feedback_message}"
+        self.feedback_message = f"{hand} contactable; {feedback(self.decorated)}"
         return status
 
     def terminate(self, new_status: Status) -> None:

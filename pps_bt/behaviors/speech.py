@@ -22,7 +22,7 @@ class Say(ContextBehaviour):
     """Speak a line (a template on the task parameters) once; SUCCESS the same tick."""
 
     def __init__(self, text: str, name: str | None = None) -> None:
-        super().__init__(name or f'Say "{text[:32]}"')
+        super().__init__(name or f'Say "{text if len(text) <= 32 else text[:31] + "…"}"')
         self.text = text
 
     def update(self) -> Status:

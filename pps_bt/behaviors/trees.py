@@ -173,7 +173,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
     """
     cfg = config or HandoverConfig()
     detect = Sequence_("Detect", memory=True, children=[
-        ask_again(WaitUntil(ObjectPresent(), cfg.find_timeout_s, name="Find {object}"),
+        ask_again(WaitUntil(ObjectPresent(), cfg.find_timeout_s, name="Find object"),
                   "I cannot see the {OBJECT}. Where is it?", cfg.ask_attempts,
                   name="Find or ask"),
         LookAt("{object}"),
@@ -213,7 +213,7 @@ def receive_tree(skills: ReceiveSkills, config: HandoverConfig | None = None,
     cfg = config or HandoverConfig()
     recognise = Sequence_("Recognise", memory=True, children=[
         ask_again(WaitUntil(PartnerHolding(), cfg.find_timeout_s,
-                            name="Find {object} in a hand"),
+                            name="Find object in a hand"),
                   "I cannot see the {OBJECT}. Please show it to me.", cfg.ask_attempts,
                   name="Find or ask"),
         Say("I don't have the {OBJECT}. You have the {OBJECT}. Please give it to me!")])

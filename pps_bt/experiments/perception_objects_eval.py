@@ -266,7 +266,9 @@ def _frames(world: World, sources: dict[str, DepthSource]
 def _match(objects: Sequence[Any], world: World, targets: Sequence[str]
            ) -> tuple[dict[str, int], dict[int, str], list[int]]:
     """Greedy nearest matching of objects to target props within :data:`_MATCH_M`:
-    (prop -> object index, object index -> prop, indices of objects near no prop)."""
+    (prop -> object index, object index -> prop, indices of the false objects: matched
+    to no target, a second object of one prop included, and near no prop that is not a
+    target)."""
     truth = {n: world.prop_pose(n)[:3, 3] for n in world.prop_names}
     pairs = sorted((float(np.linalg.norm(truth[n] - o.position)), k, n)
                    for k, o in enumerate(objects) for n in targets)
@@ -275,8 +277,9 @@ def _match(objects: Sequence[Any], world: World, targets: Sequence[str]
     for d, k, n in pairs:
         if d <= _MATCH_M and n not in found and k not in matched:
             found[n], matched[k] = k, n
+    others = [p for n, p in truth.items() if n not in targets]  # too little of them shows
     false = [k for k, o in enumerate(objects) if k not in matched
-             and min(float(np.linalg.norm(p - o.position)) for p in truth.values()) > _MATCH_M]
+             and all(float(np.linalg.norm(p - o.position)) > _MATCH_M for p in others)]
     return found, matched, false
 
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -57,7 +57,7 @@ if TYPE_CHECKING:
     from pps_bt.perception.node import VisionInputs
 
 __all__ = ["AreaMap", "AreaRegion", "ObjectFrame", "ObjectStage", "ObjectTracker",
-           "TrackedObject", "TrackerConfig"]
+           "TrackedObject", "TrackerConfig", "Visibility"]
 
 
 @dataclass(frozen=True)
@@ -122,6 +122,12 @@ class TrackerConfig:
             smoothing).
         label_memory: how much of a track's label votes carries over per observation.
         max_points: the most points kept of a track's cloud.
+        occlusion_s: a track hidden behind something nearer (the robot's arm reaching
+            over it) stays present while it was seen within this [s]: it does not
+            flicker out of the OPC during a grasp, and something taken away while hidden
+            still expires.
+        occluder_m: a track is hidden when the depth map is nearer than its near side
+            by more than this [m] over at least half of its image box.
     """
 
     gate_m: float = 0.10
@@ -131,9 +137,11 @@ class TrackerConfig:
     smoothing: float = 0.6
     label_memory: float = 0.8
     max_points: int = 2000
+    occlusion_s: float = 5.0
+    occluder_m: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ("gate_m", "lifetime_s", "forget_s"):
+        for name in ("gate_m", "lifetime_s", "forget_s", "occlusion_s", "occluder_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigurationError(f"{name} must be > 0, got {v}")
@@ -157,8 +165,13 @@ class TrackedObject:
         area: the OPC area of its position.
         holder: ``agent/hand`` holding it, or None.
         table: the table it rests on, or None.
-        present: seen within the lifetime.
+        present: seen within the lifetime, or hidden behind something nearer within
+            the lifetime and seen within ``occlusion_s``.
         hits: how many frames saw it; first_seen_s, last_seen_s [s].
+        visibility: in the latest frame with a depth map: ``"seen"``; ``"occluded"``
+            (something nearer covers it); ``"out_of_view"`` (it projects outside the
+            image or behind the camera: a gaze could bring it in); ``"missing"`` (in
+            view and uncovered, yet not found: taken away, or a perception miss).
     """
 
     name: str
@@ -175,6 +188,11 @@ class TrackedObject:
     hits: int
     first_seen_s: float
     last_seen_s: float
+    visibility: Visibility = "seen"
+
+
+Visibility = Literal["seen", "occluded", "out_of_view", "missing"]
+"""Where a track stands in the latest frame (:attr:`TrackedObject.visibility`)."""
 
 
 @dataclass
@@ -191,6 +209,8 @@ class _Track:
     hits: int
     first_seen: float
     last_seen: float
+    last_hidden: float = -math.inf
+    visibility: Visibility = "seen"
 
     @property
     def label(self) -> str:
@@ -222,9 +242,17 @@ class ObjectTracker:
         self._rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ tracking
-    def update(self, observations: Sequence[ObjectObservation], time: float
-               ) -> tuple[TrackedObject, ...]:
+    def update(self, observations: Sequence[ObjectObservation], time: float,
+               depth: DepthMap | None = None) -> tuple[TrackedObject, ...]:
         """Take one frame's observations (labelled, any cameras) at ``time`` [s].
+
+        Args:
+            observations: this frame's objects.
+            time: the frame's time [s].
+            depth: the depth map they were found in; with it every track not seen is
+                classed ``occluded``, ``out_of_view`` or ``missing``
+                (:attr:`TrackedObject.visibility`), and an occluded one stays present
+                (``occlusion_s``).
 
         Returns:
             The confirmed tracks (present or not) after the update.
@@ -249,7 +277,8 @@ class ObjectTracker:
                 compatible = label == UNKNOWN or t.label == UNKNOWN or t.label == label
                 if not compatible:
                     continue
-                lost = time - t.last_seen > cfg.lifetime_s
+                lost = not self._present(t) if t.name is not None else (
+                    time - t.last_seen > cfg.lifetime_s)
                 same_known = label != UNKNOWN and t.label == label
                 if d <= cfg.gate_m and not lost:
                     pairs.append((d, i, t.id))
@@ -267,6 +296,11 @@ class ObjectTracker:
         for i, o in enumerate(obs):
             if i not in used_obs:
                 self._start(o)
+        if depth is not None:
+            for t in self._tracks.values():
+                t.visibility = "seen" if t.last_seen >= time else self._visibility(t, depth)
+                if t.visibility == "occluded":
+                    t.last_hidden = time
         for tid in [t.id for t in self._tracks.values() if time - t.last_seen > cfg.forget_s]:
             track = self._tracks.pop(tid)
             if track.name is not None:
@@ -275,6 +309,28 @@ class ObjectTracker:
             if t.name is None and t.hits >= cfg.min_hits:
                 t.name = self._name_for(t.label)
         return self.tracks
+
+    def _visibility(self, t: _Track, depth: DepthMap) -> Visibility:
+        """Whether a track not seen in ``depth`` is out of its view, covered by
+        something nearer, or in plain view (missing)."""
+        T = depth.T_root_camera
+        p_c = T[:3, :3].T @ (t.position - T[:3, 3])
+        if p_c[2] <= 0.05:
+            return "out_of_view"
+        K = depth.K
+        h, w = depth.shape
+        u = K[0, 0] * p_c[0] / p_c[2] + K[0, 2]
+        v = K[1, 1] * p_c[1] / p_c[2] + K[1, 2]
+        if not (0.0 <= u < w and 0.0 <= v < h):
+            return "out_of_view"
+        half = max(1.0, K[0, 0] * 0.35 * float(np.max(t.dimensions)) / p_c[2])
+        box = (slice(max(int(v - half), 0), min(int(v + half) + 1, h)),
+               slice(max(int(u - half), 0), min(int(u + half) + 1, w)))
+        z = depth.depth_m[box][depth.valid[box]]
+        near_side = p_c[2] - 0.5 * float(np.max(t.dimensions))
+        if len(z) and float(np.mean(z < near_side - self.config.occluder_m)) >= 0.5:
+            return "occluded"
+        return "missing"
 
     def _cloud(self, points: np.ndarray) -> np.ndarray:
         if len(points) > self.config.max_points:
@@ -308,6 +364,7 @@ class ObjectTracker:
         t.points = self._cloud(o.points)
         t.hits += 1
         t.last_seen = max(t.last_seen, o.time)
+        t.visibility = "seen"
 
     def _name_for(self, label: str) -> str:
         taken = {t.name for t in self._tracks.values()} | set(self._forgotten)
@@ -331,13 +388,19 @@ class ObjectTracker:
         for t in sorted(self._tracks.values(), key=lambda t: t.id):
             if t.name is None:
                 continue
-            present = self._time - t.last_seen <= self.config.lifetime_s
+            present = self._present(t)
             out.append(TrackedObject(
                 t.name, t.label, t.confidence, readonly(t.position), readonly(t.dimensions),
                 colour_name(t.rgb.tolist()), readonly(np.clip(t.rgb, 0, 1)),
                 self.areas.area_of(t.position), t.holder if present else None, t.table,
-                present, t.hits, t.first_seen, t.last_seen))
+                present, t.hits, t.first_seen, t.last_seen, t.visibility))
         return tuple(out)
+
+    def _present(self, t: _Track) -> bool:
+        cfg = self.config
+        seen = self._time - t.last_seen
+        return seen <= cfg.lifetime_s or (
+            self._time - t.last_hidden <= cfg.lifetime_s and seen <= cfg.occlusion_s)
 
     def point_cloud(self, name: str) -> np.ndarray:
         """The latest (N, 3) cloud [m], root frame, of the track called ``name``.
@@ -370,7 +433,8 @@ class ObjectTracker:
         dx, dy, dz = (float(v) for v in t.dimensions)
         position, dimensions = (x, y, z), (dx, dy, dz)
         props: dict[str, PropertyValue] = {"holder": t.holder, "table": t.table,
-                                           "points": len(self.point_cloud(t.name))}
+                                           "points": len(self.point_cloud(t.name)),
+                                           "visibility": t.visibility}
         if t.name not in opc:
             opc.add(Object(name=t.name, position=position, dimensions=dimensions,
                            colour=t.colour, label=t.label,
@@ -461,7 +525,7 @@ class ObjectStage:
         on_table = [o for o in scene.objects  # an object set down but still held: in hand
                     if all(np.linalg.norm(o.position - h.position) >= 0.05 for h in held)]
         observations = tuple(self._label(o) for o in (*held, *on_table))
-        tracks = self.tracker.update(observations, depth.time)
+        tracks = self.tracker.update(observations, depth.time, depth)
         self.last = ObjectFrame(observations, tracks, scene.planes, depth.time)
         return self.last
 
@@ -511,6 +575,14 @@ class ObjectStage:
     def point_cloud(self, name: str) -> np.ndarray:
         """The latest cloud of a tracked object (:meth:`ObjectTracker.point_cloud`)."""
         return self.tracker.point_cloud(name)
+
+    def not_seen(self) -> tuple[TrackedObject, ...]:
+        """The confirmed tracks the latest frame did not see, most recently seen first,
+        each with its :attr:`TrackedObject.visibility`: ``out_of_view`` (a gaze at its
+        ``position`` brings it in), ``missing`` (in view, uncovered, not found: look
+        again or take it as gone), ``occluded`` (wait, or look from elsewhere)."""
+        unseen = [t for t in self.tracker.tracks if t.visibility != "seen"]
+        return tuple(sorted(unseen, key=lambda t: -t.last_seen_s))
 
 
 # (joint, joint, radius [m]) of the limbs kept out of the objects: the partner's limb

@@ -590,6 +590,9 @@ _FRAGMENT_PIXELS = 8
 _SUPPORT_POINTS = 3
 """Points near the plane under a surface's footprint that make it stand on the table."""
 
+_HUE_TOL_DEG = 25.0
+"""Surfaces whose hues are this close [deg] may be one object."""
+
 
 def _check_frame(depth: DepthMap, image: np.ndarray) -> np.ndarray:
     if not isinstance(depth, DepthMap):
@@ -815,6 +818,13 @@ class TableConfig:
         hidden_share: a surface whose bottom is hidden (by the image's edge or by
             something in front) under at least this share of its columns is taken to
             rest on the table.
+        stack_gap_m: surfaces of one hue whose footprints on the floor plan come within
+            this of each other are one object if one of them rests (a duck's head above
+            its body).
+        occluded_gap_m, occluded_share: two resting objects of one hue whose footprints
+            come within ``occluded_gap_m`` are one, cut by something in front, when at
+            least ``occluded_share`` of the other pixels of the image box spanning both
+            are nearer than either by ``occluder_m`` (a bottle behind the robot's arm).
     """
 
     band_m: float = 0.05
@@ -833,6 +843,9 @@ class TableConfig:
     look_below_px: int = 4
     occluder_m: float = 0.02
     hidden_share: float = 0.5
+    stack_gap_m: float = 0.015
+    occluded_gap_m: float = 0.06
+    occluded_share: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("band_m", "plane_threshold_m", "max_plane_offset_m", "min_height_m",
@@ -940,14 +953,22 @@ class TableObjectExtractor:
         clouds = [pts[index[m]] for m in parts]
         hues = [_median_hue(flat_ab[m]) for m in parts]
         objects = []
-        for group in merge_adjacent(clouds, hues):
-            members = np.concatenate([parts[g] for g in group])
+        groups = [np.concatenate([parts[g] for g in group])
+                  for group in merge_adjacent(clouds, hues)]
+        rests = [self._rests(m, height[index[m]], pts[index[m]], z_img, support, w_img)
+                 for m in groups]
+        # groups of one hue one above the other are one object: a duck's head over its
+        # body, a bottle's top and foot on either side of the robot's arm
+        footprints = [pts[index[m]] * np.array([1.0, 1.0, 0.0]) for m in groups]
+        stacks = merge_adjacent(footprints, [_median_hue(flat_ab[m]) for m in groups],
+                                gap_m=cfg.stack_gap_m)
+        resting = [np.concatenate([groups[g] for g in stack]) for stack in stacks
+                   if any(rests[g] for g in stack)]  # the others: an arm, a held object
+        for members in self._join_occluded(resting, pts, index, z_img, flat_ab, w_img):
             if len(members) < min_px:
                 continue
             i = index[members]
             p = pts[i]
-            if not self._rests(members, height[i], p, z_img, support, w_img):
-                continue  # above the table, not on it (an arm, a held object)
             span = p.max(axis=0) - p.min(axis=0)
             if span.max() < cfg.min_size_m:
                 continue
@@ -962,6 +983,55 @@ class TableObjectExtractor:
                                      float(bottom), depth.camera, depth.time, None,
                                      table.name))
         return TableScene(planes, tuple(objects))
+
+    def _join_occluded(self, objects: list[np.ndarray], pts: np.ndarray, index: np.ndarray,
+                       z_img: np.ndarray, flat_ab: np.ndarray, w_img: int
+                       ) -> list[np.ndarray]:
+        """Objects of one hue on either side of something nearer (the robot's forearm
+        across a bottle) joined into one: their footprints come within
+        ``occluded_gap_m`` and at least ``occluded_share`` of the other pixels of the
+        image box spanning both are nearer than either by ``occluder_m``."""
+        from scipy.spatial import cKDTree
+
+        cfg = self.config
+        n = len(objects)
+        if n < 2:
+            return objects
+        hues = [_median_hue(flat_ab[m]) for m in objects]
+        xy = [pts[index[m], :2] for m in objects]
+        z = [z_img.reshape(-1)[m] for m in objects]
+        parent = list(range(n))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                i = parent[i]
+            return i
+
+        for a in range(n):
+            for b in range(a + 1, n):
+                ha, hb = hues[a], hues[b]
+                if ha is None or hb is None or abs(
+                        (ha - hb + 180.0) % 360.0 - 180.0) > _HUE_TOL_DEG:
+                    continue
+                d, _ = cKDTree(xy[a]).query(xy[b], k=1)
+                if float(d.min()) > cfg.occluded_gap_m:
+                    continue
+                both = np.concatenate([objects[a], objects[b]])
+                u, v = both % w_img, both // w_img
+                box = (slice(int(v.min()), int(v.max()) + 1),
+                       slice(int(u.min()), int(u.max()) + 1))
+                own = np.zeros(z_img.shape, bool)
+                own.reshape(-1)[both] = True
+                others = z_img[box][~own[box]]
+                others = others[np.isfinite(others)]
+                nearest = min(float(np.min(z[a])), float(np.min(z[b])))
+                if len(others) and float(np.mean(others < nearest - cfg.occluder_m)
+                                         ) >= cfg.occluded_share:
+                    parent[find(b)] = find(a)
+        joined: dict[int, list[np.ndarray]] = {}
+        for i in range(n):
+            joined.setdefault(find(i), []).append(objects[i])
+        return [np.concatenate(v) for v in joined.values()]
 
     def _rests(self, members: np.ndarray, height: np.ndarray, points: np.ndarray,
                z_img: np.ndarray, support: np.ndarray, w_img: int) -> bool:

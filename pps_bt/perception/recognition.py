@@ -10,9 +10,10 @@ pixels whose hue lies near the known object's hue (a triangular window of
 ``hue_tolerance_deg``). Hue does not move when a surface is shaded or printed lighter or
 darker, so a textured prop of one hue family still matches; an achromatic known object
 (black, grey, white) matches the share of achromatic pixels instead. Size is compared on
-the sorted horizontal extents and the height, each with a tolerance of
-``size_tolerance_rel`` of the known size plus ``size_tolerance_m`` (a side seen from the
-front is short of its true depth). The confidence is the product of both scores; below
+the sorted horizontal extents and the height, one-sided: larger than known within a
+tolerance of ``size_tolerance_rel`` of the known size plus ``size_tolerance_m``, smaller
+only weakly (a camera sees part of an object: its near side, or what an occluder or the
+image edge leaves of it, never more). The confidence is the product of both scores; below
 ``min_confidence`` the object is ``"unknown"``.
 """
 
@@ -150,11 +151,20 @@ class CatalogueRecogniser:
         return float(observation.hue_histogram @ self._hue_weights[name]) * chromatic
 
     def size_score(self, observation: ObjectObservation, name: str) -> float:
-        """How well the observation's size fits known object ``name``, in [0, 1]."""
+        """How well the observation's size fits known object ``name``, in [0, 1].
+
+        One-sided: larger than known is penalised within the tolerance
+        (``size_tolerance_rel`` of the known size plus ``size_tolerance_m``); smaller
+        only weakly (the known size itself is the tolerance), since a camera sees part
+        of an object (its near side, what the robot's arm or a neighbour or the image
+        edge leaves of it) but never more than it.
+        """
         known = self._sizes[name]
         seen = _shape_key(observation.dimensions)
         tol = self.size_tolerance_rel * known + self.size_tolerance_m
-        return float(np.exp(-0.5 * np.sum(((seen - known) / tol) ** 2)))
+        over = np.maximum(seen - known, 0.0) / tol
+        under = np.maximum(known - seen, 0.0) / (known + self.size_tolerance_m)
+        return float(np.exp(-0.5 * (np.sum(over ** 2) + np.sum(under ** 2))))
 
     def recognise(self, observation: ObjectObservation) -> Recognition:
         """The best-fitting known object, or ``"unknown"`` below ``min_confidence``."""

@@ -137,8 +137,14 @@ class Partner:
                     f"first or pick a nearer target"
                 )
 
-    def pose_at(self, t: float) -> HumanPose:
-        """The partner's posture at time t [s] (pure: does not depend on the past)."""
+    def pose_at(self, t: float, unsteer: Iterable[str] = ()) -> HumanPose:
+        """The partner's posture at time t [s] (pure: does not depend on the past).
+
+        Args:
+            t: time [s].
+            unsteer: steered channels to leave out: the posture as if they were handed
+                back with ``steer(channel, None)`` (the schedule drives them).
+        """
         root, walked = self.schedule.root(t)
         pose = HumanPose(root=root, walk_phase=walked / 0.35 * np.pi, seat=self.schedule.seat(t))
 
@@ -159,7 +165,8 @@ class Partner:
         pose.left_hand = self.schedule.point("left_hand", t, lambda: rest_of("left_hand"))
         pose.head = self.schedule.point("head", t, lambda: rest_of("head"))
         for channel, point in self._steered.items():
-            setattr(pose, channel, point.copy())
+            if channel not in unsteer:
+                setattr(pose, channel, point.copy())
         if pose.head is None and (pose.right_hand is not None or pose.left_hand is not None):
             pose.head = self._auto_lean(pose)
         return pose
@@ -210,6 +217,25 @@ class Partner:
             parts = Human.part_points(self._entity.body, self.pose_at(when), self._floor_z)
             self._parts_cache = (key, parts)
         return {name: (p.copy(), r) for name, (p, r) in self._parts_cache[1].items()}
+
+    def unsteered_parts(
+        self, t: float | None = None, channels: Iterable[str] | None = None
+    ) -> dict[str, tuple[np.ndarray, float]]:
+        """Body parts ``name -> (centre [m], radius [m])`` with steered channels handed back.
+
+        Where the parts would be at time t (default now) were ``channels`` (default: every
+        steered one) handed back with ``steer(channel, None)``: the rest a closed loop
+        returns a hand or the head to. A head handed back still leans for a far hand.
+        """
+        when = self._clock() if t is None else t
+        drop = tuple(self._steered) if channels is None else tuple(channels)
+        pose = self.pose_at(when, unsteer=drop)
+        parts = Human.part_points(self._entity.body, pose, self._floor_z)
+        return {name: (p.copy(), r) for name, (p, r) in parts.items()}
+
+    def steered(self) -> dict[str, np.ndarray]:
+        """The channels held by :meth:`steer` now: ``channel -> point`` [m]."""
+        return {c: p.copy() for c, p in self._steered.items()}
 
     def holding(self) -> dict[str, str | None]:
         """Which prop each hand holds (``None``: empty)."""

@@ -435,6 +435,31 @@ class World:
                 self._release(ev.prop, ev.side)
             self._events_done += 1
 
+    def partner_grab(self, prop: str, side: Literal["right", "left"]) -> None:
+        """Weld ``prop`` to the partner's hand now, where it is (a reactive partner's grab).
+
+        The timed form is :func:`pps_bt.sim.motion.grab`; this one is for closed loops that
+        decide each period (:mod:`pps_bt.sim.partner_behaviour`). The prop keeps its pose
+        relative to the hand from here on; nothing checks that the hand touches it.
+
+        Raises:
+            UnknownPropError: ``prop`` is not in this world.
+            UnknownNameError: ``side`` is not ``right`` or ``left``.
+        """
+        self._check_partner_side(prop, side)
+        mujoco.mj_kinematics(self.model, self.data)
+        self._grab(prop, side)
+
+    def partner_release(self, prop: str, side: Literal["right", "left"]) -> None:
+        """Let ``prop`` go from the partner's hand now (it then falls or stays where held)."""
+        self._check_partner_side(prop, side)
+        self._release(prop, side)
+
+    def _check_partner_side(self, prop: str, side: str) -> None:
+        self._prop(prop)
+        if side not in ("right", "left"):
+            raise UnknownNameError(f"partner hand side {side!r} must be 'right' or 'left'")
+
     def _grab(self, prop: str, side: str) -> None:
         eq = self._weld[(prop, side)]
         b1 = self._prop_body[prop]

@@ -26,6 +26,7 @@ BENCHES: dict[str, str] = {
     "planner": "pps_bt.experiments.bench_planner",
     "perception": "pps_bt.experiments.bench_perception",
     "grasp": "pps_bt.experiments.bench_grasp",
+    "dialogue": "pps_bt.experiments.bench_dialogue",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

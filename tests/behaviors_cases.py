@@ -108,7 +108,8 @@ def object_goal(inputs: GoalInputs) -> tuple[float, ...]:
 
 def give_world(grasp: list[Outcome] | None = None, offer: list[Outcome] | None = None,
                partner_takes_after_s: float | None = 1.0, octopus: bool = True,
-               speech: Any = None, n_candidates: int = 3, threads: int = 0) -> tuple[Scripted, GiveSkills]:
+               speech: Any = None, n_candidates: int = 3,
+               threads: int = 0) -> tuple[Scripted, GiveSkills]:
     """The robot → human world: an octopus on the robot's table, a partner in reach who
     takes the offered object ``partner_takes_after_s`` after the offer (None: never)."""
     w = scripted(speech, threads)
@@ -206,6 +207,13 @@ def manual(speech: Any = None, gaze: Any = None) -> Manual:
     return Manual(clock, opc, context)
 
 
+def setup_all(node: Any, m: Manual) -> Any:
+    """``setup(context=...)`` on every node of a subtree (as ``tree.setup`` does)."""
+    for n in node.iterate():
+        n.setup(context=m.context)
+    return node
+
+
 def tick(node: Any) -> str:
     """Tick once; the status's name."""
     node.tick_once()
@@ -214,4 +222,4 @@ def tick(node: Any) -> str:
 
 __all__ = ["AWAY", "IN_REACH", "Clock", "FailureReason", "Manual", "Outcome", "ScriptedSkill",
            "add_partner", "give_world", "holds", "manual", "move_hand", "receive_world",
-           "release", "scripted", "tick"]
+           "release", "scripted", "setup_all", "tick"]

@@ -5,8 +5,16 @@ who withdraws or never takes the object, the object not found, stop mid-task."""
 from __future__ import annotations
 
 import pytest
-from behaviors_cases import AWAY, IN_REACH, FailureReason, Outcome, give_world, holds, \
-    move_hand, receive_world
+from behaviors_cases import (
+    AWAY,
+    IN_REACH,
+    FailureReason,
+    Outcome,
+    give_world,
+    holds,
+    move_hand,
+    receive_world,
+)
 
 from pps_bt.behaviors import (
     GIVE_SUBTASKS,

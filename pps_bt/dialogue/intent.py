@@ -510,6 +510,8 @@ def _teach_label(core: str, bare: str) -> tuple[str, bool] | None:
     called = bool(re.search(r"\b(called|named|call|name|meet)\b", core))
     has_article = bool(rest) and rest[0] in ARTICLES
     words = [w for w in rest if w not in ARTICLES | COLOURS | SIZES | FILLERS]
+    if not words and rest and rest[-1] in COLOURS:
+        words = [rest[-1]]  # "an orange": the colour is the noun
     if words and words[0] in {"for"}:
         return None
     if words == ["OBJ"]:

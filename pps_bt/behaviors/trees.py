@@ -147,6 +147,12 @@ class ReceiveSkills:
     drop: SkillSpec
 
 
+def _look(target: str | None, part: str = "head") -> Behaviour:
+    """Look at something if it can be seen; gaze is never what fails a task."""
+    look = LookAt(target, part)
+    return py_trees.decorators.FailureIsSuccess(f"{look.name} (if seen)", look)
+
+
 def _plan_and_grasp(skills: GiveSkills, config: HandoverConfig) -> list[Behaviour]:
     candidates = Candidates()
 
@@ -176,7 +182,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
         ask_again(WaitUntil(ObjectPresent(), cfg.find_timeout_s, name="Find object"),
                   "I cannot see the {OBJECT}. Where is it?", cfg.ask_attempts,
                   name="Find or ask"),
-        LookAt("{object}"),
+        _look("{object}"),
         Say("I have the {OBJECT} on my table. I will give it to you.")])
     offer = PPSContext(Sequence_("Offer and release", memory=True, children=[
         SkillBehaviour("Offer", skills.offer),
@@ -186,7 +192,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
         WaitForPartner(cfg.partner_timeout_s,
                        say="I am waiting for you. Please hold out your hand.",
                        hand=cfg.give_hand, reach=cfg.reach),
-        LookAt(None),
+        _look(None),
         offer])
     put_back = Sequence_("Put back", memory=True, children=[
         Say("You did not take the {OBJECT}. I will put it back."),
@@ -220,7 +226,7 @@ def receive_tree(skills: ReceiveSkills, config: HandoverConfig | None = None,
     localise = Sequence_("Localise", memory=True, children=[
         WaitForPartner(cfg.partner_timeout_s, say="Please bring the {OBJECT} a little closer.",
                        obj="{object}", reach=cfg.reach),
-        LookAt("{object}")])
+        _look("{object}")])
     take = Sequence_("Take", memory=True, children=[
         WaitForPartner(cfg.partner_timeout_s, say="I am waiting for you.", obj="{object}",
                        reach=cfg.reach),

@@ -15,6 +15,7 @@ import pytest
 
 from pps_bt.demo import reach_posture
 from pps_bt.sim import PROPS, MotionError, SimError, UnknownNameError, UnknownPropError, World
+from pps_bt.sim.hand import FINGERS
 from pps_bt.sim.partner_behaviour import (
     INTERFERENCE_KINDS,
     BehaviourConfig,
@@ -129,6 +130,15 @@ def test_partner_takes_what_the_robot_offers(world: World) -> None:
     T = world.prop_pose("duck")
     local = np.abs(T[:3, :3].T @ (hand - T[:3, 3])) - 0.5 * np.asarray(PROPS["duck"].dimensions)
     assert 0.02 < np.linalg.norm(np.maximum(local, 0.0)) < 0.035 + 0.016
+    robot_hand = [
+        world.model.body(i).name
+        for i in range(world.model.nbody)
+        if world.model.body(i).name.startswith(
+            ("icub/r_hand_dh", *(f"icub/r_{f}_" for f in FINGERS))
+        )
+    ]
+    assert len(robot_hand) == 1 + 2 + 4 * 3  # palm, thumb, four fingers
+    assert sum(world.contacts("human_right_hand", b) for b in robot_hand) == 0
     # The robot opens its hand and goes home: the duck stays in the partner's hand.
     _run(world, partner, 0.6, q=lambda s: goal, closure=lambda t: max(0.0, 1 - t / 0.4))
     _run(world, partner, 2.5, q=lambda s: _blend(goal, home, s))

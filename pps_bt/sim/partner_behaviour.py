@@ -35,11 +35,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, get_args
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
 from pps_bt.sim import motion
-from pps_bt.sim.errors import MotionError, SimError
+from pps_bt.sim.errors import MotionError, SimError, UnknownNameError
 from pps_bt.sim.hand import FINGERS
 from pps_bt.sim.human import PART_RADII
 from pps_bt.sim.partner_draw import PartnerDraw
@@ -209,7 +210,8 @@ class BehaviourConfig:
     """How the reactive partner moves and decides.
 
     Attributes:
-        side: the hand that takes and gives.
+        side: the partner's hand that takes and gives.
+        robot_side: the robot's hand it takes from and gives to.
         handover_point: where it offers a prop, in front of the robot [m] (the demo's
             handover point, which the robot's scripted side grasp reaches).
         reach_speed_m_s: peak speed of the hand reaching out or withdrawing [m/s]; 0.35
@@ -232,6 +234,7 @@ class BehaviourConfig:
     """
 
     side: Literal["right", "left"] = "right"
+    robot_side: Literal["right", "left"] = "right"
     handover_point: tuple[float, float, float] = (-0.40, 0.12, 0.10)
     reach_speed_m_s: float = 0.35
     accel_m_s2: float = 1.0
@@ -246,8 +249,9 @@ class BehaviourConfig:
     keep_offset_m: tuple[float, float, float] = (0.30, 0.0, -0.25)
 
     def __post_init__(self) -> None:
-        if self.side not in ("right", "left"):
-            raise MotionError(f"partner side {self.side!r} must be 'right' or 'left'")
+        for name in ("side", "robot_side"):
+            if getattr(self, name) not in ("right", "left"):
+                raise MotionError(f"{name}={getattr(self, name)!r} must be 'right' or 'left'")
         for name in ("handover_point", "keep_offset_m"):
             v = np.asarray(getattr(self, name), dtype=float)
             if v.shape != (3,) or not np.isfinite(v).all():
@@ -296,18 +300,28 @@ class PartnerTrial:
 
 
 # ---------------------------------------------------------------------- world reading
-def _robot_hand_bodies(world: World, side: str) -> dict[str, frozenset[int]]:
-    m, s = world.model, side[0]
-    groups: dict[str, set[int]] = {"thumb": set(), "fingers": set(), "palm": set()}
-    groups["palm"].add(m.body(f"icub/{s}_hand_dh").id)
-    for finger in FINGERS:
-        for k in range(3):
-            try:
-                bid = m.body(f"icub/{s}_{finger}_{k}").id
-            except KeyError:
-                continue
-            groups["thumb" if finger == "thumb" else "fingers"].add(bid)
-    return {g: frozenset(ids) for g, ids in groups.items()}
+_THUMB, _FINGER, _PALM = 1, 2, 3  # groups of the robot hand's bodies
+_LOOKUPS: WeakKeyDictionary[World, dict[str, tuple[np.ndarray, np.ndarray]]] = WeakKeyDictionary()
+
+
+def _lookups(world: World, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per MuJoCo body: its robot-hand group (0 none, thumb, finger, palm) and its prop
+    index (-1 none), built once per world and side."""
+    per_world = _LOOKUPS.setdefault(world, {})
+    if side not in per_world:
+        m, s = world.model, side[0]
+        group = np.zeros(m.nbody, dtype=int)
+        for i in range(m.nbody):
+            name = m.body(i).name
+            for finger in FINGERS:
+                if name.startswith(f"icub/{s}_{finger}_"):
+                    group[i] = _THUMB if finger == "thumb" else _FINGER
+        group[m.body(f"icub/{s}_hand_dh").id] = _PALM
+        prop = np.full(m.nbody, -1, dtype=int)
+        for k, n in enumerate(world.prop_names):
+            prop[m.body(f"{n}/body").id] = k
+        per_world[side] = (group, prop)
+    return per_world[side]
 
 
 def robot_holds(world: World, side: Literal["right", "left"] = "right") -> str | None:
@@ -315,23 +329,22 @@ def robot_holds(world: World, side: Literal["right", "left"] = "right") -> str |
 
     A grip is the thumb and at least one finger both in contact with the same prop (the
     opposition that holds it by friction); a prop merely resting on the palm or brushing
-    one finger is not held. The first such prop in the world's order is returned.
+    one finger is not held. With several, the first in the world's order is returned.
     """
-    groups = _robot_hand_bodies(world, side)
-    m, d = world.model, world.data
-    prop_body = {m.body(f"{n}/body").id: n for n in world.prop_names}
-    touched: dict[str, set[str]] = {}
-    for c in d.contact[: d.ncon]:
-        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-        for a, b in ((b1, b2), (b2, b1)):
-            if a in prop_body:
-                for g, ids in groups.items():
-                    if b in ids:
-                        touched.setdefault(prop_body[a], set()).add(g)
-    for name in world.prop_names:
-        if {"thumb", "fingers"} <= touched.get(name, set()):
-            return name
-    return None
+    if side not in ("right", "left"):
+        raise UnknownNameError(f"robot hand side {side!r} must be 'right' or 'left'")
+    group, prop = _lookups(world, side)
+    d = world.data
+    if d.ncon == 0:
+        return None
+    bodies = world.model.geom_bodyid[d.contact.geom[: d.ncon]]  # (ncon, 2)
+    found = np.zeros((len(world.prop_names), 4), dtype=bool)
+    for a, b in ((0, 1), (1, 0)):
+        k, g = prop[bodies[:, a]], group[bodies[:, b]]
+        hit = (k >= 0) & (g > 0)
+        found[k[hit], g[hit]] = True
+    held = np.flatnonzero(found[:, _THUMB] & found[:, _FINGER])
+    return world.prop_names[int(held[0])] if held.size else None
 
 
 def _box_distance(world: World, prop: str, p: np.ndarray) -> float:
@@ -413,9 +426,9 @@ class PartnerBehaviour:
         self._pending = list(self.plan.interferences)
         self._active: list[_Active] = []
         self._looking = False
-        self.gaze_point: np.ndarray | None = None
-        """Where the partner looks now [m] (the robot's hand while looking), or None."""
+        self._gaze: np.ndarray | None = None
         self._prop: str | None = None
+        self._approach: np.ndarray | None = None  # unit vector the hand reaches along
         self._still_since: float | None = None
         self._held_since: float | None = None
         self._since = 0.0  # when the current state began [s]
@@ -436,6 +449,12 @@ class PartnerBehaviour:
         ``presenting`` (at the handover point), ``withdrawing``, ``keeping`` (a prop held
         near the body), ``away`` (walked away)."""
         return self._state
+
+    @property
+    def gaze_point(self) -> np.ndarray | None:
+        """Where the partner looks [m]: the robot's hand as of the last :meth:`step`
+        while :meth:`look_at_robot_hand` is on, else None."""
+        return None if self._gaze is None else self._gaze.copy()
 
     def idle(self) -> None:
         """Stay seated with the handover hand at rest (a held prop stays held)."""
@@ -467,7 +486,7 @@ class PartnerBehaviour:
         """Keep :attr:`gaze_point` on the robot's hand (the handover side's), or stop."""
         self._looking = on
         if not on:
-            self.gaze_point = None
+            self._gaze = None
 
     def report(self) -> PartnerReport:
         """Everything the partner did so far, and what it holds now."""
@@ -490,9 +509,9 @@ class PartnerBehaviour:
         t = w.time
         if self._t0 is None:
             self._t0 = t
-        robot_hand = w.hand_pose(self.config.side)[:3, 3]
+        robot_hand = w.hand_pose(self.config.robot_side)[:3, 3]
         if self._looking:
-            self.gaze_point = robot_hand.copy()
+            self._gaze = robot_hand.copy()
         if self._state == "away":
             self._step_away(t)
             return
@@ -522,22 +541,24 @@ class PartnerBehaviour:
             prop = self._offered(t)
             if prop is not None:
                 self._prop = prop
+                self._approach = self._choose_approach(prop)
                 self._enter("reaching")
                 self._log("reach", prop)
             return None
         if self._state == "reaching":
             assert self._prop is not None
-            if robot_holds(w, side) != self._prop or not self._within_reach(self._prop):
+            if robot_holds(w, cfg.robot_side) != self._prop or not self._within_reach(self._prop):
                 self._enter("waiting")  # the offer went away
                 return None
-            if _box_distance(w, self._prop, p_hand) <= _HAND_R + cfg.on_tolerance_m:
+            on = _box_distance(w, self._prop, p_hand) <= _HAND_R + cfg.on_tolerance_m
+            if on and not self._touches_robot_hand():  # never through the robot's fingers
                 w.partner_grab(self._prop, side)
                 self._log("grab", self._prop)
                 self._enter("holding_on")
                 return p_hand.copy()
             return self._grasp_point(self._prop)
         if self._state == "holding_on":
-            if robot_holds(w, side) != self._prop or t - self._since >= cfg.let_go_wait_s:
+            if robot_holds(w, cfg.robot_side) != self._prop or t - self._since >= cfg.let_go_wait_s:
                 self._withdraw(holding=True)
             return p_hand.copy()
         if self._state == "offering":
@@ -549,7 +570,7 @@ class PartnerBehaviour:
             goal = np.asarray(cfg.handover_point, dtype=float)
             if any(a.spec.kind == "pull_back" for a in self._active):
                 return goal  # the pull itself overrides this goal; no letting go meanwhile
-            held = robot_holds(w, side) == self._prop
+            held = robot_holds(w, cfg.robot_side) == self._prop
             self._held_since = (self._held_since or t) if held else None
             if self._held_since is not None and t - self._held_since >= cfg.hold_confirm_s:
                 assert self._prop is not None
@@ -577,7 +598,7 @@ class PartnerBehaviour:
     def _offered(self, t: float) -> str | None:
         """The prop the robot offers now: held by its fingers, still, reachable, in front."""
         w = self._world
-        prop = robot_holds(w, self.config.side)
+        prop = robot_holds(w, self.config.robot_side)
         if prop is None or w.human.holding()[self.config.side] is not None:
             self._still_since = None
             return None
@@ -600,16 +621,46 @@ class PartnerBehaviour:
         ahead = float((c[:2] - root[:2]) @ fwd[:2])
         return bool(np.linalg.norm(c - shoulder) <= reach and ahead >= cfg.front_min_m)
 
-    def _grasp_point(self, prop: str) -> np.ndarray:
-        """Hand centre touching the prop's side that faces the partner's shoulder [m]."""
-        w = self._world
-        T = w.prop_pose(prop)
-        c = T[:3, 3]
-        shoulder = w.human.unsteered_parts()[f"{self.config.side}_shoulder"][0]
-        a = _unit(c - shoulder)
+    def _grasp_point(self, prop: str, approach: np.ndarray | None = None) -> np.ndarray:
+        """Hand centre touching the prop's box, coming along ``approach`` (a unit vector;
+        default the one chosen when the reach began) [m]."""
+        a = self._approach if approach is None else approach
+        assert a is not None
+        T = self._world.prop_pose(prop)
         half = 0.5 * np.asarray(prop_spec(prop).dimensions)
         extent = float(np.abs(T[:3, :3].T @ a) @ half)
-        return np.asarray(c - a * (extent + _HAND_R), dtype=float)
+        return np.asarray(T[:3, 3] - a * (extent + _HAND_R), dtype=float)
+
+    def _choose_approach(self, prop: str) -> np.ndarray:
+        """The approach, of three a person would use (from its shoulder, level, from
+        above), whose grasp point keeps the hand furthest from the robot's hand."""
+        w = self._world
+        c = w.prop_pose(prop)[:3, 3]
+        shoulder = w.human.unsteered_parts()[f"{self.config.side}_shoulder"][0]
+        a = _unit(c - shoulder)
+        level = _unit(np.array([a[0], a[1], 0.0]))
+        group, _ = _lookups(w, self.config.robot_side)
+        robot = w.data.xpos[np.flatnonzero(group > 0)]  # palm and phalanx origins
+        best, best_gap = a, -np.inf
+        for cand in (a, level, np.array([0.0, 0.0, -1.0])):
+            g = self._grasp_point(prop, cand)
+            gap = float(np.min(np.linalg.norm(robot - g, axis=1)))
+            if gap > best_gap + 1e-3:  # ties keep the earlier, more natural approach
+                best, best_gap = cand, gap
+        return best
+
+    def _touches_robot_hand(self) -> bool:
+        """Whether the partner's handover hand is in contact with the robot's hand."""
+        w = self._world
+        d = w.data
+        if d.ncon == 0:
+            return False
+        group, _ = _lookups(w, self.config.robot_side)
+        hand = w.model.body(f"human_{self.config.side}_hand").id
+        bodies = w.model.geom_bodyid[d.contact.geom[: d.ncon]]
+        mine = (bodies == hand).any(axis=1)
+        robot = (group[bodies] > 0).any(axis=1)
+        return bool((mine & robot).any())
 
     def _keep_point(self) -> np.ndarray:
         """Where the hand keeps a held prop: in front of the partner's chest [m]."""
@@ -643,7 +694,7 @@ class PartnerBehaviour:
         """(channel, goal, speed) of an interference this period; ends it when done."""
         w, spec = self._world, act.spec
         parts = w.human.parts()
-        robot_hand = w.hand_pose(self.config.side)[:3, 3]
+        robot_hand = w.hand_pose(self.config.robot_side)[:3, 3]
         free = "left_hand" if self.config.side == "right" else "right_hand"
         if act.until is not None and t >= act.until:
             self._active.remove(act)
@@ -659,7 +710,7 @@ class PartnerBehaviour:
                 act.goal = 0.5 * (robot_hand + other)
             channel = free
         elif spec.kind == "push_arm":
-            fore = w.link_pose(f"{self.config.side[0]}_forearm")[:3, 3]
+            fore = w.link_pose(f"{self.config.robot_side[0]}_forearm")[:3, 3]
             mid = 0.5 * (fore + robot_hand)
             u = _unit(mid - parts[free][0])
             # Hand surface 1 cm into the forearm's surface: a press the servos feel.

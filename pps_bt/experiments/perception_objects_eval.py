@@ -207,9 +207,10 @@ class _Tally:
         self.targets[key] = self.targets.get(key, 0) + 1
         self.found[key] = self.found.get(key, 0) + int(found)
 
-    def summary(self, full: bool) -> dict[str, float]:
-        """Flat metrics (units in the names); ``full`` adds the per-prop recalls, the
-        miss causes and the timings."""
+    def summary(self, timing: bool) -> dict[str, float]:
+        """Flat metrics (units in the names): recall, precision, label accuracy and
+        position error overall and per place, recall per prop and place, the miss
+        causes; ``timing`` adds the extraction times."""
         out: dict[str, float] = {}
 
         def pct(num: float, den: float) -> float:
@@ -239,11 +240,11 @@ class _Tally:
             out[f"{place}_position_error_median_m"] = stat(e, 50)
             out[f"{place}_position_error_p95_m"] = stat(e, 95)
             out[f"{place}_position_error_max_m"] = max(e) if e else float("nan")
-        if full:
-            for (prop, place), t in sorted(self.targets.items()):
-                out[f"{place}_{prop}_recall_pct"] = pct(self.found[(prop, place)], t)
-            for cause, n in self.causes.items():
-                out[f"missed_{cause}_count"] = float(n)
+        for (prop, place), t in sorted(self.targets.items()):
+            out[f"{place}_{prop}_recall_pct"] = pct(self.found[(prop, place)], t)
+        for cause, n in self.causes.items():
+            out[f"missed_{cause}_count"] = float(n)
+        if timing:
             out["extraction_ms"] = 1e3 * float(np.median(self.time)) if self.time else 0.0
             out["extraction_p95_ms"] = (1e3 * float(np.percentile(self.time, 95))
                                         if self.time else 0.0)
@@ -388,9 +389,9 @@ def measure_objects(quick: bool = True, seed: int = 0
                                     prop)] += 1
         world.close()
 
-    metrics = tallies[("oracle", 2)].summary(full=True)
+    metrics = tallies[("oracle", 2)].summary(timing=True)
     for source in ("rgbd", "stereo"):
         metrics.update({f"{source}_{k}": v
-                        for k, v in tallies[(source, 2)].summary(full=False).items()})
-    baseline = tallies[("oracle", 1)].summary(full=True)
+                        for k, v in tallies[(source, 2)].summary(timing=False).items()})
+    baseline = tallies[("oracle", 1)].summary(timing=True)
     return metrics, baseline

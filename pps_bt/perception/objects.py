@@ -642,7 +642,7 @@ class InHandConfig:
     reach_m: float = 0.24
     depth_before_m: float = 0.20
     depth_behind_m: float = 0.12
-    touch_m: float = 0.04
+    touch_m: float = 0.05
     forearm_radius_m: float = 0.04
     body_share: float = 0.5
     body_margin_m: float = 0.012
@@ -763,19 +763,23 @@ class InHandExtractor:
             return None
         clouds = [flat_pts[m].astype(float) for m in parts]
         best: np.ndarray | None = None
-        best_near = np.inf
+        best_centre = np.inf
         for group in merge_adjacent(clouds, hues):
-            near = min(float(np.min(np.linalg.norm(clouds[i] - hand.p_root, axis=1)))
-                       for i in group)
+            dist = [np.linalg.norm(clouds[i] - hand.p_root, axis=1) for i in group]
+            near = min(float(np.min(d)) for d in dist)
             if near > hand.radius + cfg.touch_m:
                 continue  # does not touch the hand: something behind or beside it
+            # the centre nearest the hand: what rests in the palm, not the corner of a
+            # table object below a low hand
+            centre = float(np.linalg.norm(
+                np.concatenate([clouds[i] for i in group]).mean(axis=0) - hand.p_root))
             far = max(float(np.max(np.linalg.norm(clouds[i] - hand.p_root, axis=1)))
                       for i in group)
             if far > cfg.reach_m - cfg.edge_m:
                 continue  # runs out of the searched region: what the hand rests on (a lap)
             members = np.concatenate([parts[i] for i in group])
-            if len(members) >= min_px and near < best_near:
-                best, best_near = members, near  # the closest: what rests in the palm
+            if len(members) >= min_px and centre < best_centre:
+                best, best_centre = members, centre
         if best is None or len(best) < min_px:
             return None
         members = best

@@ -121,5 +121,5 @@ class Conversation:
         return [u for u in self.transcript() if u.speaker == "partner" and u.time_s >= since]
 
     def transcript(self) -> list[Utterance]:
-        """Everything said so far, in time order (robot first on a tie)."""
-        return sorted(self._lines, key=lambda u: (u.time_s, u.speaker != "robot"))
+        """Everything said so far, in time order (on a tie, in the order it was said)."""
+        return sorted(self._lines, key=lambda u: u.time_s)

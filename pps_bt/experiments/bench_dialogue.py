@@ -9,7 +9,9 @@ politeness, synonyms, word order and typos, and lines to refuse):
   the labelled one: the error that matters most (0 is the goal);
 * ``parse_p50_us`` / ``parse_p99_us``: time per line with the parser's typo cache warm
   (every line parsed once before); ``parse_cold_p50_us`` / ``parse_cold_p99_us``: the
-  same with the cache emptied before each line (first sight of every word).
+  same with the cache emptied before each line (first sight of every word);
+  ``parse_cpu_p50_us`` / ``parse_cpu_p99_us``: warm, in this thread's CPU time (on a
+  shared machine the wall-clock p99 is mostly time spent waiting for a core).
 
 The baseline, in the same process on the same lines: a naive keyword matcher (the first
 cue word found decides the kind, the first exact object name the object; no typos, no
@@ -53,15 +55,16 @@ def keyword_intent(text: str) -> Intent:
 
 
 def _times_us(fn: Callable[[str], Intent], cases: list[IntentCase], repeats: int,
-              before: Callable[[], None] | None = None) -> list[float]:
+              before: Callable[[], None] | None = None,
+              clock: Callable[[], int] = time.perf_counter_ns) -> list[float]:
     out: list[float] = []
     for _ in range(repeats):
         for case in cases:
             if before is not None:
                 before()
-            t0 = time.perf_counter_ns()
+            t0 = clock()
             fn(case.text)
-            out.append((time.perf_counter_ns() - t0) / 1e3)
+            out.append((clock() - t0) / 1e3)
     return out
 
 
@@ -90,6 +93,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     refused = score(parser, refusals)
     _times_us(parser.parse, cases, 1)  # warm the typo cache
     warm = _times_us(parser.parse, cases, repeats)
+    cpu = _times_us(parser.parse, cases, repeats, clock=time.thread_time_ns)
 
     def empty_cache() -> None:
         parser._cache.clear()  # noqa: SLF001 - the benchmark measures the cold path
@@ -108,6 +112,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "wrong_action_count": _wrong_actions(parser.parse, cases),
             "parse_p50_us": round(p50, 1),
             "parse_p99_us": round(_pct(warm, 0.99), 1),
+            "parse_cpu_p50_us": round(statistics.median(cpu), 1),
+            "parse_cpu_p99_us": round(_pct(cpu, 0.99), 1),
             "parse_cold_p50_us": round(statistics.median(cold), 1),
             "parse_cold_p99_us": round(_pct(cold, 0.99), 1),
             "cases_count": len(cases),

@@ -129,12 +129,13 @@ _MATCH_M = 0.05
 
 PLACES = ("table", "hand")
 DEPTH_SOURCES = ("oracle", "rgbd", "stereo")
-MISS_CAUSES = ("merged", "position_off", "image_edge", "occluded_by_robot", "small",
-               "hand_out_of_view", "not_extracted")
+MISS_CAUSES = ("merged", "position_off", "no_depth", "image_edge", "occluded_by_robot",
+               "small", "hand_out_of_view", "not_extracted")
 """Why a target was missed, the first that applies: its pixels went into an object
 matched to another prop (``merged``) or into one more than 5 cm off (``position_off``);
-its silhouette touches the image's edge; the robot's own body borders it; fewer than
-400 of its pixels show; the hand holding it projects out of the image; none of these."""
+the depth source left under a quarter of its pixels valid (``no_depth``); its
+silhouette touches the image's edge; the robot's own body borders it; fewer than 400 of
+its pixels show; the hand holding it projects out of the image; none of these."""
 
 
 def _owners(world: World) -> dict[int, str]:
@@ -165,18 +166,22 @@ def _masks(world: World, owners: dict[int, str]) -> dict[str, np.ndarray]:
     return out
 
 
-def _cause(mask: np.ndarray, robot: np.ndarray, pts: np.ndarray,
-           objects: Sequence[Any], matched_to: dict[int, str], name: str) -> str:
+def _cause(mask: np.ndarray, robot: np.ndarray, valid: np.ndarray,
+           objects: Sequence[Any], matched_to: dict[int, str], name: str,
+           points_root: np.ndarray) -> str:
     """Why the target ``name`` (its pixel ``mask``, its pixels' points ``pts``) was
     missed (:data:`MISS_CAUSES`)."""
     from scipy.spatial import cKDTree
 
+    pts = points_root[mask & valid]
     sample = pts[:: max(1, len(pts) // 200)]
     for k, o in enumerate(objects):
         if len(sample) and len(o.points):
             d, _ = cKDTree(o.points).query(sample, k=1, distance_upper_bound=0.01)
             if float(np.isfinite(d).mean()) >= 0.3:
                 return "merged" if matched_to.get(k, name) != name else "position_off"
+    if int((mask & valid).sum()) < 0.25 * int(mask.sum()):
+        return "no_depth"
     v, u = np.nonzero(mask)
     h, w = mask.shape
     if len(u) and (u.min() <= 1 or v.min() <= 1 or u.max() >= w - 2 or v.max() >= h - 2):
@@ -348,8 +353,8 @@ def measure_objects(quick: bool = True, seed: int = 0
                         float(np.linalg.norm(world.prop_pose(n)[:3, 3] - o.position)))
                     r.labels["table"].append(recogniser.recognise(o).label == n)
                 else:
-                    pts = depth.points_root[masks[n] & depth.valid]
-                    r.causes[_cause(masks[n], masks["robot"], pts, objects, matched, n)] += 1
+                    r.causes[_cause(masks[n], masks["robot"], depth.valid, objects, matched,
+                                    n, depth.points_root)] += 1
     world.close()
     for prop in PROPS:
         world = World(WorldConfig(seed=seed, partner_holds=prop))
@@ -384,9 +389,8 @@ def measure_objects(quick: bool = True, seed: int = 0
                 elif in_hand.box(depth, hand) is None:
                     r.causes["hand_out_of_view"] += 1
                 else:
-                    pts = depth.points_root[masks[prop] & depth.valid]
-                    r.causes[_cause(masks[prop], masks["robot"], pts, held, matched,
-                                    prop)] += 1
+                    r.causes[_cause(masks[prop], masks["robot"], depth.valid, held,
+                                    matched, prop, depth.points_root)] += 1
         world.close()
 
     metrics = tallies[("oracle", 2)].summary(timing=True)

@@ -829,6 +829,9 @@ class TableConfig:
             come within ``occluded_gap_m`` are one, cut by something in front, when at
             least ``occluded_share`` of the other pixels of the image box spanning both
             are nearer than either by ``occluder_m`` (a bottle behind the robot's arm).
+        min_area_share: an object shows at least this share of the pixels a
+            ``min_size_m`` square would cover at its depth (fewer is a sliver of depth
+            noise; the bar falls with distance as an object's image shrinks).
     """
 
     band_m: float = 0.05
@@ -850,6 +853,7 @@ class TableConfig:
     stack_gap_m: float = 0.015
     occluded_gap_m: float = 0.06
     occluded_share: float = 0.2
+    min_area_share: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("band_m", "plane_threshold_m", "max_plane_offset_m", "min_height_m",
@@ -973,6 +977,8 @@ class TableObjectExtractor:
                 continue
             i = index[members]
             p = pts[i]
+            if len(members) < self._min_pixels_at(depth.K, z_img.reshape(-1)[members]):
+                continue  # a sliver: too few pixels for something of min_size_m there
             span = p.max(axis=0) - p.min(axis=0)
             if span.max() < cfg.min_size_m:
                 continue
@@ -987,6 +993,13 @@ class TableObjectExtractor:
                                      float(bottom), depth.camera, depth.time, None,
                                      table.name))
         return TableScene(planes, tuple(objects))
+
+    def _min_pixels_at(self, K: np.ndarray, z: np.ndarray) -> float:
+        """Fewest strided pixels of an object at depths ``z`` [m]: ``min_area_share`` of
+        the image area of a ``min_size_m`` square at their median depth."""
+        cfg = self.config
+        side = float(K[0, 0]) * cfg.min_size_m / max(float(np.median(z)), 1e-3) / cfg.stride
+        return cfg.min_area_share * side * side
 
     def _join_occluded(self, objects: list[np.ndarray], pts: np.ndarray, index: np.ndarray,
                        z_img: np.ndarray, flat_ab: np.ndarray, w_img: int

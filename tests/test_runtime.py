@@ -162,3 +162,30 @@ def test_bad_runtime_configuration_raises():
         runtime.add_perception(lambda now: None, name="v", period_s=0.0)
     with pytest.raises(BehaviorConfigError, match="time_limit_s"):
         runtime.run(py_trees.behaviours.Success("ok"), time_limit_s=0.0)
+
+
+class FakeArm:
+    def __init__(self, backend):
+        self.backend, self.steps, self.holds = backend, [], []
+
+    def step(self):
+        self.steps.append(self.backend.time)
+
+    def hold(self):
+        self.holds.append(self.backend.time)
+
+
+def test_an_arm_steps_every_period_before_the_skills_and_holds_on_stop():
+    w = scripted()
+    arm = FakeArm(w.backend)
+    w.runtime.add_arm(arm, name="right arm")
+    order = []
+    skill = ScriptedSkill("reach", [Outcome(1000)])
+    original = skill.step
+    skill.step = lambda obs: (order.append(("skill", obs.time, len(arm.steps))), original(obs))[1]
+    node = SkillBehaviour("Reach", SkillSpec(lambda ctx: skill, lambda inputs: None))
+    w.at(0.3, lambda: w.runtime.stop("test"))
+    result = w.runtime.run(node, time_limit_s=5.0)
+    assert result.outcome == "stopped" and arm.holds == [pytest.approx(0.3)]
+    assert arm.steps == pytest.approx([0.02 * k for k in range(16)])   # 0 ... 0.30 s
+    assert all(n == round(t / 0.02) + 1 for _, t, n in order)       # arm first, then skill

@@ -59,7 +59,7 @@ from pps_bt.behaviors.params import TASK_NAMESPACE, clear_task, fill, set_task, 
 from pps_bt.behaviors.partner_wait import WaitForPartner
 from pps_bt.behaviors.pps_context import PPSContext
 from pps_bt.behaviors.render import STATUS_COLOURS, ascii_tree, svg_tree, write_svg
-from pps_bt.behaviors.runtime import RunResult, Runtime, TickStats, TraceEntry
+from pps_bt.behaviors.runtime import ReactiveArmLike, RunResult, Runtime, TickStats, TraceEntry
 from pps_bt.behaviors.skill_behaviour import SkillBehaviour, SkillSpec
 from pps_bt.behaviors.speech import Listen, Say, StopOnRequest, is_stop
 from pps_bt.behaviors.trees import (
@@ -80,7 +80,7 @@ __all__ = [
     "HandoverConfig", "Heard", "Job", "JobError", "JobStatus", "Listen", "LookAt",
     "ObjectHeldBy", "ObjectInArea", "ObjectPresent", "PPSContext", "PartnerHandInReach",
     "PartnerHolding", "PartnerPresent", "Reach", "ReceiveSkills", "RetryWithLimit",
-    "RunJob", "RunResult", "Runtime", "Say", "SceneUnchanged", "SimTimeout",
+    "ReactiveArmLike", "RunJob", "RunResult", "Runtime", "Say", "SceneUnchanged", "SimTimeout",
     "SkillBehaviour", "SkillSet", "SkillSpec", "SpeechChannel", "StopOnRequest",
     "TaskContext", "TickStats", "TraceEntry", "Utterance", "WaitForPartner", "WaitUntil",
     "Worker", "ascii_tree", "ask_again", "clear_task", "fill", "find_object",

@@ -26,7 +26,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import py_trees
@@ -38,7 +38,7 @@ from pps_bt.knowledge import OPC
 from pps_bt.robot.backend import RobotBackend
 from pps_bt.skills.skill import Observation
 
-__all__ = ["RunResult", "Runtime", "TickStats", "TraceEntry"]
+__all__ = ["ReactiveArmLike", "RunResult", "Runtime", "TickStats", "TraceEntry"]
 
 _EPS = 1e-9
 Status = py_trees.common.Status
@@ -122,6 +122,15 @@ class RunResult:
         return out
 
 
+class ReactiveArmLike(Protocol):
+    """What :meth:`Runtime.add_arm` needs of an arm's reactive path (the skills'
+    ``ReactiveArm`` fits): ``step()`` once per control period, ``hold()`` on a stop."""
+
+    def step(self) -> object: ...
+
+    def hold(self) -> None: ...
+
+
 @dataclass
 class _Periodic:
     name: str
@@ -161,7 +170,8 @@ class Runtime:
 
     Register what runs in the loop before :meth:`run`:
 
-    * :meth:`add_reactive` ``(step(obs), name, on_stop)`` — every control period;
+    * :meth:`add_reactive` ``(step(obs), name, on_stop)`` — every control period
+      (:meth:`add_arm` ``(arm, name)`` for a ``ReactiveArm``: ``arm.step()``, ``arm.hold()``);
     * :meth:`add_perception` ``(tick(now_s), name, period_s)`` — at its period;
     * skills: started by the tree's :class:`~pps_bt.behaviors.SkillBehaviour`\\ s and
       stepped through :attr:`skills` (a script may :meth:`SkillSet.activate` its own);
@@ -204,6 +214,11 @@ class Runtime:
         if any(r.name == name for r in self._reactive):
             raise BehaviorConfigError(f"a reactive callback named {name!r} is registered")
         self._reactive.append(_Reactive(name, step, on_stop))
+
+    def add_arm(self, arm: ReactiveArmLike, *, name: str) -> None:
+        """Step an arm's reactive path every control period (``arm.step()``, before the
+        skills) and hold it on a stop (``arm.hold()``)."""
+        self.add_reactive(lambda obs: arm.step(), name=name, on_stop=arm.hold)
 
     def add_perception(self, tick: Callable[[float], Any], *, name: str,
                        period_s: float | None = None) -> None:

@@ -99,11 +99,17 @@ class PPSContext(ContextDecorator):
             valence = self._base_valence(agent)
             if self.active_hand in valence:
                 valence[self.active_hand] = self.hand_valence
-            opc.set(agent.name, source=PPS_SOURCE, contactable=[self.active_hand],
-                    valence=valence)
-        if self._saved_object is not None and self._saved_object[0] in opc:
-            opc.set(self._saved_object[0], source=PPS_SOURCE, contactable=True,
-                    valence=self.object_valence)
+            props = agent.properties
+            if (props.get("contactable") != (self.active_hand,)
+                    or props.get("valence") != valence):  # write only what changed
+                opc.set(agent.name, source=PPS_SOURCE, contactable=[self.active_hand],
+                        valence=valence)
+        name = self._saved_object[0] if self._saved_object is not None else None
+        if name is not None and name in opc:
+            obj = opc.get(name)
+            if getattr(obj, "contactable", None) is not True or \
+                    getattr(obj, "valence", None) != self.object_valence:
+                opc.set(name, source=PPS_SOURCE, contactable=True, valence=self.object_valence)
 
     def update(self) -> Status:
         """Re-assert the context; pass the child's status through."""

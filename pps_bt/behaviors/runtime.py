@@ -273,12 +273,16 @@ class Runtime:
         """Run until the tree succeeds or fails, a stop, or ``time_limit_s`` [s] of
         simulated time have passed (the tree is then interrupted: its skills cancelled).
 
-        The tree is set up here with ``setup(context=self.context)``.
+        The tree is set up here with ``setup(context=self.context)``. A runtime can run
+        several trees one after the other (a stop applies to the run it happens in).
         """
         if not time_limit_s > 0:
             raise BehaviorConfigError(f"time_limit_s = {time_limit_s} must be > 0 [s]")
         bt = tree if isinstance(tree, py_trees.trees.BehaviourTree) else \
             py_trees.trees.BehaviourTree(tree)
+        self._stop_reason, self._halted, self.stopped_at_s = None, False, None
+        self.context.stop_requested = None
+        said_before = len(self.context.transcript)
         bt.setup(context=self.context)
         backend = self.backend
         start = float(backend.time)
@@ -339,7 +343,7 @@ class Runtime:
             outcome=outcome, status=bt.root.status.name, message=message or "",
             start_s=start, end_s=float(backend.time), periods=counters.periods,
             ticks=counters.ticks, tick_stats=TickStats.of(counters.tick_costs),
-            trace=tuple(trace), transcript=tuple(self.context.transcript))
+            trace=tuple(trace), transcript=tuple(self.context.transcript[said_before:]))
 
     @staticmethod
     def _record(root: py_trees.behaviour.Behaviour, now: float, last: dict[Any, str],

@@ -192,10 +192,10 @@ def test_same_plan_same_events(world: World) -> None:
 
 
 def _interfere(
-    world: World, kind: str, goal: str = "idle", seconds: float = 3.0
+    world: World, kind: str, goal: str = "idle", seconds: float = 3.0, at_s: float = 0.3
 ) -> tuple[PartnerBehaviour, list[dict[str, np.ndarray]]]:
     world.reset()
-    spec = Interference(kind, at_s=0.3, hold_s=1.0)  # type: ignore[arg-type]
+    spec = Interference(kind, at_s=at_s, hold_s=1.0)  # type: ignore[arg-type]
     partner = PartnerBehaviour(world, plan=InterferencePlan((spec,)))
     getattr(partner, goal)()
     seen = []
@@ -224,7 +224,11 @@ def test_head_leans_in_toward_the_robot_hand(world: World) -> None:
         plan = InterferencePlan(() if kind is None else (Interference(kind, 2.0, 1.0),))
         partner = PartnerBehaviour(world, plan=plan)
         partner.give()
+        partner.look_at_robot_hand()
         _run(world, partner, 2.8)
+        gaze = partner.gaze_point
+        assert gaze is not None  # it looks at the robot's hand
+        assert np.linalg.norm(gaze - world.hand_pose("right")[:3, 3]) < 0.005
         head = world.human.parts()["head"][0]
         gaps[kind] = float(np.linalg.norm(head - world.hand_pose("right")[:3, 3]))
         hands[kind] = float(np.linalg.norm(world.human.parts()["right_hand"][0] - handover))
@@ -250,12 +254,20 @@ def test_pull_back_and_walk_away(world: World) -> None:
     assert min(x[-25:]) > handover - 0.01  # back at the handover point after the pull
     assert min(x) < handover - 0.08  # drawn back toward the partner meanwhile
     assert world.human.holding()["right"] == "duck"
-    partner, seen = _interfere(world, "walk_away", goal="give", seconds=11.0)
+    # It leaves while it presents the duck at the handover point, 0.6 m from its rest.
+    partner, seen = _interfere(world, "walk_away", goal="give", seconds=14.0, at_s=2.0)
     assert partner.report().kinds()[:4] == ["offer", "interfere:walk_away", "left", "returned"]
     far = min(float(s["hip_center"][0]) for s in seen)
     assert far < -2.0  # gone from the tables
     assert abs(float(seen[-1]["hip_center"][0]) - float(seen[0]["hip_center"][0])) < 0.05
     assert world.human.holding()["right"] == "duck"  # it took the duck along, and back
+    # No jump: the hand went to rest before the partner stood up and walked off (what it
+    # moves beyond the hips in a period is the arm's swing, at most 3 cm).
+    step = {
+        k: np.linalg.norm(np.diff([s[k] for s in seen], axis=0), axis=1)
+        for k in ("right_hand", "hip_center")
+    }
+    assert max(step["right_hand"] - step["hip_center"]) < 0.04
 
 
 def test_bad_arguments_raise(world: World) -> None:

@@ -82,6 +82,8 @@ EventKind = Literal[
 ]
 
 _FOREARM_RADIUS_M = 0.03  # iCub forearm half-thickness [m], from the forearm hull (~6 cm)
+_CHANNELS = ("right_hand", "left_hand", "head")
+_MAX_TRAVEL_S = 4.0  # an interfering hand or head gets anywhere in reach within this [s]
 _HAND_R = PART_RADII["hand"]  # the partner's hand sphere [m] (thesis §3.2.2: 3.5 cm)
 
 
@@ -435,6 +437,7 @@ class PartnerBehaviour:
         self._away_until: float | None = None
         self._seat: tuple[float, float, float] | None = None
         self._back_at: float | None = None
+        self._leaving: Interference | None = None  # a walk-away waiting for the rest pose
 
     # ------------------------------------------------------------------ goals
     @property
@@ -516,18 +519,20 @@ class PartnerBehaviour:
             self._step_away(t)
             return
         self._start_interferences(t)
-        if self._state == "away":
-            return
-        goals: dict[str, np.ndarray | None] = {"head": None, "left_hand": None}
-        hand = f"{self.config.side}_hand"
-        goals[hand] = self._handover_goal(t)
-        speeds = {hand: self.config.reach_speed_m_s}
-        for act in list(self._active):
-            ch, goal, speed = self._interference_goal(act, t)
-            if ch is not None:
-                goals[ch], speeds[ch] = goal, speed
+        goals: dict[str, np.ndarray | None] = dict.fromkeys(_CHANNELS)
+        speeds = dict.fromkeys(_CHANNELS, self.config.reach_speed_m_s)
+        if self._leaving is not None:
+            if not self._movers:  # hands and head are back at rest: off it goes
+                self._leave(t, self._leaving)
+                return
+        else:
+            goals[f"{self.config.side}_hand"] = self._handover_goal(t)
+            for act in list(self._active):
+                ch, goal, speed = self._interference_goal(act, t)
+                if ch is not None:
+                    goals[ch], speeds[ch] = goal, speed
         for ch, goal in goals.items():
-            self._move(ch, goal, speeds.get(ch, self.config.reach_speed_m_s))
+            self._move(ch, goal, speeds[ch])
 
     # ------------------------------------------------------------------ handover
     def _handover_goal(self, t: float) -> np.ndarray | None:
@@ -682,11 +687,11 @@ class PartnerBehaviour:
                 continue  # waits until there is an offer to pull back
             self._pending.remove(spec)
             self._log("interfere", None, spec.kind)
-            act = _Active(spec, t)
             if spec.kind == "walk_away":
-                self._leave(t, spec)
+                self._leaving = spec  # hands and head to rest first, then away
+                self._active.clear()
                 return
-            self._active.append(act)
+            self._active.append(_Active(spec, t))
 
     def _interference_goal(
         self, act: _Active, t: float
@@ -696,6 +701,8 @@ class PartnerBehaviour:
         parts = w.human.parts()
         robot_hand = w.hand_pose(self.config.robot_side)[:3, 3]
         free = "left_hand" if self.config.side == "right" else "right_hand"
+        if act.until is None and t - act.started > _MAX_TRAVEL_S:
+            act.until = t + spec.hold_s  # a goal that runs away (a yielding arm): hold anyway
         if act.until is not None and t >= act.until:
             self._active.remove(act)
             self._log("interfere_end", None, spec.kind)
@@ -746,12 +753,9 @@ class PartnerBehaviour:
         return channel, act.goal, spec.speed_m_s
 
     def _leave(self, t: float, spec: Interference) -> None:
-        """Walk away now: hands and head back to rest first, then away; back after hold_s."""
+        """Walk away now (hands and head are at rest); back after ``spec.hold_s``."""
         w = self._world
-        for ch in list(self._movers):
-            w.human.steer(ch, None)
-        self._movers.clear()
-        self._active.clear()
+        self._leaving = None
         root, _ = w.human.schedule.root(t)
         self._seat = (float(root[0]), float(root[1]), float(root[2]))
         w.human.play(motion.walk_away(start=t))

@@ -8,6 +8,9 @@ wraps them. A library: it imports no simulator, no experiments and no plotting.
 
 from pps_bt.skills.arm import ArmConfig, ArmState, ReactiveArm, StimulusSource
 from pps_bt.skills.cartesian_line import CartesianLine
+from pps_bt.skills.grasp import GraspConfig, GraspGoal, GraspOutcome, GraspSkill, check_cloud
+from pps_bt.skills.hand_sense import HandFeel, HandSense
+from pps_bt.skills.pose_ik import IKResult, PoseIK
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachOutcome, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
@@ -23,6 +26,14 @@ __all__ = [
     "ArmConfig",
     "ArmState",
     "CartesianLine",
+    "GraspConfig",
+    "GraspGoal",
+    "GraspOutcome",
+    "GraspSkill",
+    "HandFeel",
+    "HandSense",
+    "IKResult",
+    "PoseIK",
     "ReachConfig",
     "ReachGoal",
     "ReachOutcome",
@@ -30,6 +41,7 @@ __all__ = [
     "ReactiveArm",
     "StimulusSource",
     "arms_by_side",
+    "check_cloud",
     "FailureReason",
     "Observation",
     "Skill",

@@ -1,0 +1,570 @@
+"""Grasp: fit, choose a hand pose, reach, close force-limited, lift and *feel* the verdict.
+
+:class:`GraspSkill` picks one object (:class:`GraspGoal`: its point cloud or a fitted
+superquadric, the table height, the other objects) in these phases, one control period
+per :meth:`GraspSkill.step`:
+
+1. **fit** (worker thread): :func:`pps_bt.grasping.fit_superquadric` on the cloud and
+   :func:`pps_bt.grasping.grasp_candidates` for the hands that have an arm. Like the reach
+   skill's plans, the result is taken up ``compute_latency_s`` of backend time after the
+   request (or later, when the worker is slower; see :mod:`pps_bt.skills.reach`).
+   A cloud that is unusable (too few or non-finite points, two objects, a flat or a
+   degenerate cloud) fails BAD_INPUT; a cloud whose every pose is out of reach fails
+   UNREACHABLE; no collision-free pose fails NO_GRASP.
+2. **pre-grasp**: a :class:`~pps_bt.skills.reach.ReachSkill` to the candidate's pre-grasp
+   pose (planned around the OPC's other objects when they are in the way).
+3. **approach**: a slow straight line to the grasp pose; touch on the palm and the
+   fingertips no longer pushes the arm away (it is expected), touch on the forearm still
+   does, and forearm pressure above ``collision_pressure`` ends the attempt COLLIDED.
+4. **close**: the closure command ramps up until the fingers stop (the curl of
+   :class:`~pps_bt.skills.hand_sense.HandSense` no longer grows) or the palm saturates; then
+   it stays at the closure reached plus ``squeeze``: the force is bounded by how far the
+   command leads the fingers. Fingers that curl fully closed on nothing: MISSED.
+5. **lift** ``lift_m`` (10 cm) and **hold** ``hold_s`` (1 s): the fingers must stay
+   stopped short (something still between them) throughout; curl reaching the empty level
+   means the object left the hand: SLIPPED.
+
+The verdict comes from the robot's own sensors only (finger curl, palm pressure); the
+simulator's ground truth checks it in tests and benches. A failed attempt opens the hand,
+backs off to the pre-grasp pose and tries the next candidate (``max_attempts`` in all,
+skipping candidates within 2 cm of a failed one); the last attempt's verdict is the
+skill's failure reason.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pps_bt.arrays import readonly
+from pps_bt.robot import Side
+from pps_bt.skills.arm import ReactiveArm
+from pps_bt.skills.hand_sense import HandFeel, HandSense
+from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
+from pps_bt.skills.skill import (
+    FailureReason,
+    Observation,
+    SkillGoalError,
+    SkillResult,
+    SkillStatus,
+)
+
+__all__ = ["GraspConfig", "GraspGoal", "GraspOutcome", "GraspSkill", "check_cloud"]
+
+
+@dataclass(frozen=True)
+class GraspGoal:
+    """What to pick.
+
+    Attributes:
+        object_name: the object (its OPC name: not an obstacle for the reach, not a PPS
+            stimulus for the approach).
+        points: (N, 3) the object's points, root frame [m]; or None with ``superquadric``.
+        superquadric: an already fitted :class:`pps_bt.grasping.Superquadric`, or None.
+        table_z_m: height of the table top the object stands on [m], or None.
+        obstacles: the other objects as :class:`pps_bt.grasping.ObstacleBox`.
+        viewpoint: (3,) camera position when the cloud is one side seen [m], or None.
+        lift_m: lift after closing [m] (10 cm).
+        hold_s: hold in the air before the verdict [s] (1 s).
+        time_limit_s: fail TIMEOUT after this long [s].
+    """
+
+    object_name: str
+    points: np.ndarray | None = None
+    superquadric: Any = None
+    table_z_m: float | None = None
+    obstacles: tuple[Any, ...] = ()
+    viewpoint: tuple[float, float, float] | None = None
+    lift_m: float = 0.10
+    hold_s: float = 1.0
+    time_limit_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.object_name, str) or not self.object_name:
+            raise SkillGoalError("GraspGoal.object_name must be a non-empty string")
+        if self.points is None and self.superquadric is None:
+            raise SkillGoalError("GraspGoal needs the object's points or a superquadric")
+        if self.points is not None:  # kept as given: a bad cloud is a FAILED result
+            object.__setattr__(self, "points", readonly(np.array(self.points, dtype=float)))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        for name in ("lift_m", "hold_s", "time_limit_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise SkillGoalError(f"GraspGoal.{name} must be finite and >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """How the grasp went (the :attr:`SkillResult.value`).
+
+    Attributes:
+        verdict: ``"held"``, ``"slipped"``, ``"missed"``, ``"collided"`` or ``"none"``
+            (no attempt reached the object).
+        side: the hand of the last attempt (None if none was made).
+        attempts: candidates tried.
+        candidate: the last :class:`pps_bt.grasping.GraspCandidate` tried, or None.
+        superquadric: the fitted object model, or None.
+        fit_rms_m: the fit's RMS radial distance [m] (nan when a superquadric was given).
+        closure: the hand closure command at the end, [0, 1].
+        curl: the finger curl at the end, [0, 1].
+        T_hand_object: (4, 4) the object model's pose in the hand frame at the grasp [m]
+            (what a place skill needs), or None.
+        reach_s: backend time spent reaching the pre-grasp and grasp poses [s].
+    """
+
+    verdict: str
+    side: Side | None
+    attempts: int
+    candidate: Any
+    superquadric: Any
+    fit_rms_m: float
+    closure: float
+    curl: float
+    T_hand_object: np.ndarray | None = field(default=None, repr=False)
+    reach_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """Settings of :class:`GraspSkill`.
+
+    Attributes:
+        max_attempts: candidates tried before the skill fails.
+        compute_latency_s: backend time between the fit request and its use [s].
+        compute_wall_timeout_s: wall time after which the fit counts as failed [s].
+        approach_speed_m_s: peak speed of the approach line [m/s].
+        lift_speed_m_s: peak speed of the lift [m/s].
+        close_rate_per_s: closure command increase per second while closing.
+        stop_curl_rate_per_s: fingers flexing slower than this have stopped [1/s].
+        squeeze: closure added to the stopped closure: the grip force margin.
+        palm_saturation: palm pressure that stops the closing [0, 1].
+        collision_pressure: forearm pressure that ends an approach COLLIDED [0, 1].
+        cluster_gap_m: points further apart than this belong to different objects [m].
+        ik_checks: best candidates checked with :class:`~pps_bt.skills.pose_ik.PoseIK`.
+        ik_position_m: IK position error that still counts as reachable [m].
+        ik_orientation_rad: IK orientation error that still counts as reachable [rad].
+        reach: the settings of the pre-grasp reach.
+        sense: the hand's sensing constants.
+        seed: seed of the fit's subsample.
+    """
+
+    max_attempts: int = 3
+    compute_latency_s: float = 0.3
+    compute_wall_timeout_s: float = 20.0
+    approach_speed_m_s: float = 0.05
+    lift_speed_m_s: float = 0.08
+    close_rate_per_s: float = 1.2
+    stop_curl_rate_per_s: float = 0.05
+    squeeze: float = 0.25
+    palm_saturation: float = 0.95
+    collision_pressure: float = 0.5
+    cluster_gap_m: float = 0.03
+    ik_checks: int = 40
+    ik_position_m: float = 0.005
+    ik_orientation_rad: float = 0.1
+    reach: ReachConfig = field(default_factory=ReachConfig)
+    sense: HandSense = field(default_factory=HandSense)
+    seed: int = 0
+
+
+def check_cloud(points: np.ndarray, gap_m: float = 0.03) -> str:
+    """Why a cloud cannot be one graspable object, or ``""`` when it can.
+
+    Checks: an (N, 3) array; at least :data:`pps_bt.grasping.MIN_POINTS` finite rows; one
+    connected piece (points closer than ``gap_m`` [m] linked; a second piece with at least
+    10 % of the points means two objects).
+    """
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from pps_bt.grasping import MIN_POINTS
+
+    P = np.asarray(points, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3:
+        return f"points must be (N, 3), got {P.shape}"
+    P = P[np.isfinite(P).all(axis=1)]
+    if len(P) < MIN_POINTS:
+        return f"{len(P)} finite points, at least {MIN_POINTS} needed"
+    if len(P) > 2000:
+        P = P[np.random.default_rng(0).choice(len(P), 2000, replace=False)]
+    pairs = cKDTree(P).query_pairs(gap_m, output_type="ndarray")
+    import scipy.sparse as sp
+
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                          shape=(len(P), len(P)))
+    n, labels = connected_components(graph, directed=False)
+    sizes = np.sort(np.bincount(labels))[::-1]
+    if n > 1 and sizes[1] >= 0.1 * len(P):
+        return (f"the points form {int(np.sum(sizes >= 0.1 * len(P)))} separate pieces "
+                f"(more than {gap_m * 100:.0f} cm apart): more than one object")
+    return ""
+
+
+class GraspSkill:
+    """Pick an object (see the module docstring).
+
+    Args:
+        arms: the arm, or ``side -> arm`` (candidates are made for these hands only).
+        opc: obstacles for the pre-grasp reach (see :class:`ReachSkill`), or None.
+        config: the skill's settings.
+        reachable: ``(side, T_root_hand) -> bool`` for the grasp search; None: the
+            default forward-kinematics bounds.
+    """
+
+    name = "grasp"
+
+    def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
+                 config: GraspConfig | None = None, reachable: Any = None) -> None:
+        self.arms = arms_by_side(arms)
+        self.opc = opc
+        self.config = config if config is not None else GraspConfig()
+        self.reachable = reachable
+        self._reach = ReachSkill(self.arms, opc, self.config.reach)
+        self._ik: dict[str, Any] = {}
+        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._status = SkillStatus.IDLE
+        self._result: SkillResult[GraspOutcome] | None = None
+        self._goal: GraspGoal | None = None
+        self._side: Side | None = None
+
+    @property
+    def status(self) -> SkillStatus:
+        """The status after the last call."""
+        return self._status
+
+    @property
+    def result(self) -> SkillResult[GraspOutcome] | None:
+        """The result once done."""
+        return self._result
+
+    @property
+    def phase(self) -> str:
+        """The current phase (``fit``, ``pregrasp``, ``approach``, ``close``, ``lift``,
+        ``hold``, ``retreat``, ``done``)."""
+        return self._phase
+
+    @property
+    def side(self) -> Side | None:
+        """The hand in use (None before a candidate is chosen)."""
+        return self._side
+
+    def start(self, goal: GraspGoal) -> None:
+        """Begin a grasp: the fit starts in the worker now."""
+        if not isinstance(goal, GraspGoal):
+            raise SkillGoalError(f"GraspSkill needs a GraspGoal, got {type(goal).__name__}")
+        self._goal = goal
+        any_arm = next(iter(self.arms.values()))
+        self._backend = any_arm.backend
+        self._t_start = float(self._backend.time)
+        self._status = SkillStatus.RUNNING
+        self._result = None
+        self._candidates: list[Any] = []
+        self._failed: list[np.ndarray] = []
+        self._attempts = 0
+        self._verdict = "none"
+        self._reason: FailureReason | None = None
+        self._why = ""
+        self._sq: Any = goal.superquadric
+        self._fit_rms = float("nan")
+        self._closure = 0.0
+        self._feel = HandFeel(0.0, 0.0)
+        self._candidate: Any = None
+        self._side = None
+        self._T_hand_object: np.ndarray | None = None
+        self._reach_s = 0.0
+        if self._pool is None:
+            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="grasp-fit")
+        self._future = self._pool.submit(self._compute, goal, self._backend.joint_positions())
+        self._wall_request = time.perf_counter()
+        self._enter("fit")
+
+    def cancel(self) -> None:
+        """Hold the arm where it is (the hand keeps its closure) and end CANCELLED."""
+        if self._status is not SkillStatus.RUNNING:
+            return
+        self._reach.cancel()
+        if self._side is not None:
+            self.arms[self._side].hold()
+        self._finish(SkillStatus.CANCELLED, None, "cancelled")
+
+    # -- the worker --------------------------------------------------------------------
+    def _compute(self, goal: GraspGoal, q_seed: Mapping[str, float]
+                 ) -> tuple[str, FailureReason | None, Any, float, Any]:
+        from pps_bt.grasping import GraspingError, fit_superquadric, grasp_candidates
+
+        sq, rms = goal.superquadric, float("nan")
+        if sq is None:
+            assert goal.points is not None
+            why = check_cloud(goal.points, self.config.cluster_gap_m)
+            if why:
+                return why, FailureReason.BAD_INPUT, None, rms, None
+            try:
+                fit = fit_superquadric(goal.points, viewpoint=goal.viewpoint,
+                                       seed=self.config.seed)
+            except GraspingError as e:
+                return f"cannot fit the cloud: {e}", FailureReason.BAD_INPUT, None, rms, None
+            sq, rms = fit.superquadric, fit.rms_radial_m
+        try:
+            sides: tuple[Side, ...] = tuple(a.side for a in self.arms.values())
+            gs = grasp_candidates(sq, sides=sides, table_z_m=goal.table_z_m,
+                                  obstacles=goal.obstacles, reachable=self.reachable)
+        except GraspingError as e:
+            return f"no grasp search: {e}", FailureReason.BAD_INPUT, sq, rms, None
+        if not gs.candidates:
+            from pps_bt.grasping import default_reach
+
+            at = np.eye(4)
+            at[:3, 3] = sq.center
+            far = not any(default_reach(a.side)(a.side, at) for a in self.arms.values())
+            return gs.reason, (FailureReason.UNREACHABLE if far else FailureReason.NO_GRASP), \
+                sq, rms, None
+        feasible = self._pose_feasible(gs.candidates, q_seed)
+        if not feasible:
+            return (f"none of the {min(len(gs.candidates), self.config.ik_checks)} best of "
+                    f"{len(gs.candidates)} grasp poses is reachable with its orientation",
+                    FailureReason.UNREACHABLE, sq, rms, None)
+        return "", None, sq, rms, feasible
+
+    def _pose_feasible(self, candidates: Sequence[Any], q_seed: Mapping[str, float]
+                       ) -> list[Any]:
+        """The candidates whose grasp and pre-grasp poses pass :class:`PoseIK`, best first
+        (at most ``ik_checks`` tried, enough kept for every attempt)."""
+        from pps_bt.skills.pose_ik import PoseIK
+
+        cfg = self.config
+        for side, arm in self.arms.items():
+            if side not in self._ik:
+                self._ik[side] = PoseIK(arm.side, arm.config.with_torso)
+        out: list[Any] = []
+        for c in candidates[:cfg.ik_checks]:
+            ik = self._ik[c.side]
+            a = ik.solve(c.T_root_pregrasp, q_seed)
+            if not a.within(cfg.ik_position_m, cfg.ik_orientation_rad):
+                continue
+            b = ik.solve(c.T_root_hand, a.q)
+            if b.within(cfg.ik_position_m, cfg.ik_orientation_rad):
+                out.append(c)
+                if len(out) >= 2 * cfg.max_attempts:
+                    break
+        return out
+
+    # -- the periods -------------------------------------------------------------------
+    def _enter(self, phase: str) -> None:
+        self._phase = phase
+        self._t_phase = float(self._backend.time)
+
+    def step(self, obs: Observation) -> SkillStatus:
+        """One period of the grasp (never blocks)."""
+        if self._status is not SkillStatus.RUNNING or self._goal is None:
+            return self._status
+        t = float(obs.time)
+        goal = self._goal
+        if t - self._t_start > goal.time_limit_s:
+            self._reach.cancel()
+            if self._side is not None:
+                self.arms[self._side].hold()
+            return self._fail(FailureReason.TIMEOUT, f"not done after {goal.time_limit_s} s "
+                              f"(phase {self._phase})")
+        if self._side is not None:
+            arm = self.arms[self._side]
+            sense = dataclasses.replace(self.config.sense, side=self._side)
+            self._feel = sense.feel(arm.hand_pose, self._backend.link_poses(), obs.skin)
+        status: SkillStatus = getattr(self, f"_step_{self._phase}")(t)
+        return status
+
+    def _step_fit(self, t: float) -> SkillStatus:
+        if t < self._t_phase + self.config.compute_latency_s:
+            return self._status
+        if not self._future.done():
+            if time.perf_counter() - self._wall_request > self.config.compute_wall_timeout_s:
+                return self._fail(FailureReason.NO_GRASP, "the grasp search did not answer")
+            return self._status
+        why, reason, sq, rms, feasible = self._future.result()
+        self._sq, self._fit_rms = sq, rms
+        if reason is not None:
+            return self._fail(reason, why)
+        self._candidates = list(feasible)
+        return self._next_candidate()
+
+    def _next_candidate(self) -> SkillStatus:
+        cfg = self.config
+        while self._candidates:
+            c = self._candidates.pop(0)
+            p = c.T_root_hand[:3, 3]
+            if any(np.linalg.norm(p - f) < 0.02 for f in self._failed):
+                continue
+            if self._attempts >= cfg.max_attempts:
+                break
+            self._attempts += 1
+            self._candidate, self._side = c, c.side
+            arm = self.arms[c.side]
+            arm.ignore_stimuli((self._goal.object_name,) if self._goal else ())
+            arm.exempt_touch(())
+            self._backend.set_hand_closure(c.side, 0.0)
+            self._closure = 0.0
+            self._reach.start(ReachGoal(c.side, c.T_root_pregrasp, position_tolerance_m=0.015,
+                                        orientation_tolerance_rad=0.3, time_limit_s=15.0,
+                                        target_object=self._goal.object_name
+                                        if self._goal else None))
+            self._t_reach0 = float(self._backend.time)
+            self._enter("pregrasp")
+            return self._status
+        reason = self._reason or FailureReason.NO_GRASP
+        return self._fail(reason, self._why or "no candidate left to try")
+
+    def _attempt_failed(self, verdict: str, reason: FailureReason, why: str) -> SkillStatus:
+        self._verdict, self._reason, self._why = verdict, reason, why
+        if self._candidate is not None:
+            self._failed.append(np.asarray(self._candidate.T_root_hand[:3, 3]))
+        assert self._side is not None
+        arm = self.arms[self._side]
+        self._backend.set_hand_closure(self._side, 0.0)
+        self._closure = 0.0
+        arm.exempt_touch(("hand", "fingertips"))
+        up = arm.hand_pose
+        up[2, 3] = max(up[2, 3], self._candidate.T_root_pregrasp[2, 3]) + 0.03
+        arm.move_to(up, 0.1)
+        self._enter("retreat")
+        return self._status
+
+    def _step_retreat(self, t: float) -> SkillStatus:
+        assert self._side is not None
+        state = self.arms[self._side].state
+        if state is not None and (state.path_done or t - self._t_phase > 4.0):
+            self.arms[self._side].exempt_touch(())
+            if self._attempts >= self.config.max_attempts:
+                return self._fail(self._reason or FailureReason.NO_GRASP,
+                                  f"{self._attempts} attempts; last: {self._why}")
+            return self._next_candidate()
+        return self._status
+
+    def _step_pregrasp(self, t: float) -> SkillStatus:
+        st = self._reach.step(Observation(t, {}))
+        if st is SkillStatus.RUNNING:
+            return self._status
+        r = self._reach.result
+        assert r is not None and self._side is not None
+        if not r.ok:
+            self._verdict, self._reason = "none", r.reason
+            self._why = f"pre-grasp reach: {r.message}"
+            if self._candidate is not None:
+                self._failed.append(np.asarray(self._candidate.T_root_hand[:3, 3]))
+            if self._attempts >= self.config.max_attempts:
+                return self._fail(r.reason or FailureReason.STALLED, self._why)
+            return self._next_candidate()
+        arm = self.arms[self._side]
+        arm.exempt_touch(("hand", "fingertips"))
+        arm.move_to(self._candidate.T_root_hand, self.config.approach_speed_m_s)
+        self._enter("approach")
+        return self._status
+
+    def _step_approach(self, t: float) -> SkillStatus:
+        assert self._side is not None
+        state = self.arms[self._side].state
+        if state is None:
+            return self._status
+        fore = max((v for k, v in self._backend.skin_pressures().items()
+                    if k.startswith(self._side[0] + "_forearm")), default=0.0)
+        if fore > self.config.collision_pressure:
+            return self._attempt_failed("collided", FailureReason.COLLIDED,
+                                        f"forearm pressure {fore:.2f} during the approach")
+        settled = state.path_done and (state.goal_error_m < 0.01
+                                       or t - self._t_phase > 1.0 + self._line_s())
+        if settled or (state.path_done and self._feel.palm_pressure > 0.3):
+            self._reach_s += t - self._t_reach0
+            self._last_curl = self._feel.curl
+            self._stopped_s = 0.0
+            self._enter("close")
+        return self._status
+
+    def _line_s(self) -> float:
+        assert self._side is not None
+        tgt = self.arms[self._side].target
+        return float(getattr(tgt, "duration_s", 0.0))
+
+    def _step_close(self, t: float) -> SkillStatus:
+        cfg = self.config
+        assert self._side is not None
+        dt = float(self._backend.control_dt)
+        curl = self._feel.curl
+        rate = (curl - self._last_curl) / dt
+        self._last_curl = curl
+        self._stopped_s = self._stopped_s + dt if (rate < cfg.stop_curl_rate_per_s
+                                                   and self._closure > 0.2) else 0.0
+        saturated = self._feel.palm_pressure >= cfg.palm_saturation
+        if curl >= cfg.sense.empty_curl:
+            return self._attempt_failed("missed", FailureReason.MISSED,
+                                        f"fingers closed on nothing (curl {curl:.2f})")
+        if self._closure >= 1.0 or self._stopped_s >= 0.1 or saturated:
+            self._closure = min(1.0, self._closure + cfg.squeeze)
+            self._backend.set_hand_closure(self._side, self._closure)
+            self._grip_curl = curl
+            self._enter("squeeze")
+            return self._status
+        self._closure = min(1.0, self._closure + cfg.close_rate_per_s * dt)
+        self._backend.set_hand_closure(self._side, self._closure)
+        return self._status
+
+    def _step_squeeze(self, t: float) -> SkillStatus:
+        assert self._side is not None
+        if t - self._t_phase < 0.3:
+            return self._status
+        if self._feel.curl >= self.config.sense.empty_curl:
+            return self._attempt_failed("missed", FailureReason.MISSED,
+                                        f"fingers closed on nothing (curl {self._feel.curl:.2f})")
+        arm = self.arms[self._side]
+        T_hand = arm.hand_pose
+        if self._sq is not None:
+            self._T_hand_object = readonly(np.linalg.inv(T_hand) @ self._sq.T_root_sq)
+        up = T_hand.copy()
+        up[2, 3] += self._goal.lift_m if self._goal else 0.1
+        arm.move_to(up, self.config.lift_speed_m_s)
+        self._enter("lift")
+        return self._status
+
+    def _step_lift(self, t: float) -> SkillStatus:
+        assert self._side is not None
+        if self._feel.curl >= self.config.sense.empty_curl:
+            return self._attempt_failed("slipped", FailureReason.SLIPPED,
+                                        f"the fingers closed during the lift "
+                                        f"(curl {self._feel.curl:.2f})")
+        state = self.arms[self._side].state
+        if state is not None and state.path_done:
+            self._enter("hold")
+        return self._status
+
+    def _step_hold(self, t: float) -> SkillStatus:
+        assert self._goal is not None
+        if self._feel.curl >= self.config.sense.empty_curl:
+            return self._attempt_failed("slipped", FailureReason.SLIPPED,
+                                        f"the fingers closed during the hold "
+                                        f"(curl {self._feel.curl:.2f})")
+        if t - self._t_phase >= self._goal.hold_s:
+            self._verdict = "held"
+            return self._finish(SkillStatus.SUCCEEDED, None,
+                                f"held after a {self._goal.lift_m * 100:.0f} cm lift and "
+                                f"{self._goal.hold_s:.1f} s: curl {self._feel.curl:.2f}, "
+                                f"palm {self._feel.palm_pressure:.2f}")
+        return self._status
+
+    # -- endings -----------------------------------------------------------------------
+    def _fail(self, reason: FailureReason, message: str) -> SkillStatus:
+        return self._finish(SkillStatus.FAILED, reason, message)
+
+    def _finish(self, status: SkillStatus, reason: FailureReason | None,
+                message: str) -> SkillStatus:
+        self._status = status
+        self._phase = "done"
+        out = GraspOutcome(self._verdict, self._side, self._attempts, self._candidate, self._sq,
+                           self._fit_rms, self._closure, self._feel.curl, self._T_hand_object,
+                           self._reach_s)
+        self._result = SkillResult(status, reason, message, self._t_start,
+                                   float(self._backend.time), out)
+        return status
+

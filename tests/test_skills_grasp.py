@@ -1,0 +1,112 @@
+"""The grasp skill on the simulated iCub: a prop on Table 2 picked by physics, the verdict
+from the robot's own sensors checked against the simulator's ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pps_bt.experiments.bench_grasp import prop_cloud
+from pps_bt.sim import World, WorldConfig
+from pps_bt.sim.arena import TABLE_TOP_Z
+from pps_bt.skills import FailureReason, Observation, SkillGoalError, SkillStatus
+from pps_bt.skills.arm import ArmConfig, ReactiveArm
+from pps_bt.skills.grasp import GraspConfig, GraspGoal, GraspSkill, check_cloud
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    w = World(WorldConfig(seed=0, eyes=False, props=("box",)))
+    yield w
+    w.close()
+
+
+@pytest.fixture()
+def arms(world: World) -> dict[str, ReactiveArm]:
+    world.reset(0)
+    return {"right": ReactiveArm(world, ArmConfig(side="right")),
+            "left": ReactiveArm(world, ArmConfig(side="left", with_torso=False))}
+
+
+def _cloud(world: World, name: str = "box", shift=(0.0, 0.0, 0.0)) -> np.ndarray:
+    T = world.prop_pose(name)
+    P, _ = prop_cloud(name, np.random.default_rng(0), 400)
+    return P @ T[:3, :3].T + T[:3, 3] + np.asarray(shift)
+
+
+def _drive(world, arms, skill, max_s=40.0, each=None):
+    t_end = world.time + max_s
+    while world.time < t_end:
+        for arm in arms.values():
+            arm.step()
+        status = skill.step(Observation.from_backend(world))
+        if each is not None:
+            each()
+        world.step()
+        if status.done:
+            return status
+    raise AssertionError(f"grasp still {skill.status} ({skill.phase}) after {max_s} s")
+
+
+def test_box_on_the_table_ends_held_and_moves_with_the_hand(world, arms):
+    p0 = world.prop_pose("box")[:3, 3].copy()
+    skill = GraspSkill(arms)
+    skill.start(GraspGoal("box", _cloud(world), table_z_m=TABLE_TOP_Z))
+    status = _drive(world, arms, skill)
+    r = skill.result
+    assert status is SkillStatus.SUCCEEDED, r.message
+    assert r.value.verdict == "held" and r.value.curl < 0.93
+    # ground truth: the box rose with the hand and sits in it
+    p1 = world.prop_pose("box")[:3, 3]
+    assert p1[2] - p0[2] > 0.08
+    assert np.linalg.norm(p1 - world.hand_pose(r.value.side)[:3, 3]) < 0.07
+
+
+def test_box_taken_away_after_the_fit_is_missed_not_assumed(world, arms):
+    skill = GraspSkill(arms, config=GraspConfig(max_attempts=1))
+    skill.start(GraspGoal("box", _cloud(world), table_z_m=TABLE_TOP_Z))
+    moved = []
+
+    def take_away():
+        if skill.phase == "approach" and not moved:
+            world.set_prop_pose("box", (-0.6, -0.4, TABLE_TOP_Z + 0.05))
+            moved.append(True)
+
+    assert _drive(world, arms, skill, each=take_away) is SkillStatus.FAILED
+    assert moved and skill.result.reason is FailureReason.MISSED
+    assert skill.result.value.verdict == "missed"
+
+
+def test_object_out_of_reach_fails_unreachable_without_moving(world, arms):
+    p_hand = {s: world.hand_pose(s)[:3, 3].copy() for s in arms}
+    skill = GraspSkill(arms)
+    skill.start(GraspGoal("box", _cloud(world, shift=(-0.6, 0.0, 0.0)), table_z_m=TABLE_TOP_Z))
+    assert _drive(world, arms, skill, max_s=10.0) is SkillStatus.FAILED
+    assert skill.result.reason is FailureReason.UNREACHABLE, skill.result.message
+    for s, p in p_hand.items():
+        assert np.linalg.norm(world.hand_pose(s)[:3, 3] - p) < 0.005
+
+
+@pytest.mark.parametrize("case", ["few", "nan", "two", "flat"])
+def test_bad_clouds_fail_bad_input(world, arms, case):
+    P = _cloud(world)
+    if case == "few":
+        P = P[:5]
+    elif case == "nan":
+        P = np.full_like(P, np.nan)
+    elif case == "two":
+        P = np.vstack([P, P + (0.0, 0.2, 0.0)])
+    else:
+        P = P.copy()
+        P[:, 2] = -0.05
+    if case != "flat":  # a plane passes the cloud check; the fit refuses it
+        assert check_cloud(P) != ""
+    skill = GraspSkill(arms)
+    skill.start(GraspGoal("box", P, table_z_m=TABLE_TOP_Z))
+    assert _drive(world, arms, skill, max_s=5.0) is SkillStatus.FAILED
+    assert skill.result.reason is FailureReason.BAD_INPUT, skill.result.message
+
+
+def test_a_goal_without_points_or_model_raises():
+    with pytest.raises(SkillGoalError, match="points or a superquadric"):
+        GraspGoal("box")

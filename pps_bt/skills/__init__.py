@@ -10,6 +10,7 @@ from pps_bt.skills.arm import ArmConfig, ArmState, ReactiveArm, StimulusSource
 from pps_bt.skills.cartesian_line import CartesianLine
 from pps_bt.skills.grasp import GraspConfig, GraspGoal, GraspOutcome, GraspSkill, check_cloud
 from pps_bt.skills.hand_sense import HandFeel, HandSense
+from pps_bt.skills.place import PlaceConfig, PlaceGoal, PlaceOutcome, PlaceSkill
 from pps_bt.skills.pose_ik import IKResult, PoseIK
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachOutcome, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
@@ -33,6 +34,10 @@ __all__ = [
     "HandFeel",
     "HandSense",
     "IKResult",
+    "PlaceConfig",
+    "PlaceGoal",
+    "PlaceOutcome",
+    "PlaceSkill",
     "PoseIK",
     "ReachConfig",
     "ReachGoal",

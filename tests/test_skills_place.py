@@ -1,0 +1,69 @@
+"""The place skill on the simulated iCub: pick the box, put it on another table spot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pps_bt.experiments.bench_grasp import prop_cloud
+from pps_bt.sim import World, WorldConfig
+from pps_bt.sim.arena import TABLE_TOP_Z
+from pps_bt.skills import FailureReason, Observation, SkillStatus
+from pps_bt.skills.arm import ArmConfig, ReactiveArm
+from pps_bt.skills.grasp import GraspGoal, GraspSkill
+from pps_bt.skills.place import PlaceGoal, PlaceSkill
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    w = World(WorldConfig(seed=0, eyes=False, props=("box",)))
+    yield w
+    w.close()
+
+
+@pytest.fixture()
+def arms(world: World) -> dict[str, ReactiveArm]:
+    world.reset(0)
+    return {"right": ReactiveArm(world, ArmConfig(side="right")),
+            "left": ReactiveArm(world, ArmConfig(side="left", with_torso=False))}
+
+
+def _drive(world, arms, skill, max_s=40.0):
+    t_end = world.time + max_s
+    while world.time < t_end:
+        for arm in arms.values():
+            arm.step()
+        status = skill.step(Observation.from_backend(world))
+        world.step()
+        if status.done:
+            return status
+    raise AssertionError(f"{skill.name} still {skill.status} ({skill.phase}) after {max_s} s")
+
+
+def test_pick_and_place_puts_the_box_on_the_spot_and_lets_go(world, arms):
+    T = world.prop_pose("box")
+    P, _ = prop_cloud("box", np.random.default_rng(0), 400)
+    grasp = GraspSkill(arms)
+    grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
+    assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
+    held = grasp.result.value
+    spot = T[:3, 3] + (0.0, 0.08, 0.004)  # 8 cm to the robot's right on Table 2
+    place = PlaceSkill(arms)
+    place.start(PlaceGoal(held.side, spot, held.T_hand_object, "box"))
+    assert _drive(world, arms, place) is SkillStatus.SUCCEEDED, place.result.message
+    for _ in range(25):  # half a second later: the box rests where it was put
+        for arm in arms.values():
+            arm.step()
+        world.step()
+    p = world.prop_pose("box")[:3, 3]
+    assert np.linalg.norm(p[:2] - spot[:2]) < 0.04
+    assert abs(p[2] - T[2, 3]) < 0.01  # on the table, upright as before
+    assert np.linalg.norm(world.prop_velocity("box")[:3]) < 0.01
+    assert np.linalg.norm(p - world.hand_pose(held.side)[:3, 3]) > 0.08
+
+
+def test_place_with_an_empty_hand_fails_not_held(world, arms):
+    place = PlaceSkill(arms)
+    place.start(PlaceGoal("right", (-0.35, 0.1, -0.06)))
+    assert _drive(world, arms, place, max_s=1.0) is SkillStatus.FAILED
+    assert place.result.reason is FailureReason.NOT_HELD

@@ -11,6 +11,7 @@ from pps_bt.behaviors import (
     BehaviorConfigError,
     Listen,
     LookAt,
+    NoteHolding,
     ObjectHeldBy,
     ObjectInArea,
     ObjectPresent,
@@ -22,6 +23,8 @@ from pps_bt.behaviors import (
     StopOnRequest,
     WaitForPartner,
     fill,
+    held_objects,
+    holding_hand,
     set_task,
 )
 from pps_bt.behaviors.testing import Line, ScriptedBackend, ScriptedSpeech
@@ -29,6 +32,11 @@ from pps_bt.knowledge import Agent, Object
 from pps_bt.pps.opc_stimuli import stimuli_from_opc
 
 Status = py_trees.common.Status
+
+
+def setup_one(node, m):
+    node.setup(context=m.context)
+    return node
 
 
 def _setup(*nodes, m):
@@ -57,6 +65,29 @@ def test_object_present_where_and_who_holds_it():
     assert tick(partner_holds) == "FAILURE" and tick(robot_holds) == "SUCCESS"
     m.opc.set("obj_3", present=False)
     assert tick(present) == "FAILURE"
+
+
+def test_note_holding_is_what_object_held_by_reads_for_the_robot():
+    m = manual()
+    set_task(object="duck")
+    m.opc.add(Object(name="duck", position=(-0.3, 0.0, 0.1)))
+    note, drop, robot_holds = (setup_one(n, m) for n in (
+        NoteHolding(), NoteHolding(holding=False), ObjectHeldBy()))
+    assert tick(robot_holds) == "FAILURE"
+    assert tick(note) == "SUCCESS" and m.opc.get("icub").properties["holding"] == "duck"
+    assert tick(robot_holds) == "SUCCESS" and held_objects(m.opc) == {"duck"}
+    assert tick(drop) == "SUCCESS" and tick(robot_holds) == "FAILURE"
+    m.opc.delete("icub")
+    assert tick(note) == "FAILURE" and "icub" in note.feedback_message
+
+
+def test_the_holding_hand_is_the_holder_perception_wrote():
+    m = manual()
+    add_partner(m.opc, right=IN_REACH, left=(-0.36, 0.12, 0.16))
+    m.opc.add(Object(name="duck", position=IN_REACH, properties={"holder": "partner/left_hand"}))
+    assert holding_hand(m.opc, "partner", "duck") == "left_hand"
+    m.opc.set("duck", holder=None)
+    assert holding_hand(m.opc, "partner", "duck") == "right_hand"   # the nearest
 
 
 def test_partner_present_and_hand_in_reach():

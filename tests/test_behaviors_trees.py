@@ -172,12 +172,25 @@ def test_receive_retries_when_the_partner_pulls_back():
     assert "Let me try again." in _said(result) and w.skills["take"].starts == 2
 
 
-def test_receive_without_the_robot_holding_it_fails_receive():
-    w, skills = receive_world(take=[Outcome(5)])                     # closes on nothing
+def test_receive_closing_on_nothing_twice_fails_receive_and_drops_nothing():
+    w, skills = receive_world(take=[Outcome(5, FailureReason.MISSED)])
     result = w.runtime.run(receive_tree(skills, FAST), time_limit_s=30.0)
     assert result.outcome == "failure"
     assert result.outcomes(*RECEIVE_SUBTASKS)["Receive"] == "FAILURE"
-    assert w.skills["drop"].starts == 0
+    assert w.skills["take"].starts == 2 and w.skills["drop"].starts == 0
+    assert "holding" not in w.opc.get("icub").properties
+
+
+def test_the_robot_notes_what_it_holds_and_lets_go_of():
+    w, skills = give_world()
+    notes = []
+    w.runtime.add_reactive(lambda obs: notes.append(
+        w.opc.get("icub").properties.get("holding")), name="notes")
+    assert w.runtime.run(give_tree(skills), time_limit_s=30.0).outcome == "success"
+    assert "octopus" in notes and "holding" not in w.opc.get("icub").properties
+    w, skills = receive_world()
+    assert w.runtime.run(receive_tree(skills), time_limit_s=30.0).outcome == "success"
+    assert "holding" not in w.opc.get("icub").properties
 
 
 @pytest.mark.parametrize("stop_at", [0.15, 0.33])

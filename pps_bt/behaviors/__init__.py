@@ -22,6 +22,8 @@ See ``docs/behaviors.md``.
 from pps_bt.behaviors.base import ContextBehaviour, ContextDecorator
 from pps_bt.behaviors.conditions import (
     HANDS,
+    HOLDING,
+    NoteHolding,
     ObjectHeldBy,
     ObjectInArea,
     ObjectPresent,
@@ -31,6 +33,7 @@ from pps_bt.behaviors.conditions import (
     Reach,
     find_object,
     hand_in_reach,
+    held_objects,
     holding_hand,
 )
 from pps_bt.behaviors.context import (
@@ -74,17 +77,16 @@ from pps_bt.behaviors.trees import (
 from pps_bt.behaviors.worker import Job, JobStatus, Worker
 
 __all__ = [
-    "GIVE_SUBTASKS", "HANDS", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",
-    "BehaviorConfigError", "BehaviorError", "Candidates", "ContextBehaviour",
-    "ContextDecorator", "FailWith", "GiveSkills", "GoalInputs", "GoalUnavailable",
-    "HandoverConfig", "Heard", "Job", "JobError", "JobStatus", "Listen", "LookAt",
-    "ObjectHeldBy", "ObjectInArea", "ObjectPresent", "PPSContext", "PartnerHandInReach",
-    "PartnerHolding", "PartnerPresent", "Reach", "ReceiveSkills", "RetryWithLimit",
-    "ReactiveArmLike", "RunJob", "RunResult", "Runtime", "Say", "SceneUnchanged", "SimTimeout",
-    "SkillBehaviour", "SkillSet", "SkillSpec", "SpeechChannel", "StopOnRequest",
-    "TaskContext", "TickStats", "TraceEntry", "Utterance", "WaitForPartner", "WaitUntil",
-    "Worker", "ascii_tree", "ask_again", "clear_task", "fill", "find_object",
-    "give_tree", "guarded_by_stop", "hand_in_reach", "holding_hand", "is_stop",
-    "receive_tree", "say_and_fail", "set_task", "svg_tree", "task_params", "wait_until",
-    "write_svg",
+    "GIVE_SUBTASKS", "HANDS", "HOLDING", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",
+    "BehaviorConfigError", "BehaviorError", "Candidates", "ContextBehaviour", "ContextDecorator",
+    "FailWith", "GiveSkills", "GoalInputs", "GoalUnavailable", "HandoverConfig", "Heard", "Job",
+    "JobError", "JobStatus", "Listen", "LookAt", "NoteHolding", "ObjectHeldBy", "ObjectInArea",
+    "ObjectPresent", "PPSContext", "PartnerHandInReach", "PartnerHolding", "PartnerPresent",
+    "Reach", "ReactiveArmLike", "ReceiveSkills", "RetryWithLimit", "RunJob", "RunResult",
+    "Runtime", "Say", "SceneUnchanged", "SimTimeout", "SkillBehaviour", "SkillSet", "SkillSpec",
+    "SpeechChannel", "StopOnRequest", "TaskContext", "TickStats", "TraceEntry", "Utterance",
+    "WaitForPartner", "WaitUntil", "Worker", "ascii_tree", "ask_again", "clear_task", "fill",
+    "find_object", "give_tree", "guarded_by_stop", "hand_in_reach", "held_objects",
+    "holding_hand", "is_stop", "receive_tree", "say_and_fail", "set_task", "svg_tree",
+    "task_params", "wait_until", "write_svg",
 ]

@@ -18,6 +18,9 @@ from pps_bt.knowledge import OPC, Agent, Object
 
 __all__ = [
     "HANDS",
+    "HOLDING",
+    "NoteHolding",
+    "held_objects",
     "ObjectHeldBy",
     "ObjectInArea",
     "ObjectPresent",
@@ -73,9 +76,18 @@ def partner(opc: OPC, name: str) -> Agent | None:
 
 
 def holding_hand(opc: OPC, agent: str, obj: str) -> str | None:
-    """The hand of ``agent`` nearest to ``obj`` (the one holding it), or None."""
+    """The hand of ``agent`` holding ``obj``: the object's ``holder`` property
+    (``"partner/right_hand"``, as perception writes it) when it names ``agent``, else the
+    hand nearest to the object; None when either is unknown."""
     person, thing = partner(opc, agent), find_object(opc, obj)
-    if person is None or thing is None or thing.position is None:
+    if person is None or thing is None:
+        return None
+    holder = thing.properties.get("holder")
+    if isinstance(holder, str) and holder.startswith(agent + "/"):
+        hand = holder.split("/", 1)[1]
+        if hand in person.body_parts:
+            return hand
+    if thing.position is None:
         return None
     p = np.asarray(thing.position)
     hands = [(float(np.linalg.norm(np.asarray(person.body_parts[h].position) - p)), h)
@@ -96,9 +108,53 @@ def hand_in_reach(opc: OPC, agent: str, hands: Sequence[str], reach: Reach) -> s
     return None
 
 
+HOLDING = "holding"
+"""Free property of the robot's agent: the name of the object it believes it holds (its
+own sensors, a successful grasp); perception only sees people holding things."""
+
+
 def _holds(opc: OPC, holder: str, obj: Object) -> bool:
+    if holder in opc:
+        agent = opc.get(holder)
+        if isinstance(agent, Agent) and agent.properties.get(HOLDING) == obj.name:
+            return True
     return any(r.subject == holder and r.verb == "holds" and r.object == obj.name
                for r in opc.relations())
+
+
+def held_objects(opc: OPC) -> set[str]:
+    """Names of the objects someone holds (``holds`` relations, agents' ``holding``)."""
+    held = {r.object for r in opc.relations() if r.verb == "holds"}
+    for agent in opc.agents():
+        value = agent.properties.get(HOLDING)
+        if isinstance(value, str):
+            held.add(value)
+    return held
+
+
+class NoteHolding(ContextBehaviour):
+    """Record in the OPC what the robot holds, once the skill that took or released it
+    succeeded: the robot agent's ``holding`` property = the object (``holding=True``) or
+    removed (False). SUCCESS the same tick; FAILURE when the robot agent is not stored."""
+
+    def __init__(self, obj: str = "{object}", holding: bool = True,
+                 name: str | None = None) -> None:
+        super().__init__(name or (f"Note: holding {_plain(obj)}" if holding else
+                                  f"Note: {_plain(obj)} released"))
+        self.obj, self.holding = obj, holding
+
+    def update(self) -> Status:
+        """Write the robot's belief."""
+        opc, robot = self.context.opc, self.context.robot_name
+        if robot not in opc or not isinstance(opc.get(robot), Agent):
+            self.feedback_message = f"no agent {robot!r} in the OPC to note it on"
+            return Status.FAILURE
+        name = fill(self.obj)
+        found = find_object(opc, name)
+        value = (found.name if found is not None else name) if self.holding else None
+        opc.set(robot, source="tree", **{HOLDING: value})
+        self.feedback_message = f"{robot} holds {value}" if value else f"{robot} holds nothing"
+        return Status.SUCCESS
 
 
 class ObjectPresent(ContextBehaviour):
@@ -142,7 +198,8 @@ class ObjectInArea(ContextBehaviour):
 
 
 class ObjectHeldBy(ContextBehaviour):
-    """SUCCESS while the OPC holds the relation ``holder holds object``.
+    """SUCCESS while the OPC says ``holder`` holds the object: the relation ``holder holds
+    object`` or the holder's ``holding`` property (what the robot notes of itself).
 
     ``holder`` None: the robot (``context.robot_name``).
     """

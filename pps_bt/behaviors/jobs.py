@@ -9,6 +9,7 @@ import numpy as np
 import py_trees
 
 from pps_bt.behaviors.base import ContextBehaviour, ContextDecorator, Status
+from pps_bt.behaviors.conditions import held_objects
 from pps_bt.behaviors.context import GoalInputs
 from pps_bt.behaviors.errors import GoalUnavailable
 from pps_bt.behaviors.idioms import feedback
@@ -95,7 +96,8 @@ class SceneUnchanged(ContextDecorator):
     """Fail the child when the scene changes under it: an object appears, disappears, or
     moves more than ``tolerance_m`` [m] from where it was when the child started (the
     plan is then stale and a parent re-plans). Objects the robot or the partner holds
-    (``holds`` relations) move with the hand and are ignored."""
+    (:func:`~pps_bt.behaviors.conditions.held_objects`) move with the hand and are
+    ignored."""
 
     def __init__(self, child: py_trees.behaviour.Behaviour, tolerance_m: float = 0.05,
                  name: str = "Scene unchanged") -> None:
@@ -105,7 +107,7 @@ class SceneUnchanged(ContextDecorator):
 
     def _now(self) -> tuple[dict[str, np.ndarray], set[str]]:
         opc = self.context.opc
-        held = {r.object for r in opc.relations() if r.verb == "holds"}
+        held = held_objects(opc)
         return {k: v for k, v in scene_positions(opc).items() if k not in held}, held
 
     def initialise(self) -> None:

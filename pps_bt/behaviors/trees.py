@@ -11,7 +11,7 @@ Robot → human (§4.3.2, "give me the OCTOPUS"), sub-tasks *Detect, Plan, Grasp
              "I have the OCTOPUS on my table. I will give it to you."
     Plan     grasp candidates in the worker (a declared sim-time latency)
     Grasp    the current candidate; a failure retries with the next one; the scene
-             changing under the grasp re-plans (Plan again)
+             changing under the grasp re-plans (Plan again); the robot notes it holds it
     Give     wait (and say so) for a partner hand in reach; with that hand contactable
              (Eq. 4.2): offer, wait until the partner really holds the object, release;
              retried when the partner withdraws or interferes; never taken: "You did
@@ -23,8 +23,8 @@ Human → robot (§4.3.1, "put the DUCK in the basket"), sub-tasks
     Recognise  the object in the partner's hand (asking again to be shown it),
                "I don't have the DUCK. You have the DUCK. Please give it to me!"
     Localise   wait (and say so) for the holding hand in reach, look at the object
-    Receive    with the holding hand contactable: take it; wait until the robot holds it;
-               retried when the partner withdraws
+    Receive    with the holding hand contactable: take it (the robot then notes in the
+               OPC that it holds it); retried when the partner withdraws
     Drop       drop it in the basket, "I put the DUCK in the basket."
 
 Both are wrapped in the stop guard (:func:`~pps_bt.behaviors.idioms.guarded_by_stop`):
@@ -39,7 +39,7 @@ from typing import Any
 
 import py_trees
 
-from pps_bt.behaviors.conditions import ObjectHeldBy, ObjectPresent, PartnerHolding, Reach
+from pps_bt.behaviors.conditions import NoteHolding, ObjectPresent, PartnerHolding, Reach
 from pps_bt.behaviors.context import Candidates, GoalInputs
 from pps_bt.behaviors.errors import BehaviorConfigError
 from pps_bt.behaviors.gaze import LookAt
@@ -86,7 +86,6 @@ class HandoverConfig:
         take_timeout_s: how long the offered object waits for the partner to hold it [s]
             (the thesis' handover lasts at least 15 s).
         hand_attempts: handover tries (give or take) in all.
-        held_timeout_s: after a take, how long until the OPC says the robot holds it [s].
         give_hand: the partner's hand to give to; None: the one nearest the object.
         reach: where the robot can meet a partner's hand.
     """
@@ -100,7 +99,6 @@ class HandoverConfig:
     partner_timeout_s: float = 10.0
     take_timeout_s: float = 15.0
     hand_attempts: int = 2
-    held_timeout_s: float = 1.0
     give_hand: str | None = None
     reach: Reach = field(default_factory=Reach)
 
@@ -108,8 +106,7 @@ class HandoverConfig:
         for name in ("ask_attempts", "plan_attempts", "grasp_attempts", "hand_attempts"):
             if getattr(self, name) < 1:
                 raise BehaviorConfigError(f"{name} = {getattr(self, name)} must be >= 1")
-        for name in ("find_timeout_s", "partner_timeout_s", "take_timeout_s",
-                     "held_timeout_s"):
+        for name in ("find_timeout_s", "partner_timeout_s", "take_timeout_s"):
             if not getattr(self, name) > 0:
                 raise BehaviorConfigError(f"{name} = {getattr(self, name)} must be > 0 [s]")
 
@@ -165,7 +162,7 @@ def _plan_and_grasp(skills: GiveSkills, config: HandoverConfig) -> list[Behaviou
                            config.grasp_attempts, on_retry=candidates.advance, name="Grasp")
     attempt = Sequence_("Plan and grasp", memory=True, children=[
         plan, SceneUnchanged(grasp, config.scene_tolerance_m)])
-    return [RetryWithLimit(attempt, config.plan_attempts, name="Re-plan")]
+    return [RetryWithLimit(attempt, config.plan_attempts, name="Re-plan"), NoteHolding()]
 
 
 def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
@@ -187,7 +184,8 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
     offer = PPSContext(Sequence_("Offer and release", memory=True, children=[
         SkillBehaviour("Offer", skills.offer),
         WaitUntil(PartnerHolding(), cfg.take_timeout_s, name="Until partner holds"),
-        SkillBehaviour("Release", skills.release)]), hand=cfg.give_hand, obj="{object}")
+        SkillBehaviour("Release", skills.release),
+        NoteHolding(holding=False)]), hand=cfg.give_hand, obj="{object}")
     handover = Sequence_("Hand over", memory=True, children=[
         WaitForPartner(cfg.partner_timeout_s,
                        say="I am waiting for you. Please hold out your hand.",
@@ -197,6 +195,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
     put_back = Sequence_("Put back", memory=True, children=[
         Say("You did not take the {OBJECT}. I will put it back."),
         SkillBehaviour("Put back skill", skills.put_back),
+        NoteHolding(holding=False),
         FailWith("the partner did not take the object", name="Not handed over")])
     give = Selector("Give", memory=True, children=[
         RetryWithLimit(handover, cfg.hand_attempts, say="Let me try again.",
@@ -231,10 +230,11 @@ def receive_tree(skills: ReceiveSkills, config: HandoverConfig | None = None,
         WaitForPartner(cfg.partner_timeout_s, say="I am waiting for you.", obj="{object}",
                        reach=cfg.reach),
         PPSContext(SkillBehaviour("Take skill", skills.take), hand=None, obj="{object}"),
-        WaitUntil(ObjectHeldBy(), cfg.held_timeout_s, name="Until robot holds")])
+        NoteHolding()])
     receive = RetryWithLimit(take, cfg.hand_attempts, say="Let me try again.", name="Receive")
     drop = Sequence_("Drop", memory=True, children=[
         SkillBehaviour("Drop in basket", skills.drop),
+        NoteHolding(holding=False),
         Say("I put the {OBJECT} in the basket.")])
     task = Sequence_("Receive task", memory=True,
                      children=[recognise, localise, receive, drop])

@@ -215,7 +215,7 @@ class _Tally:
     def summary(self, timing: bool) -> dict[str, float]:
         """Flat metrics (units in the names): recall, precision, label accuracy and
         position error overall and per place, recall per prop and place, the miss
-        causes; ``timing`` adds the extraction times."""
+        causes; ``timing`` adds the extraction times. Only finite figures."""
         out: dict[str, float] = {}
 
         def pct(num: float, den: float) -> float:
@@ -253,7 +253,9 @@ class _Tally:
             out["extraction_ms"] = 1e3 * float(np.median(self.time)) if self.time else 0.0
             out["extraction_p95_ms"] = (1e3 * float(np.percentile(self.time, 95))
                                         if self.time else 0.0)
-        return out
+        # a figure with nothing to measure (no target in the hand found) is left out:
+        # the bench's numbers are finite
+        return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
 def _frames(world: World, sources: dict[str, DepthSource]

@@ -109,6 +109,15 @@ def test_the_partner_withdrawing_makes_the_robot_wait_and_say_so():
     assert w.skills["offer"].step_times[5] >= 2.0                    # offered again once back
 
 
+def test_the_partner_interfering_is_told_and_the_offer_retried():
+    w, skills = give_world(offer=[Outcome(5, FailureReason.STALLED), Outcome(
+        5, effect=lambda g: holds(w.opc, "partner", "octopus"))])
+    result = w.runtime.run(give_tree(skills, FAST), time_limit_s=60.0)
+    assert result.outcome == "success"
+    assert _said(result)[1] == "You are in my way. I will wait until you move your hand."
+    assert w.skills["offer"].starts == 2
+
+
 def test_an_object_not_found_is_asked_for_again():
     w, skills = give_world(octopus=False)
     w.at(2.5, lambda: w.opc.add(Object(name="octopus", position=(-0.3, -0.2, 0.02)),

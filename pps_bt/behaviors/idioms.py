@@ -44,13 +44,16 @@ class RetryWithLimit(ContextDecorator):
     After a FAILURE with attempts left, ``on_retry()`` runs (advance to the next grasp
     candidate, say something) and the decorator returns RUNNING; the child starts afresh
     on the next tick. ``on_retry`` returning False ends the retries early (no candidate
-    left). With ``say`` (a template) the robot says it before each retry (the context
-    is then needed). FAILURE after the last attempt, with the child's last feedback.
+    left). With ``say`` (a template, or a callable returning one or None, e.g. a line
+    chosen by the failed skill's :attr:`SkillBehaviour.reason`) the robot says it before
+    each retry (the context is then needed). FAILURE after the last attempt, with the
+    child's last feedback.
     """
 
     def __init__(self, child: Behaviour, attempts: int,
                  on_retry: Callable[[], bool | None] | None = None,
-                 say: str | None = None, name: str | None = None) -> None:
+                 say: str | Callable[[], str | None] | None = None,
+                 name: str | None = None) -> None:
         if attempts < 1:
             raise BehaviorConfigError(f"attempts = {attempts} must be >= 1")
         super().__init__(name or f"Retry x{attempts}", child)
@@ -78,8 +81,9 @@ class RetryWithLimit(ContextDecorator):
         if self.failures < self.attempts:
             more = self.on_retry() if self.on_retry is not None else None
             if more is not False:
-                if self.say is not None:
-                    self.context.say(fill(self.say))
+                line = self.say() if callable(self.say) else self.say
+                if line is not None:
+                    self.context.say(fill(line))
                 self.feedback_message = f"attempt {self.failures} failed ({why}); retrying"
                 return Status.RUNNING
         self.feedback_message = f"failed after {self.failures} attempt(s): {why}"

@@ -14,8 +14,10 @@ Robot → human (§4.3.2, "give me the OCTOPUS"), sub-tasks *Detect, Plan, Grasp
              changing under the grasp re-plans (Plan again); the robot notes it holds it
     Give     wait (and say so) for a partner hand in reach; with that hand contactable
              (Eq. 4.2): offer, wait until the partner really holds the object, release;
-             retried when the partner withdraws or interferes; never taken: "You did
-             not take the OCTOPUS. I will put it back." and put it back
+             retried when the partner withdraws ("I am waiting for you") or interferes
+             (the offer stalled: "You are in my way. I will wait until you move your
+             hand."); never taken: "You did not take the OCTOPUS. I will put it back."
+             and put it back
 
 Human → robot (§4.3.1, "put the DUCK in the basket"), sub-tasks
 *Recognise, Localise, Receive, Drop*::
@@ -49,9 +51,12 @@ from pps_bt.behaviors.partner_wait import WaitForPartner
 from pps_bt.behaviors.pps_context import PPSContext
 from pps_bt.behaviors.skill_behaviour import SkillBehaviour, SkillSpec
 from pps_bt.behaviors.speech import Say
+from pps_bt.skills.skill import FailureReason
 
 __all__ = [
+    "AGAIN",
     "GIVE_SUBTASKS",
+    "IN_THE_WAY",
     "GiveSkills",
     "HandoverConfig",
     "RECEIVE_SUBTASKS",
@@ -144,6 +149,20 @@ class ReceiveSkills:
     drop: SkillSpec
 
 
+IN_THE_WAY = "You are in my way. I will wait until you move your hand."
+"""What the robot says before retrying a handover the partner interfered with."""
+AGAIN = "Let me try again."
+"""What it says before retrying a handover that failed otherwise."""
+
+
+def _retry_line(skill: SkillBehaviour) -> Callable[[], str]:
+    """The line before a handover retry, from why ``skill`` failed."""
+    def line() -> str:
+        blocked = (FailureReason.STALLED, FailureReason.COLLIDED)
+        return IN_THE_WAY if skill.reason in blocked else AGAIN
+    return line
+
+
 def _look(target: str | None, part: str = "head") -> Behaviour:
     """Look at something if it can be seen; gaze is never what fails a task."""
     look = LookAt(target, part)
@@ -181,8 +200,9 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
                   name="Find or ask"),
         _look("{object}"),
         Say("I have the {OBJECT} on my table. I will give it to you.")])
+    offer_skill = SkillBehaviour("Offer", skills.offer)
     offer = PPSContext(Sequence_("Offer and release", memory=True, children=[
-        SkillBehaviour("Offer", skills.offer),
+        offer_skill,
         WaitUntil(PartnerHolding(), cfg.take_timeout_s, name="Until partner holds"),
         SkillBehaviour("Release", skills.release),
         NoteHolding(holding=False)]), hand=cfg.give_hand, obj="{object}")
@@ -198,7 +218,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
         NoteHolding(holding=False),
         FailWith("the partner did not take the object", name="Not handed over")])
     give = Selector("Give", memory=True, children=[
-        RetryWithLimit(handover, cfg.hand_attempts, say="Let me try again.",
+        RetryWithLimit(handover, cfg.hand_attempts, say=_retry_line(offer_skill),
                        name="Offer again"),
         put_back])
     task = Sequence_("Give task", memory=True,
@@ -226,12 +246,14 @@ def receive_tree(skills: ReceiveSkills, config: HandoverConfig | None = None,
         WaitForPartner(cfg.partner_timeout_s, say="Please bring the {OBJECT} a little closer.",
                        obj="{object}", reach=cfg.reach),
         _look("{object}")])
+    take_skill = SkillBehaviour("Take skill", skills.take)
     take = Sequence_("Take", memory=True, children=[
         WaitForPartner(cfg.partner_timeout_s, say="I am waiting for you.", obj="{object}",
                        reach=cfg.reach),
-        PPSContext(SkillBehaviour("Take skill", skills.take), hand=None, obj="{object}"),
+        PPSContext(take_skill, hand=None, obj="{object}"),
         NoteHolding()])
-    receive = RetryWithLimit(take, cfg.hand_attempts, say="Let me try again.", name="Receive")
+    receive = RetryWithLimit(take, cfg.hand_attempts, say=_retry_line(take_skill),
+                             name="Receive")
     drop = Sequence_("Drop", memory=True, children=[
         SkillBehaviour("Drop in basket", skills.drop),
         NoteHolding(holding=False),

@@ -52,7 +52,8 @@ def test_bench_results_must_have_units_and_numbers() -> None:
         validate_result({**good, "baseline": {"old_ms": float("nan")}})
     with pytest.raises(ConfigurationError, match="lacks"):
         validate_result({"bench": "x"})
-    assert set(BENCHES) == {"sim", "knowledge", "pps", "control", "planner", "perception", "grasp"}
+    assert set(BENCHES) == {"sim", "knowledge", "pps", "control", "planner", "perception", "grasp",
+                            "dialogue"}
 
 
 def test_unknown_benchmark_is_refused(capsys: pytest.CaptureFixture[str]) -> None:

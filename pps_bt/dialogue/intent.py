@@ -186,6 +186,11 @@ class IntentParser:
         self._cache: dict[str, str | None] = {}
         self._ambiguous: set[str] = set()
 
+    def clear_cache(self) -> None:
+        """Forget the typo corrections looked up so far (they are cached per word)."""
+        self._cache.clear()
+        self._ambiguous.clear()
+
     def with_names(self, names: Iterable[str]) -> IntentParser:
         """A parser whose vocabulary also holds ``names`` (e.g. labels just taught)."""
         return IntentParser(self.vocabulary.with_names(names))
@@ -389,6 +394,8 @@ class IntentParser:
             return done("unknown", None, 0.2, cue, "unknown_object", _kind(kind),
                         word=stray[-1])
         pronoun = any(t in PRONOUNS for t in bare.split())
+        if kind == "take" and CONTAINERS & set(bare.split()):
+            return done("unknown", None, 0.2, cue, "unknown_request", "take")  # the basket
         if kind == "give" or (kind == "put_in_basket" and not pronoun):
             return done("unknown", None, 0.2, cue, "no_object", _kind(kind))
         return done(_kind(kind), None, base, cue)
@@ -463,6 +470,9 @@ def _match_give(bare: str) -> tuple[float, list[str]] | None:
         if m is not None:
             if weight == 0.0:
                 return None
+            if re.search(r"\b(to|for) (?!me\b|OBJ\b)[a-z]+", bare[m.end():]) and not re.search(
+                    r"\b(to|for) me\b", bare):
+                return None  # "give the duck to Bob": not to the partner who asks
             if re.search(r"\b(give|hand|pass) (you|it to you|OBJ to you|this to you)\b",
                          bare) and "me" not in bare.split():
                 return None

@@ -95,11 +95,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     warm = _times_us(parser.parse, cases, repeats)
     cpu = _times_us(parser.parse, cases, repeats, clock=time.thread_time_ns)
 
-    def empty_cache() -> None:
-        parser._cache.clear()  # noqa: SLF001 - the benchmark measures the cold path
-        parser._ambiguous.clear()  # noqa: SLF001
-
-    cold = _times_us(parser.parse, cases, max(1, repeats // 3), before=empty_cache)
+    cold = _times_us(parser.parse, cases, max(1, repeats // 3), before=parser.clear_cache)
     base = score(keyword_intent, cases)
     base_refused = score(keyword_intent, refusals)
     base_t = _times_us(keyword_intent, cases, repeats)

@@ -164,7 +164,7 @@ class GraspConfig:
     squeeze: float = 0.25
     palm_saturation: float = 0.95
     collision_pressure: float = 0.5
-    cluster_gap_m: float = 0.03
+    cluster_gap_m: float = 0.045
     ik_checks: int = 40
     ik_position_m: float = 0.005
     ik_orientation_rad: float = 0.1
@@ -173,7 +173,7 @@ class GraspConfig:
     seed: int = 0
 
 
-def check_cloud(points: np.ndarray, gap_m: float = 0.03) -> str:
+def check_cloud(points: np.ndarray, gap_m: float = 0.045) -> str:
     """Why a cloud cannot be one graspable object, or ``""`` when it can.
 
     Checks: an (N, 3) array; at least :data:`pps_bt.grasping.MIN_POINTS` finite rows; one

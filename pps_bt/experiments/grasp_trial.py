@@ -1,0 +1,156 @@
+"""One pick (and place) of a prop on Table 2 by the skills, judged against ground truth.
+
+Shared by ``pps-bt grasp`` (one trial with pictures) and ``pps-bt bench grasp`` (many).
+The skills see only what the robot would: a point cloud of the prop (``"true"``: sampled
+from its primitives at its true pose; ``"perceived"``: what the object stage of
+:mod:`pps_bt.perception` tracks from the left eye's rendered depth), the table height and
+their own sensors. The simulator's ground truth then says whether the prop really rose
+with the hand (held) and really ended on the spot (placed).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from pps_bt.experiments.bench_grasp import prop_cloud
+from pps_bt.sim import World
+from pps_bt.sim.arena import TABLE_TOP_Z
+from pps_bt.skills import (
+    ArmConfig,
+    GraspGoal,
+    GraspSkill,
+    Observation,
+    PlaceGoal,
+    PlaceSkill,
+    ReactiveArm,
+)
+
+__all__ = ["CLOUDS", "perceived_cloud", "pick_trial", "true_cloud"]
+
+CLOUDS = ("true", "perceived")
+_SPOT_Y = (-0.05, 0.24)  # the world's prop region on Table 2, across the robot
+
+
+def true_cloud(world: World, prop: str, rng: np.random.Generator, n: int = 400) -> np.ndarray:
+    """(n, 3) points of the prop's whole surface at its true pose, root frame [m]."""
+    T = world.prop_pose(prop)
+    P, _ = prop_cloud(prop, rng, n)
+    return np.asarray(P @ T[:3, :3].T + T[:3, 3])
+
+
+def perceived_cloud(world: World, prop: str) -> np.ndarray | None:
+    """The prop's cloud as the object stage tracks it from the left eye (renderer depth),
+    after looking at Table 2; None when perception does not confirm a track of it."""
+    from pps_bt.experiments import perception_objects_eval as ev
+
+    world.set_gaze(ev.TABLE_GAZE)
+    for _ in range(25):
+        world.step()
+    stage = ev.object_stage()
+    exclude = [*ev.robot_volumes(world), *ev.partner_volumes(world)]
+    for _ in range(2):  # two frames confirm a track
+        depth, image = ev.oracle_depth(world)
+        stage.run(depth, image, hands=(), exclude=exclude)
+        world.step()
+    world.set_gaze(None)
+    try:
+        return np.asarray(stage.point_cloud(prop), dtype=float)
+    except Exception:  # noqa: BLE001 - not tracked: the trial reports it
+        return None
+
+
+def _drive(world: World, arms: dict[str, ReactiveArm], skill: Any, max_s: float,
+           each: Callable[[], None] | None) -> None:
+    t_end = world.time + max_s
+    while world.time < t_end:
+        for arm in arms.values():
+            arm.step()
+        status = skill.step(Observation.from_backend(world))
+        if each is not None:
+            each()
+        world.step()
+        if status.done:
+            return
+    skill.cancel()
+
+
+def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: bool = True,
+               each: Callable[[], None] | None = None) -> dict[str, Any]:
+    """Reset ``world`` with ``seed`` (the prop's pose), pick ``prop`` and place it 8 cm
+    across the table; return what the skills said and what the ground truth says.
+
+    Args:
+        world: a world with ``prop`` among its props (eyes needed for ``"perceived"``).
+        prop: which prop.
+        seed: the episode seed.
+        cloud: ``"true"`` or ``"perceived"``.
+        place: also place it.
+        each: called once per control period (to record a video).
+    """
+    world.reset(seed)
+    rng = np.random.default_rng(seed)
+    arms = {"right": ReactiveArm(world, ArmConfig(side="right")),
+            "left": ReactiveArm(world, ArmConfig(side="left", with_torso=False))}
+    P = true_cloud(world, prop, rng) if cloud == "true" else perceived_cloud(world, prop)
+    T0 = world.prop_pose(prop)
+    out: dict[str, Any] = {"prop": prop, "seed": seed, "cloud": cloud,
+                           "prop_start_m": T0[:3, 3].round(4).tolist()}
+    if P is None:
+        out.update(perceived=False, grasp_status="no cloud", held_truth=False,
+                   verdict_correct=False, placed_truth=False)
+        return out
+    out["points"] = len(P)
+    wall0 = time.perf_counter()
+    grasp = GraspSkill(arms)
+    t0 = world.time
+    grasp.start(GraspGoal(prop, P, table_z_m=TABLE_TOP_Z))
+    _drive(world, arms, grasp, 60.0, each)
+    r = grasp.result
+    assert r is not None
+    v = r.value
+    T1 = world.prop_pose(prop)
+    side = v.side if v is not None and v.side is not None else "right"
+    near = float(np.linalg.norm(T1[:3, 3] - world.hand_pose(side)[:3, 3]))
+    held_truth = bool(T1[2, 3] - T0[2, 3] > 0.07 and near < 0.08)
+    out.update(
+        grasp_status=r.status.value, grasp_reason=r.reason.value if r.reason else None,
+        grasp_message=r.message, verdict=v.verdict if v else "none",
+        side=v.side if v else None, attempts=v.attempts if v else 0,
+        grasp_s=round(world.time - t0, 3), reach_s=round(v.reach_s if v else 0.0, 3),
+        held_truth=held_truth, verdict_correct=bool(r.ok == held_truth),
+        prop_rise_m=round(float(T1[2, 3] - T0[2, 3]), 4), prop_to_hand_m=round(near, 4),
+        grasp_wall_s=round(time.perf_counter() - wall0, 2),
+        superquadric=v.superquadric if v else None, candidate=v.candidate if v else None,
+        cloud_points=P)
+    out["placed_truth"] = False
+    if not (place and r.ok and v is not None and v.side is not None):
+        return out
+    y = float(T0[1, 3])
+    spot = T0[:3, 3] + (0.0, 0.08 if y + 0.08 <= _SPOT_Y[1] else -0.08, 0.004)
+    pl = PlaceSkill(arms)
+    t1 = world.time
+    pl.start(PlaceGoal(v.side, spot, v.T_hand_object, prop))
+    _drive(world, arms, pl, 40.0, each)
+    for _ in range(25):
+        for arm in arms.values():
+            arm.step()
+        if each is not None:
+            each()
+        world.step()
+    rp = pl.result
+    assert rp is not None
+    T2 = world.prop_pose(prop)
+    off = float(np.linalg.norm(T2[:2, 3] - spot[:2]))
+    away = float(np.linalg.norm(T2[:3, 3] - world.hand_pose(v.side)[:3, 3]))
+    upright = float(T2[:3, 2] @ T0[:3, 2])
+    placed = bool(off < 0.04 and abs(T2[2, 3] - T0[2, 3]) < 0.015 and away > 0.08
+                  and upright > 0.9)
+    out.update(place_status=rp.status.value, place_reason=rp.reason.value if rp.reason else None,
+               place_message=rp.message, place_s=round(world.time - t1, 3),
+               place_error_m=round(off, 4), placed_truth=placed,
+               place_verdict_correct=bool(rp.ok == placed), spot_m=spot.round(4).tolist())
+    return out

@@ -49,6 +49,8 @@ def test_control_every_period_tree_at_10_hz_perception_at_its_rate():
     assert ticks == pytest.approx([0.1 * k for k in range(11)])     # 0.0 ... 1.0 s
     assert result.ticks == 11 and result.tick_stats.count == 11
     assert 0 <= result.tick_stats.p50_s <= result.tick_stats.p99_s <= result.tick_stats.max_s
+    assert [t for t, _ in result.tick_record] == pytest.approx(ticks)
+    assert max(c for _, c in result.tick_record) == result.tick_stats.max_s
     vision = [t for k, t in log if k == "vision"]
     expected = sorted({round(0.02 * math.ceil(k / 30 / 0.02 - 1e-9), 9) for k in range(31)})
     assert vision == pytest.approx(expected)                         # first period >= k/30

@@ -99,6 +99,8 @@ class RunResult:
         tick_stats: cost of the ticks (wall clock).
         trace: every node status change, in order (deterministic by seed).
         transcript: ``(time_s, speaker, text)`` of the lines said and heard.
+        tick_record: ``(time_s, cost_s)`` of every tick: its simulated time [s] and its
+            wall-clock cost [s] (for the bench; not deterministic).
     """
 
     outcome: str
@@ -111,6 +113,7 @@ class RunResult:
     tick_stats: TickStats
     trace: tuple[TraceEntry, ...]
     transcript: tuple[tuple[float, str, str], ...]
+    tick_record: tuple[tuple[float, float], ...] = ()
 
     def outcomes(self, *nodes: str) -> dict[str, str]:
         """The last SUCCESS/FAILURE of each named node (``"not run"`` if none):
@@ -153,6 +156,7 @@ class _Counters:
     periods: int = 0
     ticks: int = 0
     tick_costs: list[float] = field(default_factory=list)
+    tick_times: list[float] = field(default_factory=list)
 
 
 class Runtime:
@@ -309,6 +313,7 @@ class Runtime:
                 t0 = _time.perf_counter()
                 bt.tick()
                 counters.tick_costs.append(_time.perf_counter() - t0)
+                counters.tick_times.append(now)
                 counters.ticks += 1
                 next_tick += self.tree_period_s
                 self._record(bt.root, now, last, trace)
@@ -343,7 +348,8 @@ class Runtime:
             outcome=outcome, status=bt.root.status.name, message=message or "",
             start_s=start, end_s=float(backend.time), periods=counters.periods,
             ticks=counters.ticks, tick_stats=TickStats.of(counters.tick_costs),
-            trace=tuple(trace), transcript=tuple(self.context.transcript[said_before:]))
+            trace=tuple(trace), transcript=tuple(self.context.transcript[said_before:]),
+            tick_record=tuple(zip(counters.tick_times, counters.tick_costs, strict=True)))
 
     @staticmethod
     def _record(root: py_trees.behaviour.Behaviour, now: float, last: dict[Any, str],

@@ -26,6 +26,18 @@ the default reach test. Per prop and cloud:
 The baseline is the same on the same clouds with the ellipsoid alone (``blob`` prior, one
 fit, the plain superquadric-model recipe without priors). Times are wall-clock on this
 machine; the config records the load average.
+
+**Sim trials** (:func:`pps_bt.experiments.grasp_trial.pick_trial`): the skills pick the prop
+from Table 2 of the simulated world (seeded pose and yaw, both arms) and place it 8 cm
+across the table, from the cloud perception tracks (``perceived``: the object stage on the
+left eye's rendered depth; in ``metrics``) and from the true geometry (``true``; in
+``baseline``). Per prop: ``sim_<prop>_<cloud>_grasp_success_pct`` (ground truth: the prop
+rose over 7 cm with the hand and sits within 8 cm of it after the 10 cm lift and 1 s
+hold), ``..._verdict_correct_pct`` (the skill's held / not held matches the ground truth),
+``..._place_success_pct`` (of all trials: the prop rests upright within 4 cm of the spot,
+the hand away), ``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
+``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box; otherwise
+``max(1, trials // 10)`` per prop and cloud.
 """
 
 from __future__ import annotations
@@ -187,6 +199,35 @@ def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d**2)) * 1e3)
 
 
+def _sim_trials(props: tuple[str, ...], trials: int, seed: int) -> dict[str, float]:
+    """Pick-and-place trials of the skills in the simulated world (see the docstring)."""
+    from pps_bt.experiments.grasp_trial import CLOUDS, pick_trial
+    from pps_bt.sim import World, WorldConfig
+
+    out: dict[str, float] = {}
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for name in props:
+        world = World(WorldConfig(seed=seed, props=(name,), eyes=True))
+        for k in range(trials):
+            for cloud in CLOUDS:
+                rows.setdefault(f"{name}_{cloud}", []).append(
+                    pick_trial(world, name, seed * 1000 + k, cloud))
+        world.close()
+    for key, rs in rows.items():
+        n = len(rs)
+        out[f"sim_{key}_grasp_success_pct"] = 100.0 * sum(r["held_truth"] for r in rs) / n
+        out[f"sim_{key}_verdict_correct_pct"] = 100.0 * sum(r["verdict_correct"] for r in rs) / n
+        out[f"sim_{key}_place_success_pct"] = 100.0 * sum(r["placed_truth"] for r in rs) / n
+        out[f"sim_{key}_reach_s"] = float(np.mean([r.get("reach_s", 0.0) for r in rs]))
+        out[f"sim_{key}_grasp_s"] = float(np.mean([r.get("grasp_s", 0.0) for r in rs]))
+        out[f"sim_{key}_trials_count"] = float(n)
+    for cloud in ("true", "perceived"):
+        keys = [k for k in rows if k.endswith(f"_{cloud}")]
+        for m in ("grasp_success_pct", "place_success_pct", "verdict_correct_pct"):
+            out[f"sim_all_{cloud}_{m}"] = float(np.mean([out[f"sim_{k}_{m}"] for k in keys]))
+    return out
+
+
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; see the module docstring."""
     n_trials = trials if trials is not None else (2 if quick else 50)
@@ -242,6 +283,11 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     grasp_all = [v for k, r in rows.items() for v in r.get("grasp_ms", [])]
     metrics["grasp_p95_ms"] = float(np.percentile(grasp_all, 95))
     metrics["grasp_goal_ms"] = GOAL_GRASP_MS
+    sim_props = ("box",) if quick else tuple(PROPS)
+    sim_trials = 1 if quick else max(1, n_trials // 10)
+    sim = _sim_trials(sim_props, sim_trials, seed)
+    for key, value in sim.items():
+        (baseline if "_true_" in key else metrics)[key] = value
     return {
         "bench": "grasp",
         "metrics": metrics,
@@ -255,6 +301,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "depth_noise_sigma": "0.003 m * z^2",
             "surface_points": _SURFACE_POINTS,
             "table_top_z_m": TABLE_TOP_Z,
+            "sim_props": list(sim_props),
+            "sim_trials_per_prop_and_cloud": sim_trials,
             "load_average_start": load0,
             "load_average_end": os.getloadavg()[0],
             "time": time.strftime("%Y-%m-%d %H:%M:%S"),

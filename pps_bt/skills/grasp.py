@@ -202,7 +202,7 @@ def check_cloud(points: np.ndarray, gap_m: float = 0.045) -> str:
     sizes = np.sort(np.bincount(labels))[::-1]
     if n > 1 and sizes[1] >= 0.1 * len(P):
         return (f"the points form {int(np.sum(sizes >= 0.1 * len(P)))} separate pieces "
-                f"(more than {gap_m * 100:.0f} cm apart): more than one object")
+                f"(more than {gap_m * 100:.1f} cm apart): more than one object")
     return ""
 
 

@@ -191,3 +191,21 @@ def test_an_arm_steps_every_period_before_the_skills_and_holds_on_stop():
     assert result.outcome == "stopped" and arm.holds == [pytest.approx(0.3)]
     assert arm.steps == pytest.approx([0.02 * k for k in range(16)])   # 0 ... 0.30 s
     assert all(n == round(t / 0.02) + 1 for _, t, n in order)       # arm first, then skill
+
+
+def test_a_stop_from_another_thread_is_carried_out_by_the_loop():
+    import threading
+
+    w, skill, hooks, node = _hold_world()
+    def operator(obs):
+        if obs.time >= 0.2 - 1e-9 and not hooks:
+            t = threading.Thread(target=w.runtime.stop, args=("console",))
+            t.start()
+            t.join()
+            assert not hooks                         # only flagged: the loop halts
+
+    w.runtime.add_reactive(operator, name="console")
+    result = w.runtime.run(node, time_limit_s=5.0)
+    assert result.outcome == "stopped" and result.message == "console"
+    assert hooks == [pytest.approx(0.22)]                           # the next period
+    assert skill.status is SkillStatus.CANCELLED and max(skill.step_times) == pytest.approx(0.2)

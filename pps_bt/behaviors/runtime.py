@@ -23,6 +23,7 @@ holds within one control period. The run then ends with the outcome ``"stopped"`
 
 from __future__ import annotations
 
+import threading
 import time as _time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -209,6 +210,7 @@ class Runtime:
         self._halted = False
         self.stopped_at_s: float | None = None
         self.cancelled: list[str] = []
+        self._loop_thread: int | None = None
 
     # ------------------------------------------------------------------ registration
     def add_reactive(self, step: Callable[[Observation], Any], *, name: str,
@@ -253,9 +255,16 @@ class Runtime:
             self._stop_reason = reason
 
     def stop(self, reason: str = "stop requested") -> None:
-        """Cancel every skill and hold the arm now (before the next control period)."""
+        """Cancel every skill and hold the arm before the next control period.
+
+        From the loop's own thread (a callback, a behaviour) it halts at once; from
+        another thread (an operator's console) it only flags the stop, which the loop
+        carries out at the start of its next period, so the backend is only ever
+        commanded from the loop's thread.
+        """
         self._request_stop(reason)
-        self._halt()
+        if self._loop_thread is None or self._loop_thread == threading.get_ident():
+            self._halt()
 
     def _halt(self) -> None:
         if self._halted:
@@ -286,9 +295,16 @@ class Runtime:
             py_trees.trees.BehaviourTree(tree)
         self._stop_reason, self._halted, self.stopped_at_s = None, False, None
         self.context.stop_requested = None
-        said_before = len(self.context.transcript)
         bt.setup(context=self.context)
+        self._loop_thread = threading.get_ident()
+        try:
+            return self._loop(bt, time_limit_s)
+        finally:
+            self._loop_thread = None
+
+    def _loop(self, bt: py_trees.trees.BehaviourTree, time_limit_s: float) -> RunResult:
         backend = self.backend
+        said_before = len(self.context.transcript)
         start = float(backend.time)
         end = start + time_limit_s
         next_tick = start

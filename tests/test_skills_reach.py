@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pps_bt.knowledge import OPC, Object
+from pps_bt.pps import Stimulus
 from pps_bt.sim import World, WorldConfig
 from pps_bt.skills import FailureReason, Observation, SkillGoalError, SkillStatus
 from pps_bt.skills.arm import ArmConfig, ReactiveArm
@@ -122,3 +123,37 @@ def test_malformed_goals_raise():
         ReachGoal("right", np.full((4, 4), np.nan))
     with pytest.raises(SkillGoalError, match="side"):
         ReachGoal.at("middle", (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+
+
+def test_an_object_appearing_on_the_way_makes_the_reach_replan_around_it(world, arm):
+    p_hand = world.hand_pose("right")[:3, 3]
+    goal_T = _shifted(world, (0.0, -0.18, 0.0))
+    opc = OPC()
+    skill = ReachSkill(arm, opc=opc, config=ReachConfig(plan_latency_s=0.4))
+    skill.start(ReachGoal("right", goal_T, orientation=False, time_limit_s=20.0))
+    for _ in range(10):  # the straight line has begun
+        arm.step()
+        skill.step(Observation.from_backend(world))
+        world.step()
+    centre = p_hand + (0.0, -0.12, 0.0)
+    opc.add(Object(name="cup", position=tuple(centre), dimensions=(0.05, 0.05, 0.05)),
+            source="perception")
+    assert _drive(world, arm, skill, max_s=25.0) is SkillStatus.SUCCEEDED
+    out = skill.result.value
+    assert out.planned and out.motions >= 2 and out.plans >= 1
+
+
+def test_the_pps_bounds_the_reach_a_head_at_the_goal_stalls_it(world):
+    world.reset(0)
+    stimuli: list[Stimulus] = []
+    arm = ReactiveArm(world, ArmConfig(side="right"), stimuli=lambda: stimuli)
+    goal_T = _shifted(world, (-0.05, -0.08, -0.05))
+    head = goal_T[:3, 3]
+    stimuli.append(Stimulus("partner/head", head, 0.1, 0.0, False))
+    skill = ReachSkill(arm)
+    skill.start(ReachGoal("right", goal_T))
+    gaps = []
+    assert _drive(world, arm, skill, each=lambda w: gaps.append(
+        np.linalg.norm(w.hand_pose("right")[:3, 3] - head))) is SkillStatus.FAILED
+    assert skill.result.reason is FailureReason.STALLED
+    assert min(gaps) > 0.1  # the hand never touched the head's surface

@@ -258,8 +258,8 @@ class ReachSkill:
             self._next_motion(t)
             return self._status
         state = arm.state
-        if state is not None and self._reached(state.goal_error_m, state.goal_angle_rad) \
-                and self._phase in ("line", "final"):
+        if state is not None and state.path_done and self._phase in ("line", "final") \
+                and self._reached(state.goal_error_m, state.goal_angle_rad):
             return self._finish(SkillStatus.SUCCEEDED, None,
                                 f"reached within {state.goal_error_m * 1e3:.1f} mm, "
                                 f"{np.rad2deg(state.goal_angle_rad):.1f} deg")
@@ -277,8 +277,9 @@ class ReachSkill:
             self._phase = "final"
             arm.move_to(goal.T_root_hand, goal.peak_speed_m_s, orientation=goal.orientation)
             return self._status
-        if state.stalled or self._scene_changed():
-            why = "stalled" if state.stalled else "scene changed"
+        stalled = state.stalled or self._turn_stalled(t, state.goal_angle_rad, state.path_done)
+        if stalled or self._scene_changed():
+            why = "stalled" if stalled else "scene changed"
             if self._motions >= self.config.max_attempts:
                 arm.hold()
                 return self._fail(FailureReason.STALLED,
@@ -286,6 +287,23 @@ class ReachSkill:
                                   f"{self._motions} motions")
             self._next_motion(t)
         return self._status
+
+    def _turn_stalled(self, t: float, angle_rad: float, path_done: bool) -> bool:
+        """The hand is at the goal position but its orientation stopped improving (the pose
+        is out of the wrist's range there): no better by 0.02 rad in ``stall_window_s``."""
+        g = self._goal
+        assert g is not None
+        if not (g.orientation and path_done) or angle_rad <= g.orientation_tolerance_rad:
+            self._turn_best = (t, angle_rad)
+            return False
+        t_best, best = getattr(self, "_turn_best", (t, angle_rad))
+        if angle_rad < best - 0.02:
+            self._turn_best = (t, angle_rad)
+            return False
+        if t - t_best >= self._arm.config.stall_window_s:
+            self._turn_best = (t, angle_rad)
+            return True
+        return False
 
     # -- motions -----------------------------------------------------------------------
     def _reached(self, err_m: float, angle_rad: float) -> bool:

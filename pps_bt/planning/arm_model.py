@@ -50,6 +50,9 @@ AABB = tuple[float, float, float, float, float, float]
 MOTION_STEP_RAD = 0.02
 """Resolution of every joint-motion check [rad] (proposed planner and C-space baselines)."""
 
+POSTURE_SAMPLES = 20_000
+"""Uniform joint samples an :class:`ArmModel` keeps as IK seeds near a goal."""
+
 
 @dataclass(frozen=True)
 class IKSolution:
@@ -180,21 +183,27 @@ class ArmModel:
         tolerance_m: float = 1e-3,
         damping: float = 1e-4,
         max_step_rad: float = 0.3,
+        q_ref: Sequence[float] | FloatArray | None = None,
     ) -> IKSolution:
         """Joint angles putting the hand at ``hand_m`` and the elbow near ``elbow_m``.
 
-        Hand first (damped least squares), elbow second in the hand's null space; every
-        iterate is clipped into the joint limits. Stops when the hand is within
-        ``tolerance_m`` and the step is below 1 mrad.
+        Hand first (damped least squares); second, in the hand's null space, the elbow
+        towards ``elbow_m`` or, without one, the joints towards the posture ``q_ref``
+        [rad] (the arm's own elbow for a posture it is moving towards); every iterate is
+        clipped into the joint limits. Stops as soon as the hand is within
+        ``tolerance_m`` and the secondary step is below 0.01 rad (it is a preference,
+        not a target).
         """
         th = np.asarray(hand_m, dtype=float)
         te = None if elbow_m is None else np.asarray(elbow_m, dtype=float)
+        qr = None if q_ref is None or te is not None else np.asarray(q_ref, dtype=float)
         q = self.clip(q_seed)
-        q = self._iterate(q, th, te, iterations, tolerance_m, damping, max_step_rad)
-        if te is not None and float(np.linalg.norm(th - self.points(q)[3])) > tolerance_m:
-            # the joint limits cut the elbow's null-space step into the hand's: polish the
-            # hand alone from there (the elbow stays about where the first pass put it)
-            q = self._iterate(q, th, None, iterations, tolerance_m, damping, max_step_rad)
+        q, err = self._iterate(q, th, te, qr, iterations, tolerance_m, damping, max_step_rad)
+        if (te is not None or qr is not None) and err > tolerance_m:
+            # the joint limits cut the secondary step into the hand's: polish the hand
+            # alone from there (the elbow stays about where the first pass put it)
+            q, err = self._iterate(q, th, None, None, iterations, tolerance_m, damping,
+                                   max_step_rad)
         p = self.points(q)
         return IKSolution(
             q=q,
@@ -207,33 +216,121 @@ class ArmModel:
         q: FloatArray,
         th: FloatArray,
         te: FloatArray | None,
+        qr: FloatArray | None,
         iterations: int,
         tolerance_m: float,
         damping: float,
         max_step_rad: float,
-    ) -> FloatArray:
+    ) -> tuple[FloatArray, float]:
+        """Damped least-squares iterations; returns (q, hand error of the last Jacobian [m])."""
         eye3 = np.eye(3)
-        eye_n = np.eye(self.dof)
         w = self.ik_weights
+        err = math.inf
         for _ in range(iterations):
-            p, Jh, Je = self._jacobians(q)
-            Jh, Je = Jh * w, Je * w  # weighted: dq = W x with x the least-squares step
+            if te is None:
+                p, Jh = self._hand_jacobian(q)
+                Je = Jh
+            else:
+                p, Jh, Je = self._jacobians(q)
+            Jh = Jh * w  # weighted: dq = W x with x the least-squares step
             eh = th - p[3]
-            Jh_pinv = Jh.T @ np.linalg.inv(Jh @ Jh.T + damping * eye3)
+            err = math.sqrt(float(eh @ eh))
+            A = Jh @ Jh.T
+            A[0, 0] += damping
+            A[1, 1] += damping
+            A[2, 2] += damping
+            Jh_pinv = Jh.T @ _inv3(A)
             dx = Jh_pinv @ eh
+            second = 0.0
             if te is not None:
-                N = eye_n - Jh_pinv @ Jh
-                Jt = Je @ N
+                Je = Je * w
+                Jt = Je - (Je @ Jh_pinv) @ Jh  # Je N
                 ee = te - p[1] - Je @ dx
-                dx = dx + 0.5 * (Jt.T @ np.linalg.solve(Jt @ Jt.T + 1e-3 * eye3, ee))
+                d2 = 0.5 * (Jt.T @ np.linalg.solve(Jt @ Jt.T + 1e-3 * eye3, ee))
+                second = float(np.max(np.abs(w * d2)))
+                dx = dx + d2
+            elif qr is not None:
+                z = 0.5 * (qr - q) / w
+                d2 = z - Jh_pinv @ (Jh @ z)  # N z
+                second = float(np.max(np.abs(w * d2)))
+                dx = dx + d2
+            if err < tolerance_m and second < 1e-2:
+                break
             dq = w * dx
             step = float(np.max(np.abs(dq)))
             if step > max_step_rad:
                 dq *= max_step_rad / step
-            q = self.clip(q + dq)
-            if step < 1e-3 and float(np.linalg.norm(eh)) < tolerance_m:
+            q = np.minimum(np.maximum(q + dq, self.lower), self.upper)
+        return q, err
+
+    def _hand_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(points (4, 3), hand Jacobian (3, dof)) at ``q``."""
+        pin, m, d = self._pin, self.model, self._data
+        self._set(q)
+        pin.computeJointJacobians(m, d, self._q)
+        p = self._read()
+        Jh = pin.getFrameJacobian(m, d, self._frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return p, np.asarray(Jh[:3, self._order])
+
+    # ------------------------------------------------------------------ posture samples
+
+    @functools.cached_property
+    def posture_samples(self) -> tuple[FloatArray, FloatArray]:
+        """Uniform joint samples and their link centres: ((S, dof) [rad], (S, 4, 3) [m]).
+
+        :data:`POSTURE_SAMPLES` postures (seeded), drawn once per model: the seeds of
+        :meth:`postures_at`, which picks those whose hand is already near a goal.
+        """
+        rng = np.random.default_rng(0)
+        qs = rng.uniform(self.lower, self.upper, size=(POSTURE_SAMPLES, self.dof))
+        pts = np.array([self.points(q) for q in qs])
+        qs.flags.writeable = False
+        pts.flags.writeable = False
+        return qs, pts
+
+    def postures_at(
+        self,
+        hand_m: Sequence[float] | FloatArray,
+        boxes: Sequence[AABB],
+        max_postures: int = 4,
+        seeds: int = 24,
+        tolerance_m: float = 0.005,
+        q_near: Sequence[float] | FloatArray | None = None,
+    ) -> tuple[list[FloatArray], int]:
+        """Postures with the hand at ``hand_m`` and every capsule off ``boxes``, by IK.
+
+        The seeds are the :attr:`posture_samples` whose hand lies nearest ``hand_m`` and
+        whose links already clear the boxes (those that do not come last), ``seeds`` of
+        them; each is polished by IK with the joints pulled towards the seed, so the
+        postures found differ in elbow and torso. Sorted by weighted joint distance from
+        ``q_near`` when given.
+
+        Returns:
+            (postures, IK runs made).
+        """
+        goal = np.asarray(hand_m, dtype=float)
+        qs, pts = self.posture_samples
+        d = np.linalg.norm(pts[:, 3] - goal, axis=1)
+        near = np.argsort(d)[: 8 * seeds]
+        bx = np.asarray(boxes, dtype=float).reshape(-1, 6)
+        hit = capsules_hit(pts[near], bx)
+        order = np.concatenate([near[~hit], near[hit]])[:seeds]
+        out: list[FloatArray] = []
+        runs = 0
+        for i in order:
+            runs += 1
+            sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
+            if sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes):
+                continue
+            if any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in out):
+                continue  # the same posture again
+            out.append(sol.q)
+            if len(out) >= max_postures:
                 break
-        return q
+        if q_near is not None:
+            qn = np.asarray(q_near, dtype=float)
+            out.sort(key=lambda q: float(np.max(np.abs(q - qn))))
+        return out, runs
 
     # ------------------------------------------------------------------ capsules
 
@@ -317,6 +414,20 @@ def _segments_clear(p: FloatArray, boxes: Sequence[AABB]) -> bool:
     return True
 
 
+def _inv3(a: FloatArray) -> FloatArray:
+    """Inverse of a symmetric positive definite 3x3 matrix (adjugate over determinant)."""
+    a00, a01, a02 = a[0, 0], a[0, 1], a[0, 2]
+    a11, a12, a22 = a[1, 1], a[1, 2], a[2, 2]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]], dtype=float) / float(det)
+
+
 def _skew(v: FloatArray) -> FloatArray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -337,22 +448,25 @@ def goal_postures(
     max_postures: int = 1,
     tolerance_m: float = 0.005,
 ) -> list[FloatArray]:
-    """Arm postures with the hand at the goal box centre and every link clear, by IK restarts.
+    """Arm postures with the hand at the goal box centre and every link clear, by IK.
 
-    IK from ``q_start`` (home if None) first, then ``tries`` restarts from random postures
-    (half near the start, half uniform), each with the elbow pulled towards the seed's
-    elbow swung by a random angle about the shoulder-goal axis; a posture counts when the
-    hand is within ``tolerance_m`` and no capsule comes within ``clearance_m`` of an
-    obstacle. Stops at ``max_postures``. An empty list after many
-    tries is the evidence that a scene's goal has no collision-free posture.
+    First :meth:`ArmModel.postures_at` (IK from the stored postures whose hand is nearest
+    the goal and whose links clear the boxes), then ``tries`` restarts from random
+    postures (half near the start, half uniform), each with the elbow pulled towards the
+    seed's elbow swung by a random angle about the shoulder-goal axis; a posture counts
+    when the hand is within ``tolerance_m`` and no capsule comes within ``clearance_m``
+    of an obstacle. Stops at ``max_postures``. An empty list after many tries is the
+    evidence that a scene's goal has no collision-free posture.
     """
     rng = np.random.default_rng(seed)
     goal = np.asarray(scene.goal.centre_m, dtype=float)
     boxes = scene.aabbs(clearance_m)
-    seeds = [model.home() if q_start is None else np.asarray(q_start, dtype=float)]
-    out: list[FloatArray] = []
-    home = seeds[0]
+    home = model.home() if q_start is None else np.asarray(q_start, dtype=float)
+    out, _ = model.postures_at(goal, boxes, max_postures, tolerance_m=tolerance_m,
+                               q_near=home)
     for k in range(tries + 1):
+        if len(out) >= max_postures:
+            break
         if k == 0:
             sol = model.solve(goal, home)
         else:
@@ -365,9 +479,7 @@ def goal_postures(
             sol = model.solve(goal, q_seed, elbow)
         if sol.hand_error_m <= tolerance_m and model.capsules_clear(sol.q, boxes):
             out.append(sol.q)
-            if len(out) >= max_postures:
-                break
-    return out
+    return out[:max_postures]
 
 
 def _swivel_about(p: FloatArray, a: FloatArray, b: FloatArray, angle: float) -> FloatArray:

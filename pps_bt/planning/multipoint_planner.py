@@ -73,13 +73,15 @@ class MultiPointConfig:
         motion_step_rad: resolution of the joint-motion checks between via points [rad].
         max_subdivisions: a joint motion between two via points that collides is split at
             the midpoints of the hand and elbow segments, recursively, this many times.
-        real_arm: hold the plan to the real arm (REALISE): IK at every via point, the
-            links' capsules checked along the joint motion between them; the plan then
-            carries ``q_rad``. Off by default for now: on the tabletop benchmark it lowers
-            success and raises plan time (see docs/planning.md, "Known limits").
-        goal_ik_tries: random IK restarts looking for an arm posture at the goal whose links
-            clear the obstacles (after IK from the start with several elbow swivels); the
-            posture found is the last via point's fallback.
+        goal_postures: arm postures at the goal (hand on the goal, links clear) sampled
+            once per plan; the plan ends in one of them.
+        goal_ik_seeds: IK runs looking for them, from the stored postures nearest the goal
+            (:meth:`ArmModel.postures_at`); none found is GOAL_UNREACHABLE.
+        real_arm: hold the plan to the real arm (REALISE, on by default): goal postures,
+            IK at every via point, the links' capsules checked along the joint motion
+            between them; the plan carries ``q_rad``. False gives the thesis' Cartesian
+            plan of points only, which the arm may not be able to follow: it is kept as
+            the benchmark's baseline and a test oracle, not for the robot.
     """
 
     modular_time_s: float = 0.1
@@ -96,8 +98,9 @@ class MultiPointConfig:
     ik_tolerance_m: float = 0.005
     motion_step_rad: float = MOTION_STEP_RAD
     max_subdivisions: int = 3
-    goal_ik_tries: int = 5
-    real_arm: bool = False
+    goal_postures: int = 4
+    goal_ik_seeds: int = 24
+    real_arm: bool = True
 
     def __post_init__(self) -> None:
         for name in ("modular_time_s", "total_time_s", "sweep_step_m", "ik_tolerance_m",
@@ -111,8 +114,9 @@ class MultiPointConfig:
                 raise SceneError(f"{name}={v} must be >= 0")
         if not 0.0 < self.mp_band < 1.0:
             raise SceneError(f"mp_band={self.mp_band} must lie in (0, 1)")
-        if self.mp_attempts < 1:
-            raise SceneError(f"mp_attempts={self.mp_attempts} must be >= 1")
+        for name in ("mp_attempts", "goal_postures", "goal_ik_seeds"):
+            if getattr(self, name) < 1:
+                raise SceneError(f"{name}={getattr(self, name)} must be >= 1")
 
 
 _EMPTY = np.zeros((0, 3))
@@ -354,7 +358,7 @@ class MultiPointPlanner:
             )
         if not cfg.real_arm:
             return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
-                                None, (), None)
+                                None, (), ())
         if q_start is None:
             sol = self.model.solve(start["hand"], self.model.home(), start["elbow"])
             if sol.hand_error_m > cfg.ik_tolerance_m:
@@ -366,19 +370,39 @@ class MultiPointPlanner:
             q0 = sol.q
         else:
             q0 = np.asarray(q_start, dtype=float)
-        arm_boxes = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
-        if not self.model.capsules_clear(q0, arm_boxes):
+        if not self.model.capsules_clear(q0, boxes):
             return fail(
                 PlanStatus.START_IN_COLLISION,
-                f"the arm's links at the start pass within {cfg.margin_m + cfg.arm_clearance_m}"
-                " m of an obstacle; move the arm clear first",
+                f"the arm's links at the start pass within {cfg.margin_m} m of an obstacle; "
+                "move the arm clear first",
             )
-
-        # a goal posture found beforehand is the last via point's fallback; without one the
-        # arm may still find one by IK along the Cartesian path
-        q_goal = self._goal_posture(np.asarray(goal), q0, arm_boxes)
+        # goal postures, sampled once per plan: the joint line to one of them is the
+        # shortcut (no Cartesian search), and every realised hand path ends in one. The
+        # links keep arm_clearance_m of slack where start and goal allow it, else only
+        # their radius (what the independent check asks)
+        q_goals: list[FloatArray] = []
+        runs = 0
+        for arm_boxes in (tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m)), boxes):
+            if self.model.capsules_clear(q0, arm_boxes):
+                q_goals, more = self.model.postures_at(
+                    goal, arm_boxes, cfg.goal_postures, seeds=cfg.goal_ik_seeds,
+                    tolerance_m=cfg.ik_tolerance_m, q_near=q0)
+                runs += more
+            if q_goals:
+                break
+        if not q_goals:
+            return fail(
+                PlanStatus.GOAL_UNREACHABLE,
+                f"no arm posture puts the hand at the goal {np.round(goal, 3).tolist()} m "
+                f"with upper arm, forearm and hand {cfg.margin_m} m clear of the obstacles "
+                f"({runs} IK runs from the stored postures nearest the goal); move the "
+                "target or the clutter",
+            )
+        for q_goal in q_goals:
+            if self.model.motion_clear(q0, q_goal, arm_boxes, cfg.motion_step_rad):
+                return self._solved(np.stack([q0, q_goal]), t0, 0, 0)
         return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
-                            q0, arm_boxes, q_goal)
+                            q0, arm_boxes, q_goals)
 
     def _search(
         self,
@@ -392,7 +416,7 @@ class MultiPointPlanner:
         t0: float,
         q0: FloatArray | None,
         arm_boxes: tuple[AABB, ...],
-        q_goal: FloatArray | None,
+        q_goals: Sequence[FloatArray],
     ) -> MultiPointPlan:
         """The planning loop of Algorithm 3 (with REALISE when ``q0`` is given)."""
         cfg = self.config
@@ -432,6 +456,15 @@ class MultiPointPlanner:
             waypoints: list[P3] = [
                 (float(w[0]), float(w[1]), float(w[2])) for w in ee.path.points_m
             ]
+            if q0 is not None:
+                # the elbow from the arm's kinematics: IK along the hand path, the joints
+                # pulled towards the line from the start to a goal posture
+                for q_goal in q_goals:
+                    qs, why = self._realise_kinematic(np.array(waypoints), q0, q_goal,
+                                                      arm_boxes)
+                    if qs is not None:
+                        return self._solved(qs, t0, replans, calls)
+                    reason = why
             dilated = self._dilate(scene, waypoints, start["mp"])
             for _ in range(cfg.mp_attempts):
                 hand, mp, why, n = self._plan_mp(
@@ -456,7 +489,7 @@ class MultiPointPlanner:
                         modular_calls=calls,
                     )
                 if ok and q0 is not None:
-                    qs, why = self._realise(hand, elbow, q0, arm_boxes, q_goal)
+                    qs, why = self._realise(hand, elbow, q0, arm_boxes, q_goals[0])
                     if qs is not None:
                         return self._solved(qs, t0, replans, calls)
                 reason = why
@@ -464,25 +497,68 @@ class MultiPointPlanner:
                     break
             replans += 1
 
-    def _goal_posture(
-        self, goal: FloatArray, q0: FloatArray, boxes: tuple[AABB, ...]
-    ) -> FloatArray | None:
-        """An arm posture with the hand at the goal and its links clear, or None.
+    def _realise_kinematic(
+        self, hand: FloatArray, q0: FloatArray, q_goal: FloatArray, boxes: tuple[AABB, ...]
+    ) -> tuple[FloatArray | None, str]:
+        """The arm's joint path along the hand via points, its elbow from the kinematics.
 
-        IK from the start posture first, then from random postures (the goal region).
+        Every inner hand via point gets a posture by IK from the previous one, with the
+        joints pulled (in the hand's null space) towards the start-goal joint line at the
+        same fraction of the hand's path; the last is ``q_goal``. Joint motions that
+        collide are split at the hand segment's midpoint, up to ``max_subdivisions`` times.
         """
+        lengths = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+        total = max(float(lengths.sum()), 1e-9)
+        frac = np.concatenate([[0.0], np.cumsum(lengths) / total])
+        qs: list[FloatArray] = [q0]
+        for k in range(1, len(hand)):
+            seg = self._realise_span(qs[-1], hand[k - 1], hand[k], frac[k - 1], frac[k], q0,
+                                     q_goal, boxes, self.config.max_subdivisions,
+                                     k == len(hand) - 1)
+            if isinstance(seg, str):
+                return None, f"arm on segment {k - 1}: {seg}"
+            qs.extend(seg)
+        return np.array(qs), ""
+
+    def _realise_span(
+        self,
+        q_a: FloatArray,
+        h_a: FloatArray,
+        h_b: FloatArray,
+        s_a: float,
+        s_b: float,
+        q0: FloatArray,
+        q_goal: FloatArray,
+        boxes: tuple[AABB, ...],
+        depth: int,
+        last: bool,
+    ) -> list[FloatArray] | str:
         cfg, model = self.config, self.model
-        p0 = model.points(q0)
-        elbow = goal + self.geometry.ee_to_elbow_m * _unit(p0[1] - p0[3])  # start forearm
-        for angle in _GOAL_SWIVELS_RAD:
-            sol = model.solve(goal, q0, _swivel(elbow, p0[0], goal, angle))
-            if sol.hand_error_m <= cfg.ik_tolerance_m and model.capsules_clear(sol.q, boxes):
-                return sol.q
-        for _ in range(cfg.goal_ik_tries):
-            sol = model.solve(goal, self._rng.uniform(model.lower, model.upper))
-            if sol.hand_error_m <= cfg.ik_tolerance_m and model.capsules_clear(sol.q, boxes):
-                return sol.q
-        return None
+        if last:
+            q_b = q_goal
+        else:
+            sol = model.solve(h_b, q_a, q_ref=q0 + s_b * (q_goal - q0),
+                              tolerance_m=0.5 * cfg.ik_tolerance_m)
+            if sol.hand_error_m > cfg.ik_tolerance_m:
+                return (f"hand via point {np.round(h_b, 3).tolist()} m unreachable "
+                        f"(IK {100 * sol.hand_error_m:.1f} cm off)")
+            if not model.capsules_clear(sol.q, boxes):
+                return (f"the arm's posture at hand via point {np.round(h_b, 3).tolist()} m "
+                        "hits an obstacle")
+            q_b = sol.q
+        if model.motion_clear(q_a, q_b, boxes, cfg.motion_step_rad):
+            return [q_b]
+        if depth <= 0:
+            return "the links' capsules hit an obstacle between via points"
+        h_m, s_m = 0.5 * (h_a + h_b), 0.5 * (s_a + s_b)
+        first = self._realise_span(q_a, h_a, h_m, s_a, s_m, q0, q_goal, boxes, depth - 1, False)
+        if isinstance(first, str):
+            return first
+        second = self._realise_span(first[-1], h_m, h_b, s_m, s_b, q0, q_goal, boxes, depth - 1,
+                                    last)
+        if isinstance(second, str):
+            return second
+        return first + second
 
     def _realise(
         self,
@@ -754,9 +830,6 @@ class MultiPointPlanner:
 _SWIVELS_RAD = (0.0, 0.35, -0.35, 0.7, -0.7, 1.05, -1.05)
 """Elbow targets tried at a via point: the planned elbow, then swung about the
 shoulder-hand axis by these angles [rad] (the arm's redundancy) when the posture collides."""
-
-
-_GOAL_SWIVELS_RAD = (0.0, 0.5, -0.5, 1.0, -1.0, 1.5, -1.5, 2.0, -2.0, 3.0)
 
 
 def _swivel(elbow: FloatArray, shoulder: FloatArray, hand: FloatArray, angle: float) -> FloatArray:

@@ -232,3 +232,21 @@ def test_pps_context_restores_on_preemption_and_refuses_a_positive_valence():
     assert child.status is Status.INVALID
     with pytest.raises(BehaviorConfigError, match="hand_valence"):
         PPSContext(child, hand_valence=0.5)
+
+
+def test_pps_context_restores_a_partner_who_shows_up_only_later():
+    m = manual()
+    set_task(object="duck")
+    child = py_trees.behaviours.Running("take")
+    (ctx,) = _setup(PPSContext(child, obj="{object}"), m=m)
+    assert tick(ctx) == "RUNNING" and ctx.active_hand is None       # nobody there yet
+    add_partner(m.opc, right=IN_REACH)
+    m.opc.add(Object(name="duck", position=IN_REACH))
+    assert tick(ctx) == "RUNNING" and ctx.active_hand == "right_hand"
+    assert _partner_stimuli(m)["partner/right_hand"].contactable
+    m.opc.set("partner", valence={"head": 0.5, "right_hand": 0.2, "left_hand": 0.0})
+    tick(ctx)
+    assert _partner_stimuli(m)["partner/head"].valence == 0.5       # the others keep theirs
+    ctx.stop(Status.INVALID)
+    after = _partner_stimuli(m)
+    assert not after["partner/right_hand"].contactable and not after["duck"].contactable

@@ -13,13 +13,15 @@ so the decorator writes into the OPC, for as long as its child runs: the partner
 ``contactable`` = the working hand only, the partner's ``valence`` = a per-part map with
 ``hand_valence`` (−1 by default: no activation) for that hand and the partner's own θ for
 the other parts; the object ``contactable`` with ``object_valence``. It re-asserts these
-on every tick (perception rewrites the partner each frame) and restores what was there
-before on ``terminate`` (success, failure or preemption alike). PPS reads them through
+on every tick (perception rewrites the partner each frame; a valence it writes meanwhile
+becomes the other parts' θ) and restores what was there on ``terminate`` (success,
+failure or preemption alike). PPS reads them through
 :func:`pps_bt.pps.stimuli_from_opc`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import py_trees
@@ -63,53 +65,56 @@ class PPSContext(ContextDecorator):
         self.hand, self.obj = hand, obj
         self.hand_valence, self.object_valence = hand_valence, object_valence
         self.active_hand: str | None = None
-        self._saved_agent: dict[str, Any] = {}
+        self._obj_name: str | None = None
+        self._saved_agent: dict[str, Any] | None = None
+        self._written: object = _ABSENT
         self._saved_object: tuple[str, bool, float] | None = None
 
     def initialise(self) -> None:
-        """Pick the hand, remember the OPC values, apply the context."""
-        context = self.context
-        obj = fill(self.obj) if self.obj is not None else None
+        """Pick the hand, apply the context (remembering what it replaces)."""
+        self._obj_name = fill(self.obj) if self.obj is not None else None
         self.active_hand = self.hand
-        if self.active_hand is None and obj is not None:
-            self.active_hand = holding_hand(context.opc, context.partner_name, obj)
-        agent = partner(context.opc, context.partner_name)
-        self._saved_agent = {}
-        if agent is not None:
-            for key in ("contactable", "valence"):
-                self._saved_agent[key] = agent.properties.get(key, _ABSENT)
-        self._saved_object = None
-        found = find_object(context.opc, obj) if obj is not None else None
-        if found is not None:
-            self._saved_object = (found.name, found.contactable, found.valence)
+        self._saved_agent, self._saved_object, self._written = None, None, _ABSENT
         self._apply()
 
     def _base_valence(self, agent: Agent) -> dict[str, float]:
-        saved = self._saved_agent.get("valence", _ABSENT)
+        saved = (self._saved_agent or {}).get("valence", _ABSENT)
         parts = list(agent.body_parts)
-        if isinstance(saved, dict):
+        if isinstance(saved, Mapping):
             return {p: float(saved.get(p, 0.0)) for p in parts}
         theta = float(saved) if isinstance(saved, int | float) else 0.0
         return {p: theta for p in parts}
 
     def _apply(self) -> None:
+        """Write the context; the first write remembers what was there (so a partner or
+        an object that shows up only later is restored too)."""
         opc = self.context.opc
         agent = partner(opc, self.context.partner_name)
+        if agent is not None and self.active_hand is None and self._obj_name is not None:
+            self.active_hand = holding_hand(opc, agent.name, self._obj_name)
         if agent is not None and self.active_hand is not None:
+            props = agent.properties
+            if self._saved_agent is None:
+                self._saved_agent = {k: props.get(k, _ABSENT) for k in ("contactable", "valence")}
+            elif props.get("valence", _ABSENT) != self._written:
+                # someone else (perception) wrote a valence since: it is the new base,
+                # and what terminate restores
+                self._saved_agent["valence"] = props.get("valence", _ABSENT)
             valence = self._base_valence(agent)
             if self.active_hand in valence:
                 valence[self.active_hand] = self.hand_valence
-            props = agent.properties
+            self._written = valence
             if (props.get("contactable") != (self.active_hand,)
                     or props.get("valence") != valence):  # write only what changed
                 opc.set(agent.name, source=PPS_SOURCE, contactable=[self.active_hand],
                         valence=valence)
-        name = self._saved_object[0] if self._saved_object is not None else None
-        if name is not None and name in opc:
-            obj = opc.get(name)
-            if getattr(obj, "contactable", None) is not True or \
-                    getattr(obj, "valence", None) != self.object_valence:
-                opc.set(name, source=PPS_SOURCE, contactable=True, valence=self.object_valence)
+        found = find_object(opc, self._obj_name) if self._obj_name is not None else None
+        if found is not None:
+            if self._saved_object is None:
+                self._saved_object = (found.name, found.contactable, found.valence)
+            if found.contactable is not True or found.valence != self.object_valence:
+                opc.set(found.name, source=PPS_SOURCE, contactable=True,
+                        valence=self.object_valence)
 
     def update(self) -> Status:
         """Re-assert the context; pass the child's status through."""
@@ -125,10 +130,10 @@ class PPSContext(ContextDecorator):
             return
         opc = self._context.opc
         agent = partner(opc, self._context.partner_name)
-        if agent is not None and self._saved_agent:
+        if agent is not None and self._saved_agent is not None:
             restore = {k: (None if v is _ABSENT else v) for k, v in self._saved_agent.items()}
             opc.set(agent.name, source=PPS_SOURCE, **restore)
         if self._saved_object is not None and self._saved_object[0] in opc:
             name, contactable, valence = self._saved_object
             opc.set(name, source=PPS_SOURCE, contactable=contactable, valence=valence)
-        self._saved_agent, self._saved_object = {}, None
+        self._saved_agent, self._saved_object = None, None

@@ -110,3 +110,24 @@ def test_bad_clouds_fail_bad_input(world, arms, case):
 def test_a_goal_without_points_or_model_raises():
     with pytest.raises(SkillGoalError, match="points or a superquadric"):
         GraspGoal("box")
+
+
+def test_cancel_during_the_approach_holds_the_arm(world, arms):
+    skill = GraspSkill(arms)
+    skill.start(GraspGoal("box", _cloud(world), table_z_m=TABLE_TOP_Z))
+    t_end = world.time + 30.0
+    while skill.phase != "approach" and world.time < t_end:
+        for arm in arms.values():
+            arm.step()
+        skill.step(Observation.from_backend(world))
+        world.step()
+    assert skill.phase == "approach"
+    side = skill.side
+    p0 = world.hand_pose(side)[:3, 3].copy()
+    skill.cancel()
+    assert skill.status is SkillStatus.CANCELLED
+    for _ in range(25):
+        for arm in arms.values():
+            arm.step()
+        world.step()
+    assert np.linalg.norm(world.hand_pose(side)[:3, 3] - p0) < 0.01

@@ -258,6 +258,15 @@ class _Tally:
         return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
+def _hold(world: World, prop: str) -> None:
+    """Put ``prop`` upright on the partner's right palm and weld it there, as
+    ``WorldConfig(partner_holds=prop)`` does at reset (one world serves every prop)."""
+    hand, radius = world.human.parts()["right_hand"]
+    lift = 0.7 * radius + PROPS[prop].dimensions[2] / 2 + 0.002
+    world.set_prop_pose(prop, np.asarray(hand) + np.array([0.0, 0.0, lift]))
+    world.partner_grab(prop, "right")
+
+
 def _frames(world: World, sources: dict[str, DepthSource]
             ) -> dict[str, tuple[DepthMap, np.ndarray]]:
     """Each depth source's map of this instant (the renderer's own for ``oracle``)."""
@@ -299,7 +308,7 @@ def measure_objects(quick: bool = True, seed: int = 0
     Table scenes: ``World(WorldConfig(seed=s))`` for ``s = seed, seed + 1, ...``, the
     robot looking at Table 2 (:data:`TABLE_GAZE`); every prop with at least 150 pixels in
     the left eye (segmentation, ground truth) is a target. In-hand scenes: the partner
-    holds each prop (``partner_holds``) and offers it at a seeded point
+    holds each prop (placed on the palm as ``partner_holds`` does) and offers it at a seeded point
     (``motion.offer``); the robot looks at the hand; the hand keypoint is the ground
     truth's. An object within 5 cm of a target's true bounding-box centre finds it
     (greedy, nearest first); one within 5 cm of no prop is false. Each missed target is
@@ -357,10 +366,9 @@ def measure_objects(quick: bool = True, seed: int = 0
                 else:
                     r.causes[_cause(masks[n], masks["robot"], depth.valid, objects, matched,
                                     n, depth.points_root)] += 1
-    world.close()
     for prop in PROPS:
-        world = World(WorldConfig(seed=seed, partner_holds=prop))
-        owners = _owners(world)
+        world.reset(seed=seed)
+        _hold(world, prop)
         for _ in range(offers):
             target = (float(rng.uniform(-0.50, -0.42)), float(rng.uniform(-0.05, 0.20)),
                       float(rng.uniform(0.02, 0.15)))
@@ -393,7 +401,8 @@ def measure_objects(quick: bool = True, seed: int = 0
                 else:
                     r.causes[_cause(masks[prop], masks["robot"], depth.valid, held,
                                     matched, prop, depth.points_root)] += 1
-        world.close()
+        world.partner_release(prop, "right")
+    world.close()
 
     metrics = tallies[("oracle", 2)].summary(timing=True)
     for source in ("rgbd", "stereo"):

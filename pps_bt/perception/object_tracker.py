@@ -9,8 +9,13 @@ duck, ``object_3`` for an unknown thing) with:
 
 * ``position``, ``dimensions``, ``colour`` (a colour word), ``label``,
   ``label_confidence``;
-* ``present``: seen within ``lifetime_s`` (an object out of view, fallen, or taken away
-  stops being present; after ``forget_s`` unseen it is deleted);
+* ``present``: seen within ``lifetime_s``, or hidden behind something nearer (the robot's
+  arm over it) within ``lifetime_s`` and seen within ``occlusion_s`` (an object out of
+  view, fallen, or taken away stops being present; after ``forget_s`` unseen it is
+  deleted);
+* ``visibility`` (a free property): ``seen``, ``occluded``, ``out_of_view`` or
+  ``missing`` (in view, uncovered, not found) in the latest frame with a depth map;
+  :meth:`ObjectStage.not_seen` lists the tracks that were not seen, for a gaze;
 * ``area``: from the :class:`AreaMap` (plain data: boxes naming ``human``, ``robot``,
   ``shared`` or ``unreachable`` space, first match wins);
 * the holder: a free property ``holder`` (``"partner/right_hand"`` or absent) and, when
@@ -19,8 +24,10 @@ duck, ``object_3`` for an unknown thing) with:
   on) and ``points`` (the size of its cloud).
 
 The point cloud itself does not go into the OPC (properties are bounded, DESIGN.md §3):
-:meth:`ObjectTracker.point_cloud` returns the latest cloud of a track, (N, 3) [m], root
-frame, at most ``max_points`` points, for the grasp planner.
+:meth:`ObjectTracker.point_cloud` (and :meth:`ObjectStage.point_cloud`) returns the latest
+cloud of the track the OPC calls ``name``, a read-only (N, 3) float32 array [m], robot
+root frame, at most ``max_points`` points (the visible surface), for the grasp planner
+(``pps_bt.grasping.fit_superquadric(points)``); the OPC's ``points`` property is N.
 
 :class:`ObjectStage` runs the whole chain on one camera frame: the in-hand and table
 extractors, the recogniser and the tracker.

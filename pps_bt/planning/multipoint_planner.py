@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -75,6 +76,7 @@ class MultiPointConfig:
             the midpoints of the hand and elbow segments, recursively, this many times.
         goal_postures: arm postures at the goal (hand on the goal, links clear) sampled
             once per plan; the plan ends in one of them.
+        approach_m: height above the goal of the shortcut's approach posture [m].
         goal_ik_seeds: IK runs looking for them, from the stored postures nearest the goal
             (:meth:`ArmModel.postures_at`); none found is GOAL_UNREACHABLE.
         real_arm: hold the plan to the real arm (REALISE, on by default): goal postures,
@@ -99,6 +101,7 @@ class MultiPointConfig:
     motion_step_rad: float = MOTION_STEP_RAD
     max_subdivisions: int = 3
     goal_postures: int = 4
+    approach_m: float = 0.1
     goal_ik_seeds: int = 24
     real_arm: bool = True
 
@@ -108,7 +111,8 @@ class MultiPointConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SceneError(f"{name}={v} must be a positive finite number")
-        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s", "arm_clearance_m"):
+        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s", "arm_clearance_m",
+                     "approach_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise SceneError(f"{name}={v} must be >= 0")
@@ -117,6 +121,14 @@ class MultiPointConfig:
         for name in ("mp_attempts", "goal_postures", "goal_ik_seeds"):
             if getattr(self, name) < 1:
                 raise SceneError(f"{name}={getattr(self, name)} must be >= 1")
+
+
+class _Links(NamedTuple):
+    """How a plan holds the arm's links: the boxes grown for the capsules and the joint
+    resolution of its motion checks [rad]."""
+
+    boxes: tuple[AABB, ...]
+    step_rad: float
 
 
 _EMPTY = np.zeros((0, 3))
@@ -358,7 +370,7 @@ class MultiPointPlanner:
             )
         if not cfg.real_arm:
             return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
-                                None, (), ())
+                                None, None, ())
         if q_start is None:
             sol = self.model.solve(start["hand"], self.model.home(), start["elbow"])
             if sol.hand_error_m > cfg.ik_tolerance_m:
@@ -380,6 +392,7 @@ class MultiPointPlanner:
         # shortcut (no Cartesian search), and every realised hand path ends in one. The
         # links keep arm_clearance_m of slack where start and goal allow it, else only
         # their radius (what the independent check asks)
+        # (checked then at a quarter of motion_step_rad, the check's own resolution)
         q_goals: list[FloatArray] = []
         runs = 0
         for arm_boxes in (tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m)), boxes):
@@ -390,6 +403,8 @@ class MultiPointPlanner:
                 runs += more
             if q_goals:
                 break
+        links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes != boxes
+                       else 0.25 * cfg.motion_step_rad)
         if not q_goals:
             return fail(
                 PlanStatus.GOAL_UNREACHABLE,
@@ -399,10 +414,11 @@ class MultiPointPlanner:
                 "target or the clutter",
             )
         for q_goal in q_goals:
-            if self.model.motion_clear(q0, q_goal, arm_boxes, cfg.motion_step_rad):
-                return self._solved(np.stack([q0, q_goal]), t0, 0, 0)
+            qs = self._shortcut(q0, q_goal, np.asarray(goal), links)
+            if qs is not None:
+                return self._solved(qs, t0, 0, 0)
         return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
-                            q0, arm_boxes, q_goals)
+                            q0, links, q_goals)
 
     def _search(
         self,
@@ -415,7 +431,7 @@ class MultiPointPlanner:
         deadline: float,
         t0: float,
         q0: FloatArray | None,
-        arm_boxes: tuple[AABB, ...],
+        links: _Links | None,
         q_goals: Sequence[FloatArray],
     ) -> MultiPointPlan:
         """The planning loop of Algorithm 3 (with REALISE when ``q0`` is given)."""
@@ -456,12 +472,11 @@ class MultiPointPlanner:
             waypoints: list[P3] = [
                 (float(w[0]), float(w[1]), float(w[2])) for w in ee.path.points_m
             ]
-            if q0 is not None:
+            if q0 is not None and links is not None:
                 # the elbow from the arm's kinematics: IK along the hand path, the joints
                 # pulled towards the line from the start to a goal posture
                 for q_goal in q_goals:
-                    qs, why = self._realise_kinematic(np.array(waypoints), q0, q_goal,
-                                                      arm_boxes)
+                    qs, why = self._realise_kinematic(np.array(waypoints), q0, q_goal, links)
                     if qs is not None:
                         return self._solved(qs, t0, replans, calls)
                     reason = why
@@ -488,8 +503,8 @@ class MultiPointPlanner:
                         replans=replans,
                         modular_calls=calls,
                     )
-                if ok and q0 is not None:
-                    qs, why = self._realise(hand, elbow, q0, arm_boxes, q_goals[0])
+                if ok and q0 is not None and links is not None:
+                    qs, why = self._realise(hand, elbow, q0, links, q_goals[0])
                     if qs is not None:
                         return self._solved(qs, t0, replans, calls)
                 reason = why
@@ -497,8 +512,28 @@ class MultiPointPlanner:
                     break
             replans += 1
 
+    def _shortcut(
+        self, q0: FloatArray, q_goal: FloatArray, goal: FloatArray, links: _Links
+    ) -> FloatArray | None:
+        """The joint line to ``q_goal``, or through a posture above the goal, if clear.
+
+        The posture above puts the hand ``approach_m`` over the goal with the joints pulled
+        towards ``q_goal`` (the arm comes down onto the target, as it reaches into clutter).
+        """
+        model, cfg = self.model, self.config
+        if model.motion_clear(q0, q_goal, links.boxes, links.step_rad):
+            return np.stack([q0, q_goal])
+        above = goal + np.array([0.0, 0.0, cfg.approach_m])
+        sol = model.solve(above, q_goal, q_ref=q_goal, tolerance_m=0.5 * cfg.ik_tolerance_m)
+        if sol.hand_error_m > cfg.ik_tolerance_m or not model.capsules_clear(sol.q, links.boxes):
+            return None
+        if (model.motion_clear(sol.q, q_goal, links.boxes, links.step_rad)
+                and model.motion_clear(q0, sol.q, links.boxes, links.step_rad)):
+            return np.stack([q0, sol.q, q_goal])
+        return None
+
     def _realise_kinematic(
-        self, hand: FloatArray, q0: FloatArray, q_goal: FloatArray, boxes: tuple[AABB, ...]
+        self, hand: FloatArray, q0: FloatArray, q_goal: FloatArray, links: _Links
     ) -> tuple[FloatArray | None, str]:
         """The arm's joint path along the hand via points, its elbow from the kinematics.
 
@@ -513,7 +548,7 @@ class MultiPointPlanner:
         qs: list[FloatArray] = [q0]
         for k in range(1, len(hand)):
             seg = self._realise_span(qs[-1], hand[k - 1], hand[k], frac[k - 1], frac[k], q0,
-                                     q_goal, boxes, self.config.max_subdivisions,
+                                     q_goal, links, self.config.max_subdivisions,
                                      k == len(hand) - 1)
             if isinstance(seg, str):
                 return None, f"arm on segment {k - 1}: {seg}"
@@ -529,7 +564,7 @@ class MultiPointPlanner:
         s_b: float,
         q0: FloatArray,
         q_goal: FloatArray,
-        boxes: tuple[AABB, ...],
+        links: _Links,
         depth: int,
         last: bool,
     ) -> list[FloatArray] | str:
@@ -542,19 +577,19 @@ class MultiPointPlanner:
             if sol.hand_error_m > cfg.ik_tolerance_m:
                 return (f"hand via point {np.round(h_b, 3).tolist()} m unreachable "
                         f"(IK {100 * sol.hand_error_m:.1f} cm off)")
-            if not model.capsules_clear(sol.q, boxes):
+            if not model.capsules_clear(sol.q, links.boxes):
                 return (f"the arm's posture at hand via point {np.round(h_b, 3).tolist()} m "
                         "hits an obstacle")
             q_b = sol.q
-        if model.motion_clear(q_a, q_b, boxes, cfg.motion_step_rad):
+        if model.motion_clear(q_a, q_b, links.boxes, links.step_rad):
             return [q_b]
         if depth <= 0:
             return "the links' capsules hit an obstacle between via points"
         h_m, s_m = 0.5 * (h_a + h_b), 0.5 * (s_a + s_b)
-        first = self._realise_span(q_a, h_a, h_m, s_a, s_m, q0, q_goal, boxes, depth - 1, False)
+        first = self._realise_span(q_a, h_a, h_m, s_a, s_m, q0, q_goal, links, depth - 1, False)
         if isinstance(first, str):
             return first
-        second = self._realise_span(first[-1], h_m, h_b, s_m, s_b, q0, q_goal, boxes, depth - 1,
+        second = self._realise_span(first[-1], h_m, h_b, s_m, s_b, q0, q_goal, links, depth - 1,
                                     last)
         if isinstance(second, str):
             return second
@@ -565,7 +600,7 @@ class MultiPointPlanner:
         hand: FloatArray,
         elbow: FloatArray,
         q0: FloatArray,
-        boxes: tuple[AABB, ...],
+        links: _Links,
         q_goal: FloatArray | None = None,
     ) -> tuple[FloatArray | None, str]:
         """The arm's joint path through the Cartesian via points, or why there is none.
@@ -581,7 +616,7 @@ class MultiPointPlanner:
         qs: list[FloatArray] = [q0]
         for k in range(1, len(hand)):
             seg = self._realise_segment(
-                qs[-1], hand[k - 1], elbow[k - 1], hand[k], elbow[k], boxes, cfg.max_subdivisions,
+                qs[-1], hand[k - 1], elbow[k - 1], hand[k], elbow[k], links, cfg.max_subdivisions,
                 q_goal if k == len(hand) - 1 else None,
             )
             if isinstance(seg, str):
@@ -596,7 +631,7 @@ class MultiPointPlanner:
         e_a: FloatArray,
         h_b: FloatArray,
         e_b: FloatArray,
-        boxes: tuple[AABB, ...],
+        links: _Links,
         depth: int,
         q_end: FloatArray | None = None,
     ) -> list[FloatArray] | str:
@@ -613,7 +648,7 @@ class MultiPointPlanner:
                     f"(IK {100 * sol.hand_error_m:.1f} cm off)"
                 )
                 continue
-            if not model.capsules_clear(sol.q, boxes):
+            if not model.capsules_clear(sol.q, links.boxes):
                 why = f"every arm posture found at hand via point {np.round(h_b, 3).tolist()} " \
                       "m hits an obstacle"
                 continue
@@ -623,15 +658,15 @@ class MultiPointPlanner:
             q_b = q_end  # the goal posture found beforehand
         if q_b is None:
             return why
-        if model.motion_clear(q_a, q_b, boxes, cfg.motion_step_rad):
+        if model.motion_clear(q_a, q_b, links.boxes, links.step_rad):
             return [q_b]
         if depth <= 0:
             return "the links' capsules hit an obstacle between via points"
         h_m, e_m = 0.5 * (h_a + h_b), 0.5 * (e_a + e_b)
-        first = self._realise_segment(q_a, h_a, e_a, h_m, e_m, boxes, depth - 1)
+        first = self._realise_segment(q_a, h_a, e_a, h_m, e_m, links, depth - 1)
         if isinstance(first, str):
             return first
-        second = self._realise_segment(first[-1], h_m, e_m, h_b, e_b, boxes, depth - 1, q_end)
+        second = self._realise_segment(first[-1], h_m, e_m, h_b, e_b, links, depth - 1, q_end)
         if isinstance(second, str):
             return second
         return first + second

@@ -53,6 +53,9 @@ MOTION_STEP_RAD = 0.02
 POSTURE_SAMPLES = 20_000
 """Uniform joint samples an :class:`ArmModel` keeps as IK seeds near a goal."""
 
+POSTURE_POOL = 1500
+"""Samples nearest a goal among which :meth:`ArmModel.postures_at` prefers those clear."""
+
 
 @dataclass(frozen=True)
 class IKSolution:
@@ -299,11 +302,12 @@ class ArmModel:
     ) -> tuple[list[FloatArray], int]:
         """Postures with the hand at ``hand_m`` and every capsule off ``boxes``, by IK.
 
-        The seeds are the :attr:`posture_samples` whose hand lies nearest ``hand_m`` and
-        whose links already clear the boxes (those that do not come last), ``seeds`` of
-        them; each is polished by IK with the joints pulled towards the seed, so the
-        postures found differ in elbow and torso. Sorted by weighted joint distance from
-        ``q_near`` when given.
+        The seeds are the :attr:`posture_samples` whose hand lies nearest ``hand_m``:
+        ``seeds`` of the ``8 * seeds`` nearest, those whose links already clear the boxes
+        first, then, if none gave a posture, ``4 * seeds`` more of the
+        :data:`POSTURE_POOL` nearest. Each is polished by IK with the joints pulled
+        towards the seed, so the postures found differ in elbow and torso. Sorted by the
+        largest joint change from ``q_near`` when given.
 
         Returns:
             (postures, IK runs made).
@@ -311,21 +315,28 @@ class ArmModel:
         goal = np.asarray(hand_m, dtype=float)
         qs, pts = self.posture_samples
         d = np.linalg.norm(pts[:, 3] - goal, axis=1)
-        near = np.argsort(d)[: 8 * seeds]
+        ranked = np.argsort(d)
         bx = np.asarray(boxes, dtype=float).reshape(-1, 6)
-        hit = capsules_hit(pts[near], bx)
-        order = np.concatenate([near[~hit], near[hit]])[:seeds]
         out: list[FloatArray] = []
         runs = 0
-        for i in order:
-            runs += 1
-            sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
-            if sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes):
-                continue
-            if any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in out):
-                continue  # the same posture again
-            out.append(sol.q)
-            if len(out) >= max_postures:
+        tried: set[int] = set()
+        for pool, n_runs in ((8 * seeds, seeds), (POSTURE_POOL, 4 * seeds)):
+            near = ranked[:pool]
+            hit = capsules_hit(pts[near], bx)
+            order = [int(i) for i in np.concatenate([near[~hit], near[hit]])
+                     if int(i) not in tried][:n_runs]
+            for i in order:
+                tried.add(i)
+                runs += 1
+                sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
+                if sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes):
+                    continue
+                if any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in out):
+                    continue  # the same posture again
+                out.append(sol.q)
+                if len(out) >= max_postures:
+                    break
+            if out:
                 break
         if q_near is not None:
             qn = np.asarray(q_near, dtype=float)

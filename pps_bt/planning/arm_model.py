@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -300,25 +300,45 @@ class ArmModel:
         tolerance_m: float = 0.005,
         q_near: Sequence[float] | FloatArray | None = None,
     ) -> tuple[list[FloatArray], int]:
+        """Up to ``max_postures`` postures from :meth:`iter_postures_at`, and the IK runs made.
+
+        Sorted by the largest joint change from ``q_near`` when given.
+        """
+        out: list[FloatArray] = []
+        runs = 0
+        for q in self.iter_postures_at(hand_m, boxes, seeds, tolerance_m):
+            runs += 1
+            if q is not None:
+                out.append(q)
+                if len(out) >= max_postures:
+                    break
+        if q_near is not None:
+            qn = np.asarray(q_near, dtype=float)
+            out.sort(key=lambda q: float(np.max(np.abs(q - qn))))
+        return out, runs
+
+    def iter_postures_at(
+        self,
+        hand_m: Sequence[float] | FloatArray,
+        boxes: Sequence[AABB],
+        seeds: int = 24,
+        tolerance_m: float = 0.005,
+    ) -> Iterator[FloatArray | None]:
         """Postures with the hand at ``hand_m`` and every capsule off ``boxes``, by IK.
 
-        The seeds are the :attr:`posture_samples` whose hand lies nearest ``hand_m``:
-        ``seeds`` of the ``8 * seeds`` nearest, those whose links already clear the boxes
-        first, then, if none gave a posture, ``4 * seeds`` more of the
+        Yields one value per IK run: a new posture, or None when the run gave none (the
+        hand off by more than ``tolerance_m``, a link on a box, or a posture found
+        before). The seeds are the :attr:`posture_samples` whose hand lies nearest
+        ``hand_m``: ``seeds`` of the ``8 * seeds`` nearest, those whose links already
+        clear the boxes first, then, if none gave a posture, ``4 * seeds`` more of the
         :data:`POSTURE_POOL` nearest. Each is polished by IK with the joints pulled
-        towards the seed, so the postures found differ in elbow and torso. Sorted by the
-        largest joint change from ``q_near`` when given.
-
-        Returns:
-            (postures, IK runs made).
+        towards the seed, so the postures found differ in elbow and torso.
         """
         goal = np.asarray(hand_m, dtype=float)
         qs, pts = self.posture_samples
-        d = np.linalg.norm(pts[:, 3] - goal, axis=1)
-        ranked = np.argsort(d)
+        ranked = np.argsort(np.linalg.norm(pts[:, 3] - goal, axis=1))
         bx = np.asarray(boxes, dtype=float).reshape(-1, 6)
-        out: list[FloatArray] = []
-        runs = 0
+        found: list[FloatArray] = []
         tried: set[int] = set()
         for pool, n_runs in ((8 * seeds, seeds), (POSTURE_POOL, 4 * seeds)):
             near = ranked[:pool]
@@ -327,21 +347,15 @@ class ArmModel:
                      if int(i) not in tried][:n_runs]
             for i in order:
                 tried.add(i)
-                runs += 1
                 sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
-                if sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes):
+                if (sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes)
+                        or any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in found)):
+                    yield None
                     continue
-                if any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in out):
-                    continue  # the same posture again
-                out.append(sol.q)
-                if len(out) >= max_postures:
-                    break
-            if out:
-                break
-        if q_near is not None:
-            qn = np.asarray(q_near, dtype=float)
-            out.sort(key=lambda q: float(np.max(np.abs(q - qn))))
-        return out, runs
+                found.append(sol.q)
+                yield sol.q
+            if found:
+                return
 
     # ------------------------------------------------------------------ capsules
 

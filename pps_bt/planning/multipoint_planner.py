@@ -388,23 +388,32 @@ class MultiPointPlanner:
                 f"the arm's links at the start pass within {cfg.margin_m} m of an obstacle; "
                 "move the arm clear first",
             )
-        # goal postures, sampled once per plan: the joint line to one of them is the
-        # shortcut (no Cartesian search), and every realised hand path ends in one. The
-        # links keep arm_clearance_m of slack where start and goal allow it, else only
-        # their radius (what the independent check asks)
-        # (checked then at a quarter of motion_step_rad, the check's own resolution)
+        # goal postures, sampled once per plan: the joint line to one of them (or through a
+        # posture above the goal) is the shortcut, tried as each is found; every realised
+        # hand path ends in one. The links keep arm_clearance_m of slack where start and
+        # goal allow it, else only their radius (what the independent check asks), checked
+        # then at a quarter of motion_step_rad (the check's own resolution)
         q_goals: list[FloatArray] = []
         runs = 0
+        links = _Links(boxes, 0.25 * cfg.motion_step_rad)
         for arm_boxes in (tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m)), boxes):
-            if self.model.capsules_clear(q0, arm_boxes):
-                q_goals, more = self.model.postures_at(
-                    goal, arm_boxes, cfg.goal_postures, seeds=cfg.goal_ik_seeds,
-                    tolerance_m=cfg.ik_tolerance_m, q_near=q0)
-                runs += more
+            if not self.model.capsules_clear(q0, arm_boxes):
+                continue
+            links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes != boxes
+                           else 0.25 * cfg.motion_step_rad)
+            for q_goal in self.model.iter_postures_at(goal, arm_boxes, cfg.goal_ik_seeds,
+                                                      cfg.ik_tolerance_m):
+                runs += 1
+                if q_goal is None:
+                    continue
+                qs = self._shortcut(q0, q_goal, np.asarray(goal), links)
+                if qs is not None:
+                    return self._solved(qs, t0, 0, 0)
+                q_goals.append(q_goal)
+                if len(q_goals) >= cfg.goal_postures:
+                    break
             if q_goals:
                 break
-        links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes != boxes
-                       else 0.25 * cfg.motion_step_rad)
         if not q_goals:
             return fail(
                 PlanStatus.GOAL_UNREACHABLE,
@@ -413,10 +422,6 @@ class MultiPointPlanner:
                 f"({runs} IK runs from the stored postures nearest the goal); move the "
                 "target or the clutter",
             )
-        for q_goal in q_goals:
-            qs = self._shortcut(q0, q_goal, np.asarray(goal), links)
-            if qs is not None:
-                return self._solved(qs, t0, 0, 0)
         return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
                             q0, links, q_goals)
 

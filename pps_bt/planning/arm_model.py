@@ -300,18 +300,23 @@ class ArmModel:
         tolerance_m: float = 0.005,
         q_near: Sequence[float] | FloatArray | None = None,
     ) -> tuple[list[FloatArray], int]:
-        """Up to ``max_postures`` postures from :meth:`iter_postures_at`, and the IK runs made.
+        """Up to ``max_postures`` postures by :meth:`iter_postures_at`, and the IK runs made.
 
-        Sorted by the largest joint change from ``q_near`` when given.
+        ``seeds`` runs among the ``8 * seeds`` samples nearest the goal, then, if none gave
+        a posture, ``4 * seeds`` more among the :data:`POSTURE_POOL` nearest. Sorted by the
+        largest joint change from ``q_near`` when given.
         """
         out: list[FloatArray] = []
         runs = 0
-        for q in self.iter_postures_at(hand_m, boxes, seeds, tolerance_m):
-            runs += 1
-            if q is not None:
-                out.append(q)
-                if len(out) >= max_postures:
-                    break
+        for pool, n_runs in ((8 * seeds, seeds), (POSTURE_POOL, 4 * seeds)):
+            for q in self.iter_postures_at(hand_m, boxes, n_runs, tolerance_m, pool, runs):
+                runs += 1
+                if q is not None and not any(float(np.max(np.abs(q - o))) < 0.1 for o in out):
+                    out.append(q)
+                    if len(out) >= max_postures:
+                        break
+            if out:
+                break
         if q_near is not None:
             qn = np.asarray(q_near, dtype=float)
             out.sort(key=lambda q: float(np.max(np.abs(q - qn))))
@@ -323,39 +328,27 @@ class ArmModel:
         boxes: Sequence[AABB],
         seeds: int = 24,
         tolerance_m: float = 0.005,
+        pool: int | None = None,
+        skip: int = 0,
     ) -> Iterator[FloatArray | None]:
         """Postures with the hand at ``hand_m`` and every capsule off ``boxes``, by IK.
 
-        Yields one value per IK run: a new posture, or None when the run gave none (the
-        hand off by more than ``tolerance_m``, a link on a box, or a posture found
-        before). The seeds are the :attr:`posture_samples` whose hand lies nearest
-        ``hand_m``: ``seeds`` of the ``8 * seeds`` nearest, those whose links already
-        clear the boxes first, then, if none gave a posture, ``4 * seeds`` more of the
-        :data:`POSTURE_POOL` nearest. Each is polished by IK with the joints pulled
-        towards the seed, so the postures found differ in elbow and torso.
+        Yields one value per IK run, ``seeds`` of them: a posture, or None when the run
+        gave none (the hand off by more than ``tolerance_m``, or a link on a box). The
+        seeds are :attr:`posture_samples` among the ``pool`` (``8 * seeds`` if None)
+        whose hand lies nearest ``hand_m``: those whose links already clear the boxes
+        first, nearest first; the first ``skip`` of that order are left out (a wider pool
+        after a narrow one). Each is polished by IK with the joints pulled towards the
+        seed, so the postures found differ in elbow and torso.
         """
         goal = np.asarray(hand_m, dtype=float)
         qs, pts = self.posture_samples
-        ranked = np.argsort(np.linalg.norm(pts[:, 3] - goal, axis=1))
-        bx = np.asarray(boxes, dtype=float).reshape(-1, 6)
-        found: list[FloatArray] = []
-        tried: set[int] = set()
-        for pool, n_runs in ((8 * seeds, seeds), (POSTURE_POOL, 4 * seeds)):
-            near = ranked[:pool]
-            hit = capsules_hit(pts[near], bx)
-            order = [int(i) for i in np.concatenate([near[~hit], near[hit]])
-                     if int(i) not in tried][:n_runs]
-            for i in order:
-                tried.add(i)
-                sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
-                if (sol.hand_error_m > tolerance_m or not self.capsules_clear(sol.q, boxes)
-                        or any(float(np.max(np.abs(sol.q - o))) < 0.1 for o in found)):
-                    yield None
-                    continue
-                found.append(sol.q)
-                yield sol.q
-            if found:
-                return
+        near = np.argsort(np.linalg.norm(pts[:, 3] - goal, axis=1))[: pool or 8 * seeds]
+        hit = capsules_hit(pts[near], np.asarray(boxes, dtype=float).reshape(-1, 6))
+        for i in np.concatenate([near[~hit], near[hit]])[skip : skip + seeds]:
+            sol = self.solve(goal, qs[i], q_ref=qs[i], tolerance_m=0.5 * tolerance_m)
+            ok = sol.hand_error_m <= tolerance_m and self.capsules_clear(sol.q, boxes)
+            yield sol.q if ok else None
 
     # ------------------------------------------------------------------ capsules
 

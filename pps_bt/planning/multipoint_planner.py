@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from pps_bt.planning.arm_model import MOTION_STEP_RAD, ArmModel, arm_model
+from pps_bt.planning.arm_model import MOTION_STEP_RAD, POSTURE_POOL, ArmModel, arm_model
 from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError
@@ -250,6 +250,8 @@ class MultiPointPlanner:
             min_refine_s=config.min_refine_s,
         )
         self._directions = _sphere_directions(400)
+        if config.real_arm:
+            self.model.posture_samples  # noqa: B018 - built here, not in the first plan
         self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ entry points
@@ -395,16 +397,21 @@ class MultiPointPlanner:
         # then at a quarter of motion_step_rad (the check's own resolution)
         q_goals: list[FloatArray] = []
         runs = 0
+        slack = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
+        n = cfg.goal_ik_seeds
+        tiers = ((slack, 8 * n, n, 0), (boxes, 8 * n, n, 0),  # the nearest samples first
+                 (slack, POSTURE_POOL, 4 * n, n), (boxes, POSTURE_POOL, 4 * n, n))
         links = _Links(boxes, 0.25 * cfg.motion_step_rad)
-        for arm_boxes in (tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m)), boxes):
+        for arm_boxes, pool, n_runs, skip in tiers:
             if not self.model.capsules_clear(q0, arm_boxes):
                 continue
-            links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes != boxes
+            links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes is slack
                            else 0.25 * cfg.motion_step_rad)
-            for q_goal in self.model.iter_postures_at(goal, arm_boxes, cfg.goal_ik_seeds,
-                                                      cfg.ik_tolerance_m):
+            for q_goal in self.model.iter_postures_at(goal, arm_boxes, n_runs,
+                                                      cfg.ik_tolerance_m, pool, skip):
                 runs += 1
-                if q_goal is None:
+                if q_goal is None or any(float(np.max(np.abs(q_goal - o))) < 0.1
+                                         for o in q_goals):
                     continue
                 qs = self._shortcut(q0, q_goal, np.asarray(goal), links)
                 if qs is not None:

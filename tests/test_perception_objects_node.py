@@ -1,10 +1,10 @@
 """The object stage in the perception node on the simulated world: the props on Table 2
 and the one in the partner's hand, from the left eye and its depth, written to the OPC.
 
-The partner's body parts come from the oracle source (those in the left eye's image):
-with the stand-in keypoint detector the elbow of this scene's hand, resting on the lap,
-is not lifted, the hand is then put at the wrist, and the stage searches no hand whose
-forearm it does not know (its skin would pass for an object)."""
+The partner's body parts come from the oracle source (those in the left eye's image) or
+from the stand-in keypoint detector lifted on the depth. The elbow of this scene's hand,
+resting on the lap, is mostly out of the image: the hand is searched without its forearm,
+and what it holds must then be something the recogniser knows."""
 
 from __future__ import annotations
 
@@ -15,24 +15,36 @@ import numpy as np
 import pytest
 
 from pps_bt.experiments import perception_objects_eval as ev
-from pps_bt.experiments.bench_perception import part_truth
+from pps_bt.experiments.bench_perception import keypoint_truth, part_truth
 from pps_bt.knowledge import OPC
-from pps_bt.perception import OracleSkeletons, PerceptionNode, RendererDepth
+from pps_bt.perception import (
+    KeypointSkeletons,
+    OracleSkeletons,
+    PerceptionNode,
+    ProjectedKeypoints,
+    RendererDepth,
+    SkeletonSource,
+)
 from pps_bt.sim import World, WorldConfig
 
 
-@pytest.fixture(scope="module")
-def run() -> Iterator[tuple[Any, OPC, Any]]:
+@pytest.fixture(scope="module", params=["oracle", "keypoints"])
+def run(request: pytest.FixtureRequest) -> Iterator[tuple[Any, OPC, Any]]:
     world = World(WorldConfig(seed=2, partner_holds="ladybug"))
     world.reset(seed=2)
     world.set_gaze(ev.TABLE_GAZE)
     opc = OPC(clock=lambda: world.time)
-    people = OracleSkeletons(lambda t: {"partner": part_truth(world.human.parts(t))},
-                             camera="left_eye")
+    people: SkeletonSource
+    if request.param == "oracle":
+        people = OracleSkeletons(lambda t: {"partner": part_truth(world.human.parts(t))},
+                                 camera="left_eye")
+    else:
+        people = KeypointSkeletons(ProjectedKeypoints(
+            truth=lambda t: {"partner": keypoint_truth(world.human.parts(t))}, seed=2))
     node = PerceptionNode(world, opc, people, RendererDepth())
     stage = ev.object_stage()
     node.add_stage(stage)
-    for _ in range(round(0.6 / world.control_dt)):
+    for _ in range(round(1.0 / world.control_dt)):
         world.step()
         node.tick()
     yield world, opc, stage

@@ -485,10 +485,11 @@ class ObjectStage:
 
     ``run(depth, image, hands, exclude)`` is the plain typed call (an :class:`ObjectFrame`);
     ``process(inputs)`` is the :class:`~pps_bt.perception.node.PerceptionStage` call the
-    perception node makes each vision frame: the hands come from the skeletons (those
-    with their elbow, so that the forearm is known and kept out), the
-    robot's hands (from ``robot.hand_pose``) and the people's other body parts are kept
-    out of the tables, and the tracks are written to ``inputs.opc``.
+    perception node makes each vision frame: the hands come from the skeletons (with
+    their elbow where it was seen, so that the forearm is known and kept out; what a
+    hand without it holds must be a known object, not ``"unknown"``), the robot's hands
+    (from ``robot.hand_pose``) and the people's other body parts are kept out of the
+    tables, and the tracks are written to ``inputs.opc``.
     ``point_cloud(name)`` serves the grasp planner.
 
     Args:
@@ -527,11 +528,16 @@ class ObjectStage:
                 stage's fixtures are added.
         """
         volumes = (*exclude, *self.fixtures)
-        held = self.in_hand.process(depth, image, hands, volumes)
+        # a hand whose elbow was not seen: its forearm is not known to be skin, so what
+        # it holds must be something the recogniser knows
+        armless = {h.holder for h in hands if h.elbow_root is None}
+        held = tuple(o for o in map(self._label, self.in_hand.process(depth, image, hands,
+                                                                      volumes))
+                     if o.in_hand_of not in armless or o.label != UNKNOWN)
         scene = self.table.process(depth, image, volumes)
         on_table = [o for o in scene.objects  # an object set down but still held: in hand
                     if all(np.linalg.norm(o.position - h.position) >= 0.05 for h in held)]
-        observations = tuple(self._label(o) for o in (*held, *on_table))
+        observations = (*held, *(self._label(o) for o in on_table))
         tracks = self.tracker.update(observations, depth.time, depth)
         self.last = ObjectFrame(observations, tracks, scene.planes, depth.time)
         return self.last
@@ -558,10 +564,9 @@ class ObjectStage:
                 hand = sk.parts.get(f"{side}_hand")
                 if hand is None:
                     continue
-                elbow = sk.parts.get(f"{side}_elbow")
-                if elbow is None:  # the forearm unknown: its skin would pass for an object
-                    continue
-                hands.append(HandKeypoint(agent, f"{side}_hand", hand[0], elbow[0]))
+                elbow = sk.parts.get(f"{side}_elbow")  # None: out of view (see run)
+                hands.append(HandKeypoint(agent, f"{side}_hand", hand[0],
+                                          None if elbow is None else elbow[0]))
             exclude += [Capsule.sphere(p, 0.12 if name == "head" else 0.07)
                         for name, (p, _) in sk.parts.items() if not name.endswith("_hand")]
             # the limbs between the joints too: a hand resting on a thigh does not hold it

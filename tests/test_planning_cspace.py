@@ -35,7 +35,7 @@ def _link_points(planner, q, n=40):
 
 @pytest.mark.parametrize("name", CSPACE_PLANNERS)
 def test_each_planner_solves_an_easy_scene(easy_scene, name):
-    planner = CSpacePlanner(name, seed=1)
+    planner = CSpacePlanner(name)
     assert planner.arm.joint_names == arm_joint_names("right", with_torso=True)
     r = planner.plan(easy_scene, time_limit_s=1.0)
     assert r.success, r.message
@@ -92,7 +92,7 @@ def test_bad_inputs_give_failed_results(easy_scene):
 
 def test_rrtconnect_path_is_collision_free_in_clutter():
     scene = tabletop_scene(1)
-    planner = CSpacePlanner("rrtconnect", seed=2)
+    planner = CSpacePlanner("rrtconnect")
     r = planner.plan(scene, time_limit_s=5.0)
     assert r.success, r.message
     from pps_bt.planning.cspace import _densify

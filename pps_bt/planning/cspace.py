@@ -16,12 +16,13 @@ cost per call, and MuJoCo would need collision geometry that belongs to the simu
 neither changes what the benchmark compares. Self-collisions and the torso are not
 checked (the obstacles are in front of the arm).
 
-**Goal.** Position-only damped-least-squares IK of the hand to the goal box centre from
-the start and from random seeds; up to ``max_goals`` distinct collision-free solutions
-form the goal region (``GoalStates``) of RRTConnect and RRT*. PRM* gets the one nearest
-the start: a goal of several states deadlocks OMPL 2.0.1's PRM when the validity checker
-is Python (PRM checks goals in a second thread that waits for the interpreter lock). IK
-time counts as planning time and is reported apart (``ik_time_s``).
+**Goal.** The proposed planner's goal postures (:meth:`ArmModel.postures_at`: IK of the
+hand to the goal box centre from the stored postures nearest it, every link clear); up
+to ``max_goals`` of them form the goal region (``GoalStates``) of RRTConnect and RRT*.
+PRM* gets the one nearest the start: a goal of several states deadlocks OMPL 2.0.1's PRM
+when the validity checker is Python (PRM checks goals in a second thread that waits for
+the interpreter lock). IK time counts as planning time and is reported apart
+(``ik_time_s``).
 
 **Resolution.** States are checked with :meth:`ArmModel.capsules_clear` (the real-arm
 mode's capsules) and motions every ``MOTION_STEP_RAD`` (0.02 rad), the proposed planner's
@@ -160,10 +161,8 @@ class CSpacePlanner:
         arm: kinematics (torso + arm of the right side by default).
         margin_m: capsule radius of every link [m] (the proposed planner's margin).
         max_goals: IK goal states handed to the planner.
-        ik_time_s: time allowed for goal IK [s].
         simplify_s: time for OMPL's path simplifier after a solution [s] (MoveIt simplifies).
         cost_step_rad: interpolation step for measuring Cartesian path cost [rad].
-        seed: seed of the IK restarts.
 
     Raises:
         UnknownPlannerError: ``name`` is not one of :data:`CSPACE_PLANNERS`.
@@ -175,10 +174,8 @@ class CSpacePlanner:
         arm: ControlPoints | None = None,
         margin_m: float = 0.03,
         max_goals: int = 5,
-        ik_time_s: float = 0.3,
         simplify_s: float = 0.2,
         cost_step_rad: float = 0.02,
-        seed: int = 0,
     ) -> None:
         if name not in CSPACE_PLANNERS:
             raise UnknownPlannerError(
@@ -190,10 +187,8 @@ class CSpacePlanner:
         self.arm = arm if arm is not None else control_points("right", True)
         self.margin_m = margin_m
         self.max_goals = max_goals
-        self.ik_time_s = ik_time_s
         self.simplify_s = simplify_s
         self.cost_step_rad = cost_step_rad
-        self._rng = np.random.default_rng(seed)
 
     # ------------------------------------------------------------------ geometry
 
@@ -264,7 +259,7 @@ class CSpacePlanner:
         if not goals:
             return fail(
                 PlanStatus.GOAL_UNREACHABLE,
-                f"no collision-free IK solution for the goal within {self.ik_time_s} s",
+                "no arm posture by IK puts the hand at the goal with every link clear",
                 ik_time,
             )
         remaining = t0 + time_limit_s - time.perf_counter()
@@ -278,18 +273,12 @@ class CSpacePlanner:
             )
 
     def _ik_goals(
-        self, scene: Scene, q0: FloatArray, boxes: Sequence[tuple[float, ...]]
+        self, scene: Scene, q0: FloatArray, boxes: Sequence[tuple[float, float, float, float,
+                                                                   float, float]]
     ) -> list[FloatArray]:
-        target = np.asarray(scene.goal.centre_m)
-        goals: list[FloatArray] = []
-        deadline = time.perf_counter() + self.ik_time_s
-        seed = q0
-        while len(goals) < self.max_goals and time.perf_counter() < deadline:
-            q = solve_hand_ik(self.arm, target, seed)
-            if q is not None and not self.in_collision(q, boxes):
-                if all(np.linalg.norm(q - g) > 0.1 for g in goals):
-                    goals.append(q)
-            seed = self._rng.uniform(self.arm.lower, self.arm.upper)
+        """The proposed planner's goal postures (:meth:`ArmModel.postures_at`), nearest first."""
+        model = arm_model(self.arm.side, self.arm.with_torso)
+        goals, _ = model.postures_at(scene.goal.centre_m, boxes, self.max_goals, q_near=q0)
         return goals
 
     def _solve(

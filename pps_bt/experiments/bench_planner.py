@@ -1,34 +1,38 @@
 """``pps-bt bench planner``: the experiments of §5.3 on seeded tabletop scenes.
 
-* **Batch** (§5.3.1, Fig. 5.9): the proposed planner in its default mode (``proposed_*``)
-  and in real-arm mode (``realarm_*``, ``MultiPointConfig(real_arm=True)``) on the same
-  ``trials`` scenes (1000 by default, 20 with ``--quick``), one after the other per scene
-  so both see the same load. ``*_success_pct`` counts plans that are SOLVED **and** pass
-  the independent check (:func:`~pps_bt.planning.trajectory_check.check_trajectory`: the
-  arm's capsules along the joint trajectory the controller would follow, against the
-  boxes); ``*_solved_pct`` what the planner itself claims; ``proposed_check_fail_pct``
-  and ``proposed_check_penetrate_pct`` the share of default-mode SOLVED plans that fail
-  the check (a link within the radius of a box) and that pass a link axis through one.
-  For each real-arm failure, ``goal_postures`` searches for any collision-free arm posture
-  at the goal (200 IK restarts, 50 with ``--quick``): ``realarm_no_goal_posture_count``.
-  Plan time mean/median/p95, the thesis' time bins, EE and elbow cost (Eq. 5.3, on the
-  plans that pass), the machine's load average at the start and end.
-* **C-space** (§5.3.3, Tables 5.1–5.3): OMPL RRTConnect over the 10 torso and arm joints
-  on every scene of the batch, RRT* and PRM* on the first scenes (10 s each as in the
-  thesis; 1 s and 4 scenes with ``--quick``), with the real-arm capsules, the 0.02 rad
-  motion resolution and a goal region of IK solutions (:class:`CSpacePlanner`); time to
-  the first solution (``*_first_time_*``), IK time apart (``*_ik_time_*``), cost at the
-  limit; the proposed planner's numbers on the same scenes and the time ratio.
-* **Timeout sweep** (§5.3.2, Fig. 5.10): one fixed scene, the modular planners' time
-  limit stepped up, RRT* refining for the whole limit; EE and elbow cost per step.
+Every plan counts as a success only when it is SOLVED **and** passes the independent check
+(:func:`~pps_bt.planning.trajectory_check.check_trajectory`: the arm's capsules, by forward
+kinematics of the full model, along the joint trajectory the controller would follow,
+against the boxes; never the planner's own points).
 
-Metrics are the proposed planner's; the C-space planners measured in this run and the
-thesis' published numbers are the baselines. Pictures go to ``runs/bench/``.
+* **Batch** (§5.3.1, Fig. 5.9): the proposed planner as it ships (``proposed_*``:
+  ``MultiPointConfig()``, held to the real arm) on ``trials`` scenes (1000 by default, 20
+  with ``--quick``); on the same scenes, one after the other so they see the same load,
+  the baselines: the thesis' Cartesian plan of points alone (``points_*``,
+  ``real_arm=False``, followed by differential IK in the check) and OMPL RRTConnect over
+  the 10 torso and arm joints (``rrtconnect_*``) on the same capsules, motion resolution
+  and goal postures (:class:`CSpacePlanner`). ``*_success_pct`` under the check,
+  ``*_solved_pct`` what the planner claims, ``*_check_fail_pct`` the share of SOLVED plans
+  that fail the check; plan time p50/p95/mean/max; the time ratios
+  ``time_p50_vs_<baseline>_x`` (baseline p50 / proposed p50; > 1: the proposed is
+  faster). For every proposed failure, ``goal_postures`` searches for any collision-free
+  arm posture at the goal (200 IK runs, 50 with ``--quick``):
+  ``proposed_no_goal_posture_count``. The thesis' time bins, EE and elbow cost (Eq. 5.3,
+  on the plans that pass), the share of plans found without a Cartesian search
+  (``proposed_shortcut_pct``).
+* **C-space RRT*, PRM*** (§5.3.3, Tables 5.1–5.3) on the first scenes (10 s each as in
+  the thesis; 1 s and 4 scenes with ``--quick``): success under the check, time to the
+  first solution (``*_first_time_*``), IK time apart (``*_ik_time_*``), cost at the limit.
+* **Timeout sweep** (§5.3.2, Fig. 5.10): the Cartesian RRT*s of the points mode on one
+  fixed scene, the modular time limit stepped up, RRT* refining for the whole limit; EE
+  and elbow cost per step.
+
+Metrics are the proposed planner's; the baselines measured in this run and the thesis'
+published numbers go under ``baseline``. Pictures go to ``runs/bench/``.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -63,7 +67,7 @@ def _stats(prefix: str, times_s: list[float]) -> dict[str, float]:
         return {}
     return {
         f"{prefix}_time_mean_ms": float(t.mean()),
-        f"{prefix}_time_median_ms": float(np.median(t)),
+        f"{prefix}_time_p50_ms": float(np.median(t)),
         f"{prefix}_time_p95_ms": float(np.percentile(t, 95)),
         f"{prefix}_time_max_ms": float(t.max()),
     }
@@ -83,7 +87,7 @@ def _costs(prefix: str, hand: list[float], elbow: list[float]) -> dict[str, floa
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the planner benchmark; see the module docstring for what runs."""
     from pps_bt.planning.arm_model import goal_postures
-    from pps_bt.planning.cspace import CSPACE_PLANNERS, CSpacePlanner
+    from pps_bt.planning.cspace import CSpacePlanner
     from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlanner
     from pps_bt.planning.ompl_rrtstar import seed_ompl
     from pps_bt.planning.scene import tabletop_scene
@@ -91,117 +95,83 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
 
     seed_ompl(seed)
     n_scenes = trials if trials is not None else (20 if quick else 1000)
-    n_cspace = 4 if quick else max(10, min(n_scenes, n_scenes // 50))
+    n_cspace = min(n_scenes, 4 if quick else 5)
     cspace_limit_s = 1.0 if quick else 10.0
-    sweep_limits_s = (0.02, 0.05, 0.1, 0.2) if quick else (0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5)
-    sweep_trials = 2 if quick else 10
+    sweep_limits_s = (0.02, 0.05, 0.1, 0.2) if quick else (0.1, 0.5, 1.0, 1.5)
+    sweep_trials = 2 if quick else 5
     goal_evidence_tries = 50 if quick else 200
 
     t_ws = time.perf_counter()
     ws = estimate_workspace()
     ws_load_s = time.perf_counter() - t_ws
     config = MultiPointConfig()
-    modes = {"proposed": config, "realarm": MultiPointConfig(real_arm=True)}
-    planners = {m: MultiPointPlanner(ws, c, seed=seed) for m, c in modes.items()}
+    planner = MultiPointPlanner(ws, config, seed=seed)
+    points = MultiPointPlanner(ws, MultiPointConfig(real_arm=False), seed=seed)
+    slack_m = config.margin_m + config.arm_clearance_m  # the links as the planner holds them
+    rrtconnect = CSpacePlanner("rrtconnect", margin_m=slack_m)
     scenes = [tabletop_scene(seed * 100_003 + i) for i in range(n_scenes)]
-    load_start = _load()
 
-    # -- batch (§5.3.1): both modes on every scene, one after the other (same load), each
-    # plan held to the independent check (the arm's capsules along the followed trajectory)
-    rows: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}
-    plans: dict[str, list[Any]] = {m: [] for m in modes}
+    # -- batch (§5.3.1): the planner and its two baselines on every scene, one after the
+    # other (same load), each plan held to the independent check
+    runs: dict[str, list[dict[str, Any]]] = {"proposed": [], "points": [], "rrtconnect": []}
+    plans: list[Any] = []
     for scene in scenes:
-        for mode, planner in planners.items():
-            r = planner.plan(scene)
-            plans[mode].append(r)
-            rows[mode].append(_verify(r, scene, planner))
-    metrics: dict[str, float] = {}
-    for mode in modes:
-        metrics.update(_batch_metrics(mode, plans[mode], rows[mode]))
-    results = plans["proposed"]
+        r = planner.plan(scene)
+        plans.append(r)
+        runs["proposed"].append(_verify(r, scene, planner))
+        runs["points"].append(_verify(points.plan(scene), scene, planner))
+        runs["rrtconnect"].append(
+            _verify_cspace(rrtconnect.plan(scene, time_limit_s=cspace_limit_s), scene, planner))
+    metrics = _batch_metrics("proposed", runs["proposed"])
+    baseline: dict[str, float] = dict(_THESIS)
+    for name in ("points", "rrtconnect"):
+        baseline.update(_batch_metrics(name, runs[name]))
+        metrics[f"time_p50_vs_{name}_x"] = baseline[f"{name}_time_p50_ms"] / max(
+            metrics["proposed_time_p50_ms"], 1e-9)
+        metrics[f"time_p95_vs_{name}_x"] = baseline[f"{name}_time_p95_ms"] / max(
+            metrics["proposed_time_p95_ms"], 1e-9)
+    baseline.update(_stats("rrtconnect_ik", [row["ik_time_s"] for row in runs["rrtconnect"]]))
     metrics.update({
-        "proposed_straight_hand_pct": 100.0 * float(np.mean([_straight(r) for r in results])),
+        "proposed_shortcut_pct": 100.0 * float(np.mean([r.success and r.modular_calls == 0
+                                                        for r in plans])),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
     })
-    solved = [row for row in rows["proposed"] if row["solved"]]
-    if solved:
-        metrics["proposed_check_fail_pct"] = 100.0 * float(
-            np.mean([not row["clear"] for row in solved]))
-        metrics["proposed_check_penetrate_pct"] = 100.0 * float(
-            np.mean([row["penetrates"] for row in solved]))
-        metrics["proposed_check_upper_arm_pct"] = 100.0 * float(
-            np.mean([row["first_hit"].startswith("upper arm") for row in solved]))
-    # evidence for the real-arm failures: is there any collision-free arm posture at the goal?
+    # evidence for the failures: is there any collision-free arm posture at the goal?
     no_goal = []
-    for i, (scene, r) in enumerate(zip(scenes, plans["realarm"], strict=True)):
+    for i, (scene, r) in enumerate(zip(scenes, plans, strict=True)):
         if not r.success:
-            found = goal_postures(planners["realarm"].model, scene, q_start=None,
-                                  clearance_m=config.margin_m + config.arm_clearance_m,
+            found = goal_postures(planner.model, scene, clearance_m=config.margin_m,
                                   tries=goal_evidence_tries, seed=seed + i)
             if not found:
                 no_goal.append(i)
-    metrics["realarm_no_goal_posture_count"] = float(len(no_goal))
-    metrics["realarm_goal_evidence_tries_count"] = float(goal_evidence_tries)
-    t_arr = np.asarray([r.plan_time_s for r in results])
+    metrics["proposed_no_goal_posture_count"] = float(len(no_goal))
+    metrics["proposed_goal_evidence_tries_count"] = float(goal_evidence_tries)
+    t_arr = np.asarray([r.plan_time_s for r in plans])
     for lo, hi in zip(_TIME_BINS_S[:-1], _TIME_BINS_S[1:], strict=True):
         name = (
             f"proposed_time_{int(lo * 1000)}_to_{'inf' if np.isinf(hi) else int(hi * 1000)}ms_pct"
         )
         metrics[name] = 100.0 * float(np.mean((t_arr >= lo) & (t_arr < hi)))
     metrics["proposed_under_500ms_pct"] = 100.0 * float(np.mean(t_arr < 0.5))
-    times = [r.plan_time_s for r in results]
 
-    # -- C-space baselines on the first scenes (§5.3.3)
-    baseline: dict[str, float] = dict(_THESIS)
-    for name in CSPACE_PLANNERS:
-        cs = CSpacePlanner(name, seed=seed)
-        c_times, c_hand, c_elbow, p_hand, p_elbow, p_times, solved_times = (
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-        )
-        n_run = n_scenes if name == "rrtconnect" else n_cspace
-        firsts, iks = [], []
-        for scene, prop in zip(scenes[:n_run], results[:n_run], strict=True):
-            c = cs.plan(scene, time_limit_s=cspace_limit_s)
-            c_times.append(c.plan_time_s)
-            iks.append(c.ik_time_s)
-            if c.success:
-                firsts.append(c.first_solution_s)
-            p_times.append(prop.plan_time_s)
-            if c.success:
-                solved_times.append(c.plan_time_s)
-                c_hand.append(c.cost_hand_m)
-                c_elbow.append(c.cost_elbow_m)
-                if prop.success:
-                    p_hand.append(prop.cost_hand_m)
-                    p_elbow.append(prop.cost_elbow_m)
-        baseline[f"{name}_success_pct"] = 100.0 * len(solved_times) / n_run
-        baseline[f"{name}_scenes_count"] = float(n_run)
-        baseline.update(_stats(f"{name}_first", firsts))
-        baseline.update(_stats(f"{name}_ik", iks))
+    # -- C-space RRT* and PRM* on the first scenes (§5.3.3)
+    for name in ("rrtstar", "prmstar"):
+        cs = CSpacePlanner(name, margin_m=slack_m)
+        rows = [_verify_cspace(cs.plan(scene, time_limit_s=cspace_limit_s), scene, planner)
+                for scene in scenes[:n_cspace]]
+        baseline.update(_batch_metrics(name, rows))
+        baseline.update(_stats(f"{name}_first", [row["first_s"] for row in rows
+                                                 if row["solved"]]))
+        baseline.update(_stats(f"{name}_ik", [row["ik_time_s"] for row in rows]))
         baseline[f"{name}_time_limit_s"] = cspace_limit_s
-        baseline.update(_stats(name, c_times))
-        baseline.update(_costs(name, c_hand, c_elbow))
-        if p_hand:
-            metrics[f"proposed_cost_hand_on_{name}_solved_m"] = float(np.mean(p_hand))
-            metrics[f"proposed_cost_elbow_on_{name}_solved_m"] = float(np.mean(p_elbow))
-        metrics[f"speedup_vs_{name}_x"] = float(np.mean(c_times)) / max(
-            float(np.mean(p_times)), 1e-9
-        )
 
-    # -- timeout sweep on one fixed scene (§5.3.2)
-    sweep_scene = scenes[_sweep_scene_index(results)]
+    # -- timeout sweep of the Cartesian RRT*s on one fixed scene (§5.3.2)
+    sweep_scene = scenes[_sweep_scene_index([row["plan"] for row in runs["points"]])]
     sweep_rows = []
     for limit in sweep_limits_s:
-        cfg = MultiPointConfig(
-            modular_time_s=limit, total_time_s=max(20 * limit, 2.0), refine_ratio=1e9
-        )
+        cfg = MultiPointConfig(modular_time_s=limit, total_time_s=max(20 * limit, 2.0),
+                               refine_ratio=1e9, real_arm=False)
         sp = MultiPointPlanner(ws, cfg, seed=seed)
         sh, se, st = [], [], []
         for _ in range(sweep_trials):
@@ -217,7 +187,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         metrics[f"{tag}_time_mean_ms"] = 1000.0 * float(np.mean(st))
         sweep_rows.append((limit, sh, se))
 
-    pictures = _pictures(times, sweep_rows)
+    pictures = _pictures(list(t_arr), sweep_rows)
     config_out = {
         "scenes": n_scenes,
         "seed": seed,
@@ -226,6 +196,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "modular_time_s": config.modular_time_s,
         "total_time_s": config.total_time_s,
         "margin_m": config.margin_m,
+        "arm_clearance_m": config.arm_clearance_m,
         "dilation_m": config.dilation_m,
         "sweep_limits_s": list(sweep_limits_s),
         "sweep_trials": sweep_trials,
@@ -236,68 +207,87 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "side": ws.side,
         },
         "pictures": pictures,
-        "failures": [f"{i}: {r.message}" for i, r in enumerate(results) if not r.success][:10],
-        "realarm_failures": [f"{i}: {r.status.value}: {r.message}"
-                             for i, r in enumerate(plans["realarm"]) if not r.success][:20],
-        "realarm_no_goal_posture_scenes": no_goal,
-        "proposed_check_failures": [f"{i}: {row['first_hit']}" for i, row
-                                    in enumerate(rows["proposed"])
-                                    if row["solved"] and not row["clear"]][:20],
-        "load_avg_1min_start": load_start,
-        "load_avg_1min_end": _load(),
+        "failures": [f"{i}: {row['status']}: {row['why']}"
+                     for i, row in enumerate(runs["proposed"]) if not row["ok"]][:20],
+        "no_goal_posture_scenes": no_goal,
+        "points_check_failures": [f"{i}: {row['first_hit']}" for i, row
+                                  in enumerate(runs["points"])
+                                  if row["solved"] and not row["clear"]][:20],
     }
     return {"bench": "planner", "metrics": metrics, "baseline": baseline, "config": config_out}
 
 
-def _load() -> float:
-    """The machine's 1-minute load average (other jobs move plan times)."""
-    try:
-        return float(os.getloadavg()[0])
-    except OSError:  # pragma: no cover - not on every platform
-        return float("nan")
-
-
 def _verify(plan: Any, scene: Any, planner: Any) -> dict[str, Any]:
-    """A plan held to the independent check (:func:`check_trajectory`)."""
+    """A multiple-point plan held to the independent check (:func:`check_trajectory`)."""
     from pps_bt.planning.supervisor import trajectory_from_plan
-    from pps_bt.planning.trajectory_check import check_trajectory
 
-    row: dict[str, Any] = {"solved": plan.success, "clear": False, "penetrates": False,
-                           "first_hit": "", "hand_error_m": float("nan")}
+    row = _row(plan.success, plan.status.value, plan.message, plan.plan_time_s)
+    row.update(plan=plan, cost_hand_m=plan.cost_hand_m if plan.success else 0.0,
+               cost_elbow_m=plan.cost_elbow_m if plan.success else 0.0)
     if plan.success:
-        c = check_trajectory(trajectory_from_plan(plan), scene, planner.arm.home(),
-                             radius_m=planner.config.margin_m, model=planner.model,
-                             points=planner.arm)
-        row.update(clear=c.clear, penetrates=c.penetrates, first_hit=c.first_hit,
-                   hand_error_m=c.max_hand_error_m)
+        _check(row, trajectory_from_plan(plan, arm=planner.model), scene, planner)
     return row
 
 
-def _batch_metrics(mode: str, plans: list[Any], rows: list[dict[str, Any]]) -> dict[str, float]:
-    n = len(plans)
-    ok = [row["solved"] and row["clear"] for row in rows]
-    good = [p for p, k in zip(plans, ok, strict=True) if k]
+def _verify_cspace(plan: Any, scene: Any, planner: Any) -> dict[str, Any]:
+    """A C-space plan held to the same check: its joint path, linear between via points."""
+    from pps_bt.planning.supervisor import CartesianTrajectory
+
+    row = _row(plan.success, plan.status.value, plan.message, plan.plan_time_s)
+    row.update(ik_time_s=plan.ik_time_s, first_s=plan.first_solution_s,
+               cost_hand_m=plan.cost_hand_m if plan.success else 0.0,
+               cost_elbow_m=plan.cost_elbow_m if plan.success else 0.0)
+    if plan.success:
+        q = np.asarray(plan.path_q)
+        hands = np.array([planner.model.control_points(qi)["hand"] for qi in q])
+        traj = CartesianTrajectory(times_s=np.arange(len(q), dtype=float),
+                                   via_points_m={"hand": hands}, joints_rad=q,
+                                   arm=planner.model)
+        _check(row, traj, scene, planner)
+    return row
+
+
+def _row(solved: bool, status: str, why: str, time_s: float) -> dict[str, Any]:
+    return {"solved": solved, "status": status, "why": why, "time_s": time_s, "ok": False,
+            "clear": False, "penetrates": False, "first_hit": ""}
+
+
+def _check(row: dict[str, Any], traj: Any, scene: Any, planner: Any) -> None:
+    from pps_bt.planning.trajectory_check import check_trajectory
+
+    c = check_trajectory(traj, scene, planner.arm.home(), radius_m=planner.config.margin_m,
+                         model=planner.model, points=planner.arm)
+    row.update(clear=c.clear, penetrates=c.penetrates, first_hit=c.first_hit, ok=c.clear)
+    if not c.clear:
+        row["why"] = f"the independent check: {c.first_hit}"
+
+
+def _batch_metrics(mode: str, rows: list[dict[str, Any]]) -> dict[str, float]:
+    good = [row for row in rows if row["ok"]]
+    solved = [row for row in rows if row["solved"]]
     out: dict[str, float] = {
-        f"{mode}_solved_pct": 100.0 * float(np.mean([p.success for p in plans])),
-        f"{mode}_success_pct": 100.0 * float(np.mean(ok)),
-        f"{mode}_scenes_count": float(n),
-        **_stats(mode, [p.plan_time_s for p in plans]),
-        **_costs(mode, [p.cost_hand_m for p in good], [p.cost_elbow_m for p in good]),
-        f"{mode}_replans_mean_count": float(np.mean([p.replans for p in plans])),
-        f"{mode}_via_points_mean_count": float(np.mean([len(p.hand_m) for p in good]))
-        if good else 0.0,
+        f"{mode}_success_pct": 100.0 * len(good) / max(len(rows), 1),
+        f"{mode}_solved_pct": 100.0 * len(solved) / max(len(rows), 1),
+        f"{mode}_scenes_count": float(len(rows)),
+        **_stats(mode, [row["time_s"] for row in rows]),
+        **_costs(mode, [row["cost_hand_m"] for row in good],
+                 [row["cost_elbow_m"] for row in good]),
     }
-    for status in sorted({p.status.value for p in plans if not p.success}):
-        out[f"{mode}_{status}_count"] = float(sum(p.status.value == status for p in plans))
+    if solved:
+        out[f"{mode}_check_fail_pct"] = 100.0 * float(np.mean([not r["clear"] for r in solved]))
+        out[f"{mode}_check_penetrate_pct"] = 100.0 * float(
+            np.mean([r["penetrates"] for r in solved]))
+        out[f"{mode}_check_upper_arm_pct"] = 100.0 * float(
+            np.mean([r["first_hit"].startswith("upper arm") for r in solved]))
+    plans = [row["plan"] for row in rows if "plan" in row]
+    if plans:
+        out[f"{mode}_replans_mean_count"] = float(np.mean([p.replans for p in plans]))
+        if good:
+            out[f"{mode}_via_points_mean_count"] = float(
+                np.mean([len(row["plan"].hand_m) for row in good]))
+    for status in sorted({row["status"] for row in rows if not row["solved"]}):
+        out[f"{mode}_{status}_count"] = float(sum(row["status"] == status for row in rows))
     return out
-
-
-def _straight(plan: Any) -> bool:
-    """Whether the hand's path is the straight start-goal segment (no sampling was needed)."""
-    if not plan.success:
-        return False
-    direct = float(np.linalg.norm(plan.hand_m[-1] - plan.hand_m[0]))
-    return bool(plan.cost_hand_m - direct < 1e-6)
 
 
 def _sweep_scene_index(results: list[Any]) -> int:

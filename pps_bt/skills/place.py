@@ -8,8 +8,11 @@ table spot or in the basket) and, one period per :meth:`PlaceSkill.step`:
    the place, keeping the hand's orientation; the hand pose is the one that puts the
    object's centre (``T_hand_object`` from the grasp) on the goal. Fingers closing fully on
    the way mean the object dropped: SLIPPED;
-3. **lower** on a slow straight line to the place;
-4. **open** the hand (closure ramped to 0 over ``open_s``);
+3. **lower** on a slow straight line towards the place, until the object is felt to
+   touch down (the hand lags its reference, the palm is pressed or the fingers move);
+4. **open**: loosen the grip (closure ramped to ``release_closure`` over ``open_s``), back
+   the hand off ``back_off_m`` against its palm's normal (away from the object), then open
+   it fully;
 5. **retreat** ``retreat_m`` straight up;
 6. **verify**: no palm pressure and the fingers open (nothing left in the hand); when a
    ``perceived_position`` source is given (the OPC's object position from perception),
@@ -106,7 +109,16 @@ class PlaceConfig:
 
     Attributes:
         lower_speed_m_s: peak speed of the lowering line [m/s].
-        open_s: time to open the hand [s].
+        lower_extra_m: the lowering aims this far below the estimated place [m] and stops
+            where the object is felt to touch down (the estimate of the object in the hand
+            is off by a centimetre or two after the grip settles).
+        landing_lag_m: hand lag behind the lowering reference that means touch-down [m].
+        landing_pressure: palm pressure rise that means touch-down [0, 1].
+        landing_curl: finger curl change that means touch-down [0, 1].
+        open_s: time to loosen the grip to ``release_closure`` [s].
+        release_closure: the closure the grip is loosened to before the hand backs off.
+        back_off_m: how far the loosened hand backs off against its palm's normal [m],
+            before it opens fully and retreats up.
         stable_tolerance_m: the perceived object must end this close to the goal [m].
         open_curl: curl below which the hand counts as open [0, 1].
         reach: the transport reach's settings.
@@ -115,6 +127,12 @@ class PlaceConfig:
 
     lower_speed_m_s: float = 0.05
     open_s: float = 0.6
+    release_closure: float = 0.3
+    lower_extra_m: float = 0.03
+    landing_lag_m: float = 0.012
+    landing_pressure: float = 0.3
+    landing_curl: float = 0.1
+    back_off_m: float = 0.05
     stable_tolerance_m: float = 0.03
     open_curl: float = 0.35
     reach: ReachConfig = field(default_factory=ReachConfig)
@@ -161,7 +179,7 @@ class PlaceSkill:
 
     @property
     def phase(self) -> str:
-        """``check``, ``transport``, ``lower``, ``open``, ``retreat`` or ``done``."""
+        """``check``, ``transport``, ``lower``, ``open``, ``back``, ``retreat`` or ``done``."""
         return self._phase
 
     def start(self, goal: PlaceGoal) -> None:
@@ -238,21 +256,32 @@ class PlaceSkill:
             assert r is not None
             if not r.ok:
                 return self._fail(r.reason or FailureReason.STALLED, f"transport: {r.message}")
-            arm.move_to(self._hand_goal(0.0), self.config.lower_speed_m_s)
+            arm.move_to(self._hand_goal(-self.config.lower_extra_m), self.config.lower_speed_m_s)
+            self._feel0 = self._feel
             self._enter("lower")
             return self._status
         state = arm.state
         if self._phase == "lower":
-            if state is not None and state.path_done and (
-                    state.goal_error_m < 0.01 or t - self._t_phase > 1.0 + self._line_s()):
+            if state is not None and (state.path_done or self._landed(state.tracking_error_m)):
+                arm.hold()
                 self._release = arm.hand_pose
                 self._closure = 1.0
                 self._enter("open")
             return self._status
-        if self._phase == "open":
-            c = max(0.0, 1.0 - (t - self._t_phase) / self.config.open_s)
+        if self._phase == "open":  # loosen the grip, not a full opening: fingers that
+            # straighten around an object standing on the table sweep it aside
+            c = max(self.config.release_closure, 1.0 - (t - self._t_phase) / self.config.open_s)
             self._backend.set_hand_closure(goal.side, c)
-            if c <= 0.0 and t - self._t_phase >= self.config.open_s + 0.2:
+            if t - self._t_phase >= self.config.open_s + 0.2:
+                T = arm.hand_pose
+                palm = T[:3, 2] if goal.side == "right" else -T[:3, 2]  # where the palm faces
+                T[:3, 3] += -self.config.back_off_m * palm + (0.0, 0.0, 0.01)
+                arm.move_to(T, 0.05)
+                self._enter("back")
+            return self._status
+        if self._phase == "back":
+            if state is not None and state.path_done:
+                self._backend.set_hand_closure(goal.side, 0.0)
                 up = arm.hand_pose
                 up[2, 3] += goal.retreat_m
                 arm.move_to(up, 0.1)
@@ -274,6 +303,14 @@ class PlaceSkill:
                                 + (f"; seen {err * 1e3:.0f} mm from the goal"
                                    if np.isfinite(err) else ""))
         return self._status
+
+    def _landed(self, tracking_error_m: float) -> bool:
+        """The object is felt to touch down: the hand lags its descending reference, the
+        palm is pressed or the fingers move (the object pushed in the grip)."""
+        cfg, f0, f = self.config, self._feel0, self._feel
+        return (tracking_error_m > cfg.landing_lag_m
+                or f.palm_pressure - f0.palm_pressure > cfg.landing_pressure
+                or abs(f.curl - f0.curl) > cfg.landing_curl)
 
     def _line_s(self) -> float:
         return float(getattr(self._arm.target, "duration_s", 0.0))

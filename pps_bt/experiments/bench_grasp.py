@@ -31,9 +31,10 @@ machine; the config records the load average.
 from Table 2 of the simulated world (seeded pose and yaw, both arms) and place it 8 cm
 across the table, from the cloud perception tracks (``perceived``: the object stage on the
 left eye's rendered depth; in ``metrics``) and from the true geometry (``true``; in
-``baseline``). Per prop: ``sim_<prop>_<cloud>_grasp_success_pct`` (ground truth: the prop
-rose over 7 cm with the hand and sits within 8 cm of it after the 10 cm lift and 1 s
-hold), ``..._verdict_correct_pct`` (the skill's held / not held matches the ground truth),
+``baseline``). Per prop: ``sim_<prop>_<cloud>_grasp_success_pct`` (ground truth: after the
+10 cm lift and 1 s hold the prop has risen over 7 cm and its centre lies within half its
+largest dimension plus 5 cm of the palm), ``..._verdict_correct_pct`` (the skill's
+held / not held matches the ground truth),
 ``..._place_success_pct`` (of all trials: the prop rests upright within 4 cm of the spot,
 the hand away), ``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
 ``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box; otherwise

@@ -19,6 +19,7 @@ import numpy as np
 from pps_bt.experiments.bench_grasp import prop_cloud
 from pps_bt.sim import World
 from pps_bt.sim.arena import TABLE_TOP_Z
+from pps_bt.sim.props import prop_spec
 from pps_bt.skills import (
     ArmConfig,
     GraspGoal,
@@ -115,7 +116,10 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     T1 = world.prop_pose(prop)
     side = v.side if v is not None and v.side is not None else "right"
     near = float(np.linalg.norm(T1[:3, 3] - world.hand_pose(side)[:3, 3]))
-    held_truth = bool(T1[2, 3] - T0[2, 3] > 0.07 and near < 0.08)
+    # moved with the hand: rose most of the 10 cm lift and sits in the hand (its centre
+    # within half its largest dimension plus 5 cm of the palm)
+    in_hand_m = 0.05 + max(prop_spec(prop).dimensions) / 2
+    held_truth = bool(T1[2, 3] - T0[2, 3] > 0.07 and near < in_hand_m)
     out.update(
         grasp_status=r.status.value, grasp_reason=r.reason.value if r.reason else None,
         grasp_message=r.message, verdict=v.verdict if v else "none",

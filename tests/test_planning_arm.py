@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from pps_bt.planning import (
-    MultiPointConfig,
     MultiPointPlanner,
     control_points,
     tabletop_scene,
     trajectory_from_plan,
 )
 from pps_bt.planning.arm_model import arm_model, capsules_hit
+from pps_bt.planning.trajectory_check import check_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -85,25 +85,62 @@ def _dense_clear(arm, plan, scene, radius):
     return True
 
 
-def test_real_arm_plans_keep_every_link_clear_and_time_in_joint_space(arm):
-    planner = MultiPointPlanner(config=MultiPointConfig(real_arm=True), seed=0)
-    solved = 0
-    for seed in (4, 5, 6):
-        scene = tabletop_scene(seed)
-        plan = planner.plan(scene)
-        if not plan.success:
-            continue
-        solved += 1
-        assert plan.q_rad.shape == (len(plan.hand_m), 10)
-        # the forearm is rigid: every via point is a posture of the arm
-        for q, h, e in zip(plan.q_rad, plan.hand_m, plan.elbow_m, strict=True):
-            p = arm.control_points(q)
-            assert np.allclose(p["hand"], h) and np.allclose(p["elbow"], e)
-        assert np.linalg.norm(plan.hand_m[-1] - scene.goal.centre_m) < 0.01
-        assert _dense_clear(arm, plan, scene, 0.03)
-        traj = trajectory_from_plan(plan)
-        mid = 0.5 * (traj.start_s + traj.end_s)
-        q = traj.sample_joints(mid)
-        assert q is not None
-        assert np.allclose(traj.sample(mid)["elbow"], arm.control_points(q)["elbow"])
-    assert solved >= 2
+@pytest.mark.parametrize("seed", [4, 5, 21])
+def test_real_arm_plans_keep_every_link_clear_and_time_in_joint_space(arm, seed):
+    # 4 and 5 take the shortcut (joint line to a goal posture), 21 the Cartesian search
+    planner = MultiPointPlanner(seed=0)
+    scene = tabletop_scene(seed)
+    plan = planner.plan(scene)
+    assert plan.success, plan.message
+    assert plan.q_rad.shape == (len(plan.hand_m), 10)
+    assert (plan.modular_calls > 0) == (seed == 21)
+    # the forearm is rigid: every via point is a posture of the arm
+    for q, h, e in zip(plan.q_rad, plan.hand_m, plan.elbow_m, strict=True):
+        p = arm.control_points(q)
+        assert np.allclose(p["hand"], h) and np.allclose(p["elbow"], e)
+        assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
+    assert np.linalg.norm(plan.hand_m[-1] - scene.goal.centre_m) < planner.config.ik_tolerance_m
+    assert _dense_clear(arm, plan, scene, 0.03)
+    assert check_trajectory(trajectory_from_plan(plan), scene).clear
+    traj = trajectory_from_plan(plan)
+    mid = 0.5 * (traj.start_s + traj.end_s)
+    q = traj.sample_joints(mid)
+    assert q is not None
+    assert np.allclose(traj.sample(mid)["elbow"], arm.control_points(q)["elbow"])
+
+
+def test_ik_pulls_the_joints_towards_a_reference_posture_in_the_null_space(arm):
+    rng = np.random.default_rng(3)
+    q_goal = arm.clip(arm.home() + rng.normal(0.0, 0.3, arm.dof))
+    target = arm.points(q_goal)[3]
+    q_ref = arm.clip(q_goal + rng.normal(0.0, 0.2, arm.dof))
+    free = arm.solve(target, arm.home())
+    pulled = arm.solve(target, arm.home(), q_ref=q_ref)
+    for sol in (free, pulled):
+        assert sol.hand_error_m < 1e-3
+        assert np.all(sol.q >= arm.lower) and np.all(sol.q <= arm.upper)
+    assert np.linalg.norm(pulled.q - q_ref) < np.linalg.norm(free.q - q_ref)
+
+
+def test_hand_jacobian_matches_finite_differences(arm):
+    rng = np.random.default_rng(0)
+    q = rng.uniform(arm.lower, arm.upper)
+    _, J = arm._hand_jacobian(q)
+    eps = 1e-6
+    fd = np.stack([(arm.points(q + eps * e)[3] - arm.points(q - eps * e)[3]) / (2 * eps)
+                   for e in np.eye(arm.dof)], axis=1)
+    assert np.allclose(J, fd, atol=1e-6)
+
+
+def test_postures_at_a_goal_are_distinct_clear_and_reach_it(arm):
+    scene = tabletop_scene(8)
+    boxes = scene.aabbs(0.035)
+    found, runs = arm.postures_at(scene.goal.centre_m, boxes, max_postures=3,
+                                  q_near=arm.home())
+    assert len(found) == 3 and runs >= 3
+    for q in found:
+        assert np.linalg.norm(arm.points(q)[3] - scene.goal.centre_m) < 0.005
+        assert arm.capsules_clear(q, boxes)
+    assert min(np.max(np.abs(a - b)) for i, a in enumerate(found) for b in found[i + 1:]) >= 0.1
+    change = [np.max(np.abs(q - arm.home())) for q in found]
+    assert change == sorted(change)

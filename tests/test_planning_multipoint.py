@@ -1,4 +1,9 @@
-"""Algorithm 3: hand, forearm midpoint and elbow plans on seeded tabletop scenes."""
+"""Algorithm 3: hand, forearm midpoint and elbow plans on seeded tabletop scenes.
+
+The Cartesian plan of points (``real_arm=False``, the thesis' planner) is the benchmark's
+baseline and the oracle of these tests; the planner as it ships (held to the real arm)
+must give the same answers to bad input, and GOAL_UNREACHABLE where no arm posture clears.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +27,17 @@ from pps_bt.planning import (
 @pytest.fixture(scope="module")
 def planner():
     seed_ompl(0)
+    return MultiPointPlanner(estimate_workspace(), MultiPointConfig(real_arm=False), seed=0)
+
+
+@pytest.fixture(scope="module")
+def real_planner():
     return MultiPointPlanner(estimate_workspace(), seed=0)
+
+
+@pytest.fixture(params=["points", "real_arm"])
+def any_planner(request, planner, real_planner):
+    return planner if request.param == "points" else real_planner
 
 
 def _hits(points, boxes):
@@ -93,14 +108,16 @@ def test_elbow_check_rejects_a_forearm_through_an_obstacle(planner):
     assert not ok and "elbow" in why
 
 
-def test_goal_outside_workspace(planner):
+def test_goal_outside_workspace(any_planner):
+    planner = any_planner
     scene = Scene((), Box((-1.5, 0.0, 0.0), (0.15, 0.15, 0.15), name="far"))
     plan = planner.plan(scene)
     assert plan.status is PlanStatus.GOAL_UNREACHABLE
     assert "workspace" in plan.message and len(plan.hand_m) == 0
 
 
-def test_start_in_collision(planner):
+def test_start_in_collision(any_planner):
+    planner = any_planner
     hand = control_points().positions(control_points().home())["hand"]
     scene = tabletop_scene(0)
     on_hand = Box(hand, (0.05, 0.05, 0.05), name="on_hand")
@@ -109,7 +126,8 @@ def test_start_in_collision(planner):
     assert "on_hand" in plan.message
 
 
-def test_overlapping_boxes_fail_with_names(planner):
+def test_overlapping_boxes_fail_with_names(any_planner):
+    planner = any_planner
     scene = tabletop_scene(0)
     a = Box((-0.25, 0.3, -0.02), (0.06, 0.06, 0.16), name="a")
     b = Box((-0.23, 0.3, -0.02), (0.06, 0.06, 0.16), name="b")
@@ -122,12 +140,14 @@ def test_overlapping_boxes_fail_with_names(planner):
 
 
 @pytest.mark.parametrize("q", [np.full(10, np.nan), np.zeros(7), np.array([np.inf] + [0.0] * 9)])
-def test_nan_or_malformed_start_fails(planner, q):
+def test_nan_or_malformed_start_fails(any_planner, q):
+    planner = any_planner
     plan = planner.plan(tabletop_scene(0), q)
     assert plan.status is PlanStatus.INVALID_INPUT and "q_start" in plan.message
 
 
-def test_nan_start_point_fails(planner):
+def test_nan_start_point_fails(any_planner):
+    planner = any_planner
     p = {"hand": (np.nan, 0, 0), "mp": (0, 0, 0), "elbow": (0, 0, 0)}
     plan = planner.plan_from_points(tabletop_scene(0), p)
     assert plan.status is PlanStatus.INVALID_INPUT
@@ -138,8 +158,8 @@ def test_degenerate_box_is_rejected_at_construction():
         Box((0.0, 0.0, 0.0), (0.1, 0.1, 0.0), name="flat")
 
 
-def test_time_budget_gives_a_clear_timeout():
-    # a goal box walled in on all sides but the top, top closed too: no path exists
+def _walled_goal() -> Scene:
+    """A goal box walled in on all sides but the top, top closed too: no path exists."""
     scene = tabletop_scene(0)
     g = scene.goal
     lo, hi = g.lower_m, g.upper_m
@@ -151,13 +171,33 @@ def test_time_budget_gives_a_clear_timeout():
         Box.from_bounds((lo[0], hi[1], lo[2]), (hi[0], hi[1] + t, hi[2] + t), "w3"),
         Box.from_bounds((lo[0], lo[1], hi[2]), (hi[0], hi[1], hi[2] + t), "lid"),
     )
-    cfg = MultiPointConfig(modular_time_s=0.02, total_time_s=0.15)
+    return Scene((scene.obstacles[0], *walls), g)
+
+
+def test_time_budget_gives_a_clear_timeout():
+    cfg = MultiPointConfig(modular_time_s=0.02, total_time_s=0.15, real_arm=False)
     planner = MultiPointPlanner(estimate_workspace(), cfg)
-    plan = planner.plan(Scene((scene.obstacles[0], *walls), g))
+    plan = planner.plan(_walled_goal())
     assert plan.status is PlanStatus.TIMEOUT
     assert "0.15 s" in plan.message
     assert plan.plan_time_s < 1.0
     assert plan.replans >= 1
+
+
+def test_a_goal_no_arm_posture_clears_is_unreachable_with_evidence(real_planner):
+    # the hand fits at the goal (its point is clear of the walls), the arm's links do not
+    plan = real_planner.plan(_walled_goal())
+    assert plan.status is PlanStatus.GOAL_UNREACHABLE, plan.message
+    cfg = real_planner.config
+    runs = 2 * (cfg.goal_ik_seeds + 4 * cfg.goal_ik_seeds)  # both clearances, both pools
+    assert f"({runs} IK runs" in plan.message and "clear of the obstacles" in plan.message
+    assert plan.modular_calls == 0  # refused before any Cartesian search
+
+
+def test_the_planner_holds_plans_to_the_real_arm_by_default(real_planner):
+    assert MultiPointConfig().real_arm
+    plan = real_planner.plan(tabletop_scene(3))
+    assert plan.success and plan.q_rad.shape == (len(plan.hand_m), 10)
 
 
 def test_config_is_validated():
@@ -167,3 +207,7 @@ def test_config_is_validated():
         MultiPointConfig(mp_band=1.5)
     with pytest.raises(SceneError):
         MultiPointConfig(margin_m=float("nan"))
+    with pytest.raises(SceneError):
+        MultiPointConfig(goal_postures=0)
+    with pytest.raises(SceneError):
+        MultiPointConfig(approach_m=-0.1)

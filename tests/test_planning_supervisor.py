@@ -7,6 +7,7 @@ import pytest
 
 from pps_bt.planning import (
     CartesianTrajectory,
+    MultiPointConfig,
     MultiPointPlan,
     MultiPointPlanner,
     PlanningError,
@@ -20,7 +21,9 @@ from pps_bt.planning import (
 
 @pytest.fixture(scope="module")
 def plan():
-    p = MultiPointPlanner(estimate_workspace()).plan(tabletop_scene(3))
+    # a Cartesian plan of points (no joint via points): its references are straight lines
+    points = MultiPointConfig(real_arm=False)
+    p = MultiPointPlanner(estimate_workspace(), points).plan(tabletop_scene(3))
     assert p.success
     return p
 

@@ -65,22 +65,23 @@ def test_a_cartesian_plan_is_followed_by_ik_and_its_errors_reported(arm):
     assert c.samples == 11
 
 
-def test_a_default_plan_the_arm_cannot_follow_is_replanned_in_real_arm_mode(arm):
+def test_a_points_plan_the_arm_cannot_follow_fails_and_the_real_arm_plan_passes(arm):
     seed_ompl(0)
-    default_planner = MultiPointPlanner(seed=0)
-    # scenes where the arm following the default plan touched a box in 3 of 3 runs
+    points = MultiPointPlanner(config=MultiPointConfig(real_arm=False), seed=0)
+    # scenes where the arm following the thesis' plan of points touched a box in 3 of 3 runs
     for seed in (26, 13, 8, 3):
         scene = tabletop_scene(seed)
-        default = default_planner.plan(scene)
-        assert default.success
-        if not check_trajectory(trajectory_from_plan(default), scene, arm.home()).clear:
+        cartesian = points.plan(scene)
+        assert cartesian.success
+        check = check_trajectory(trajectory_from_plan(cartesian), scene, arm.home())
+        if not check.clear:
             break
     else:
-        pytest.fail("every default plan passed the check this time")
-    config = MultiPointConfig(real_arm=True, total_time_s=1.0)
-    real = MultiPointPlanner(config=config, seed=0).plan(scene)
-    if real.success:  # refused or replanned: a SOLVED real-arm plan passes the check
-        assert check_trajectory(trajectory_from_plan(real), scene).clear
+        pytest.fail("every plan of points passed the check this time")
+    assert check.first_hit  # names the link and the box
+    real = MultiPointPlanner(seed=0).plan(scene)  # the default: held to the real arm
+    assert real.success, real.message
+    assert check_trajectory(trajectory_from_plan(real), scene).clear
 
 
 def test_goal_postures_are_clear_and_put_the_hand_on_the_goal(arm):

@@ -9,9 +9,12 @@ the planner what it needs to hold its plan to the real arm:
   shoulder centre, elbow centre, wrist centre and hand point, with the same definitions
   as :class:`~pps_bt.planning.ControlPoints` (a test checks they agree), about 5x faster.
 * **IK** (:meth:`ArmModel.solve`): damped least squares on the hand position with the
-  elbow as a secondary task in the hand's null space, clipped to the URDF joint limits:
-  the hand goes where the plan puts it, the elbow as near its planned place as the arm
-  allows.
+  elbow, or a reference posture, as a secondary task in the hand's null space, clipped to
+  the URDF joint limits: the hand goes where the plan puts it, the elbow as near its
+  planned place as the arm allows.
+* **Goal postures** (:meth:`ArmModel.postures_at`): IK from the stored uniform posture
+  samples whose hand is nearest a goal and whose links clear the boxes, the joints pulled
+  towards the seed, so the postures found are distinct.
 * **Capsules** (:meth:`ArmModel.capsules_clear`, :meth:`ArmModel.motion_clear`): upper arm
   (shoulder → elbow), forearm (elbow → wrist) and hand (wrist → hand point), each checked
   as its axis segment against boxes grown by the capsule radius (exact slab test,

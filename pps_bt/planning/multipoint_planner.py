@@ -24,6 +24,25 @@ poses (up to ``mp_attempts`` times); a failed MP planner, or the last failed elb
 replans from the top with a fresh EE tree; everything stops when ``total_time_s`` is spent and the
 result says why. Bad input (NaN, inconsistent boxes, start in collision, goal outside
 the workspace) gives a failed result at once.
+
+By default (``MultiPointConfig.real_arm``) the plan is held to the arm it commands
+(REALISE, not in the thesis), which the points above cannot promise (the forearm between
+straight-line via points shrinks, the upper arm is never checked):
+
+0. **goal postures**, sampled once per plan: IK from the stored posture samples whose hand
+   is nearest the goal, every link's capsule clear of the boxes grown by ``margin_m +
+   arm_clearance_m`` (or by ``margin_m`` alone, motions then checked 4x finer, where no
+   posture has the slack). None: GOAL_UNREACHABLE, with the IK runs made as evidence.
+   As each is found, the **shortcut** is tried: the straight joint motion to it, or
+   through a posture ``approach_m`` above the goal; clear, it is the plan.
+1. otherwise the hand's RRT* path as above, its **elbow from the arm's kinematics**: IK at
+   every hand via point, the joints pulled towards the start-goal joint line; then, if
+   that fails, steps 2-3 and IK with the elbow pulled towards FIND-ELBOW's.
+
+Every joint motion between via points keeps the upper arm, forearm and hand capsules off
+the boxes (checked every ``motion_step_rad``; a colliding one is split at the midpoint);
+the plan carries ``q_rad`` and its points are their forward kinematics. ``real_arm=False``
+gives the thesis' plan of points, kept as the benchmark's baseline and the tests' oracle.
 """
 
 from __future__ import annotations

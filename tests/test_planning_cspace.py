@@ -12,9 +12,7 @@ from pps_bt.planning import (
     PlanStatus,
     Scene,
     UnknownPlannerError,
-    control_points,
     seed_ompl,
-    solve_hand_ik,
     tabletop_scene,
 )
 from pps_bt.robot import arm_joint_names
@@ -65,15 +63,6 @@ def test_unknown_planner_raises():
         CSpacePlanner("bitstar")
 
 
-def test_ik_reaches_the_goal():
-    arm = control_points()
-    target = tabletop_scene(0).goal.centre_m
-    q = solve_hand_ik(arm, target, arm.home())
-    assert q is not None
-    assert np.linalg.norm(arm.positions(q)["hand"] - target) < 0.005
-    assert solve_hand_ik(arm, np.array([-3.0, 0.0, 0.0]), arm.home()) is None
-
-
 def test_bad_inputs_give_failed_results(easy_scene):
     planner = CSpacePlanner("rrtconnect")
     r = planner.plan(easy_scene, q_start=np.full(10, np.nan), time_limit_s=0.5)
@@ -87,7 +76,7 @@ def test_bad_inputs_give_failed_results(easy_scene):
     assert planner.plan(blocked, time_limit_s=0.5).status is PlanStatus.START_IN_COLLISION
     far = Scene(easy_scene.obstacles, Box((-1.5, 0.0, 0.0), (0.15, 0.15, 0.15)))
     r = planner.plan(far, time_limit_s=0.5)
-    assert r.status is PlanStatus.GOAL_UNREACHABLE and "IK" in r.message
+    assert r.status is PlanStatus.GOAL_UNREACHABLE and "IK" in r.message and r.ik_time_s > 0
 
 
 def test_rrtconnect_path_is_collision_free_in_clutter():

@@ -16,7 +16,7 @@ from pps_bt.planning.control_points import (
     control_points,
 )
 from pps_bt.planning.cost import path_cost
-from pps_bt.planning.cspace import CSPACE_PLANNERS, CSpacePlan, CSpacePlanner, solve_hand_ik
+from pps_bt.planning.cspace import CSPACE_PLANNERS, CSpacePlan, CSpacePlanner
 from pps_bt.planning.errors import PlanningError, SceneError, UnknownPlannerError, WorkspaceError
 from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlan, MultiPointPlanner
 from pps_bt.planning.ompl_rrtstar import (
@@ -74,7 +74,6 @@ __all__ = [
     "scene_from_objects",
     "seed_ompl",
     "segment_hits_aabb",
-    "solve_hand_ik",
     "tabletop_scene",
     "trajectory_from_plan",
 ]

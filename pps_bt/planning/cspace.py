@@ -52,7 +52,7 @@ from pps_bt.planning.ompl_rrtstar import seed_ompl
 from pps_bt.planning.scene import Scene, segment_hits_aabb
 from pps_bt.planning.status import PlanStatus
 
-__all__ = ["CSPACE_PLANNERS", "CSpacePlan", "CSpacePlanner", "solve_hand_ik"]
+__all__ = ["CSPACE_PLANNERS", "CSpacePlan", "CSpacePlanner"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -121,36 +121,6 @@ class CSpacePlan:
     def cost_elbow_m(self) -> float:
         """Eq. 5.3 for the elbow along the joint path [m]."""
         return path_cost(self.elbow_m)
-
-
-def solve_hand_ik(
-    arm: ControlPoints,
-    target_m: FloatArray,
-    q_seed: FloatArray,
-    iterations: int = 150,
-    damping: float = 1e-3,
-    tolerance_m: float = 0.005,
-) -> FloatArray | None:
-    """Position-only damped least squares IK of the hand, clipped to the joint limits.
-
-    Returns:
-        A joint vector (dof,) [rad] with the hand within ``tolerance_m`` of ``target_m``,
-        or None if the iteration did not get there.
-    """
-    q = arm.clip(q_seed)
-    target = np.asarray(target_m, dtype=float)
-    for _ in range(iterations):
-        J = arm.hand_jacobian(q)
-        err = target - arm._read()["hand"]
-        if float(np.linalg.norm(err)) < tolerance_m:
-            return q
-        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(3), err)
-        step = float(np.max(np.abs(dq)))
-        if step > 0.2:
-            dq *= 0.2 / step
-        q = arm.clip(q + dq)
-    err = target - arm.positions(q)["hand"]
-    return q if float(np.linalg.norm(err)) < tolerance_m else None
 
 
 class CSpacePlanner:

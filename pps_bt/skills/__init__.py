@@ -8,8 +8,19 @@ wraps them. A library: it imports no simulator, no experiments and no plotting.
 
 from pps_bt.skills.arm import ArmConfig, ArmState, ReactiveArm, StimulusSource
 from pps_bt.skills.cartesian_line import CartesianLine
+from pps_bt.skills.give import (
+    OfferConfig,
+    OfferGoal,
+    OfferOutcome,
+    OfferSkill,
+    ReleaseConfig,
+    ReleaseGoal,
+    ReleaseOutcome,
+    ReleaseSkill,
+)
 from pps_bt.skills.grasp import GraspConfig, GraspGoal, GraspOutcome, GraspSkill, check_cloud
 from pps_bt.skills.hand_sense import HandFeel, HandSense
+from pps_bt.skills.handover import HandoverRegion
 from pps_bt.skills.place import PlaceConfig, PlaceGoal, PlaceOutcome, PlaceSkill
 from pps_bt.skills.pose_ik import IKResult, PoseIK
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachOutcome, ReachSkill, arms_by_side
@@ -33,7 +44,12 @@ __all__ = [
     "GraspSkill",
     "HandFeel",
     "HandSense",
+    "HandoverRegion",
     "IKResult",
+    "OfferConfig",
+    "OfferGoal",
+    "OfferOutcome",
+    "OfferSkill",
     "PlaceConfig",
     "PlaceGoal",
     "PlaceOutcome",
@@ -44,6 +60,10 @@ __all__ = [
     "ReachOutcome",
     "ReachSkill",
     "ReactiveArm",
+    "ReleaseConfig",
+    "ReleaseGoal",
+    "ReleaseOutcome",
+    "ReleaseSkill",
     "StimulusSource",
     "arms_by_side",
     "check_cloud",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pps_bt.experiments.bench_grasp import prop_cloud
+from pps_bt.experiments.prop_cloud import prop_cloud
 from pps_bt.sim import World, WorldConfig
 from pps_bt.sim.arena import TABLE_TOP_Z
 from pps_bt.skills import FailureReason, Observation, SkillStatus

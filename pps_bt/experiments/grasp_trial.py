@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from pps_bt.experiments.bench_grasp import prop_cloud
+from pps_bt.experiments.prop_cloud import prop_cloud
 from pps_bt.sim import World
 from pps_bt.sim.arena import TABLE_TOP_Z
 from pps_bt.sim.props import prop_spec

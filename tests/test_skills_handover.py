@@ -18,10 +18,11 @@ import pytest
 
 from pps_bt.knowledge import OPC, Agent, BodyPart, Object
 from pps_bt.sim import PROPS, World, WorldConfig
-from pps_bt.sim.partner_behaviour import PartnerBehaviour, robot_holds
+from pps_bt.sim.partner_behaviour import BehaviourConfig, PartnerBehaviour, robot_holds
 from pps_bt.skills import FailureReason, Observation, SkillGoalError, SkillStatus
 from pps_bt.skills.arm import ArmConfig, ReactiveArm
 from pps_bt.skills.give import OfferGoal, OfferSkill, ReleaseGoal, ReleaseSkill
+from pps_bt.skills.receive import TakeConfig, TakeGoal, TakeSkill
 
 PARTS = ("head", "right_hand", "left_hand", "right_shoulder", "left_shoulder")
 
@@ -39,6 +40,7 @@ class TruthOPC:
     def __init__(self, world: World, working_hand: str = "right_hand",
                  obj: str = "duck") -> None:
         self.world, self.hand, self.obj = world, working_hand, obj
+        self.hidden: set[str] = set()  # props perception has lost
         self.opc = OPC(clock=lambda: world.time)
         self.opc.add(Agent(name="partner", body_parts=self._parts()), source="test")
         for name in world.prop_names:
@@ -63,7 +65,8 @@ class TruthOPC:
                      contactable=[self.hand], valence=valence)
         for name in self.world.prop_names:
             holder = next((f"partner/{s}_hand" for s, h in held.items() if h == name), None)
-            self.opc.set(name, source="test", position=self._where(name), holder=holder)
+            self.opc.set(name, source="test", position=self._where(name), holder=holder,
+                         present=name not in self.hidden)
 
 
 @pytest.fixture(scope="module")
@@ -77,13 +80,13 @@ def world() -> Iterator[World]:
 class Scene:
     """One episode: the world reset, the right arm, the partner and the OPC."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, partner: BehaviourConfig | None = None) -> None:
         world.reset(0)
         self.world = world
         self.truth = TruthOPC(world)
         self.opc = self.truth.opc
         self.arm = ReactiveArm(world, ArmConfig(side="right"), stimuli=self.opc)
-        self.partner = PartnerBehaviour(world)
+        self.partner = PartnerBehaviour(world, partner)
 
     def tick(self) -> None:
         """One control period: the OPC, the arm, the partner, the physics."""
@@ -92,7 +95,7 @@ class Scene:
         self.partner.step()
         self.world.step()
 
-    def drive(self, skill: OfferSkill | ReleaseSkill, max_s: float = 20.0,
+    def drive(self, skill: OfferSkill | ReleaseSkill | TakeSkill, max_s: float = 20.0,
               each: Callable[[], None] | None = None) -> SkillStatus:
         t_end = self.world.time + max_s
         while self.world.time < t_end:
@@ -230,3 +233,68 @@ def test_cancel_mid_offer_holds_within_a_period(scene: Scene) -> None:
     scene.run(1.0)
     assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - p_cancel) < 0.015
     assert robot_holds(scene.world) == "duck"
+
+
+# ----------------------------------------------------------------------------- take
+def test_robot_takes_the_duck_from_the_partners_hand(scene: Scene) -> None:
+    T_start = scene.arm.hand_pose
+    scene.partner.give()  # reaches out with the duck: the skill tracks it on the way
+    take = TakeSkill(scene.arm, scene.opc)
+    take.start(TakeGoal("duck"))
+    assert scene.drive(take, max_s=20.0) is SkillStatus.SUCCEEDED, take.result
+    r = take.result
+    assert r is not None and r.value is not None
+    assert r.value.side == "right" and r.value.verdict == "held" and r.value.pull_stops == 0
+    assert r.value.T_hand_object is not None
+    scene.run(1.0)
+    # ground truth: the duck is gripped by the robot's hand, back at the start, and the
+    # partner's hand is empty
+    w = scene.world
+    assert robot_holds(w) == "duck" and w.human.holding()["right"] is None
+    assert np.linalg.norm(w.prop_pose("duck")[:3, 3] - scene.arm.hand_pose[:3, 3]) < 0.08
+    assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - T_start[:3, 3]) < 0.03
+    assert [e.kind for e in scene.partner.report().events].count("release") == 1
+
+
+def test_partner_withdrawing_the_duck_fails_partner_away_and_backs_off(world: World) -> None:
+    scene = Scene(world, BehaviourConfig(patience_s=0.5))  # offers, then keeps it
+    T_start = scene.arm.hand_pose
+    scene.partner.give()
+    take = TakeSkill(scene.arm, scene.opc)
+    take.start(TakeGoal("duck"))
+    assert scene.drive(take, max_s=20.0) is SkillStatus.FAILED
+    r = take.result
+    assert r is not None and r.reason is FailureReason.PARTNER_AWAY, r.message
+    scene.run(3.0)
+    assert world.human.holding()["right"] == "duck" and robot_holds(world) is None
+    assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - T_start[:3, 3]) < 0.03
+
+
+def test_partner_who_does_not_let_go_gets_it_back_on_timeout(world: World) -> None:
+    scene = Scene(world, BehaviourConfig(hold_confirm_s=60.0, patience_s=60.0))
+    scene.partner.give()
+    take = TakeSkill(scene.arm, scene.opc, TakeConfig(let_go_s=1.0))
+    take.start(TakeGoal("duck"))
+    grip: list[np.ndarray] = []
+
+    def note_grip() -> None:
+        if take.phase == "hold" and not grip:
+            grip.append(scene.arm.hand_pose[:3, 3].copy())
+        if grip:  # never pulled while the partner holds it
+            assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - grip[0]) < 0.03
+
+    assert scene.drive(take, max_s=20.0, each=note_grip) is SkillStatus.FAILED
+    r = take.result
+    assert r is not None and r.reason is FailureReason.TIMEOUT, r.message
+    assert grip and "let go" in r.message
+    scene.run(2.0)
+    assert world.human.holding()["right"] == "duck" and robot_holds(world) is None
+
+
+def test_object_lost_from_view_fails_lost_track(scene: Scene) -> None:
+    scene.partner.give()
+    take = TakeSkill(scene.arm, scene.opc)
+    take.start(TakeGoal("duck"))
+    scene.truth.hidden.add("duck")
+    assert scene.drive(take, max_s=3.0) is SkillStatus.FAILED
+    assert take.result is not None and take.result.reason is FailureReason.LOST_TRACK

@@ -24,6 +24,7 @@ from pps_bt.skills.handover import HandoverRegion
 from pps_bt.skills.place import PlaceConfig, PlaceGoal, PlaceOutcome, PlaceSkill
 from pps_bt.skills.pose_ik import IKResult, PoseIK
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachOutcome, ReachSkill, arms_by_side
+from pps_bt.skills.receive import TakeConfig, TakeGoal, TakeOutcome, TakeSkill
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
@@ -65,6 +66,10 @@ __all__ = [
     "ReleaseOutcome",
     "ReleaseSkill",
     "StimulusSource",
+    "TakeConfig",
+    "TakeGoal",
+    "TakeOutcome",
+    "TakeSkill",
     "arms_by_side",
     "check_cloud",
     "FailureReason",

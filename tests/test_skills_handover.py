@@ -40,7 +40,7 @@ class TruthOPC:
     def __init__(self, world: World, working_hand: str = "right_hand",
                  obj: str = "duck") -> None:
         self.world, self.hand, self.obj = world, working_hand, obj
-        self.hidden: set[str] = set()  # props perception has lost
+        self.hidden: set[str] = set()  # what perception has lost (props, "partner")
         self.opc = OPC(clock=lambda: world.time)
         self.opc.add(Agent(name="partner", body_parts=self._parts()), source="test")
         for name in world.prop_names:
@@ -62,7 +62,8 @@ class TruthOPC:
         held = self.world.human.holding()
         valence = {p: (-1.0 if p == self.hand else 0.0) for p in PARTS}
         self.opc.set("partner", source="test", body_parts=self._parts(),
-                     contactable=[self.hand], valence=valence)
+                     contactable=[self.hand], valence=valence,
+                     present="partner" not in self.hidden)
         for name in self.world.prop_names:
             holder = next((f"partner/{s}_hand" for s, h in held.items() if h == name), None)
             self.opc.set(name, source="test", position=self._where(name), holder=holder,
@@ -212,6 +213,25 @@ def test_offer_to_a_partner_hand_out_of_reach_fails_partner_away(scene: Scene) -
     assert offer.result is not None and offer.result.reason is FailureReason.PARTNER_AWAY
     scene.run(0.5)
     assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - p0) < 0.02  # held, not moved
+    assert robot_holds(scene.world) == "duck"
+
+
+def test_partner_gone_mid_offer_fails_partner_away_and_keeps_the_duck(scene: Scene) -> None:
+    scene.put_duck_in_hand()
+    offer = OfferSkill(scene.arm, scene.opc)
+    offer.start(OfferGoal("right", object_name="duck"))
+
+    def leave() -> None:
+        if scene.world.time > 2.2:  # under way: the partner leaves (perception loses them)
+            scene.truth.hidden.add("partner")
+
+    assert scene.drive(offer, max_s=10.0, each=leave) is SkillStatus.FAILED
+    r = offer.result
+    assert r is not None and r.reason is FailureReason.PARTNER_AWAY, r.message
+    scene.tick()
+    p_end = scene.arm.hand_pose[:3, 3].copy()
+    scene.run(1.0)
+    assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - p_end) < 0.015  # held there
     assert robot_holds(scene.world) == "duck"
 
 

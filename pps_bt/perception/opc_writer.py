@@ -33,7 +33,10 @@ class SkeletonWriter:
         opc: the store.
         lifetime_s: how long an agent outlives its last sighting [s] (the store forgets
             it then; keep it a few vision periods).
-        valence: θ written on every agent (``valence`` property) for the PPS.
+        valence: θ written on an agent when it is first added (``valence`` property) for
+            the PPS; later frames leave the agent's valence as it is, so what a task set
+            (the PPS context switch of Eq. 4.2 makes one hand contactable, valence −1) is
+            not undone by the next frame.
         first_name: the name of the first person (``"partner"``).
         source: the writer's name on every write.
     """
@@ -88,7 +91,7 @@ class SkeletonWriter:
                          for n, (p, c) in sk.parts.items()}
                 if self._live(name):
                     self.opc.set(name, source=self.source, body_parts=parts, present=True,
-                                 valence=self.valence, track=sk.person)
+                                 track=sk.person)
                 else:
                     self.opc.add(Agent(name=name, body_parts=parts, present=True,
                                        lifetime_s=self.lifetime_s,

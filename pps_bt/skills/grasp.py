@@ -139,6 +139,9 @@ class GraspConfig:
         compute_latency_s: backend time between the fit request and its use [s].
         compute_wall_timeout_s: wall time after which the fit counts as failed [s].
         approach_speed_m_s: peak speed of the approach line [m/s].
+        approach_overshoot_m: the approach aims this far past the grasp pose along the
+            palm's normal [m], and stops early where the palm is pressed (the fitted
+            surface is a few millimetres off; a palm on the object wraps it better).
         lift_speed_m_s: peak speed of the lift [m/s].
         close_rate_per_s: closure command increase per second while closing.
         stop_curl_rate_per_s: fingers flexing slower than this have stopped [1/s].
@@ -158,6 +161,7 @@ class GraspConfig:
     compute_latency_s: float = 0.3
     compute_wall_timeout_s: float = 20.0
     approach_speed_m_s: float = 0.05
+    approach_overshoot_m: float = 0.015
     lift_speed_m_s: float = 0.08
     close_rate_per_s: float = 1.2
     stop_curl_rate_per_s: float = 0.05
@@ -460,7 +464,10 @@ class GraspSkill:
             return self._next_candidate()
         arm = self.arms[self._side]
         arm.exempt_touch(("hand", "fingertips"))
-        arm.move_to(self._candidate.T_root_hand, self.config.approach_speed_m_s)
+        T = np.array(self._candidate.T_root_hand)
+        palm = T[:3, 2] if self._side == "right" else -T[:3, 2]  # where the palm faces
+        T[:3, 3] += self.config.approach_overshoot_m * palm
+        arm.move_to(T, self.config.approach_speed_m_s)
         self._enter("approach")
         return self._status
 
@@ -476,7 +483,7 @@ class GraspSkill:
                                         f"forearm pressure {fore:.2f} during the approach")
         settled = state.path_done and (state.goal_error_m < 0.01
                                        or t - self._t_phase > 1.0 + self._line_s())
-        if settled or (state.path_done and self._feel.palm_pressure > 0.3):
+        if settled or self._feel.palm_pressure > 0.3:
             self._reach_s += t - self._t_reach0
             self._last_curl = self._feel.curl
             self._stopped_s = 0.0

@@ -189,7 +189,8 @@ def test_a_goal_no_arm_posture_clears_is_unreachable_with_evidence(real_planner)
     plan = real_planner.plan(_walled_goal())
     assert plan.status is PlanStatus.GOAL_UNREACHABLE, plan.message
     cfg = real_planner.config
-    runs = 2 * (cfg.goal_ik_seeds + 4 * cfg.goal_ik_seeds)  # both clearances, both pools
+    # both clearances from both pools of samples, then random restarts
+    runs = 2 * (cfg.goal_ik_seeds + 4 * cfg.goal_ik_seeds) + 2 * cfg.goal_ik_seeds
     assert f"({runs} IK runs" in plan.message and "clear of the obstacles" in plan.message
     assert plan.modular_calls == 0  # refused before any Cartesian search
 

@@ -45,6 +45,7 @@ __all__ = [
     "arm_model",
     "capsules_hit",
     "goal_postures",
+    "iter_restart_postures",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -479,28 +480,49 @@ def goal_postures(
     of an obstacle. Stops at ``max_postures``. An empty list after many tries is the
     evidence that a scene's goal has no collision-free posture.
     """
-    rng = np.random.default_rng(seed)
     goal = np.asarray(scene.goal.centre_m, dtype=float)
     boxes = scene.aabbs(clearance_m)
     home = model.home() if q_start is None else np.asarray(q_start, dtype=float)
     out, _ = model.postures_at(goal, boxes, max_postures, tolerance_m=tolerance_m,
                                q_near=home)
-    for k in range(tries + 1):
+    for q in iter_restart_postures(model, goal, boxes, home, tries + 1, seed, tolerance_m):
         if len(out) >= max_postures:
             break
+        if q is not None:
+            out.append(q)
+    return out[:max_postures]
+
+
+def iter_restart_postures(
+    model: ArmModel,
+    hand_m: Sequence[float] | FloatArray,
+    boxes: Sequence[AABB],
+    q_start: FloatArray,
+    tries: int,
+    seed: int = 0,
+    tolerance_m: float = 0.005,
+) -> Iterator[FloatArray | None]:
+    """Postures with the hand at ``hand_m`` and every capsule off ``boxes``, by IK restarts.
+
+    Yields one value per IK run (a posture, or None): IK from ``q_start`` first, then from
+    random postures (half near the start, half uniform), each with the elbow pulled
+    towards the seed's elbow swung by a random angle about the shoulder-goal axis.
+    """
+    rng = np.random.default_rng(seed)
+    goal = np.asarray(hand_m, dtype=float)
+    for k in range(tries):
         if k == 0:
-            sol = model.solve(goal, home)
+            sol = model.solve(goal, q_start)
         else:
             # a seed near the start (half the restarts) or anywhere, and the elbow swung
             # about the shoulder-goal axis by a random angle from where that seed puts it
-            q_seed = (model.clip(home + rng.normal(0.0, 0.4, size=model.dof)) if k % 2
+            q_seed = (model.clip(q_start + rng.normal(0.0, 0.4, size=model.dof)) if k % 2
                       else rng.uniform(model.lower, model.upper))
             p = model.points(q_seed)
             elbow = _swivel_about(p[1], p[0], goal, float(rng.uniform(-np.pi, np.pi)))
             sol = model.solve(goal, q_seed, elbow)
-        if sol.hand_error_m <= tolerance_m and model.capsules_clear(sol.q, boxes):
-            out.append(sol.q)
-    return out[:max_postures]
+        ok = sol.hand_error_m <= tolerance_m and model.capsules_clear(sol.q, boxes)
+        yield sol.q if ok else None
 
 
 def _swivel_about(p: FloatArray, a: FloatArray, b: FloatArray, angle: float) -> FloatArray:

@@ -56,7 +56,13 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from pps_bt.planning.arm_model import MOTION_STEP_RAD, POSTURE_POOL, ArmModel, arm_model
+from pps_bt.planning.arm_model import (
+    MOTION_STEP_RAD,
+    POSTURE_POOL,
+    ArmModel,
+    arm_model,
+    iter_restart_postures,
+)
 from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError
@@ -419,15 +425,19 @@ class MultiPointPlanner:
         slack = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
         n = cfg.goal_ik_seeds
         tiers = ((slack, 8 * n, n, 0), (boxes, 8 * n, n, 0),  # the nearest samples first
-                 (slack, POSTURE_POOL, 4 * n, n), (boxes, POSTURE_POOL, 4 * n, n))
+                 (slack, POSTURE_POOL, 4 * n, n), (boxes, POSTURE_POOL, 4 * n, n),
+                 (boxes, 0, 2 * n, 0))  # last, random restarts
         links = _Links(boxes, 0.25 * cfg.motion_step_rad)
         for arm_boxes, pool, n_runs, skip in tiers:
             if not self.model.capsules_clear(q0, arm_boxes):
                 continue
             links = _Links(arm_boxes, cfg.motion_step_rad if arm_boxes is slack
                            else 0.25 * cfg.motion_step_rad)
-            for q_goal in self.model.iter_postures_at(goal, arm_boxes, n_runs,
-                                                      cfg.ik_tolerance_m, pool, skip):
+            found = (self.model.iter_postures_at(goal, arm_boxes, n_runs, cfg.ik_tolerance_m,
+                                                 pool, skip) if pool else
+                     iter_restart_postures(self.model, goal, arm_boxes, q0, n_runs,
+                                           tolerance_m=cfg.ik_tolerance_m))
+            for q_goal in found:
                 runs += 1
                 if q_goal is None or any(float(np.max(np.abs(q_goal - o))) < 0.1
                                          for o in q_goals):
@@ -445,8 +455,8 @@ class MultiPointPlanner:
                 PlanStatus.GOAL_UNREACHABLE,
                 f"no arm posture puts the hand at the goal {np.round(goal, 3).tolist()} m "
                 f"with upper arm, forearm and hand {cfg.margin_m} m clear of the obstacles "
-                f"({runs} IK runs from the stored postures nearest the goal); move the "
-                "target or the clutter",
+                f"({runs} IK runs from the stored postures nearest the goal and from random "
+                "restarts); move the target or the clutter",
             )
         return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
                             q0, links, q_goals)

@@ -27,6 +27,7 @@ SUBCOMMANDS: dict[str, tuple[str, ...]] = {
     "pps_bt.experiments.experiment_cli": ("experiment",),
     "pps_bt.experiments.plan_cli": ("plan",),
     "pps_bt.experiments.grasp_cli": ("grasp",),
+    "pps_bt.experiments.run_cli": ("run",),
     "pps_bt.experiments.perception_cli": ("perception",),
     "pps_bt.experiments.knowledge_fuzz": ("fuzz",),
     "pps_bt.dialogue.cli": ("intent", "dialogue"),

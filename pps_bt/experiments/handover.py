@@ -64,6 +64,7 @@ from pps_bt.behaviors import (
     Runtime,
     SkillSpec,
     ascii_tree,
+    find_object,
     give_tree,
     receive_tree,
     set_task,
@@ -388,9 +389,10 @@ class OracleObjects:
     """The props and the partner as the simulator knows them, written to the OPC each
     call: what the perception node would write, without rendering (``perception="oracle"``).
 
-    A prop within 8 cm of a robot hand keeps its last position (the robot's hand hides
-    it from the eyes, as the object stage's robot-hand mask does), so the grasp's own
-    lift does not read as the scene changing.
+    A prop within 8 cm of a robot hand and in no partner hand keeps its last position
+    (the robot's hand hides it from the eyes, as the object stage's robot-hand mask
+    does), so the grasp's own lift does not read as the scene changing; who holds it is
+    always the truth (the partner's hand seen withdrawing empty).
     """
 
     def __init__(self, world: World, opc: OPC, props: Sequence[str]) -> None:
@@ -415,17 +417,18 @@ class OracleObjects:
         for prop in self.props:
             p = w.prop_pose(prop)[:3, 3]
             hidden = min(float(np.linalg.norm(p - h)) for h in hands) < 0.08
-            if prop in opc and hidden and prop not in held:
-                continue
-            position = (float(p[0]), float(p[1]), float(p[2]))
             holder = f"{PARTNER}/{held[prop]}_hand" if prop in held else None
-            area = self._areas.area_of(p)
-            if prop in opc:
+            if prop in opc and hidden and prop not in held:
+                opc.set(prop, source="oracle.objects", holder=holder)
+            elif prop in opc:
+                position = (float(p[0]), float(p[1]), float(p[2]))
                 opc.set(prop, source="oracle.objects", position=position, present=True,
-                        area=area, holder=holder)
+                        area=self._areas.area_of(p), holder=holder)
             else:
                 d = PROPS[prop].dimensions
-                opc.add(Object(name=prop, position=position, label=prop, area=area,
+                position = (float(p[0]), float(p[1]), float(p[2]))
+                opc.add(Object(name=prop, position=position, label=prop,
+                               area=self._areas.area_of(p),
                                dimensions=(float(d[0]), float(d[1]), float(d[2]))),
                         source="oracle.objects")
                 opc.set(prop, source="oracle.objects", holder=holder)
@@ -536,7 +539,6 @@ class SkillFactory:
         """The Plan job: the object's cloud read now, the superquadric fitted and the
         grasp poses searched in the worker; returns one grasp goal (GoalUnavailable when
         the object has no cloud)."""
-        from pps_bt.behaviors import find_object
         from pps_bt.grasping import fit_superquadric, grasp_candidates
 
         name = str(inputs.params["object"])
@@ -620,7 +622,9 @@ class SkillFactory:
             return self._take
 
         def goal(inputs: GoalInputs) -> TakeGoal:
-            return TakeGoal(str(inputs.params["object"]), PARTNER)
+            # the right arm (it has the torso) takes: the basket the drop goes to is on
+            # the robot's right, out of the left arm's reach
+            return TakeGoal(str(inputs.params["object"]), PARTNER, side="right")
         return SkillSpec(make, goal)
 
     def _after_take(self) -> None:
@@ -667,6 +671,7 @@ class _Dialogue:
         self.vocabulary = Vocabulary.from_opc(run.opc)
         self.parser = IntentParser(self.vocabulary)
         self.handled = 0
+        self.robot_lines = 0
         self.pending: _Task | None = None
         self.running: _Task | None = None
         self.last_activity_s = 0.0
@@ -679,7 +684,15 @@ class _Dialogue:
 
     def step(self, obs: Observation | None = None) -> None:
         """Handle every line heard and not handled yet."""
-        heard = self.run.runtime.context.heard
+        context = self.run.runtime.context
+        said = context.transcript
+        while self.robot_lines < len(said):
+            _, who, text = said[self.robot_lines]
+            self.robot_lines += 1
+            if (who == "robot" and "show it to me" in text.lower()
+                    and self.run.partner.state in ("rest", "keeping")):
+                self.run.partner.give()  # the partner holds it up to be seen
+        heard = context.heard
         while self.handled < len(heard):
             line = heard[self.handled]
             self.handled += 1
@@ -719,6 +732,12 @@ class _Dialogue:
         if answer.action == "give" and intent.object is not None:
             self.pending = _Task("give", intent.object, text)
         elif answer.action == "receive_and_drop" and intent.object is not None:
+            self.pending = _Task("receive", intent.object, text)
+        elif (kind == "put_in_basket" and intent.object is not None
+              and find_object(run.opc, intent.object) is None):
+            # a known object the robot has not seen: the partner asking has it; the
+            # receive tree asks to be shown it ("Please show it to me")
+            action = "receive_and_drop (look for it)"
             self.pending = _Task("receive", intent.object, text)
         elif answer.action == "label" and intent.object is not None:
             self.parser = self.parser.with_names([intent.object])
@@ -1004,7 +1023,9 @@ class HandoverRun:
         if task.tree == "give":
             cfg = HandoverConfig(give_hand=self.factory.partner_hand, reach=_GIVE_REACH)
             return give_tree(self.factory.give_skills(), cfg), GIVE_SUBTASKS
-        return receive_tree(self.factory.receive_skills(), HandoverConfig()), RECEIVE_SUBTASKS
+        # looked for 1 s before asking to be shown it: the answer is due within 3 s
+        cfg = HandoverConfig(find_timeout_s=1.0)
+        return receive_tree(self.factory.receive_skills(), cfg), RECEIVE_SUBTASKS
 
     def _subtask_started(self, name: str) -> None:
         """The partner's side of a sub-task: once the robot sets out to give (the object

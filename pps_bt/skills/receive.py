@@ -16,7 +16,9 @@ and moves the arm only through its :class:`~pps_bt.skills.arm.ReactiveArm`:
    starts again when the object moves more than ``retarget_m``;
 2. **approach**: a slow straight line onto the grasp pose (re-aimed when the object moves;
    palm and fingertip touch expected), until the hand is within ``align_m`` of the grasp
-   pose for the object where it is now;
+   pose for the object where it is now; held off further than that ``align_wait_s``
+   after the line ended (the PPS keeping the fingers from the partner's head, say), it
+   fails STALLED rather than pinching the object with its fingertips;
 3. **close**: the closure ramps up until the fingers stop curling (or the palm saturates),
    then ``squeeze`` more, with the constants of :class:`~pps_bt.skills.grasp.GraspConfig`:
    the force is bounded by how far the command leads the stopped fingers. Fingers curling
@@ -137,6 +139,8 @@ class TakeOutcome:
             None.
         retargets: motions started towards the moving object.
         pull_stops: times the carry stopped because the partner still held the object.
+        approach_error_m: the hand to the grasp pose when the approach ended [m] (nan
+            if it did not get there).
     """
 
     verdict: str
@@ -146,6 +150,7 @@ class TakeOutcome:
     T_hand_object: np.ndarray | None = field(default=None, repr=False)
     retargets: int = 0
     pull_stops: int = 0
+    approach_error_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -162,7 +167,8 @@ class TakeConfig:
         retarget_m: the object moving this far re-aims the motion [m].
         align_m: the hand this close to the grasp pose for the object where it is now is
             aligned: close [m].
-        align_wait_s: close anyway this long after the approach line ended [s].
+        align_wait_s: a hand still not aligned this long after the approach line ended
+            has been held off (by the PPS, by the partner's fingers): STALLED [s].
         approach_speed_m_s: peak speed of the approach line [m/s].
         lost_s: the object unseen this long before the grip: LOST_TRACK [s].
         away_s: the object out of reach this long before the grip: PARTNER_AWAY [s] (a
@@ -268,6 +274,7 @@ class TakeSkill:
         self._T_hand_object: np.ndarray | None = None
         self._retargets = 0
         self._pull_stops = 0
+        self._approach_error = float("nan")
         self._enter("pregrasp")
 
     def cancel(self) -> None:
@@ -422,12 +429,22 @@ class TakeSkill:
             self._t_phase = t
             return self._status
         off = float(np.linalg.norm(arm.hand_pose[:3, 3] - self.grasp_pose(self._p_obj)[:3, 3]))
-        line_s = float(getattr(arm.target, "duration_s", 0.0))
-        if state.path_done and (off <= cfg.align_m or self._feel.palm_pressure > 0.3
-                                or t - self._t_phase > line_s + cfg.align_wait_s):
+        self._approach_error = off
+        if not state.path_done:
+            return self._status
+        if off <= cfg.align_m or self._feel.palm_pressure > 0.3:
             self._last_curl = self._feel.curl
             self._stopped_s = 0.0
             self._enter("close")
+            return self._status
+        line_s = float(getattr(arm.target, "duration_s", 0.0))
+        if t - self._t_phase > line_s + cfg.align_wait_s:  # held off (the PPS protecting
+            # the partner's head, their fingers in the way): closing now would pinch the
+            # object with the fingertips, a grip that does not last
+            return self._give_up(FailureReason.STALLED,
+                                 f"the hand stopped {off * 1e3:.0f} mm short of the grasp "
+                                 f"pose ({state.active_points} PPS or touch points bounding "
+                                 f"it)")
         return self._status
 
     def _step_close(self, obs: Observation, arm: ReactiveArm, sense: HandSense) -> SkillStatus:
@@ -547,7 +564,8 @@ class TakeSkill:
         self._status = status
         self._phase = "done"
         out = TakeOutcome(self._verdict, self._side, self._closure, self._feel.curl,
-                          self._T_hand_object, self._retargets, self._pull_stops)
+                          self._T_hand_object, self._retargets, self._pull_stops,
+                          self._approach_error)
         self._result = SkillResult(status, reason, message, self._t_start,
                                    float(self._backend.time), out)
         return status

@@ -9,11 +9,11 @@ import numpy as np
 import py_trees
 
 from pps_bt.behaviors.base import ContextBehaviour, ContextDecorator, Status
-from pps_bt.behaviors.conditions import held_objects
+from pps_bt.behaviors.conditions import find_object, held_objects
 from pps_bt.behaviors.context import GoalInputs
 from pps_bt.behaviors.errors import GoalUnavailable
 from pps_bt.behaviors.idioms import feedback
-from pps_bt.behaviors.params import task_params
+from pps_bt.behaviors.params import fill, task_params
 from pps_bt.behaviors.worker import Job, JobStatus
 from pps_bt.errors import PPSBTError
 
@@ -97,17 +97,23 @@ class SceneUnchanged(ContextDecorator):
     moves more than ``tolerance_m`` [m] from where it was when the child started (the
     plan is then stale and a parent re-plans). Objects the robot or the partner holds
     (:func:`~pps_bt.behaviors.conditions.held_objects`) move with the hand and are
-    ignored."""
+    ignored, and so is ``ignore`` (a template: the object the child itself grasps, which
+    its hand covers and lifts before the robot notes it holds it)."""
 
     def __init__(self, child: py_trees.behaviour.Behaviour, tolerance_m: float = 0.05,
-                 name: str = "Scene unchanged") -> None:
+                 name: str = "Scene unchanged", ignore: str | None = None) -> None:
         super().__init__(name, child)
         self.tolerance_m = tolerance_m
+        self.ignore = ignore
         self._scene: dict[str, np.ndarray] = {}
 
     def _now(self) -> tuple[dict[str, np.ndarray], set[str]]:
         opc = self.context.opc
         held = held_objects(opc)
+        if self.ignore is not None:
+            name = fill(self.ignore)
+            found = find_object(opc, name)
+            held.add(found.name if found is not None else name)
         return {k: v for k, v in scene_positions(opc).items() if k not in held}, held
 
     def initialise(self) -> None:

@@ -180,7 +180,7 @@ def _plan_and_grasp(skills: GiveSkills, config: HandoverConfig) -> list[Behaviou
     grasp = RetryWithLimit(SkillBehaviour("Grasp candidate", skills.grasp, candidates),
                            config.grasp_attempts, on_retry=candidates.advance, name="Grasp")
     attempt = Sequence_("Plan and grasp", memory=True, children=[
-        plan, SceneUnchanged(grasp, config.scene_tolerance_m)])
+        plan, SceneUnchanged(grasp, config.scene_tolerance_m, ignore="{object}")])
     return [RetryWithLimit(attempt, config.plan_attempts, name="Re-plan"), NoteHolding()]
 
 

@@ -41,6 +41,7 @@ class TruthOPC:
                  obj: str = "duck") -> None:
         self.world, self.hand, self.obj = world, working_hand, obj
         self.hidden: set[str] = set()  # what perception has lost (props, "partner")
+        self.head_from: tuple[str, np.ndarray] | None = None  # (prop, offset): head seen there
         self.opc = OPC(clock=lambda: world.time)
         self.opc.add(Agent(name="partner", body_parts=self._parts()), source="test")
         for name in world.prop_names:
@@ -51,8 +52,10 @@ class TruthOPC:
         self.update()
 
     def _parts(self) -> dict[str, BodyPart]:
-        parts = self.world.human.parts()
-        return {p: BodyPart(tuple(float(v) for v in parts[p][0]), 1.0) for p in PARTS}
+        parts = {p: np.asarray(v[0]) for p, v in self.world.human.parts().items()}
+        if self.head_from is not None:
+            parts["head"] = self.world.prop_pose(self.head_from[0])[:3, 3] + self.head_from[1]
+        return {p: BodyPart(tuple(float(v) for v in parts[p]), 1.0) for p in PARTS}
 
     def _where(self, name: str) -> tuple[float, float, float]:
         p = self.world.prop_pose(name)[:3, 3]
@@ -318,3 +321,18 @@ def test_object_lost_from_view_fails_lost_track(scene: Scene) -> None:
     scene.truth.hidden.add("duck")
     assert scene.drive(take, max_s=3.0) is SkillStatus.FAILED
     assert take.result is not None and take.result.reason is FailureReason.LOST_TRACK
+
+
+def test_head_leaning_over_the_object_holds_the_hand_off_stalled(scene: Scene) -> None:
+    # the partner's head seen leaning in over the duck (as a short partner's does): the PPS
+    # keeps the fingertips from it, and the take gives up rather than pinch the duck
+    scene.truth.head_from = ("duck", np.array([-0.27, -0.115, 0.115]))
+    scene.partner.give()
+    take = TakeSkill(scene.arm, scene.opc)
+    take.start(TakeGoal("duck"))
+    assert scene.drive(take, max_s=20.0) is SkillStatus.FAILED
+    r = take.result
+    assert r is not None and r.reason is FailureReason.STALLED, r.message
+    assert r.value is not None and r.value.approach_error_m > 0.015
+    scene.run(2.0)
+    assert scene.world.human.holding()["right"] == "duck" and robot_holds(scene.world) is None

@@ -166,7 +166,7 @@ def test_offered_duck_is_taken_by_the_partner_and_release_verifies_it(scene: Sce
     T_rest = scene.arm.hand_pose
     scene.partner.take()
     offer = OfferSkill(scene.arm, scene.opc)
-    offer.start(OfferGoal("right", object_name="duck"))
+    offer.start(OfferGoal("right", object_name="duck", closure=closure))
     assert scene.drive(offer) is SkillStatus.SUCCEEDED, offer.result
     r = offer.result
     assert r is not None and r.value is not None
@@ -236,6 +236,21 @@ def test_partner_gone_mid_offer_fails_partner_away_and_keeps_the_duck(scene: Sce
     scene.run(1.0)
     assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - p_end) < 0.015  # held there
     assert robot_holds(scene.world) == "duck"
+
+
+def test_duck_lost_on_the_way_is_not_held(scene: Scene) -> None:
+    closure = scene.put_duck_in_hand()
+    offer = OfferSkill(scene.arm, scene.opc)
+    offer.start(OfferGoal("right", object_name="duck", closure=closure))
+
+    def drop() -> None:
+        if scene.world.time > 2.0:  # knocked out of the hand under way
+            scene.world.set_prop_pose("duck", (-0.3, 0.4, -0.3))
+
+    assert scene.drive(offer, max_s=10.0, each=drop) is SkillStatus.FAILED
+    r = offer.result
+    assert r is not None and r.reason is FailureReason.NOT_HELD, r.message
+    assert "on the way" in r.message and robot_holds(scene.world) is None
 
 
 def test_cancel_mid_offer_holds_within_a_period(scene: Scene) -> None:

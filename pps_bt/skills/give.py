@@ -8,8 +8,9 @@ into the OPC, these skills never touch it)::
 
 :class:`OfferSkill` (:class:`OfferGoal`), one control period per step:
 
-1. **check**: the hand holds something (finger curl stopped between the open and the
-   empty levels of :class:`~pps_bt.skills.hand_sense.HandSense`), else NOT_HELD;
+1. **check**: the hand holds something (finger curl stopped between the open level and
+   short of what an empty hand curls to at the grip's closure:
+   :func:`~pps_bt.skills.handover.grips`), else NOT_HELD;
 2. **offer**: the object goes to the *offer point*: the partner's hand (read from the
    OPC every period, or given) raised by ``goal.offset_m``, brought into the arm's
    :class:`~pps_bt.skills.handover.HandoverRegion` (its nearest point); the hand keeps
@@ -27,7 +28,7 @@ into the OPC, these skills never touch it)::
 
 :class:`ReleaseSkill` (:class:`ReleaseGoal`):
 
-1. **check**: NOT_HELD when the hand already holds nothing;
+1. **check**: NOT_HELD when the hand already holds nothing (the same test);
 2. **open** the fingers over ``open_s``;
 3. **back** the open hand off ``back_off_m`` against its palm's normal (away from the
    object) and ``clear_m`` towards the robot;
@@ -55,7 +56,13 @@ from pps_bt.robot import Side
 from pps_bt.skills.arm import ReactiveArm
 from pps_bt.skills.cartesian_line import check_pose
 from pps_bt.skills.hand_sense import HandFeel, HandSense
-from pps_bt.skills.handover import HandoverRegion, holds, object_position, part_position
+from pps_bt.skills.handover import (
+    HandoverRegion,
+    grips,
+    holds,
+    object_position,
+    part_position,
+)
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
@@ -106,11 +113,6 @@ def object_offset(side: Side, T_hand_object: np.ndarray | None) -> np.ndarray:
     return np.array([0.0, 0.0, 0.04 if side == "right" else -0.04])
 
 
-def _holding(feel: HandFeel, sense: HandSense, open_curl: float) -> bool:
-    """Fingers stopped short between open and closed-on-nothing: something between them."""
-    return open_curl <= feel.curl < sense.empty_curl
-
-
 # ----------------------------------------------------------------------------- offer
 @dataclass(frozen=True)
 class OfferGoal:
@@ -130,6 +132,9 @@ class OfferGoal:
         T_hand_object: (4, 4) the object in the hand frame [m] (the grasp's or the take's
             outcome), or None (4 cm out of the palm).
         time_limit_s: fail TIMEOUT after this long [s].
+        closure: the closure the grip holds at, in [0, 1] (the grasp's or the take's
+            outcome), to tell a dropped object from a held one (:func:`~pps_bt.skills.
+            handover.grips`); None: only fingers closed fully on nothing count as empty.
     """
 
     side: Side
@@ -140,9 +145,13 @@ class OfferGoal:
     offset_m: tuple[float, float, float] = (0.0, 0.0, 0.08)
     T_hand_object: np.ndarray | None = None
     time_limit_s: float = 20.0
+    closure: float | None = None
 
     def __post_init__(self) -> None:
         _side(self.side, "offer")
+        if self.closure is not None and not (np.isfinite(self.closure)
+                                             and 0.0 <= self.closure <= 1.0):
+            raise SkillGoalError(f"OfferGoal.closure must lie in [0, 1], got {self.closure}")
         if self.p_root_hand is not None:
             p = np.asarray(self.p_root_hand, dtype=float)
             if p.shape != (3,) or not np.isfinite(p).all():
@@ -325,7 +334,7 @@ class OfferSkill:
         if t - self._t_start > goal.time_limit_s:
             return self._stop(FailureReason.TIMEOUT,
                               f"no offer made in {goal.time_limit_s} s (phase {self._phase})")
-        if not _holding(self._feel, self._sense, cfg.open_curl):
+        if not grips(self._feel, self._sense, goal.closure, cfg.open_curl):
             when = "at the start" if self._phase == "check" else "on the way"
             return self._stop(FailureReason.NOT_HELD, f"nothing in the {goal.side} hand "
                               f"{when} (finger curl {self._feel.curl:.2f})")
@@ -573,7 +582,7 @@ class ReleaseSkill:
                               f"(phase {self._phase})")
         state = arm.state
         if self._phase == "check":
-            if not _holding(self._feel, self._sense, cfg.open_curl):
+            if not grips(self._feel, self._sense, goal.closure, cfg.open_curl):
                 return self._fail(FailureReason.NOT_HELD, f"nothing in the {goal.side} hand "
                                   f"to release (finger curl {self._feel.curl:.2f})")
             arm.exempt_touch(_GRIP_PARTS)

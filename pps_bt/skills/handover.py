@@ -7,6 +7,10 @@ Shared by :mod:`pps_bt.skills.give` (offer, release) and :mod:`pps_bt.skills.rec
   the robot root frame (x backwards, y to the robot's right, z up) [m]. An offer goes to
   the point of the ball nearest the partner's hand; an object in the partner's hand is
   taken when it lies within the ball grown by ``take_margin_m``.
+* :func:`grips`: whether the robot's own hand holds something, judged against the curl an
+  *empty* hand reaches at the same closure (:func:`empty_curl`): a hand closed to 0.75
+  curls to 0.85 on nothing, short of :attr:`HandSense.empty_curl` (0.93), so a dropped
+  object is only noticed with the closure known.
 * :func:`part_position`, :func:`object_position`, :func:`holds`: one OPC read each, every
   control period (the OPC is what perception wrote: the partner's hands and the object
   move). They accept any store with ``in``, ``get(name)`` and ``relations()`` (the
@@ -23,9 +27,34 @@ from typing import Any
 import numpy as np
 
 from pps_bt.robot import Side
+from pps_bt.skills.hand_sense import HandFeel, HandSense
 from pps_bt.skills.skill import SkillGoalError
 
-__all__ = ["HandoverRegion", "holds", "object_position", "part_position"]
+__all__ = ["EMPTY_CURL", "HandoverRegion", "empty_curl", "grips", "holds", "object_position",
+           "part_position"]
+
+EMPTY_CURL: tuple[tuple[float, float], ...] = (
+    (0.0, 0.026), (0.2, 0.134), (0.3, 0.252), (0.4, 0.39), (0.5, 0.533), (0.6, 0.671),
+    (0.7, 0.796), (0.75, 0.85), (0.8, 0.9), (0.85, 0.937), (0.9, 0.972), (1.0, 0.985))
+"""(closure, curl) of an empty hand: :class:`HandSense` curl 0.8 s after the closure
+command, measured on the simulated iCub right hand (:mod:`pps_bt.sim.hand`) at rest."""
+
+
+def empty_curl(closure: float) -> float:
+    """The finger curl of an empty hand closed to ``closure`` in [0, 1] (interpolated in
+    :data:`EMPTY_CURL`)."""
+    c, k = zip(*EMPTY_CURL, strict=True)
+    return float(np.interp(float(closure), c, k))
+
+
+def grips(feel: HandFeel, sense: HandSense, closure: float | None, open_curl: float = 0.3,
+          margin: float = 0.08) -> bool:
+    """Whether the fingers are stopped on something: curl at least ``open_curl`` and
+    ``margin`` short of what an empty hand reaches at ``closure`` (None: the closure is
+    unknown, only :attr:`HandSense.empty_curl` bounds it)."""
+    top = sense.empty_curl if closure is None else min(sense.empty_curl,
+                                                       empty_curl(closure) - margin)
+    return open_curl <= feel.curl < top
 
 
 def _vec3(value: Iterable[float], what: str) -> tuple[float, float, float]:

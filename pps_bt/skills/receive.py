@@ -22,7 +22,8 @@ and moves the arm only through its :class:`~pps_bt.skills.arm.ReactiveArm`:
 3. **close**: the closure ramps up until the fingers stop curling (or the palm saturates),
    then ``squeeze`` more, with the constants of :class:`~pps_bt.skills.grasp.GraspConfig`:
    the force is bounded by how far the command leads the stopped fingers. Fingers curling
-   to the empty level: MISSED;
+   to what an empty hand reaches at that closure (:func:`~pps_bt.skills.handover.grips`):
+   MISSED;
 4. **hold**: the arm holds still while the partner still holds the object (the OPC's
    ``holder`` property or ``holds`` relation); the fingers must keep feeling it (curl
    stopped short of empty), else MISSED. Once the OPC no longer says the partner holds it
@@ -61,7 +62,7 @@ from pps_bt.skills.arm import ReactiveArm
 from pps_bt.skills.cartesian_line import check_pose
 from pps_bt.skills.grasp import GraspConfig
 from pps_bt.skills.hand_sense import HandFeel, HandSense
-from pps_bt.skills.handover import HandoverRegion, holds, object_position
+from pps_bt.skills.handover import HandoverRegion, grips, holds, object_position
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
@@ -472,7 +473,7 @@ class TakeSkill:
     def _step_squeeze(self, obs: Observation, arm: ReactiveArm, sense: HandSense) -> SkillStatus:
         if float(obs.time) - self._t_phase < 0.2:
             return self._status
-        if self._feel.curl >= sense.empty_curl:
+        if not grips(self._feel, sense, self._closure, 0.0):
             return self._give_up(FailureReason.MISSED, f"the fingers closed on nothing "
                                  f"(curl {self._feel.curl:.2f})", verdict="missed")
         T = arm.hand_pose
@@ -495,7 +496,7 @@ class TakeSkill:
         cfg, goal = self.config, self._goal
         assert goal is not None and self._side is not None
         t = float(obs.time)
-        if self._feel.curl >= sense.empty_curl:
+        if not grips(self._feel, sense, self._closure, 0.0):
             return self._give_up(FailureReason.MISSED, f"the fingers lost the object while "
                                  f"the partner held it (curl {self._feel.curl:.2f})",
                                  verdict="missed")
@@ -516,7 +517,7 @@ class TakeSkill:
 
     def _step_carry(self, obs: Observation, arm: ReactiveArm, sense: HandSense) -> SkillStatus:
         cfg = self.config
-        if self._feel.curl >= sense.empty_curl:
+        if not grips(self._feel, sense, self._closure, 0.0):
             self._reach.cancel()
             arm.hold()
             self._verdict = "slipped"

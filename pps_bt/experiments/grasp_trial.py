@@ -137,7 +137,7 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     spot = T0[:3, 3] + (0.0, 0.08 if y + 0.08 <= _SPOT_Y[1] else -0.08, 0.004)
     pl = PlaceSkill(arms)
     t1 = world.time
-    pl.start(PlaceGoal(v.side, spot, v.T_hand_object, prop))
+    pl.start(PlaceGoal(v.side, spot, v.T_hand_object, prop, closure=v.closure))
     _drive(world, arms, pl, 40.0, each)
     for _ in range(25):
         for arm in arms.values():

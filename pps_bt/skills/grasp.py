@@ -146,6 +146,8 @@ class GraspConfig:
         close_rate_per_s: closure command increase per second while closing.
         stop_curl_rate_per_s: fingers flexing slower than this have stopped [1/s].
         squeeze: closure added to the stopped closure: the grip force margin.
+        empty_margin: after the close, a curl this close to an empty hand's at the
+            commanded closure means the object is gone [0, 1].
         palm_saturation: palm pressure that stops the closing [0, 1].
         collision_pressure: forearm pressure that ends an approach COLLIDED [0, 1].
         cluster_gap_m: points further apart than this belong to different objects [m].
@@ -166,6 +168,7 @@ class GraspConfig:
     close_rate_per_s: float = 1.2
     stop_curl_rate_per_s: float = 0.05
     squeeze: float = 0.25
+    empty_margin: float = 0.05
     palm_saturation: float = 0.95
     collision_pressure: float = 0.5
     cluster_gap_m: float = 0.045
@@ -490,6 +493,17 @@ class GraspSkill:
             self._enter("close")
         return self._status
 
+    def _empty(self) -> bool:
+        """Nothing between the fingers: the curl is within ``empty_margin`` of what an
+        empty hand reaches at the closure commanded (:func:`pps_bt.skills.handover.
+        empty_curl`; a grip held at 0.75 curls to 0.85 on nothing), or past
+        :attr:`HandSense.empty_curl`."""
+        from pps_bt.skills.handover import empty_curl
+
+        top = min(self.config.sense.empty_curl,
+                  empty_curl(self._closure) - self.config.empty_margin)
+        return self._feel.curl >= top
+
     def _line_s(self) -> float:
         assert self._side is not None
         tgt = self.arms[self._side].target
@@ -522,7 +536,7 @@ class GraspSkill:
         assert self._side is not None
         if t - self._t_phase < 0.3:
             return self._status
-        if self._feel.curl >= self.config.sense.empty_curl:
+        if self._empty():
             return self._attempt_failed("missed", FailureReason.MISSED,
                                         f"fingers closed on nothing (curl {self._feel.curl:.2f})")
         arm = self.arms[self._side]
@@ -537,7 +551,7 @@ class GraspSkill:
 
     def _step_lift(self, t: float) -> SkillStatus:
         assert self._side is not None
-        if self._feel.curl >= self.config.sense.empty_curl:
+        if self._empty():
             return self._attempt_failed("slipped", FailureReason.SLIPPED,
                                         f"the fingers closed during the lift "
                                         f"(curl {self._feel.curl:.2f})")
@@ -548,7 +562,7 @@ class GraspSkill:
 
     def _step_hold(self, t: float) -> SkillStatus:
         assert self._goal is not None
-        if self._feel.curl >= self.config.sense.empty_curl:
+        if self._empty():
             return self._attempt_failed("slipped", FailureReason.SLIPPED,
                                         f"the fingers closed during the hold "
                                         f"(curl {self._feel.curl:.2f})")

@@ -56,6 +56,8 @@ class PlaceGoal:
             (:attr:`GraspOutcome.T_hand_object`) [m]; None: the object's centre is taken
             to be 4 cm out of the palm.
         object_name: the object (for the OPC check and the reach), or None.
+        closure: the grip's closure command (:attr:`GraspOutcome.closure`), or None: with
+            it a dropped object is noticed against an empty hand's curl at that closure.
         above_m: height above the place the transport ends at [m].
         retreat_m: how far the open hand moves up after the release [m].
         time_limit_s: fail TIMEOUT after this long [s].
@@ -65,6 +67,7 @@ class PlaceGoal:
     p_root_object: np.ndarray
     T_hand_object: np.ndarray | None = None
     object_name: str | None = None
+    closure: float | None = None
     above_m: float = 0.06
     retreat_m: float = 0.10
     time_limit_s: float = 40.0
@@ -227,7 +230,12 @@ class PlaceSkill:
             return self._status
         goal, arm, t = self._goal, self._arm, float(obs.time)
         self._feel = self._sense.feel(arm.hand_pose, self._backend.link_poses(), obs.skin)
-        empty = self._feel.curl >= self._sense.empty_curl
+        top = self._sense.empty_curl
+        if goal.closure is not None:
+            from pps_bt.skills.handover import empty_curl
+
+            top = min(top, empty_curl(goal.closure) - 0.05)
+        empty = self._feel.curl >= top
         if t - self._t_start > goal.time_limit_s:
             self._reach.cancel()
             arm.hold()

@@ -1,21 +1,42 @@
-"""The demo scene end to end: the partner offers the duck and the robot really takes it."""
+"""``pps-bt demo`` (``make demo``): both §4.3 dialogues, each through ``run_dialogue``.
+
+The dialogues themselves run end to end in ``tests/test_handover_run.py``; here the demo
+is checked to run exactly those two, into ``<out>/<dialogue>/``, with perception feeding
+the OPC, and to report each one's verdict in its exit status."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
-from pps_bt.demo import run_demo
+import pytest
+
+from pps_bt import cli, demo
+from pps_bt.experiments import run_cli
 
 
-def test_demo_hands_the_duck_over_and_writes_its_report(tmp_path: Path) -> None:
-    report = run_demo(tmp_path, seed=0, video=False)
-    assert report["duck_in_robot_hand_at_end"], report
-    # the robot's palm never came within 10 cm of the partner's head surface
-    assert report["closest_palm_to_partner_head_surface_m"] > 0.10
-    assert report["max_taxel_pressure"] > 0.0  # the grasp is felt by the palm skin
-    saved = json.loads((tmp_path / "report.json").read_text())
-    assert saved["duck_final_position_m"] == report["duck_final_position_m"]
-    assert "the duck is in the robot's hand" in (tmp_path / "report.md").read_text()
-    for name in ("timeline.png", "frame_handover.png", "closeup_handover.png", "eyes.png"):
-        assert (tmp_path / name).stat().st_size > 10_000, name
+def test_the_demo_runs_both_dialogues_from_perception(monkeypatch: pytest.MonkeyPatch,
+                                                       tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    calls: list[tuple[str, Path, dict[str, Any]]] = []
+
+    def fake(name: str, out: Path, **kwargs: Any) -> Any:
+        calls.append((name, out, kwargs))
+        return SimpleNamespace(dialogue=name, files=("report.md",), verdict_passed=True)
+
+    monkeypatch.setattr(run_cli, "run_dialogue", fake)
+    monkeypatch.setattr("pps_bt.experiments.handover_outputs.summary",
+                        lambda report: f"summary of {report.dialogue}")
+    assert cli.main(["demo", "--out", str(tmp_path), "--no-video"]) == 0
+    assert [c[0] for c in calls] == list(demo.DEMO_DIALOGUES) == ["give_octopus",
+                                                                 "put_duck_in_basket"]
+    assert all(c[1] == tmp_path and c[2]["perception"] != "oracle" and not c[2]["video"]
+               for c in calls)
+    out = capsys.readouterr().out
+    assert "summary of give_octopus" in out and "summary of put_duck_in_basket" in out
+
+
+def test_the_old_scripted_reach_posture_is_still_there_for_the_partner_tests() -> None:
+    assert callable(demo.reach_posture)

@@ -301,8 +301,11 @@ class HandoverReport:
         partner_contacts: periods with any robot-partner contact;
         max_forearm_pressure: highest forearm skin pressure [0, 1].
         tick_p50_s, tick_p99_s: the trees' tick cost over the run [s].
-        stop: for a stop: heard_s, stopped_s, hand drift over the next 0.5 s [m];
-            empty otherwise.
+        stop: for a stop: ``said_s`` (the line), ``stopped_s`` (skills cancelled, the arm's
+            references set to its measured joints, before the next control period),
+            ``said_to_halt_s`` (at most one tree period: the speech channel is polled
+            before each tick), ``hand_speed_at_stop_m_s`` and ``hand_drift_0_5s_m`` (the
+            hands over the next 0.5 s) [s, m/s, m]; empty otherwise.
         partner_events: ``(time_s, kind, prop, detail)`` of the reactive partner.
         partner_height_m: the partner's height [m]; interference: its drawn plan.
         sim_s, wall_s: simulated and wall-clock duration [s].
@@ -1017,6 +1020,7 @@ class HandoverRun:
         self.trees: list[tuple[str, Behaviour]] = []
         self.tasks: list[TaskRecord] = []
         self._tick_costs: list[float] = []
+        self.stopped_s: float | None = None
         w.set_gaze(TABLE_GAZE)
 
     def _tree(self, task: _Task) -> tuple[Behaviour, tuple[str, ...]]:
@@ -1047,6 +1051,8 @@ class HandoverRun:
         finally:
             self.dialogue.running = None
         self._tick_costs.extend(c for _, c in result.tick_record)
+        if result.outcome == "stopped" and self.stopped_s is None:
+            self.stopped_s = self.runtime.stopped_at_s
         self.trees.append((task.tree, root))
         interrupted = result.outcome in ("stopped", "time_limit")
         rec = TaskRecord(task.tree, task.object, task.line, result.outcome, result.message,
@@ -1085,14 +1091,14 @@ class HandoverRun:
 
     def _stop_figures(self) -> dict[str, float]:
         heard = self.dialogue.stop_heard_s
-        stopped = self.runtime.stopped_at_s
+        stopped = self.stopped_s
         rec = self.recorder
         if heard is None or stopped is None or rec is None:
             return {}
         t = np.asarray(rec.timeline.t)
         k0 = int(np.searchsorted(t, stopped))
         k1 = int(np.searchsorted(t, stopped + 0.5))
-        out = {"heard_s": heard, "stopped_s": stopped, "latency_s": stopped - heard}
+        out = {"said_s": heard, "stopped_s": stopped, "said_to_halt_s": stopped - heard}
         if k0 < len(t):
             k1 = min(k1, len(t) - 1)
             out["hand_drift_0_5s_m"] = max(

@@ -54,7 +54,7 @@ def summary(report: HandoverReport) -> str:
                  f"max {r.max_forearm_pressure:.2f}")
     lines.append(f"  tree tick p50 {_ms(r.tick_p50_s)}, p99 {_ms(r.tick_p99_s)}")
     if r.stop:
-        lines.append(f"  stop heard {r.stop.get('heard_s', math.nan):.2f} s, arm held "
+        lines.append(f"  stop said {r.stop.get('said_s', math.nan):.2f} s, arm held "
                      f"{r.stop.get('stopped_s', math.nan):.2f} s, hand drift over 0.5 s "
                      f"{r.stop.get('hand_drift_0_5s_m', math.nan) * 100:.1f} cm")
     lines.append("  " + r.verdict_summary.replace("\n", "\n  "))

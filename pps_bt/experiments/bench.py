@@ -27,6 +27,7 @@ BENCHES: dict[str, str] = {
     "perception": "pps_bt.experiments.bench_perception",
     "grasp": "pps_bt.experiments.bench_grasp",
     "dialogue": "pps_bt.experiments.bench_dialogue",
+    "handover": "pps_bt.experiments.bench_handover",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

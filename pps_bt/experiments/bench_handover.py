@@ -86,6 +86,7 @@ import math
 import os
 import re
 import statistics
+import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -607,8 +608,22 @@ def _thesis_baseline() -> dict[str, float]:
 
 
 def _trials(seed: int, n: int, perception: str) -> list[TrialRecord]:
-    return [run_trial(trial_seed(seed, k), kind, obj, perception)
-            for k in range(n) for kind in TRIAL_KINDS for obj in OBJECTS[kind]]
+    """The trials in order, one progress line each on stderr."""
+    out: list[TrialRecord] = []
+    for k in range(n):
+        for kind in TRIAL_KINDS:
+            for obj in OBJECTS[kind]:
+                rec = run_trial(trial_seed(seed, k), kind, obj, perception)
+                verdicts = judge_subtasks(rec.subtasks)
+                failed = next((s for s, v in zip(rec.subtasks, verdicts, strict=True)
+                               if v == "failed"), None)
+                what = rec.error or ("done" if failed is None else
+                                     f"{failed.name} failed: {failed.message or failed.outcome}")
+                print(f"[bench handover] {perception} seed {rec.seed} {kind} {obj}: "
+                      f"{'SUCCESS' if rec.task_success else 'FAILED'} ({what}; "
+                      f"{rec.wall_s:.0f} s)", file=sys.stderr, flush=True)
+                out.append(rec)
+    return out
 
 
 EYES_PERCEPTION = "rgbd"

@@ -30,7 +30,7 @@ test: env
 	$(BIN)/python -m pytest tests -q --durations=10
 
 demo: env
-	$(BIN)/pps-bt demo --out runs/demo
+	$(BIN)/pps-bt demo --out runs
 
 lint: env
 	$(BIN)/ruff check pps_bt tests

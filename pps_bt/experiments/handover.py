@@ -132,6 +132,9 @@ PLACES_TRUE: tuple[str, ...] = ("partner_hand", "robot_hand", "basket", "robot_t
 ROBOT, PARTNER = "icub", "partner"
 TABLE_GAZE = (-0.33, 0.10, -0.10)
 """Where the robot looks while idle: Table 2 and its props [m]."""
+GIVE_GAZE = (-0.55, -0.08, 0.02)
+"""Where it looks once it sets out to give: between the offer point and the seated
+partner's hands [m] (at Table 2 the eyes see neither hand)."""
 _GIVE_REACH = Reach((-0.55, 0.0, 0.0), 0.6)
 """Where a seated partner's hand counts as ready for the robot's offer: the partner only
 reaches out once the robot holds the object out (the sim's reactive partner), so the
@@ -452,6 +455,51 @@ class OracleObjects:
         return true_cloud(self.world, name, self._rng)
 
 
+class HandOnHeldObject:
+    """A :class:`~pps_bt.perception.PerceptionStage`: the partner's perceived hand closing
+    on the object the robot holds out is the partner holding it too.
+
+    The object stage cannot see that: the robot's own hand is masked out of the image
+    around the object it grips. So while the robot's agent notes it holds an object
+    (``holding``, written by the tree), a partner hand within ``grip_m`` of the robot's
+    palm writes ``partner holds <object>``, and the hand leaving beyond ``release_m``
+    takes it back.
+
+    Args:
+        world: the backend (the robot's hand poses).
+        grip_m: hand-to-palm distance that counts as the partner gripping [m] (the
+            object's half width and the hand sphere's radius).
+        release_m: distance beyond which it no longer does [m].
+    """
+
+    def __init__(self, world: World, grip_m: float = 0.10, release_m: float = 0.16) -> None:
+        self.world, self.grip_m, self.release_m = world, grip_m, release_m
+
+    def process(self, inputs: Any) -> None:
+        """Write or remove ``partner holds <object>``."""
+        opc = inputs.opc
+        if ROBOT not in opc or PARTNER not in opc:
+            return
+        held = opc.get(ROBOT).properties.get("holding")
+        partner = opc.get(PARTNER)
+        if not isinstance(held, str) or not isinstance(partner, Agent):
+            return
+        palms = [self.world.hand_pose("right")[:3, 3], self.world.hand_pose("left")[:3, 3]]
+        hands = [np.asarray(partner.body_parts[h].position) for h in ("right_hand", "left_hand")
+                 if h in partner.body_parts]
+        near = min((float(np.linalg.norm(h - p)) for h in hands for p in palms),
+                   default=math.inf)
+        has = opc.relations(PARTNER, "holds", held)
+        if near <= self.grip_m and not has:
+            opc.add(Relation(subject=PARTNER, verb="holds", object=held),
+                    source="perception.hand_on_object")
+        elif near > self.release_m and has and all(
+                r.stamp is not None and r.stamp.source == "perception.hand_on_object"
+                for r in has):
+            for r in has:
+                opc.delete(r.name, source="perception.hand_on_object")
+
+
 class EyesPerception:
     """The perception node on the left eye: people (the stand-in keypoint detector lifted
     on the depth) and objects (the object stage), written to the OPC."""
@@ -476,6 +524,7 @@ class EyesPerception:
             vision_period_s=vision_period_s, right_camera="right_eye" if stereo else None))
         self.stage = object_stage()
         self.node.add_stage(self.stage)
+        self.node.add_stage(HandOnHeldObject(world))
 
     def tick(self, now_s: float) -> None:
         """One control period of the node (it runs what is due)."""
@@ -1036,6 +1085,8 @@ class HandoverRun:
         in its hand), the partner waits to take what it holds out."""
         if name == "Give":
             self.partner.take()
+            if self.settings.perception != "oracle":
+                self.world.set_gaze(GIVE_GAZE)  # the eyes on the partner's hands
 
     def _run_task(self, task: _Task, time_limit_s: float) -> TaskRecord:
         set_task(object=task.object)

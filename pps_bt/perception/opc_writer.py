@@ -15,7 +15,8 @@ Every agent carries ``valence`` (a free property, θ of Eq. 3.1) so that
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from pps_bt.errors import ConfigurationError
 from pps_bt.knowledge import OPC, Agent, BodyPart
@@ -78,6 +79,19 @@ class SkeletonWriter:
         self._names[track] = name
         return name
 
+    def _valence_for_new_parts(self, name: str, parts: Mapping[str, BodyPart]
+                               ) -> dict[str, Any]:
+        """A per-part valence someone else wrote (the PPS context switch) extended with
+        this writer's θ for parts it does not name yet (a part seen for the first time),
+        so every part keeps a valence; nothing when the valence is one number."""
+        valence = self.opc.get(name).properties.get("valence")
+        if not isinstance(valence, Mapping):
+            return {}
+        missing = [p for p in parts if p not in valence]
+        if not missing:
+            return {}
+        return {"valence": {**valence, **dict.fromkeys(missing, self.valence)}}
+
     def write(self, skeletons: Sequence[Skeleton3D]) -> list[str]:
         """Write one frame's skeletons (one transaction); returns the agents written."""
         self.opc.expire()
@@ -90,8 +104,9 @@ class SkeletonWriter:
                 parts = {n: BodyPart(position=tuple(p), confidence=c)
                          for n, (p, c) in sk.parts.items()}
                 if self._live(name):
+                    extra = self._valence_for_new_parts(name, parts)
                     self.opc.set(name, source=self.source, body_parts=parts, present=True,
-                                 track=sk.person)
+                                 track=sk.person, **extra)
                 else:
                     self.opc.add(Agent(name=name, body_parts=parts, present=True,
                                        lifetime_s=self.lifetime_s,

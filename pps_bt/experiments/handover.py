@@ -461,9 +461,10 @@ class HandOnHeldObject:
 
     The object stage cannot see that: the robot's own hand is masked out of the image
     around the object it grips. So while the robot's agent notes it holds an object
-    (``holding``, written by the tree), a partner hand within ``grip_m`` of the robot's
-    palm writes ``partner holds <object>``, and the hand leaving beyond ``release_m``
-    takes it back.
+    (``holding``, written by the tree), the object is kept present at the robot's palm
+    (the robot knows where its hand is), a partner hand within ``grip_m`` of the palm
+    writes ``partner holds <object>``, and the hand leaving beyond ``release_m`` takes it
+    back.
 
     Args:
         world: the backend (the robot's hand poses).
@@ -485,6 +486,13 @@ class HandOnHeldObject:
         if not isinstance(held, str) or not isinstance(partner, Agent):
             return
         palms = [self.world.hand_pose("right")[:3, 3], self.world.hand_pose("left")[:3, 3]]
+        if held in opc:  # what the robot holds is where its hand is (the nearer one)
+            thing = opc.get(held)
+            if isinstance(thing, Object) and thing.position is not None:
+                p0 = np.asarray(thing.position)
+                palm = min(palms, key=lambda p: float(np.linalg.norm(p - p0)))
+                opc.set(held, source="perception.hand_on_object", present=True,
+                        position=(float(palm[0]), float(palm[1]), float(palm[2])))
         hands = [np.asarray(partner.body_parts[h].position) for h in ("right_hand", "left_hand")
                  if h in partner.body_parts]
         near = min((float(np.linalg.norm(h - p)) for h in hands for p in palms),

@@ -351,3 +351,17 @@ def test_head_leaning_over_the_object_holds_the_hand_off_stalled(scene: Scene) -
     assert r.value is not None and r.value.approach_error_m > 0.015
     scene.run(2.0)
     assert scene.world.human.holding()["right"] == "duck" and robot_holds(scene.world) is None
+
+
+def test_cancel_mid_take_holds_the_open_hand_within_a_period(scene: Scene) -> None:
+    scene.partner.give()
+    take = TakeSkill(scene.arm, scene.opc)
+    take.start(TakeGoal("duck"))
+    scene.drive(take, max_s=20.0, each=lambda: take.cancel() if take.phase == "approach"
+                else None)
+    assert take.status is SkillStatus.CANCELLED
+    scene.tick()
+    p_cancel = scene.arm.hand_pose[:3, 3].copy()
+    scene.run(1.0)
+    assert np.linalg.norm(scene.arm.hand_pose[:3, 3] - p_cancel) < 0.015
+    assert scene.world.human.holding()["right"] == "duck" and robot_holds(scene.world) is None

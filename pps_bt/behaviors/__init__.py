@@ -74,7 +74,7 @@ from pps_bt.behaviors.trees import (
     give_tree,
     receive_tree,
 )
-from pps_bt.behaviors.worker import Job, JobStatus, Worker
+from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = [
     "GIVE_SUBTASKS", "HANDS", "HOLDING", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",

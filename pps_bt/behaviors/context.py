@@ -2,7 +2,7 @@
 
 A :class:`TaskContext` bundles the OPC (the world as the robot believes it), the
 simulated clock, the :class:`SkillSet` the runtime steps every control period, the
-:class:`~pps_bt.behaviors.worker.Worker` for long jobs, the robot's gaze and the speech
+:class:`~pps_bt.skills.worker.Worker` for long jobs, the robot's gaze and the speech
 channel. :class:`~pps_bt.behaviors.runtime.Runtime` builds one; a test builds its own
 around scripted parts. Behaviours reach it in ``setup(**kwargs)``::
 
@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 from pps_bt.behaviors.errors import BehaviorConfigError
-from pps_bt.behaviors.worker import Worker
 from pps_bt.knowledge import OPC
 from pps_bt.skills.skill import Observation, Skill, SkillStatus
+from pps_bt.skills.worker import Worker
 
 __all__ = [
     "Candidates",

@@ -27,5 +27,4 @@ class GoalUnavailable(BehaviorError):
     into FAILURE with the message; it never escapes a tick."""
 
 
-class JobError(BehaviorError):
-    """A worker job's value was read before it was visible, or after it failed."""
+from pps_bt.skills.worker import JobError  # noqa: E402 - the worker's own error, re-exported

@@ -14,8 +14,8 @@ from pps_bt.behaviors.context import GoalInputs
 from pps_bt.behaviors.errors import GoalUnavailable
 from pps_bt.behaviors.idioms import feedback
 from pps_bt.behaviors.params import fill, task_params
-from pps_bt.behaviors.worker import Job, JobStatus
 from pps_bt.errors import PPSBTError
+from pps_bt.skills.worker import Job, JobStatus
 
 __all__ = ["RunJob", "SceneUnchanged", "scene_positions"]
 

@@ -2,7 +2,7 @@
 
 Each control period (``backend.control_dt``, 20 ms for the sim), in this order:
 
-1. the worker publishes the jobs due at this time (:class:`~pps_bt.behaviors.worker.Worker`);
+1. the worker publishes the jobs due at this time (:class:`~pps_bt.skills.worker.Worker`);
 2. the perception callbacks due at this time (each at its own period);
 3. the tree, when a tick is due (every ``tree_period_s``, 10 Hz by default): the speech
    channel is polled once, the tree ticked once, its cost timed; a stop requested during
@@ -34,10 +34,10 @@ import py_trees
 
 from pps_bt.behaviors.context import SkillSet, SpeechChannel, TaskContext
 from pps_bt.behaviors.errors import BehaviorConfigError
-from pps_bt.behaviors.worker import Worker
 from pps_bt.knowledge import OPC
 from pps_bt.robot.backend import RobotBackend
 from pps_bt.skills.skill import Observation
+from pps_bt.skills.worker import Worker
 
 __all__ = ["ReactiveArmLike", "RunResult", "Runtime", "TickStats", "TraceEntry"]
 

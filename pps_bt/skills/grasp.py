@@ -6,8 +6,9 @@ per :meth:`GraspSkill.step`:
 
 1. **fit** (worker thread): :func:`pps_bt.grasping.fit_superquadric` on the cloud and
    :func:`pps_bt.grasping.grasp_candidates` for the hands that have an arm. Like the reach
-   skill's plans, the result is taken up ``compute_latency_s`` of backend time after the
-   request (or later, when the worker is slower; see :mod:`pps_bt.skills.reach`).
+   skill's plans, the result is taken up exactly ``compute_latency_s`` of backend time
+   after the request (a :class:`~pps_bt.skills.worker.Worker` job, waited for when the
+   machine is slower; see :mod:`pps_bt.skills.reach`).
    A cloud that is unusable (too few or non-finite points, two objects, a flat or a
    degenerate cloud) fails BAD_INPUT; a cloud whose every pose is out of reach fails
    UNREACHABLE; no collision-free pose fails NO_GRASP.
@@ -33,9 +34,7 @@ skill's failure reason.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -54,6 +53,7 @@ from pps_bt.skills.skill import (
     SkillResult,
     SkillStatus,
 )
+from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = ["GraspConfig", "GraspGoal", "GraspOutcome", "GraspSkill", "check_cloud"]
 
@@ -137,7 +137,8 @@ class GraspConfig:
     Attributes:
         max_attempts: candidates tried before the skill fails.
         compute_latency_s: backend time between the fit request and its use [s].
-        compute_wall_timeout_s: wall time after which the fit counts as failed [s].
+        compute_wall_timeout_s: how long a step waits for a grasp search still busy at its
+            latency [s of wall time] before it counts as failed.
         approach_speed_m_s: peak speed of the approach line [m/s].
         approach_overshoot_m: the approach aims this far past the grasp pose along the
             palm's normal [m], and stops early where the palm is pressed (the fitted
@@ -234,7 +235,8 @@ class GraspSkill:
         self.reachable = reachable
         self._reach = ReachSkill(self.arms, opc, self.config.reach)
         self._ik: dict[str, Any] = {}
-        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._worker: Worker | None = None
+        self._job: Job[Any] | None = None
         self._status = SkillStatus.IDLE
         self._result: SkillResult[GraspOutcome] | None = None
         self._goal: GraspGoal | None = None
@@ -285,10 +287,15 @@ class GraspSkill:
         self._side = None
         self._T_hand_object: np.ndarray | None = None
         self._reach_s = 0.0
-        if self._pool is None:
-            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="grasp-fit")
-        self._future = self._pool.submit(self._compute, goal, self._backend.joint_positions())
-        self._wall_request = time.perf_counter()
+        if self._worker is None:
+            backend = self._backend
+            self._worker = Worker(lambda: float(backend.time), threads=1)
+        elif self._job is not None:
+            self._job.cancel()
+        q = self._backend.joint_positions()
+        self._job = self._worker.submit(lambda: self._compute(goal, q),
+                                        self.config.compute_latency_s, "grasp search",
+                                        self.config.compute_wall_timeout_s)
         self._enter("fit")
 
     def cancel(self) -> None:
@@ -296,6 +303,9 @@ class GraspSkill:
         if self._status is not SkillStatus.RUNNING:
             return
         self._reach.cancel()
+        if self._job is not None:
+            self._job.cancel()
+            self._job = None
         if self._side is not None:
             self.arms[self._side].hold()
         self._finish(SkillStatus.CANCELLED, None, "cancelled")
@@ -386,13 +396,15 @@ class GraspSkill:
         return status
 
     def _step_fit(self, t: float) -> SkillStatus:
-        if t < self._t_phase + self.config.compute_latency_s:
+        job = self._job
+        assert job is not None
+        status = job.poll(t)
+        if status is JobStatus.RUNNING:
             return self._status
-        if not self._future.done():
-            if time.perf_counter() - self._wall_request > self.config.compute_wall_timeout_s:
-                return self._fail(FailureReason.NO_GRASP, "the grasp search did not answer")
-            return self._status
-        why, reason, sq, rms, feasible = self._future.result()
+        self._job = None
+        if status is not JobStatus.DONE:
+            return self._fail(FailureReason.NO_GRASP, f"the grasp search failed: {job.error}")
+        why, reason, sq, rms, feasible = job.value
         self._sq, self._fit_rms = sq, rms
         if reason is not None:
             return self._fail(reason, why)

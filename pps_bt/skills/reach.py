@@ -20,20 +20,17 @@ every period of it) to a :class:`ReachGoal`:
   plans again, up to ``max_attempts`` motions in all; then it fails STALLED (or NO_PLAN when
   the planner found nothing). Past ``goal.time_limit_s`` it fails TIMEOUT.
 
-**When a plan becomes visible (the determinism rule).** A plan requested at backend time
-:math:`t_r` is taken up at the first step with backend time :math:`\\ge t_r +`
-``plan_latency_s``, never earlier, however fast the worker was: with a seeded planner the
-skill's decisions then depend on backend time only. If the worker is slower than the
-latency (a wall-clock effect: a slow machine), the skill keeps holding and takes the plan
-up at the first step after it arrives; :attr:`ReachOutcome.late_plans` counts those
-cases, so a run can tell whether it was deterministic. A worker still busy after
-``plan_wall_timeout_s`` of wall time counts as NO_PLAN.
+**When a plan becomes visible (the determinism rule).** Plans run in a
+:class:`~pps_bt.skills.worker.Worker`: a plan requested at backend time :math:`t_r` is
+taken up at the first step with backend time :math:`\\ge t_r +` ``plan_latency_s``,
+never earlier however fast the worker was, and never later: a worker still busy then is
+waited for (wall time passes, backend time does not), up to ``plan_wall_timeout_s``, after
+which the plan counts as NO_PLAN. With a seeded planner the skill's decisions depend on
+backend time only, whatever the machine's speed.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
-import time
 import types
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -53,6 +50,7 @@ from pps_bt.skills.skill import (
     SkillResult,
     SkillStatus,
 )
+from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = ["ReachConfig", "ReachGoal", "ReachOutcome", "ReachSkill", "arms_by_side"]
 
@@ -123,7 +121,6 @@ class ReachOutcome:
         planned: the last motion followed a planner path.
         motions: motions started (lines and plans).
         plans: planner calls made.
-        late_plans: plans that arrived after their latency (see the module docstring).
     """
 
     T_root_hand: np.ndarray = field(repr=False)
@@ -132,7 +129,6 @@ class ReachOutcome:
     planned: bool
     motions: int
     plans: int
-    late_plans: int
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_root_hand", readonly(self.T_root_hand))
@@ -146,7 +142,8 @@ class ReachConfig:
         hand_clearance_m: the straight line must keep this far from OPC objects [m].
         max_attempts: motions (lines or plans) before STALLED / NO_PLAN.
         plan_latency_s: backend time between a plan request and its use [s].
-        plan_wall_timeout_s: wall time after which a busy planner counts as failed [s].
+        plan_wall_timeout_s: how long a step waits for a planner still busy at its latency
+            [s of wall time] before the plan counts as failed.
         scene_change_m: an OPC object moving this far re-plans [m].
         goal_box_m: edge of the planner's goal box around the goal position [m].
         table: the table as a planner box, or None (then only the OPC's objects).
@@ -195,7 +192,8 @@ class ReachSkill:
         self.opc = opc
         self.config = config if config is not None else ReachConfig()
         self._planners: dict[str, Any] = dict(planners or {})
-        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._worker: Worker | None = None
+        self._job: Job[Any] | None = None
         self._status = SkillStatus.IDLE
         self._result: SkillResult[ReachOutcome] | None = None
         self._goal: ReachGoal | None = None
@@ -228,7 +226,7 @@ class ReachSkill:
         self._t_start = float(self._arm.backend.time)
         self._status = SkillStatus.RUNNING
         self._result = None
-        self._motions = self._plans = self._late = 0
+        self._motions = self._plans = 0
         self._planned = False
         self._phase = "check"
         self._scene_seen: dict[str, np.ndarray] = {}
@@ -380,12 +378,14 @@ class ReachSkill:
         q_all = self._arm.backend.joint_positions()
         names = ctrl.config.chain_joint_names  # torso + arm, the planner's order
         q = np.array([q_all[n] for n in names])
-        if self._pool is None:
-            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="reach-plan")
-        self._future = self._pool.submit(self._plan, goal.side, scene, q)
+        if self._worker is None:
+            backend = self._arm.backend
+            self._worker = Worker(lambda: float(backend.time), threads=1)
+        side = goal.side
+        self._job = self._worker.submit(lambda: self._plan(side, scene, q),
+                                        self.config.plan_latency_s, "reach plan",
+                                        self.config.plan_wall_timeout_s)
         self._plans += 1
-        self._t_request = t
-        self._wall_request = time.perf_counter()
         self._phase = "planning"
 
     def _plan(self, side: str, scene: Any, q: np.ndarray) -> Any:
@@ -403,26 +403,18 @@ class ReachSkill:
 
         goal = self._goal
         assert goal is not None
-        if t < self._t_request + self.config.plan_latency_s:
+        job = self._job
+        assert job is not None
+        status = job.poll(t)
+        if status is JobStatus.RUNNING:
             return self._status
-        fut = self._future
-        if not fut.done():
-            if time.perf_counter() - self._wall_request > self.config.plan_wall_timeout_s:
-                self._drop_plan()
-                return self._fail(FailureReason.NO_PLAN, "the planner did not answer in "
-                                  f"{self.config.plan_wall_timeout_s} s")
-            self._late_now = True
-            return self._status
-        if getattr(self, "_late_now", False):
-            self._late += 1
-            self._late_now = False
-        try:
-            plan = fut.result()
-        except Exception as e:  # noqa: BLE001 - a planner crash is a failed plan here
-            plan = None
-            why = f"planner error: {e}"
-        else:
+        self._job = None
+        if status is JobStatus.DONE:
+            plan = job.value
             why = plan.message
+        else:  # a planner crash or a hung planner is a failed plan here
+            plan = None
+            why = f"planner error: {job.error}"
         if plan is None or not plan.success:
             if self._motions >= self.config.max_attempts:
                 return self._fail(FailureReason.NO_PLAN, f"no plan after {self._plans} "
@@ -440,10 +432,9 @@ class ReachSkill:
 
     # -- endings -----------------------------------------------------------------------
     def _drop_plan(self) -> None:
-        fut = getattr(self, "_future", None)
-        if fut is not None:
-            fut.cancel()
-            self._future = None  # type: ignore[assignment]
+        if self._job is not None:
+            self._job.cancel()
+            self._job = None
 
     def _fail(self, reason: FailureReason, message: str) -> SkillStatus:
         return self._finish(SkillStatus.FAILED, reason, message)
@@ -458,7 +449,7 @@ class ReachSkill:
 
         angle = float(np.linalg.norm(Rotation.from_matrix(T[:3, :3].T @ G[:3, :3]).as_rotvec()))
         outcome = ReachOutcome(T, float(np.linalg.norm(T[:3, 3] - G[:3, 3])), angle,
-                               self._planned, self._motions, self._plans, self._late)
+                               self._planned, self._motions, self._plans)
         self._status = status
         self._result = SkillResult(status, reason, message, self._t_start,
                                    float(arm.backend.time), outcome)

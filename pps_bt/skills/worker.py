@@ -1,11 +1,14 @@
-"""Long work (planning) off the tick, with results visible at a deterministic sim time.
+"""Long work (planning, grasp search) off the control period, visible at a deterministic time.
 
-A job is submitted with a declared *latency* in simulated time: it is RUNNING until the
-simulated clock reaches ``submitted_s + latency_s``, and only then is its outcome joined
+A job is submitted with a declared *latency* in backend time: it is RUNNING until the
+backend clock reaches ``submitted_s + latency_s``, and only then is its outcome joined
 and published (joining blocks wall time if the thread is not done yet, never simulated
 time). So a run's decisions depend on the seed and the simulated clock only, not on how
-fast the machine computes, while the tree and the reactive loop never wait for a
-planner: they see RUNNING until the declared time.
+fast the machine computes, while the tree and the skills never wait for a planner before
+the declared time: they see RUNNING until then. The skills (reach, grasp) and the
+behaviour tree's jobs use the same worker. A job still busy ``wall_timeout_s`` of wall
+time into its join is FAILED with a :class:`TimeoutError` (a hung computation must not
+hang the run).
 """
 
 from __future__ import annotations
@@ -15,9 +18,18 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Generic, TypeVar
 
-from pps_bt.behaviors.errors import BehaviorConfigError, JobError
+from pps_bt.errors import ConfigurationError
+from pps_bt.skills.skill import SkillError
 
-__all__ = ["Job", "JobStatus", "Worker"]
+__all__ = ["Job", "JobError", "JobStatus", "Worker", "WorkerConfigError"]
+
+
+class JobError(SkillError):
+    """A worker job's value was read before it was visible, or after it failed."""
+
+
+class WorkerConfigError(SkillError, ConfigurationError):
+    """A worker or a job was configured wrongly (negative threads, latency or timeout)."""
 
 T = TypeVar("T")
 
@@ -41,7 +53,8 @@ class Job(Generic[T]):
     """
 
     def __init__(self, name: str, submitted_s: float, ready_s: float,
-                 future: Future[T], clock: Callable[[], float]) -> None:
+                 future: Future[T], clock: Callable[[], float],
+                 wall_timeout_s: float | None = None) -> None:
         self.name = name
         self.submitted_s = submitted_s
         self.ready_s = ready_s
@@ -50,12 +63,17 @@ class Job(Generic[T]):
         self._status = JobStatus.RUNNING
         self._value: T | None = None
         self._error: BaseException | None = None
+        self._wall_timeout_s = wall_timeout_s
 
     def _join(self) -> None:
         try:
-            self._value = self._future.result()  # blocks wall time only
+            self._value = self._future.result(self._wall_timeout_s)  # blocks wall time only
             self._status = JobStatus.DONE
         except BaseException as error:  # noqa: BLE001 - kept and handed to the reader
+            if isinstance(error, TimeoutError):
+                error = TimeoutError(f"job {self.name!r} still busy {self._wall_timeout_s} s "
+                                     "of wall time after it was due")
+                self._future.cancel()
             self._error = error
             self._status = JobStatus.FAILED
 
@@ -110,19 +128,29 @@ class Worker:
 
     def __init__(self, clock: Callable[[], float], threads: int = 1) -> None:
         if threads < 0:
-            raise BehaviorConfigError(f"threads = {threads} must be >= 0")
+            raise WorkerConfigError(f"threads = {threads} must be >= 0")
         self._clock = clock
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads else None
         self._jobs: list[Job[object]] = []
 
-    def submit(self, fn: Callable[[], T], latency_s: float, name: str = "job") -> Job[T]:
+    def submit(self, fn: Callable[[], T], latency_s: float, name: str = "job",
+               wall_timeout_s: float | None = None) -> Job[T]:
         """Start ``fn()``; its outcome is visible ``latency_s`` [s] of sim time later.
 
+        Args:
+            fn: the work (runs in a worker thread, or inline with ``threads=0``).
+            latency_s: backend time between submission and publication [s].
+            name: for logs and errors.
+            wall_timeout_s: how long the join at publication may wait for a thread still
+                busy [s of wall time]; None: as long as it takes.
+
         Raises:
-            BehaviorConfigError: a negative or non-finite latency.
+            WorkerConfigError: a negative or non-finite latency or timeout.
         """
         if not (0.0 <= latency_s < float("inf")):
-            raise BehaviorConfigError(f"latency_s = {latency_s} must be a finite time >= 0 [s]")
+            raise WorkerConfigError(f"latency_s = {latency_s} must be a finite time >= 0 [s]")
+        if wall_timeout_s is not None and not (0.0 < wall_timeout_s < float("inf")):
+            raise WorkerConfigError(f"wall_timeout_s = {wall_timeout_s} must be > 0 [s] or None")
         if self._pool is None:
             future: Future[T] = Future()
             try:
@@ -132,7 +160,7 @@ class Worker:
         else:
             future = self._pool.submit(fn)
         now = self._clock()
-        job = Job(name, now, now + latency_s, future, self._clock)
+        job = Job(name, now, now + latency_s, future, self._clock, wall_timeout_s)
         self._jobs.append(job)  # type: ignore[arg-type]
         return job
 

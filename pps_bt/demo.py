@@ -104,13 +104,15 @@ def reach_posture(
 
 
 def run_demo(out: Path, seed: int = 0, video: bool = True, perception: str = "rgbd",
-             dialogues: tuple[str, ...] = DEMO_DIALOGUES) -> list[Any]:
+             dialogues: tuple[str, ...] = DEMO_DIALOGUES,
+             time_limit_s: float = 60.0) -> list[Any]:
     """Run the dialogues into ``out / <dialogue>`` and return their reports
-    (:class:`~pps_bt.experiments.handover.HandoverReport`)."""
+    (:class:`~pps_bt.experiments.handover.HandoverReport`); each dialogue gets
+    ``time_limit_s`` of simulated time [s] (both end in about 25 s when they succeed)."""
     from pps_bt.experiments.run_cli import run_dialogue
 
-    return [run_dialogue(name, out, seed=seed, video=video, perception=perception)
-            for name in dialogues]
+    return [run_dialogue(name, out, seed=seed, video=video, perception=perception,
+                         time_limit_s=time_limit_s) for name in dialogues]
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import py_trees
 import pytest
 
 from pps_bt.experiments.bench import validate_result
@@ -21,6 +22,7 @@ from pps_bt.experiments.bench_handover import (
     record_from_report,
     retreats_s,
     run_trial,
+    subtask_reasons,
     subtask_table,
     trial_script,
     wilson_pct,
@@ -169,3 +171,32 @@ def test_one_real_trial_receives_the_bottle() -> None:
     assert rec.task_success == (rec.place == "basket")
     assert rec.task_success, rec
     assert rec.closest_head_m > 0.1 and math.isfinite(rec.tick_p99_s)
+
+
+class _Leaf(py_trees.behaviour.Behaviour):
+    """Returns ``status`` with ``message`` as its feedback."""
+
+    def __init__(self, name: str, status: py_trees.common.Status, message: str) -> None:
+        super().__init__(name)
+        self._status, self._message = status, message
+
+    def update(self) -> py_trees.common.Status:
+        self.feedback_message = self._message
+        return self._status
+
+
+def test_reasons_come_from_the_failed_node_below_the_subtask() -> None:
+    Status = py_trees.common.Status
+    drop = py_trees.composites.Sequence("Drop", memory=True, children=[
+        _Leaf("Drop in basket", Status.FAILURE, "place: stalled"),
+        _Leaf("Say", Status.SUCCESS, "said")])
+    receive = py_trees.composites.Sequence("Receive", memory=True, children=[
+        _Leaf("Take", Status.SUCCESS, "taken")])
+    root = py_trees.composites.Sequence("task", memory=True, children=[receive, drop])
+    root.tick_once()
+    reasons = subtask_reasons(root, SUBTASKS["receive"])
+    assert reasons == {"Drop": "Drop in basket: place: stalled"}
+    rec = record_from_report(
+        _report("receive", "duck", [S, S, S, F], "robot_hand"), None, "receive", "duck",
+        reasons=reasons)
+    assert failure_reasons([rec]) == {"receive/duck/Drop": {"Drop in basket: place: stalled": 1}}

@@ -117,6 +117,7 @@ __all__ = [
     "retreats_s",
     "run",
     "run_trial",
+    "subtask_reasons",
     "subtask_table",
     "trial_script",
     "trial_seed",
@@ -326,8 +327,28 @@ def _task_subtasks(report: Any, kind: TrialKind) -> tuple[Any | None, tuple[SubT
                        for s in task.subtasks)
 
 
+def subtask_reasons(root: Any, names: Iterable[str]) -> dict[str, str]:
+    """Why each sub-task node under ``root`` (a finished py_trees tree) did not succeed:
+    the feedback of the first failed node below it that has one (a sub-task is a
+    sequence whose own feedback is often empty), else of the first still running one
+    (a task cut by the time limit)."""
+    wanted = set(names)
+    out: dict[str, str] = {}
+    for node in root.iterate():
+        if node.name not in wanted or node.status.name == "SUCCESS":
+            continue
+        below = [n for n in node.iterate() if n is not node and n.feedback_message]
+        for status in ("FAILURE", "RUNNING"):
+            hit = next((n for n in below if n.status.name == status), None)
+            if hit is not None:
+                out[node.name] = f"{hit.name}: {hit.feedback_message}"
+                break
+    return out
+
+
 def record_from_report(report: Any, timeline: Any, kind: TrialKind, obj: str,
-                       wall_s: float | None = None) -> TrialRecord:
+                       wall_s: float | None = None,
+                       reasons: Mapping[str, str] | None = None) -> TrialRecord:
     """A trial's record from its :class:`~pps_bt.experiments.handover.HandoverReport`
     and the run's :class:`~pps_bt.experiments.handover.Timeline` (None: no contact or
     retreat figures from it).
@@ -336,8 +357,14 @@ def record_from_report(report: Any, timeline: Any, kind: TrialKind, obj: str,
         report: the run's report; timeline: its recorder's timeline or None.
         kind, obj: the trial.
         wall_s: the trial's wall-clock time [s] (None: the report's run time).
+        reasons: sub-task -> why it failed (:func:`subtask_reasons`), used where the
+            report's sub-task has no feedback.
     """
     task, subtasks = _task_subtasks(report, kind)
+    if reasons:
+        subtasks = tuple(SubTaskOutcome(s.name, s.outcome, s.duration_s,
+                                        s.message or reasons.get(s.name, ""))
+                         for s in subtasks)
     place = str(report.places.get(obj, "elsewhere"))
     other, retreat = 0, []
     if timeline is not None and timeline.t:
@@ -409,8 +436,10 @@ def run_trial(seed: int, kind: TrialKind, obj: str, perception: str = "oracle",
         run = HandoverRun(script, settings)
         report = run.run()
         timeline = run.recorder.timeline if run.recorder is not None else None
+        roots = [root for tree, root in run.trees if tree == kind]
+        reasons = subtask_reasons(roots[-1], SUBTASKS[kind]) if roots else {}
         return record_from_report(report, timeline, kind, obj,
-                                  time.perf_counter() - wall0)
+                                  time.perf_counter() - wall0, reasons)
     except Exception as error:  # noqa: BLE001 - a bug in one trial is counted, not fatal
         return _crashed(seed, kind, obj, perception, error, time.perf_counter() - wall0)
     finally:

@@ -778,7 +778,7 @@ class _Dialogue:
                 run.partner.give()
                 action = "partner gives"
                 self.say(respond(run.opc, intent, self.vocabulary).text)
-            elif kind == "greet":
+            elif kind in ("greet", "unknown"):  # answered, a refusal never acts
                 action = "reply"
                 self.say(respond(run.opc, intent, self.vocabulary).text)
             else:

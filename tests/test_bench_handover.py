@@ -24,6 +24,7 @@ from pps_bt.experiments.bench_handover import (
     run_trial,
     subtask_reasons,
     subtask_table,
+    summary,
     trial_script,
     wilson_pct,
 )
@@ -120,6 +121,8 @@ def test_metrics_from_the_records(records: list[TrialRecord]) -> None:
     reasons = failure_reasons(records)
     assert reasons["receive/octopus/Localise"] == {"not localised": 1}
     assert reasons["give/ladybug/Detect"] == {"not run": 1}
+    assert summary(records[2]) == ("seed 2 receive octopus: FAILED, in partner_hand "
+                                   "(Localise failed: not localised; 10 s)")
 
 
 def test_a_report_with_no_task_fails_its_first_subtask() -> None:

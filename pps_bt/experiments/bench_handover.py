@@ -118,6 +118,7 @@ __all__ = [
     "run",
     "run_trial",
     "subtask_reasons",
+    "summary",
     "subtask_table",
     "trial_script",
     "trial_seed",
@@ -643,16 +644,24 @@ def _trials(seed: int, n: int, perception: str) -> list[TrialRecord]:
         for kind in TRIAL_KINDS:
             for obj in OBJECTS[kind]:
                 rec = run_trial(trial_seed(seed, k), kind, obj, perception)
-                verdicts = judge_subtasks(rec.subtasks)
-                failed = next((s for s, v in zip(rec.subtasks, verdicts, strict=True)
-                               if v == "failed"), None)
-                what = rec.error or ("done" if failed is None else
-                                     f"{failed.name} failed: {failed.message or failed.outcome}")
-                print(f"[bench handover] {perception} seed {rec.seed} {kind} {obj}: "
-                      f"{'SUCCESS' if rec.task_success else 'FAILED'} ({what}; "
-                      f"{rec.wall_s:.0f} s)", file=sys.stderr, flush=True)
+                print(f"[bench handover] {perception} {summary(rec)}", file=sys.stderr,
+                      flush=True)
                 out.append(rec)
     return out
+
+
+def summary(rec: TrialRecord) -> str:
+    """One line: the trial, its verdict, where the object ended, the first failed
+    sub-task and why (or the crash), its wall-clock time."""
+    verdicts = judge_subtasks(rec.subtasks)
+    failed = next((s for s, v in zip(rec.subtasks, verdicts, strict=True)
+                   if v == "failed"), None)
+    what = rec.error or ("all sub-tasks done" if failed is None else
+                         f"{failed.name} failed: {failed.message or failed.outcome}")
+    inter = "" if not rec.interfered else f"; partner: {rec.interference}"
+    return (f"seed {rec.seed} {rec.kind} {rec.object}: "
+            f"{'SUCCESS' if rec.task_success else 'FAILED'}, in {rec.place} ({what}{inter}; "
+            f"{rec.wall_s:.0f} s)")
 
 
 EYES_PERCEPTION = "rgbd"
@@ -710,6 +719,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "goals": {"subtask_min_pct": GOAL_SUBTASK_PCT, "head_closest_min_m": GOAL_HEAD_M,
                       "head_contact_trials_count": 0, "intent_accuracy_pct": 100.0,
                       "tick_p99_ms": GOAL_TICK_P99_MS},
+            "trials": [summary(r) for r in records],
+            "eyes_trials": [summary(r) for r in eyes],
             "failures": failure_reasons(records),
             "eyes_failures": failure_reasons(eyes),
             "interferences": {f"{r.kind}/{r.object}/{r.seed}": r.interference

@@ -209,3 +209,14 @@ def test_a_stop_from_another_thread_is_carried_out_by_the_loop():
     assert result.outcome == "stopped" and result.message == "console"
     assert hooks == [pytest.approx(0.22)]                           # the next period
     assert skill.status is SkillStatus.CANCELLED and max(skill.step_times) == pytest.approx(0.2)
+
+
+def test_tick_stats_keep_cpu_cost_and_wall_time_apart():
+    from pps_bt.behaviors.errors import BehaviorConfigError
+    from pps_bt.behaviors.runtime import TickStats
+
+    stats = TickStats.of([0.001] * 99 + [0.002], walls=[0.001] * 90 + [0.030] * 10)
+    assert stats.count == 100 and stats.max_s == 0.002
+    assert stats.p99_s < 0.0021 and stats.wall_p99_s == pytest.approx(0.030)
+    with pytest.raises(BehaviorConfigError, match="wall times"):
+        TickStats.of([0.001, 0.002], walls=[0.001])

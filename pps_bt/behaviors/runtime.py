@@ -64,26 +64,37 @@ class TraceEntry:
 
 @dataclass(frozen=True)
 class TickStats:
-    """Wall-clock cost of the tree's ticks [s].
+    """Cost of the tree's ticks [s].
+
+    The cost is the CPU time of the thread that ticks (what the tick computes); the wall
+    time of a tick also counts waiting: for the interpreter lock while a worker thread
+    plans, and for the cores other processes use. Both are kept.
 
     Attributes:
         count: ticks.
-        p50_s, p99_s, max_s: median, 99th percentile and worst tick cost [s].
+        p50_s, p99_s, max_s: median, 99th percentile and worst tick cost, CPU time [s].
+        wall_p50_s, wall_p99_s: median and 99th percentile of the ticks' wall time [s].
     """
 
     count: int
     p50_s: float
     p99_s: float
     max_s: float
+    wall_p50_s: float = 0.0
+    wall_p99_s: float = 0.0
 
     @classmethod
-    def of(cls, costs: Iterable[float]) -> TickStats:
-        """Stats of a list of tick costs [s]."""
+    def of(cls, costs: Iterable[float], walls: Iterable[float] | None = None) -> TickStats:
+        """Stats of the ticks' CPU costs [s] (and their wall times [s], when given)."""
         arr = np.asarray(list(costs), dtype=float)
         if arr.size == 0:
             return cls(0, 0.0, 0.0, 0.0)
+        wall = np.asarray(list(walls), dtype=float) if walls is not None else arr
+        if wall.size != arr.size:
+            raise BehaviorConfigError(f"{wall.size} wall times for {arr.size} tick costs")
         return cls(int(arr.size), float(np.percentile(arr, 50)), float(np.percentile(arr, 99)),
-                   float(arr.max()))
+                   float(arr.max()), float(np.percentile(wall, 50)),
+                   float(np.percentile(wall, 99)))
 
 
 @dataclass(frozen=True)
@@ -97,11 +108,11 @@ class RunResult:
         start_s, end_s: simulated times of the first and last period [s].
         periods: control periods run.
         ticks: tree ticks.
-        tick_stats: cost of the ticks (wall clock).
+        tick_stats: cost of the ticks (CPU time of the ticking thread, and wall time).
         trace: every node status change, in order (deterministic by seed).
         transcript: ``(time_s, speaker, text)`` of the lines said and heard.
         tick_record: ``(time_s, cost_s)`` of every tick: its simulated time [s] and its
-            wall-clock cost [s] (for the bench; not deterministic).
+            CPU cost [s] (for the bench; not deterministic).
     """
 
     outcome: str
@@ -157,6 +168,7 @@ class _Counters:
     periods: int = 0
     ticks: int = 0
     tick_costs: list[float] = field(default_factory=list)
+    tick_walls: list[float] = field(default_factory=list)
     tick_times: list[float] = field(default_factory=list)
 
 
@@ -326,9 +338,10 @@ class Runtime:
                             p.next_due += p.period_s
             if self._stop_reason is None and now >= next_tick - _EPS:
                 self.context.listen()
-                t0 = _time.perf_counter()
+                t0, c0 = _time.perf_counter(), _time.thread_time()
                 bt.tick()
-                counters.tick_costs.append(_time.perf_counter() - t0)
+                counters.tick_costs.append(_time.thread_time() - c0)
+                counters.tick_walls.append(_time.perf_counter() - t0)
                 counters.tick_times.append(now)
                 counters.ticks += 1
                 next_tick += self.tree_period_s
@@ -363,7 +376,7 @@ class Runtime:
         return RunResult(
             outcome=outcome, status=bt.root.status.name, message=message or "",
             start_s=start, end_s=float(backend.time), periods=counters.periods,
-            ticks=counters.ticks, tick_stats=TickStats.of(counters.tick_costs),
+            ticks=counters.ticks, tick_stats=TickStats.of(counters.tick_costs, counters.tick_walls),
             trace=tuple(trace), transcript=tuple(self.context.transcript[said_before:]),
             tick_record=tuple(zip(counters.tick_times, counters.tick_costs, strict=True)))
 

@@ -203,3 +203,16 @@ def test_reasons_come_from_the_failed_node_below_the_subtask() -> None:
         _report("receive", "duck", [S, S, S, F], "robot_hand"), None, "receive", "duck",
         reasons=reasons)
     assert failure_reasons([rec]) == {"receive/duck/Drop": {"Drop in basket: place: stalled": 1}}
+
+
+def test_a_reason_names_the_first_failure_a_fallback_reset() -> None:
+    Status = py_trees.common.Status
+    offer = _Leaf("Offer again", Status.FAILURE, "failed after 2 attempt(s): not_held")
+    give = py_trees.composites.Selector("Give", memory=True, children=[
+        offer, _Leaf("Put back skill", Status.FAILURE, "place: not_held")])
+    give.tick_once()
+    offer.stop(Status.INVALID)  # what a retry above it does
+    offer.feedback_message = "failed after 2 attempt(s): not_held"
+    assert subtask_reasons(give, SUBTASKS["give"]) == {
+        "Give": "Offer again: failed after 2 attempt(s): not_held; "
+                "then Put back skill: place: not_held"}

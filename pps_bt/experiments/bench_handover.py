@@ -329,21 +329,29 @@ def _task_subtasks(report: Any, kind: TrialKind) -> tuple[Any | None, tuple[SubT
 
 
 def subtask_reasons(root: Any, names: Iterable[str]) -> dict[str, str]:
-    """Why each sub-task node under ``root`` (a finished py_trees tree) did not succeed:
-    the feedback of the first failed node below it that has one (a sub-task is a
-    sequence whose own feedback is often empty), else of the first still running one
-    (a task cut by the time limit)."""
+    """Why each sub-task node under ``root`` (a finished py_trees tree) did not succeed,
+    from the nodes below it (a sub-task is a sequence whose own feedback is often
+    empty): the first, in tree order, that failed (FAILURE, or reset by a retry or a
+    fallback with a feedback that says it failed), and the last that ended FAILURE when
+    it is another one (``"Offer again: ... not_held ...; then Put back skill: ..."``);
+    for a task cut by the time limit, the first node still running."""
     wanted = set(names)
     out: dict[str, str] = {}
     for node in root.iterate():
         if node.name not in wanted or node.status.name == "SUCCESS":
             continue
         below = [n for n in node.iterate() if n is not node and n.feedback_message]
-        for status in ("FAILURE", "RUNNING"):
-            hit = next((n for n in below if n.status.name == status), None)
-            if hit is not None:
-                out[node.name] = f"{hit.name}: {hit.feedback_message}"
-                break
+        failed = [n for n in below if n.status.name == "FAILURE" or (
+            n.status.name == "INVALID" and "fail" in n.feedback_message.lower())]
+        running = [n for n in below if n.status.name == "RUNNING"]
+        if failed:
+            first, last = failed[0], [n for n in failed if n.status.name == "FAILURE"]
+            why = f"{first.name}: {first.feedback_message}"
+            if last and last[-1] is not first:
+                why += f"; then {last[-1].name}: {last[-1].feedback_message}"
+            out[node.name] = why
+        elif running:
+            out[node.name] = f"{running[0].name}: {running[0].feedback_message}"
     return out
 
 

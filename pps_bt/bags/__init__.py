@@ -1,0 +1,40 @@
+"""Bags: every run recorded to rosbag2 (MCAP by default), read back, and time travel.
+
+* :class:`BagRecorder` writes joint states, TF, camera images, tree status per tick, OPC
+  change events, dialogue lines, PPS activations and controller commands, stamped in sim
+  time, with pps-bt's own types (``pps_bt_msgs/msg/*``, the ``.msg`` files of ``msg/``)
+  registered in the bag; a killed run leaves a bag that reads up to its last flush.
+* :class:`BagReader` iterates messages by topic and time window, decoded with the
+  bag's own type definitions; :func:`opc_at` rebuilds what the robot believed at a time,
+  :func:`tree_at` the tree's state then.
+
+See ``docs/bags.md``.
+"""
+
+from __future__ import annotations
+
+from pps_bt.bags.errors import (
+                                BagConfigError,
+                                BagError,
+                                BagFormatError,
+                                BagNotFoundError,
+                                UnknownTopicError,
+)
+from pps_bt.bags.reader import BagMessage, BagReader
+from pps_bt.bags.recorder import (
+                                BAG_FORMAT,
+                                STANDARD_TOPICS,
+                                BagRecorder,
+                                RecorderConfig,
+                                Storage,
+                                stamp_ns,
+)
+from pps_bt.bags.time_travel import NodeState, TreeState, opc_at, tree_at
+from pps_bt.bags.types import MESSAGE_NAMES, message_definition, msgtype, typestore
+
+__all__ = [
+    "BAG_FORMAT", "MESSAGE_NAMES", "STANDARD_TOPICS", "BagConfigError", "BagError",
+    "BagFormatError", "BagMessage", "BagNotFoundError", "BagReader", "BagRecorder",
+    "NodeState", "RecorderConfig", "Storage", "TreeState", "UnknownTopicError",
+    "message_definition", "msgtype", "opc_at", "stamp_ns", "tree_at", "typestore",
+]

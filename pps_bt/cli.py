@@ -31,6 +31,7 @@ SUBCOMMANDS: dict[str, tuple[str, ...]] = {
     "pps_bt.experiments.perception_cli": ("perception",),
     "pps_bt.experiments.knowledge_fuzz": ("fuzz",),
     "pps_bt.dialogue.cli": ("intent", "dialogue"),
+    "pps_bt.bags.cli": ("bag",),
 }
 
 

@@ -366,7 +366,8 @@ class BagRecorder:
     def _write_entity(self, time_s: float, seq: int, kind: str, id_: int,
                       payload: Mapping[str, Any], changed: Sequence[str], source: str) -> None:
         msg = self.message(
-            msgtype("OpcEvent"), header=self._header(time_s), seq=seq, kind=kind, id=id_,
+            msgtype("OpcEvent"), header=self._header(time_s), time_s=float(time_s), seq=seq,
+            kind=kind, id=id_,
             name=str(payload.get("name", "")), entity_kind=str(payload.get("kind", "")),
             changed=list(changed), payload=json.dumps(payload, sort_keys=True),
             source=source)

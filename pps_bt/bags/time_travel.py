@@ -42,8 +42,10 @@ def opc_at(bag: BagReader, time_s: float) -> dict[str, Any]:
     if "/opc/events" not in bag.topics:
         raise BagFormatError(f"{bag.path} holds no /opc/events: record with "
                              "recorder.watch_opc(opc) to rebuild the OPC")
-    events = [(m.time_s, int(m.message.seq), i, m.message)
-              for i, m in enumerate(bag.messages("/opc/events", end_s=t))]
+    # the bag's stamps are rounded to ns: select on the store's own float time
+    events = [(float(m.message.time_s), int(m.message.seq), i, m.message)
+              for i, m in enumerate(bag.messages("/opc/events", end_s=t + 1e-6))
+              if float(m.message.time_s) <= t]
     state: dict[int, dict[str, Any]] = {}
     for _time_s, _seq, _i, ev in sorted(events, key=lambda e: (e[0], e[1], e[2])):
         if ev.kind == "removed":

@@ -1,6 +1,7 @@
 # One change of the robot's working memory (pps_bt.knowledge.OPC).
 # header.stamp: the change's time on the store clock (sim time).
 std_msgs/Header header
+float64 time_s       # the change's time [s] exactly as the store stamped it (header: in ns)
 uint64 seq           # the store's change order (0 for kind "present")
 string kind          # added, changed, removed, or present (held when recording began)
 uint64 id            # the entity's id in the store

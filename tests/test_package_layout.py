@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "pps_bt"
 LIBRARIES = ("robot", "kernels", "knowledge", "pps", "control", "planning", "perception",
-             "grasping", "skills", "behaviors", "dialogue")
+             "grasping", "skills", "behaviors", "dialogue", "bags")
 FORBIDDEN = ("pps_bt.sim", "pps_bt.experiments", "pps_bt.cli", "pps_bt.demo", "matplotlib")
 
 

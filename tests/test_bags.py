@@ -309,8 +309,9 @@ def test_missing_foreign_and_existing_paths(tmp_path: Path,
         BagReader(junk)
     with pytest.raises(BagConfigError, match="exists already"):
         BagRecorder(junk)
-    with pytest.raises(BagConfigError, match="does not exist"):
-        BagRecorder(tmp_path / "no" / "bag")
+    (tmp_path / "file").write_text("")
+    with pytest.raises(BagConfigError, match="cannot create the bag"):
+        BagRecorder(tmp_path / "file" / "bag")
     with pytest.raises(BagConfigError, match="storage 'rosbag'"):
         BagRecorder(tmp_path / "bag", "rosbag")  # type: ignore[arg-type]
     with pytest.raises(BagConfigError, match="tf_hz"):

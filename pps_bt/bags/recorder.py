@@ -169,7 +169,7 @@ class BagRecorder:
     """Writes one rosbag2 bag (see the module docstring for topics and types).
 
     Args:
-        path: the bag folder to create (it must not exist).
+        path: the bag folder to create (it must not exist; missing parents are made).
         storage: ``"mcap"`` (default) or ``"sqlite3"``.
         config: topics and rates.
         backend: the robot, read by :meth:`on_period` (links, cameras) and used as the
@@ -191,8 +191,6 @@ class BagRecorder:
         self.path = Path(path)
         if self.path.exists():
             raise BagConfigError(f"{self.path} exists already; record into a new folder")
-        if not self.path.parent.is_dir():
-            raise BagConfigError(f"folder {self.path.parent} does not exist; create it first")
         self.storage: Storage = storage
         self.config = config or RecorderConfig()
         self.backend = backend
@@ -207,7 +205,7 @@ class BagRecorder:
         self._writer = Writer(self.path, version=9, storage_plugin=plugins[storage])
         try:
             self._writer.open()
-        except WriterError as exc:
+        except (WriterError, OSError) as exc:
             raise BagConfigError(f"cannot create the bag {self.path}: {exc}") from exc
         self._writer.set_custom_data("pps_bt.format", BAG_FORMAT)
         self._closed = False

@@ -40,6 +40,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 import py_trees
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from scipy.spatial.transform import Rotation
 
 from pps_bt.bags.errors import BagConfigError, UnknownTopicError
 from pps_bt.bags.types import msgtype, typestore
@@ -290,25 +291,25 @@ class BagRecorder:
             effort=np.zeros(0, dtype=np.float64))
         self.write("/joint_states", msg, time_s)
 
-    def _transform(self, time_s: float, child: str, T_parent_child: np.ndarray,
-                   parent: str = ROOT_FRAME) -> Any:
-        T = np.asarray(T_parent_child, dtype=float)
-        if T.shape != (4, 4) or not np.isfinite(T).all():
-            raise BagConfigError(f"pose of {child!r} must be a finite (4, 4) matrix")
-        w, x, y, z = _quaternion_wxyz(T[:3, :3])
-        return self.message(
-            "geometry_msgs/msg/TransformStamped", header=self._header(time_s, parent),
-            child_frame_id=child,
-            transform=self.message(
-                "geometry_msgs/msg/Transform",
-                translation=self.message("geometry_msgs/msg/Vector3", x=T[0, 3], y=T[1, 3],
-                                         z=T[2, 3]),
-                rotation=self.message("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=w)))
-
     def record_tf(self, time_s: float, T_root_frames: Mapping[str, np.ndarray]) -> None:
         """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m]."""
+        names = list(T_root_frames)
+        T = np.asarray([T_root_frames[n] for n in names], dtype=float).reshape(-1, 4, 4)
+        if T.shape[0] != len(names) or not np.isfinite(T).all():
+            raise BagConfigError(f"the poses of {names} must be finite (4, 4) matrices")
+        quat = Rotation.from_matrix(T[:, :3, :3]).as_quat() if names else np.zeros((0, 4))
+        quat[quat[:, 3] < 0] *= -1  # x, y, z, w with w >= 0
+        header = self._header(time_s, ROOT_FRAME)
+        types = self._store.types
+        vector, quaternion = types["geometry_msgs/msg/Vector3"], \
+            types["geometry_msgs/msg/Quaternion"]
+        transform, stamped = types["geometry_msgs/msg/Transform"], \
+            types["geometry_msgs/msg/TransformStamped"]
         msg = self.message("tf2_msgs/msg/TFMessage", transforms=[
-            self._transform(time_s, name, T) for name, T in T_root_frames.items()])
+            stamped(header=header, child_frame_id=name, transform=transform(
+                translation=vector(x=t[0][3], y=t[1][3], z=t[2][3]),
+                rotation=quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
+            for name, t, q in zip(names, T.tolist(), quat.tolist(), strict=True)])
         self.write("/tf", msg, time_s)
 
     def record_camera(self, frame: Any) -> None:
@@ -454,8 +455,8 @@ class BagRecorder:
             if self.storage == "mcap":
                 if storage.chunk.bio.tell():
                     storage.close_chunk()
-                storage.bio.flush()
-                os.fsync(storage.bio.fileno())
+                storage.bio.flush()  # to the OS: survives a killed process (no fsync:
+                # a power cut may lose the last flush; fsync costs ms per call here)
             else:
                 storage.conn.commit()
 
@@ -476,22 +477,3 @@ class BagRecorder:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def _quaternion_wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z) of a (3, 3) rotation (Shepperd's method)."""
-    tr = float(np.trace(R))
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
-        v = [0.0, 0.0, 0.0]
-        v[i] = 0.25 * s
-        v[j] = (R[j, i] + R[i, j]) / s
-        v[k] = (R[k, i] + R[i, k]) / s
-        q = ((R[k, j] - R[j, k]) / s, v[0], v[1], v[2])
-    norm = math.sqrt(sum(c * c for c in q))
-    w, x, y, z = (float(c / norm) for c in q)
-    return (w, x, y, z) if w >= 0 else (-w, -x, -y, -z)

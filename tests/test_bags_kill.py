@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from pps_bt import cli
 from pps_bt.bags import BagReader, opc_at, tree_at
 
 _CHILD = textwrap.dedent("""
@@ -69,8 +70,8 @@ def killed_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 @pytest.mark.parametrize("storage", STORAGES)
-def test_a_killed_recorder_leaves_a_readable_bag(killed_bags: dict[str, Path],
-                                                 storage: str) -> None:
+def test_a_killed_recorder_leaves_a_readable_bag(killed_bags: dict[str, Path], storage: str,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
     bag_path = killed_bags[storage]
     assert not (bag_path / "metadata.yaml").exists()  # the writer never closed
     bag = BagReader(bag_path)
@@ -86,6 +87,8 @@ def test_a_killed_recorder_leaves_a_readable_bag(killed_bags: dict[str, Path],
     state = tree_at(bag, 0.51)
     assert state is not None and state.time_s == pytest.approx(0.5)
     assert state.nodes[0].status == "RUNNING"
+    assert cli.main(["bag", "info", str(bag_path)]) == 0
+    assert "salvaged" in capsys.readouterr().out
 
 
 def test_a_torn_last_chunk_is_dropped_not_misread(killed_bags: dict[str, Path],

@@ -451,6 +451,8 @@ class BagRecorder:
         with self._lock:
             if self._closed:
                 return
+            # rosbags (0.10, 0.11) has no public flush: close the pending MCAP chunk, or
+            # commit the SQLite transaction, through the storage plugin's own members
             storage: Any = self._writer.storage
             if self.storage == "mcap":
                 if storage.chunk.bio.tell():

@@ -41,7 +41,7 @@ def _fake_report(case: PursuitCase) -> dict:
 def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
     ran: list[int] = []
 
-    def fake(case):
+    def fake(case, **_):  # run_pursuit passes the layout options (hand_back)
         ran.append(case.seed)
         return _fake_report(case)
 

@@ -307,6 +307,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 avoidance: bool = True, avoidance_speed: float | None = None,
                 controller: Mapping[str, Any] | None = None,
                 fingertips: bool = True, pps_threshold: float | None = None,
+                hand_back: bool = True, chest: bool | None = None,
                 partner_step: Callable[[float], bool] | None = None,
                 perception: str | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
@@ -323,6 +324,11 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             override (e.g. ``{"avoidance_rule": "normalised"}``).
         fingertips: give the PPS the fingertip receptive fields too (68 taxels, see
             :mod:`pps_bt.robot.skin`); False: the thesis' 58 (palms and forearms).
+        hand_back: give the PPS the back-of-hand receptive fields too (+36 taxels, see
+            :mod:`pps_bt.robot.skin`).
+        chest: give the PPS the chest's receptive fields too (+18 taxels; their points
+            move the torso, so they act with ``with_torso`` only); None: with
+            ``with_torso``.
         pps_threshold: activation above which taxels make PPS points (Eq. 3.3); None:
             the thesis' 0.2 under the published rule, 0.1 under the normalised one, whose
             points between 0.1 and its 0.2 trigger slow the approach (no push).
@@ -340,9 +346,11 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     from pps_bt.control.controller import ControllerConfig, ReactiveController
     from pps_bt.control.targets import CircleTrajectory, StaticTarget
     from pps_bt.pps import PeripersonalSpace, SkinLayout, Stimulus
-    from pps_bt.robot import taxels
+    from pps_bt.robot import BodyPart, taxels
 
     rng = np.random.default_rng(seed)
+    if chest is None:
+        chest = with_torso
     world.reset(seed)
     names = world.joint_names
     config = ControllerConfig(with_torso=with_torso)
@@ -376,8 +384,15 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     arm_geoms = robot_geoms(world.model, "right")
     if pps_threshold is None:
         pps_threshold = 0.2 if config.avoidance_rule == "published" else 0.1
-    pps = PeripersonalSpace(threshold=pps_threshold, layout=SkinLayout.default(fingertips))
-    hand_taxels = taxels("right", "hand") + (taxels("right", "fingertips") if fingertips else ())
+    pps = PeripersonalSpace(threshold=pps_threshold,
+                            layout=SkinLayout.default(fingertips, hand_back, chest))
+    extra_parts: list[BodyPart] = []
+    if fingertips:
+        extra_parts.append("fingertips")
+    if hand_back:
+        extra_parts.append("hand_back")
+    hand_taxels = taxels("right", "hand") + tuple(t for part in extra_parts
+                                                  for t in taxels("right", part))
     arm_taxels = hand_taxels + taxels("right", "forearm")
     arm_links = ("r_shoulder_1", "r_shoulder_2", "r_shoulder_3", "r_elbow_1", "r_forearm",
                  "r_wrist_1", "r_hand")
@@ -406,7 +421,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             node.tick()
             stimuli = partner_stimuli(opc, valence, contactable)
         state = pps.evaluate(poses, stimuli)
-        points = [p for p in state.points if p.side == "right"]
+        # the right arm's points, and the chest's (both halves: with the torso controlled,
+        # this controller is the one that can move it)
+        points = [p for p in state.points if p.side == "right" or p.part == "chest"]
         touch = [p for p in pps.tactile_points_skin(state.skin, world.skin_pressures())
                  if p.side == "right"]
         sample = target.sample(t)
@@ -425,8 +442,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 c, r = parts[partner]
                 log.dist_m[f"{robot}/{partner}"].append(_surface_distance(pts, c, r))
             act = state.activation_of("right", robot)
-            if robot == "hand" and fingertips:
-                act = max(act, state.activation_of("right", "fingertips"))
+            if robot == "hand":
+                act = max([act, *(state.activation_of("right", part) for part in extra_parts)])
             log.activation[robot].append(act)
         d_head, g_head = min_geom_distance(world.model, world.data, head_geom, arm_geoms)
         log.head_clearance_m.append(d_head)
@@ -524,17 +541,18 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                    avoidance_speed: float | None = None,
                    controller: Mapping[str, Any] | None = None,
                    fingertips: bool = True, perception: str | None = None,
-                   fresh_partner: bool = True) -> dict[str, Any]:
+                   fresh_partner: bool = True, hand_back: bool = True,
+                   chest: bool | None = None) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
 
     With ``fresh_partner`` each run meets the partner its seed draws
     (:meth:`~pps_bt.sim.partner_draw.PartnerDraw.sample`: height, proportions, seat
     offset) in a world of its own; otherwise every run uses the one world of ``seed``.
 
-    ``avoidance``, ``avoidance_speed``, ``controller``, ``fingertips`` and ``perception``
-    as for :func:`run_episode` (baselines and sensitivity); the file names get
-    ``-no-avoidance`` / ``-vc{deg/s}`` / ``-published`` / ``-58taxels`` /
-    ``-perception-{mode}`` suffixes then.
+    ``avoidance``, ``avoidance_speed``, ``controller``, ``fingertips``, ``hand_back``,
+    ``chest`` and ``perception`` as for :func:`run_episode` (baselines and sensitivity);
+    the file names get ``-no-avoidance`` / ``-vc{deg/s}`` / ``-published`` / ``-58taxels``
+    / ``-no-hand-back`` / ``-chest`` / ``-perception-{mode}`` suffixes then.
 
     Writes ``{name}.json`` (per-run figures and their aggregate) and ``{name}.png`` (the
     first run in the layout of Fig. 3.8) into ``out_dir``.
@@ -558,7 +576,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     stem = name + ("" if avoidance else "-no-avoidance") + (
         "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}") + (
         "-published" if (controller or {}).get("avoidance_rule") == "published" else "") + (
-        "" if fingertips else "-58taxels") + (
+        "" if fingertips else "-58taxels") + ("" if hand_back else "-no-hand-back") + (
+        {None: "", True: "-chest", False: "-no-chest"}[chest]) + (
         "" if perception is None else f"-perception-{perception}")
     for k in range(runs):
         if fresh_partner:
@@ -568,7 +587,8 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
             world = World(PartnerDraw.sample(seed + k).world_config(
                 seed=seed, eyes=perception is not None, props=()))
         log = run_episode(scenario, seed + k, world, with_torso, avoidance, avoidance_speed,
-                          controller, fingertips, perception=perception)
+                          controller, fingertips, hand_back=hand_back, chest=chest,
+                          perception=perception)
         if ctrl_limits is None:
             from pps_bt.control.controller import ControllerConfig, ReactiveController
 
@@ -601,7 +621,9 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
     summary = {"experiment": name, "section": scenario.section, "runs": runs, "seed": seed,
                "with_torso": with_torso, "avoidance": avoidance,
                "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),
-               "fingertips": fingertips, "perception": perception,
+               "fingertips": fingertips, "hand_back": hand_back,
+               "chest": with_torso if chest is None else chest,
+               "perception": perception,
                "fresh_partner": fresh_partner,
                "scenario": asdict(scenario),
                "aggregate": aggregate, "per_run": per_run}
@@ -690,6 +712,7 @@ class RuleVariant:
         rule: ``"published"`` or ``"normalised"`` (:mod:`pps_bt.control.pps_limit`).
         retreat_speed_m_s: :math:`V_C` of the normalised rule [m/s].
         fingertips: the PPS has the fingertip receptive fields (68 taxels, else 58).
+        hand_back: the PPS has the back-of-hand receptive fields as well (+36 taxels).
     """
 
     name: str
@@ -697,6 +720,7 @@ class RuleVariant:
     rule: AvoidanceRule = "normalised"
     retreat_speed_m_s: float = 3.0
     fingertips: bool = True
+    hand_back: bool = False
 
 
 RULE_VARIANTS: tuple[RuleVariant, ...] = (
@@ -706,11 +730,14 @@ RULE_VARIANTS: tuple[RuleVariant, ...] = (
     RuleVariant("normalised 3 m/s, 58 taxels", True, fingertips=False),
     RuleVariant("normalised 1 m/s, 68 taxels", True, retreat_speed_m_s=1.0),
     RuleVariant("normalised 2 m/s, 68 taxels", True, retreat_speed_m_s=2.0),
-    RuleVariant("normalised 3 m/s, 68 taxels (default)", True),
+    RuleVariant("normalised 3 m/s, 68 taxels", True),
     RuleVariant("normalised 4 m/s, 68 taxels", True, retreat_speed_m_s=4.0),
 )
 """The ablation of ``rule-sweep``: what each of the two changes to the thesis' setting
-(the lever-normalised rule, the fingertip fields) is worth on its own."""
+(the lever-normalised rule, the fingertip fields) is worth on its own. The back-of-hand
+fields, which the other experiments add by default, are left out: ``modulated-target``'s
+head comes from the palm side, where they give the same figures (``pursuit`` measures
+them)."""
 
 
 def run_rule_sweep(out_dir: str | Path, seed: int = 0, runs: int = 12,
@@ -744,7 +771,8 @@ def run_rule_sweep(out_dir: str | Path, seed: int = 0, runs: int = 12,
         closest: list[str] = []
         for k in range(runs):
             log = run_episode(scenario, seed + k, world, with_torso, var.avoidance,
-                              controller=overrides, fingertips=var.fingertips)
+                              controller=overrides, fingertips=var.fingertips,
+                              hand_back=var.hand_back)
             figures.append(summarise(scenario, log, *limits))
             closest.append(log.head_closest_body[int(np.argmin(log.head_clearance_m))])
         mins = np.array([f["head_clearance_min_m"] for f in figures])

@@ -132,8 +132,13 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
     return True, ""
 
 
-def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> dict[str, Any]:
-    """One run of ``case`` in a new world with its partner; the run's report (JSON-ready)."""
+def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
+                     hand_back: bool = True) -> dict[str, Any]:
+    """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
+
+    ``pps_threshold`` and ``hand_back`` (the back-of-hand receptive fields) as for
+    :func:`~pps_bt.experiments.control.run_episode`.
+    """
     import mujoco
 
     from pps_bt.control.controller import ControllerConfig, ReactiveController
@@ -203,7 +208,7 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None) -> d
     scenario = replace(base, name="pursuit", scripted=False, duration_s=cap_s + 1.5,
                        leave_s=cap_s + 1.5)
     log = run_episode(scenario, case.seed, world, case.with_torso, pps_threshold=pps_threshold,
-                      partner_step=step)
+                      hand_back=hand_back, partner_step=step)
     ctrl = ReactiveController(ControllerConfig(with_torso=case.with_torso))
     q_lo, q_hi = np.asarray(ctrl.q_lower), np.asarray(ctrl.q_upper)
     max_speed = float(ctrl.config.max_joint_speed)
@@ -312,7 +317,7 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
-                log: Any = None) -> dict[str, Any]:
+                log: Any = None, hand_back: bool = True) -> dict[str, Any]:
     """Runs of seeds ``seed .. seed + runs - 1``, streamed to ``out_dir/pursuit.jsonl``.
 
     Seeds already in the JSONL file are not run again (a stopped batch resumes); the
@@ -323,6 +328,7 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         seed: first seed.
         runs: number of runs.
         log: a callable given each new report as it finishes (e.g. to print it), or None.
+        hand_back: the PPS has the back-of-hand receptive fields (False: without them).
 
     Returns:
         The summary (``summary`` over the runs, ``per_run`` reports).
@@ -343,14 +349,14 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         for s in wanted:
             if s in done:
                 continue
-            report = run_pursuit_case(PursuitCase.sample(s))
+            report = run_pursuit_case(PursuitCase.sample(s), hand_back=hand_back)
             f.write(json.dumps(report) + "\n")
             f.flush()
             done[s] = report
             if log is not None:
                 log(report)
     reports = [done[s] for s in wanted]
-    summary = {"experiment": "pursuit", "seed": seed, "runs": runs,
+    summary = {"experiment": "pursuit", "seed": seed, "runs": runs, "hand_back": hand_back,
                "summary": summarise_reports(reports), "per_run": reports}
     (out / "pursuit.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -18,6 +18,7 @@ import numpy as np
 from pps_bt.kernels.point_rows import POINT_ROW, PointRows
 from pps_bt.pps.errors import PPSError
 from pps_bt.robot import BodyPart, Side
+from pps_bt.robot.skin import BODY_PARTS
 
 __all__ = ["PPSPoint", "PPSPointError", "PPSPoints"]
 
@@ -34,7 +35,7 @@ class PPSPoint:
 
     Attributes:
         side: ``"right"`` or ``"left"`` arm.
-        part: ``"hand"`` or ``"forearm"``.
+        part: the body part (``"hand"``, ``"forearm"``, ``"fingertips"``, ``"hand_back"``).
         link: moving link that carries the taxels (``"r_hand"``, ``"r_forearm"``, ...);
             the controller's Jacobian is taken at ``p_root`` on this link.
         p_root: (3,) point on the skin in the robot root frame [m] (activation-weighted
@@ -57,9 +58,8 @@ class PPSPoint:
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
             raise PPSPointError(f"side must be 'right' or 'left', got {self.side!r}")
-        if self.part not in ("hand", "forearm", "fingertips"):
-            raise PPSPointError(
-                f"part must be 'hand', 'forearm' or 'fingertips', got {self.part!r}")
+        if self.part not in BODY_PARTS:
+            raise PPSPointError(f"part must be one of {list(BODY_PARTS)}, got {self.part!r}")
         if not isinstance(self.link, str) or not self.link:
             raise PPSPointError(f"link must name a moving link, got {self.link!r}")
         p = np.array(self.p_root, dtype=float)

@@ -107,10 +107,14 @@ class SkinLayout:
 
     @classmethod
     @functools.cache
-    def default(cls, fingertips: bool = False) -> SkinLayout:
+    def default(cls, fingertips: bool = False, hand_back: bool = False,
+                chest: bool = False) -> SkinLayout:
         """The 58 taxels of both hands and forearms (:func:`pps_bt.robot.all_taxels`);
-        68 with ``fingertips`` (a field on each fingertip, a body part of its own)."""
-        return cls(all_taxels(fingertips))
+        +10 with ``fingertips`` (a field on each fingertip, a body part of its own), +36
+        with ``hand_back`` (the back and outer edges of each hand), +18 with ``chest``
+        (each arm's half of the chest's front, on the link ``chest``: its pose must be
+        among the link poses given to the evaluation)."""
+        return cls(all_taxels(fingertips, hand_back, chest))
 
     def __len__(self) -> int:
         return len(self.taxels)

@@ -14,6 +14,19 @@ palm's normal with theirs. The thesis puts PPS on palms and forearms only, but t
 reach 9 cm past the palm taxels and are what a person's head meets first (measured in
 ``pps-bt experiment modulated-target``). With the fingers closed the fields stay where the
 open fingertips would be, i.e. at or beyond the real ones.
+Back of the hand (optional, ``hand_back=True``): receptive fields on the dorsal side of the
+hand link (:data:`HAND_BACK_TAXELS_RIGHT`, same DH frame, open hand): six on the back of
+the palm, one on the back of each distal phalanx, two on each outer edge (palm edge and
+the outermost finger's distal phalanx) and one on the end of each finger, facing away
+from the palm, sideways or along the finger; a body
+part of their own (``"hand_back"``, on the hand link), so that their normals, opposite the
+palm's, are not averaged with it. Without them a head coming at the back or the outer
+side of the hand, not the palm, is not seen (measured in ``pps-bt experiment pursuit``).
+Chest (optional, ``chest=True``, for 10-DoF control, where the torso can lean away): nine
+receptive fields on each half of the chest's front (:data:`CHEST_TAXELS_RIGHT`, link
+``chest``), the half on the robot's right side belonging to the right arm (``side``), so
+each arm's controller answers for its half; in 7-DoF control no controlled joint moves
+them and the controller ignores their points.
 Positions are in metres, in the frame of the moving link that carries them.
 """
 
@@ -31,8 +44,11 @@ from pps_bt.robot.icub import Side, fixed_frame
 
 __all__ = [
     "FINGERTIP_TAXELS_RIGHT",
+    "CHEST_TAXELS_RIGHT",
     "FOREARM_TAXEL_IDS",
+    "HAND_BACK_TAXELS_RIGHT",
     "PALM_TAXELS_RIGHT_XY",
+    "BODY_PARTS",
     "BodyPart",
     "Taxel",
     "taxels",
@@ -62,9 +78,59 @@ FINGERTIP_TAXELS_RIGHT: tuple[tuple[str, tuple[float, float, float], tuple[float
     ("little", (0.0810, -0.0215, -0.0012), (0.7071, 0.0, 0.7071)),
 )
 
-BodyPart = Literal["hand", "forearm", "fingertips"]
+# Right back of the hand, hand DH frame, open hand: (name, position [m], outward normal),
+# on the simulated hand's geometry (pps_bt.sim.hand.HandGeometry): the palm box spans
+# x -0.048..0.020, y -0.031..0.031, z -0.023..0 (its back at z = -0.023); the fingers are
+# capsules of radius 6.8 mm along +x at z = -0.00575, y = +0.0215 (index) .. -0.0215
+# (little), their distal phalanges centred at x = 0.0775 (0.0692 for the shorter little
+# finger), so their backs are at z = -0.01255 and their outer sides at y = +-0.0283; their
+# tips end at x = 0.086 (0.0764) + 0.0068, where the "tip" fields face along the finger:
+# a head coming at the fingers head-on is 45 deg off the fingertip fields' axes and, a
+# 10 cm sphere measured at its point nearest along each normal, outside their sectors.
+HAND_BACK_TAXELS_RIGHT: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float]],
+                              ...] = (
+    ("back_0", (-0.036, 0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_1", (-0.036, -0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_2", (-0.012, 0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_3", (-0.012, -0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_4", (0.012, 0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_5", (0.012, -0.016, -0.023), (0.0, 0.0, -1.0)),
+    ("back_index", (0.0775, 0.0215, -0.01255), (0.0, 0.0, -1.0)),
+    ("back_middle", (0.0775, 0.0072, -0.01255), (0.0, 0.0, -1.0)),
+    ("back_ring", (0.0775, -0.0072, -0.01255), (0.0, 0.0, -1.0)),
+    ("back_little", (0.0692, -0.0215, -0.01255), (0.0, 0.0, -1.0)),
+    ("edge_palm_index", (-0.012, 0.031, -0.0115), (0.0, 1.0, 0.0)),
+    ("edge_index", (0.0775, 0.0283, -0.00575), (0.0, 1.0, 0.0)),
+    ("edge_palm_little", (-0.012, -0.031, -0.0115), (0.0, -1.0, 0.0)),
+    ("edge_little", (0.0692, -0.0283, -0.00575), (0.0, -1.0, 0.0)),
+    ("tip_index", (0.0928, 0.0215, -0.00575), (1.0, 0.0, 0.0)),
+    ("tip_middle", (0.0928, 0.0072, -0.00575), (1.0, 0.0, 0.0)),
+    ("tip_ring", (0.0928, -0.0072, -0.00575), (1.0, 0.0, 0.0)),
+    ("tip_little", (0.0832, -0.0215, -0.00575), (1.0, 0.0, 0.0)),
+)
 
+# The right half of the chest's front (root y > 0), in the frame of the link ``chest``
+# (x along the root's -y, y about the root's +z, z about the root's -x, i.e. forward):
+# (position [m], outward normal). The positions are where rays along the root's +x at
+# y = 0.012, 0.045, 0.075 m and z = 0.09, 0.15, 0.21 m (root frame, robot at its home
+# posture) meet the simulated chest mesh; the normals point away from the chest's centre
+# (0.02, 0, 0.15) m, root frame (the mesh's own facets tilt by tens of degrees per cm).
+CHEST_TAXELS_RIGHT: tuple[tuple[tuple[float, float, float], tuple[float, float, float]],
+                          ...] = (
+    ((-0.0120, 0.0166, 0.0760), (-0.095, -0.384, 0.918)),
+    ((-0.0120, 0.0772, 0.0784), (-0.100, 0.099, 0.990)),
+    ((-0.0120, 0.1350, 0.0537), (-0.102, 0.592, 0.799)),
+    ((-0.0450, 0.0158, 0.0677), (-0.354, -0.389, 0.850)),
+    ((-0.0450, 0.0765, 0.0722), (-0.370, 0.093, 0.925)),
+    ((-0.0450, 0.1341, 0.0448), (-0.380, 0.582, 0.719)),
+    ((-0.0750, 0.0129, 0.0388), (-0.620, -0.433, 0.655)),
+    ((-0.0750, 0.0713, 0.0199), (-0.778, 0.063, 0.625)),
+    ((-0.0750, 0.1316, 0.0199), (-0.642, 0.568, 0.516)),
+)
 
+BodyPart = Literal["hand", "forearm", "fingertips", "hand_back", "chest"]
+BODY_PARTS: tuple[BodyPart, ...] = ("hand", "forearm", "fingertips", "hand_back", "chest")
+"""Every body part a taxel can belong to."""
 
 
 @dataclass(frozen=True)
@@ -74,11 +140,12 @@ class Taxel:
     Attributes:
         name: unique name, e.g. ``r_forearm_skin_7`` or ``r_palm_2``.
         side: ``"right"`` or ``"left"``.
-        part: body part the taxel belongs to (``"hand"`` or ``"forearm"``).
+        part: body part the taxel belongs to (one of :data:`BODY_PARTS`).
         link: moving link (MuJoCo body, pinocchio joint child) that carries it.
         p_link: (3,) position in the link frame [m].
         n_link: (3,) unit outward skin normal in the link frame.
-        skin_id: index of the taxel on its skin patch (12K+3 on the forearm, 0..4 on the palm).
+        skin_id: index of the taxel on its skin patch (12K+3 on the forearm, 0..4 on the palm,
+            the row of its table for the fingertips and the back of the hand).
     """
 
     name: str
@@ -113,8 +180,9 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
 
     Args:
         side: ``"right"`` or ``"left"``.
-        part: ``"hand"`` (the 5 palm taxels), ``"forearm"`` (24) or ``"fingertips"`` (5,
-            optional: see the module docstring).
+        part: ``"hand"`` (the 5 palm taxels), ``"forearm"`` (24), ``"fingertips"`` (5,
+            optional), ``"hand_back"`` (18, optional) or ``"chest"`` (9, the side's half of
+            the chest, optional): see the module docstring.
     """
     if side not in ("right", "left"):
         raise ConfigurationError(f"unknown side {side!r}: use 'right' or 'left'")
@@ -129,7 +197,13 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
                 )
             )
         return tuple(out)
-    if part in ("hand", "fingertips"):
+    if part == "chest":
+        # the left half is the right one mirrored through the chest's x = 0 plane
+        flip = np.array([1.0 if side == "right" else -1.0, 1.0, 1.0])
+        return tuple(Taxel(f"{s}_chest_{i}", side, "chest", "chest", flip * np.array(p),
+                           flip * np.array(n), i)
+                     for i, (p, n) in enumerate(CHEST_TAXELS_RIGHT))
+    if part in ("hand", "fingertips", "hand_back"):
         link, T = fixed_frame(f"{s}_hand_dh_frame")
         sign = 1.0 if side == "right" else -1.0
         out = []
@@ -138,19 +212,33 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
                 p = T[:3, :3] @ np.array([x, y, 0.0]) + T[:3, 3]
                 out.append(Taxel(f"{s}_palm_{i}", side, "hand", link, p, sign * T[:3, 2], i))
             return tuple(out)
+        # the left hand is the right one mirrored through its DH z = 0 plane
         mirror = np.array([1.0, 1.0, sign])
-        for i, (finger, xyz, nrm) in enumerate(FINGERTIP_TAXELS_RIGHT):
+        table, prefix = ((FINGERTIP_TAXELS_RIGHT, "fingertip") if part == "fingertips"
+                         else (HAND_BACK_TAXELS_RIGHT, "hand"))
+        for i, (where, xyz, nrm) in enumerate(table):
             p = T[:3, :3] @ (mirror * np.array(xyz)) + T[:3, 3]
             n = T[:3, :3] @ (mirror * np.array(nrm))
-            out.append(Taxel(f"{s}_fingertip_{finger}", side, "fingertips", link, p, n, i))
+            out.append(Taxel(f"{s}_{prefix}_{where}", side, part, link, p, n, i))
         return tuple(out)
     raise ConfigurationError(
-        f"unknown body part {part!r}: use 'hand', 'forearm' or 'fingertips'")
+        f"unknown body part {part!r}: use one of {list(BODY_PARTS)}")
 
 
-def all_taxels(fingertips: bool = False) -> tuple[Taxel, ...]:
-    """All 58 taxels: right hand, right forearm, left hand, left forearm; with
-    ``fingertips`` each arm's 5 fingertip fields follow its forearm's (68 in all)."""
-    parts: tuple[BodyPart, ...] = (("hand", "forearm", "fingertips") if fingertips
-                                   else ("hand", "forearm"))
+def all_taxels(fingertips: bool = False, hand_back: bool = False, chest: bool = False
+               ) -> tuple[Taxel, ...]:
+    """All taxels, arm by arm (right, then left): hand, forearm, then the optional parts.
+
+    Args:
+        fingertips: add each arm's 5 fingertip fields (+10 taxels).
+        hand_back: add each arm's 18 fields on the back of the hand (+36; 104 in all with
+            ``fingertips``).
+        chest: add each arm's half of the chest (9 fields each, +18).
+
+    Returns:
+        58 taxels with neither option: palms (5) and forearms (24), as in the thesis.
+    """
+    parts: tuple[BodyPart, ...] = ("hand", "forearm", *(("fingertips",) if fingertips else ()),
+                                   *(("hand_back",) if hand_back else ()),
+                                   *(("chest",) if chest else ()))
     return tuple(t for side in ("right", "left") for part in parts for t in taxels(side, part))

@@ -133,8 +133,9 @@ ROBOT, PARTNER = "icub", "partner"
 TABLE_GAZE = (-0.33, 0.10, -0.10)
 """Where the robot looks while idle: Table 2 and its props [m]."""
 GIVE_GAZE = (-0.55, -0.08, 0.02)
-"""Where it looks once it sets out to give: between the offer point and the seated
-partner's hands [m] (at Table 2 the eyes see neither hand)."""
+"""Where it looks once it sets out to give, and while it looks for the object in the
+partner's hand: between the offer point and the seated partner's hands [m] (at Table 2
+the eyes see neither hand)."""
 _GIVE_REACH = Reach((-0.55, 0.0, 0.0), 0.6)
 """Where a seated partner's hand counts as ready for the robot's offer: the partner only
 reaches out once the robot holds the object out (the sim's reactive partner), so the
@@ -648,8 +649,11 @@ class SkillFactory:
         """The offer at the partner's hand."""
         def goal(inputs: GoalInputs) -> OfferGoal:
             self._after_grasp()
+            # the grip's closure: the offer tells an object that slipped out on the way
+            # from a held one (an empty hand at a 0.5 closure curls short of fully closed)
             return OfferGoal(self.held.side, str(inputs.params["object"]), PARTNER,
-                             self.partner_hand, T_hand_object=self.held.T_hand_object)
+                             self.partner_hand, T_hand_object=self.held.T_hand_object,
+                             closure=self.held.closure)
         return SkillSpec(lambda ctx: OfferSkill(self.arms, self.opc, self.offer_config), goal)
 
     def release(self) -> SkillSpec:
@@ -1090,11 +1094,13 @@ class HandoverRun:
 
     def _subtask_started(self, name: str) -> None:
         """The partner's side of a sub-task: once the robot sets out to give (the object
-        in its hand), the partner waits to take what it holds out."""
+        in its hand), the partner waits to take what it holds out. The eyes go to the
+        partner's hands when the robot gives and when it looks for what the partner
+        holds (from Table 2 they see neither the lap nor the handover point)."""
         if name == "Give":
             self.partner.take()
-            if self.settings.perception != "oracle":
-                self.world.set_gaze(GIVE_GAZE)  # the eyes on the partner's hands
+        if name in ("Give", "Recognise") and self.settings.perception != "oracle":
+            self.world.set_gaze(GIVE_GAZE)  # the eyes on the partner's hands
 
     def _run_task(self, task: _Task, time_limit_s: float) -> TaskRecord:
         set_task(object=task.object)

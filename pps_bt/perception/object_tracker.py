@@ -56,6 +56,7 @@ from pps_bt.perception.objects import (
     Plane,
     TableObjectExtractor,
     Volume,
+    _outside,
 )
 from pps_bt.perception.recognition import UNKNOWN, Recogniser, colour_name
 from pps_bt.robot.icub import Side
@@ -135,6 +136,8 @@ class TrackerConfig:
             still expires.
         occluder_m: a track is hidden when the depth map is nearer than its near side
             by more than this [m] over at least half of its image box.
+        release_m: a holder's hand seen this far from a track it no longer sees holds
+            it no more [m].
     """
 
     gate_m: float = 0.10
@@ -146,6 +149,7 @@ class TrackerConfig:
     max_points: int = 2000
     occlusion_s: float = 5.0
     occluder_m: float = 0.03
+    release_m: float = 0.15
 
     def __post_init__(self) -> None:
         for name in ("gate_m", "lifetime_s", "forget_s", "occlusion_s", "occluder_m"):
@@ -250,7 +254,8 @@ class ObjectTracker:
 
     # ------------------------------------------------------------------ tracking
     def update(self, observations: Sequence[ObjectObservation], time: float,
-               depth: DepthMap | None = None) -> tuple[TrackedObject, ...]:
+               depth: DepthMap | None = None, hidden: Sequence[Volume] = (),
+               hands: Mapping[str, np.ndarray] | None = None) -> tuple[TrackedObject, ...]:
         """Take one frame's observations (labelled, any cameras) at ``time`` [s].
 
         Args:
@@ -260,6 +265,12 @@ class ObjectTracker:
                 classed ``occluded``, ``out_of_view`` or ``missing``
                 (:attr:`TrackedObject.visibility`), and an occluded one stays present
                 (``occlusion_s``).
+            hidden: volumes kept out of the frame that cover what lies in them (the
+                robot's own hands): a track not seen whose position is inside one is
+                ``occluded`` (a hand closing on an object hides it).
+            hands: ``"agent/hand" -> (3,)`` the people's hands seen in this frame [m]: a
+                track not seen whose holder's hand is seen more than ``release_m`` from
+                it is no longer held (the hand withdrew without it).
 
         Returns:
             The confirmed tracks (present or not) after the update.
@@ -306,8 +317,16 @@ class ObjectTracker:
         if depth is not None:
             for t in self._tracks.values():
                 t.visibility = "seen" if t.last_seen >= time else self._visibility(t, depth)
+                if t.visibility != "seen" and hidden and not _outside(
+                        t.position[None, :], tuple(hidden), 0.0)[0]:
+                    t.visibility = "occluded"
                 if t.visibility == "occluded":
                     t.last_hidden = time
+        for t in self._tracks.values():
+            hand = None if t.holder is None or hands is None else hands.get(t.holder)
+            if (hand is not None and t.last_seen < time and float(np.linalg.norm(
+                    np.asarray(hand, dtype=float) - t.position)) > cfg.release_m):
+                t.holder = None
         for tid in [t.id for t in self._tracks.values() if time - t.last_seen > cfg.forget_s]:
             track = self._tracks.pop(tid)
             if track.name is not None:
@@ -488,8 +507,9 @@ class ObjectStage:
     perception node makes each vision frame: the hands come from the skeletons (with
     their elbow where it was seen, so that the forearm is known and kept out; what a
     hand without it holds must be a known object, not ``"unknown"``), the robot's hands
-    (from ``robot.hand_pose``) and the people's other body parts are kept out of the
-    tables, and the tracks are written to ``inputs.opc``.
+    (from ``robot.hand_pose``), what the OPC says an agent holds (``holding``: the
+    robot's own grip) and the people's other body parts are kept out of the tables, and
+    the tracks are written to ``inputs.opc``.
     ``point_cloud(name)`` serves the grasp planner.
 
     Args:
@@ -499,11 +519,15 @@ class ObjectStage:
         tracker: the tracker (no areas if None).
         fixtures: volumes always kept out (the basket).
         robot_hand_radius_m: radius of the capsule kept out along each robot hand.
+        held_margin_m: an object an OPC agent notes it holds (``holding``) is kept out
+            as a sphere at its position, half its diagonal plus this [m] (it sits this
+            far off the palm the position is written at).
     """
 
     def __init__(self, table: TableObjectExtractor, recogniser: Recogniser,
                  in_hand: InHandExtractor | None = None, tracker: ObjectTracker | None = None,
-                 fixtures: Sequence[Volume] = (), robot_hand_radius_m: float = 0.06) -> None:
+                 fixtures: Sequence[Volume] = (), robot_hand_radius_m: float = 0.06,
+                 held_margin_m: float = 0.05) -> None:
         if not isinstance(table, TableObjectExtractor):
             raise ConfigurationError("ObjectStage needs a TableObjectExtractor")
         if not isinstance(recogniser, Recogniser):
@@ -514,10 +538,11 @@ class ObjectStage:
         self.tracker = tracker or ObjectTracker()
         self.fixtures = tuple(fixtures)
         self.robot_hand_radius_m = float(robot_hand_radius_m)
+        self.held_margin_m = float(held_margin_m)
         self.last: ObjectFrame | None = None
 
     def run(self, depth: DepthMap, image: np.ndarray, hands: Sequence[HandKeypoint] = (),
-            exclude: Sequence[Volume] = ()) -> ObjectFrame:
+            exclude: Sequence[Volume] = (), hidden: Sequence[Volume] = ()) -> ObjectFrame:
         """One frame: objects in ``hands`` and on the tables, labelled and tracked.
 
         Args:
@@ -526,6 +551,8 @@ class ObjectStage:
             hands: the partners' hands (skeleton keypoints).
             exclude: volumes to keep out (robot hands, the partner's body parts); the
                 stage's fixtures are added.
+            hidden: those of ``exclude`` that hide what lies in them (the robot's hands:
+                :meth:`ObjectTracker.update`).
         """
         volumes = (*exclude, *self.fixtures)
         # a hand whose elbow was not seen: its forearm is not known to be skin, so what
@@ -538,7 +565,8 @@ class ObjectStage:
         on_table = [o for o in scene.objects  # an object set down but still held: in hand
                     if all(np.linalg.norm(o.position - h.position) >= 0.05 for h in held)]
         observations = (*held, *(self._label(o) for o in on_table))
-        tracks = self.tracker.update(observations, depth.time, depth)
+        tracks = self.tracker.update(observations, depth.time, depth, hidden,
+                                     {f"{h.agent}/{h.hand}": h.p_root for h in hands})
         self.last = ObjectFrame(observations, tracks, scene.planes, depth.time)
         return self.last
 
@@ -573,11 +601,23 @@ class ObjectStage:
             exclude += [Capsule(sk.parts[a][0], sk.parts[b][0], r) for a, b, r in _LIMBS
                         if a in sk.parts and b in sk.parts]
         robot_sides: tuple[Side, ...] = ("right", "left")
+        robot_hands = []
         for robot_side in robot_sides:
             T = inputs.robot.hand_pose(robot_side)
-            exclude.append(Capsule(T[:3, 3] - 0.02 * T[:3, 0], T[:3, 3] + 0.09 * T[:3, 0],
-                                   self.robot_hand_radius_m))
-        self.run(inputs.depth, inputs.left.image, hands, exclude)
+            robot_hands.append(Capsule(T[:3, 3] - 0.02 * T[:3, 0], T[:3, 3] + 0.09 * T[:3, 0],
+                                       self.robot_hand_radius_m))
+            exclude.append(robot_hands[-1])
+        # what an agent notes it holds (``holding``: the robot's own grip) sticks out of
+        # its hand's capsule: a sliver of it beside the palm is no new object
+        for agent in inputs.opc.agents():
+            held = agent.properties.get("holding")
+            thing = inputs.opc.get(held) if isinstance(held, str) and held in inputs.opc \
+                else None
+            if isinstance(thing, Object) and thing.position is not None:
+                p = np.asarray(thing.position, dtype=float)
+                size = 0.5 * float(np.linalg.norm(thing.dimensions or (0.08, 0.08, 0.08)))
+                exclude.append(Capsule.sphere(p, size + self.held_margin_m))
+        self.run(inputs.depth, inputs.left.image, hands, exclude, robot_hands)
         self.tracker.write(inputs.opc)
 
     def write(self, opc: OPC) -> None:

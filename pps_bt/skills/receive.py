@@ -135,9 +135,9 @@ class TakeOutcome:
         side: the hand used (None if none was chosen).
         closure: the hand closure command at the end, [0, 1].
         curl: the finger curl at the end, [0, 1].
-        T_hand_object: (4, 4) the object in the hand frame at the grip [m] (its OPC
-            position, the hand's orientation), what the offer and place skills need; or
-            None.
+        T_hand_object: (4, 4) the object in the hand frame at the grip [m] (where the
+            grasp pose puts it, the hand's orientation), what the offer and place skills
+            need; or None.
         retargets: motions started towards the moving object.
         pull_stops: times the carry stopped because the partner still held the object.
         approach_error_m: the hand to the grasp pose when the approach ended [m] (nan
@@ -479,9 +479,15 @@ class TakeSkill:
         T = arm.hand_pose
         self._T_grip = T
         if self._p_obj is not None:
+            # where the grasp pose puts the object in the closed hand (its flank on the
+            # palm): the eyes no longer see it under the hand, its last sighting was of
+            # the part the hand left free
+            cfg = self.config
+            palm = T[:3, 2] if self._side == "right" else -T[:3, 2]
             T_obj = np.eye(4)
             T_obj[:3, :3] = T[:3, :3]
-            T_obj[:3, 3] = self._p_obj
+            T_obj[:3, 3] = (T[:3, 3] + palm * (self._width() / 2 + cfg.palm_gap_m)
+                            + T[:3, 0] * cfg.finger_offset_m)
             self._T_hand_object = readonly(np.linalg.inv(T) @ T_obj)
         arm.hold()
         self._grip_s = float(obs.time) - 0.2

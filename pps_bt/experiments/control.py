@@ -307,7 +307,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 avoidance: bool = True, avoidance_speed: float | None = None,
                 controller: Mapping[str, Any] | None = None,
                 fingertips: bool = True, pps_threshold: float | None = None,
-                hand_back: bool = True, chest: bool | None = None,
+                hand_back: bool = True, chest: bool = False,
                 partner_step: Callable[[float], bool] | None = None,
                 perception: str | None = None) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
@@ -327,8 +327,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         hand_back: give the PPS the back-of-hand receptive fields too (+36 taxels, see
             :mod:`pps_bt.robot.skin`).
         chest: give the PPS the chest's receptive fields too (+18 taxels; their points
-            move the torso, so they act with ``with_torso`` only); None: with
-            ``with_torso``.
+            move the torso, so they act with ``with_torso`` only; both halves go to this
+            arm's controller).
         pps_threshold: activation above which taxels make PPS points (Eq. 3.3); None:
             the thesis' 0.2 under the published rule, 0.1 under the normalised one, whose
             points between 0.1 and its 0.2 trigger slow the approach (no push).
@@ -349,8 +349,6 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     from pps_bt.robot import BodyPart, taxels
 
     rng = np.random.default_rng(seed)
-    if chest is None:
-        chest = with_torso
     world.reset(seed)
     names = world.joint_names
     config = ControllerConfig(with_torso=with_torso)
@@ -542,7 +540,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                    controller: Mapping[str, Any] | None = None,
                    fingertips: bool = True, perception: str | None = None,
                    fresh_partner: bool = True, hand_back: bool = True,
-                   chest: bool | None = None) -> dict[str, Any]:
+                   chest: bool = False) -> dict[str, Any]:
     """Run an experiment ``runs`` times (seeds ``seed .. seed + runs - 1``); write results.
 
     With ``fresh_partner`` each run meets the partner its seed draws
@@ -577,7 +575,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
         "" if avoidance_speed is None else f"-vc{np.rad2deg(avoidance_speed):.0f}") + (
         "-published" if (controller or {}).get("avoidance_rule") == "published" else "") + (
         "" if fingertips else "-58taxels") + ("" if hand_back else "-no-hand-back") + (
-        {None: "", True: "-chest", False: "-no-chest"}[chest]) + (
+        "-chest" if chest else "") + (
         "" if perception is None else f"-perception-{perception}")
     for k in range(runs):
         if fresh_partner:
@@ -622,7 +620,7 @@ def run_experiment(name: str, out_dir: str | Path, seed: int = 0, runs: int = 1,
                "with_torso": with_torso, "avoidance": avoidance,
                "avoidance_speed_rad_s": avoidance_speed, "controller": dict(controller or {}),
                "fingertips": fingertips, "hand_back": hand_back,
-               "chest": with_torso if chest is None else chest,
+               "chest": chest,
                "perception": perception,
                "fresh_partner": fresh_partner,
                "scenario": asdict(scenario),

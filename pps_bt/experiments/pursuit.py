@@ -133,11 +133,11 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
 
 
 def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
-                     hand_back: bool = True) -> dict[str, Any]:
+                     hand_back: bool = True, chest: bool = False) -> dict[str, Any]:
     """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
 
-    ``pps_threshold`` and ``hand_back`` (the back-of-hand receptive fields) as for
-    :func:`~pps_bt.experiments.control.run_episode`.
+    ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields) and ``chest`` (the
+    chest's, acting in the 10-DoF runs) as for :func:`~pps_bt.experiments.control.run_episode`.
     """
     import mujoco
 
@@ -208,7 +208,7 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
     scenario = replace(base, name="pursuit", scripted=False, duration_s=cap_s + 1.5,
                        leave_s=cap_s + 1.5)
     log = run_episode(scenario, case.seed, world, case.with_torso, pps_threshold=pps_threshold,
-                      hand_back=hand_back, partner_step=step)
+                      hand_back=hand_back, chest=chest, partner_step=step)
     ctrl = ReactiveController(ControllerConfig(with_torso=case.with_torso))
     q_lo, q_hi = np.asarray(ctrl.q_lower), np.asarray(ctrl.q_upper)
     max_speed = float(ctrl.config.max_joint_speed)
@@ -317,7 +317,8 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
-                log: Any = None, hand_back: bool = True) -> dict[str, Any]:
+                log: Any = None, hand_back: bool = True,
+                chest: bool = False) -> dict[str, Any]:
     """Runs of seeds ``seed .. seed + runs - 1``, streamed to ``out_dir/pursuit.jsonl``.
 
     Seeds already in the JSONL file are not run again (a stopped batch resumes); the
@@ -329,6 +330,7 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         runs: number of runs.
         log: a callable given each new report as it finishes (e.g. to print it), or None.
         hand_back: the PPS has the back-of-hand receptive fields (False: without them).
+        chest: the PPS has the chest's receptive fields too (they act in the 10-DoF runs).
 
     Returns:
         The summary (``summary`` over the runs, ``per_run`` reports).
@@ -349,7 +351,7 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         for s in wanted:
             if s in done:
                 continue
-            report = run_pursuit_case(PursuitCase.sample(s), hand_back=hand_back)
+            report = run_pursuit_case(PursuitCase.sample(s), hand_back=hand_back, chest=chest)
             f.write(json.dumps(report) + "\n")
             f.flush()
             done[s] = report
@@ -357,6 +359,7 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
                 log(report)
     reports = [done[s] for s in wanted]
     summary = {"experiment": "pursuit", "seed": seed, "runs": runs, "hand_back": hand_back,
+               "chest": chest,
                "summary": summarise_reports(reports), "per_run": reports}
     (out / "pursuit.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -499,7 +499,7 @@ class HandOnHeldObject:
         near = min((float(np.linalg.norm(h - p)) for h in hands for p in palms),
                    default=math.inf)
         has = opc.relations(PARTNER, "holds", held)
-        if near <= self.grip_m and not has:
+        if near <= self.grip_m and not has and held in opc:  # (a forgotten track: none)
             opc.add(Relation(subject=PARTNER, verb="holds", object=held),
                     source="perception.hand_on_object")
         elif near > self.release_m and has and all(

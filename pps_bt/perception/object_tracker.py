@@ -609,8 +609,8 @@ class ObjectStage:
             exclude.append(robot_hands[-1])
         # what an agent notes it holds (``holding``: the robot's own grip) sticks out of
         # its hand's capsule: a sliver of it beside the palm is no new object
-        for agent in inputs.opc.agents():
-            held = agent.properties.get("holding")
+        for holder in inputs.opc.agents():
+            held = holder.properties.get("holding")
             thing = inputs.opc.get(held) if isinstance(held, str) and held in inputs.opc \
                 else None
             if isinstance(thing, Object) and thing.position is not None:

@@ -52,7 +52,7 @@ Metrics (``{kind}`` receive / give, ``{object}`` as above, ``{subtask}`` lower c
   the other hand until the robot's hands and forearms are :data:`CLEAR_M` clear of it
   again [s] (from the run's timeline; absent when no such contact happened),
   ``contact_episodes_count``;
-* ``tick_p50_ms`` / ``tick_p99_ms``: the trees' wall-clock tick cost, the median over
+* ``tick_p50_ms`` / ``tick_p99_ms``: the trees' tick cost (CPU time), the median over
   trials of each trial's p50 / p99 [ms]; ``tick_p99_max_ms`` the worst trial's p99
   (goal p99 ≤ 1 ms, ``tick_goal_p99_ms``);
 * ``intent_accuracy_pct``: the intent parser on the dialogue test set
@@ -241,7 +241,7 @@ class TrialRecord:
         partner_contact_periods: periods with any robot-partner contact.
         retreats_s: per contact with the head or the other hand, the time until the
             robot is :data:`CLEAR_M` clear of it again [s].
-        tick_p50_s, tick_p99_s: the trees' wall-clock tick cost [s].
+        tick_p50_s, tick_p99_s: the trees' tick cost, CPU time of the ticking thread [s].
         partner_height_m: the partner's height [m]; interference: its plan as text
             (``none``: cooperative).
         sim_s, wall_s: simulated and wall-clock duration of the trial [s].

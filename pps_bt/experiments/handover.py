@@ -243,7 +243,7 @@ class TaskRecord:
         start_s, end_s: simulated times [s].
         subtasks: the sub-tasks in order.
         ascii: the tree with its final statuses (:func:`~pps_bt.behaviors.ascii_tree`).
-        tick_p50_s, tick_p99_s: wall-clock tick cost [s].
+        tick_p50_s, tick_p99_s: tick cost, CPU time of the ticking thread [s].
     """
 
     tree: str

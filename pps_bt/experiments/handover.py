@@ -82,6 +82,7 @@ from pps_bt.dialogue import (
     shipped_scripts,
 )
 from pps_bt.errors import ConfigurationError
+from pps_bt.experiments.run_bag import attach_recorder
 from pps_bt.knowledge import OPC, Agent, Object, Relation
 from pps_bt.sim import BASKET, PROPS, TABLE_TOP_Z, TABLES, World
 from pps_bt.sim.partner_behaviour import InterferencePlan, PartnerBehaviour, PartnerTrial
@@ -1083,6 +1084,8 @@ class HandoverRun:
         self._tick_costs: list[float] = []
         self.stopped_s: float | None = None
         w.set_gaze(TABLE_GAZE)
+        # the run's bag, runs/<dialogue>/bag (pps_bt.bags; registered last, it sees each period)
+        self.bag = attach_recorder(self, video_path.parent / "bag") if video_path else None
 
     def _tree(self, task: _Task) -> tuple[Behaviour, tuple[str, ...]]:
         if task.tree == "give":
@@ -1109,6 +1112,8 @@ class HandoverRun:
         follow = _SubTasks(names, self.conversation.event, lambda: float(self.world.time),
                            self._subtask_started)
         bt.add_post_tick_handler(follow)
+        if self.bag is not None:
+            bt.add_post_tick_handler(self.bag.on_tick)
         self.dialogue.running = task
         t0 = float(self.world.time)
         try:
@@ -1147,6 +1152,8 @@ class HandoverRun:
         finally:
             if self._writer is not None:
                 self._writer.close()
+            if self.bag is not None:
+                self.bag.close()
         return self._report(_time.perf_counter() - wall0)
 
     # -- the report ----------------------------------------------------------------

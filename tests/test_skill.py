@@ -2,7 +2,15 @@
 
 import pytest
 
-from pps_bt.skills import FailureReason, Observation, SkillError, SkillResult, SkillStatus
+from pps_bt.skills import (
+    FailureReason,
+    Observation,
+    Skill,
+    SkillBase,
+    SkillError,
+    SkillResult,
+    SkillStatus,
+)
 
 
 def test_done_statuses():
@@ -38,3 +46,26 @@ def test_observation_reads_a_backend():
     obs = Observation.from_backend(Backend())
     assert obs.time == 1.25 and obs.q == {"r_elbow": 0.5}
     assert obs.dq["r_elbow"] == -0.1 and obs.skin["r_palm_0"] == 0.3
+
+
+def test_a_skill_on_the_base_shows_its_status_and_result_and_meets_the_protocol():
+    class Wave(SkillBase[int]):
+        name = "wave"
+
+        def start(self, goal):
+            self._status = SkillStatus.RUNNING
+
+        def step(self, obs):
+            self._status = SkillStatus.SUCCEEDED
+            self._result = SkillResult(SkillStatus.SUCCEEDED, value=3)
+            return self._status
+
+        def cancel(self):
+            pass
+
+    wave = Wave()
+    assert wave.status is SkillStatus.IDLE and wave.result is None
+    wave.start(None)
+    assert wave.status is SkillStatus.RUNNING and wave.result is None
+    assert wave.step(Observation(0.0, {})) is SkillStatus.SUCCEEDED and wave.result.value == 3
+    assert isinstance(wave, Skill)

@@ -67,6 +67,7 @@ from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
+    SkillBase,
     SkillGoalError,
     SkillResult,
     SkillStatus,
@@ -217,7 +218,7 @@ class OfferConfig:
     sense: HandSense = field(default_factory=HandSense)
 
 
-class OfferSkill:
+class OfferSkill(SkillBase[OfferOutcome]):
     """Bring the held object to the partner's hand and hold it there (see the module
     docstring).
 
@@ -232,24 +233,13 @@ class OfferSkill:
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
                  config: OfferConfig | None = None) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else OfferConfig()
         self._reach = ReachSkill(self.arms, opc, self.config.reach)
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[OfferOutcome] | None = None
         self._goal: OfferGoal | None = None
         self._phase = "idle"
-
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[OfferOutcome] | None:
-        """The result once done."""
-        return self._result
 
     @property
     def phase(self) -> str:
@@ -485,7 +475,7 @@ class ReleaseConfig:
     sense: HandSense = field(default_factory=HandSense)
 
 
-class ReleaseSkill:
+class ReleaseSkill(SkillBase[ReleaseOutcome]):
     """Open the hand, check the object left it (and was taken), retreat (see the module
     docstring).
 
@@ -500,24 +490,13 @@ class ReleaseSkill:
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
                  config: ReleaseConfig | None = None) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else ReleaseConfig()
         self._reach = ReachSkill(self.arms, opc, self.config.reach)
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[ReleaseOutcome] | None = None
         self._goal: ReleaseGoal | None = None
         self._phase = "idle"
-
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[ReleaseOutcome] | None:
-        """The result once done."""
-        return self._result
 
     @property
     def phase(self) -> str:

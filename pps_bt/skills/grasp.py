@@ -49,6 +49,7 @@ from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
+    SkillBase,
     SkillGoalError,
     SkillResult,
     SkillStatus,
@@ -214,7 +215,7 @@ def check_cloud(points: np.ndarray, gap_m: float = 0.045) -> str:
     return ""
 
 
-class GraspSkill:
+class GraspSkill(SkillBase[GraspOutcome]):
     """Pick an object (see the module docstring).
 
     Args:
@@ -229,6 +230,7 @@ class GraspSkill:
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
                  config: GraspConfig | None = None, reachable: Any = None) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else GraspConfig()
@@ -237,20 +239,8 @@ class GraspSkill:
         self._ik: dict[str, Any] = {}
         self._worker: Worker | None = None
         self._job: Job[Any] | None = None
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[GraspOutcome] | None = None
         self._goal: GraspGoal | None = None
         self._side: Side | None = None
-
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[GraspOutcome] | None:
-        """The result once done."""
-        return self._result
 
     @property
     def phase(self) -> str:

@@ -36,6 +36,7 @@ from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
+    SkillBase,
     SkillGoalError,
     SkillResult,
     SkillStatus,
@@ -142,7 +143,7 @@ class PlaceConfig:
     sense: HandSense = field(default_factory=HandSense)
 
 
-class PlaceSkill:
+class PlaceSkill(SkillBase[PlaceOutcome]):
     """Put the held object down (see the module docstring).
 
     Args:
@@ -160,25 +161,14 @@ class PlaceSkill:
                  config: PlaceConfig | None = None,
                  perceived_position: Callable[[str], Iterable[float] | None] | None = None
                  ) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else PlaceConfig()
         self.perceived_position = perceived_position
         self._reach = ReachSkill(self.arms, opc, self.config.reach)
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[PlaceOutcome] | None = None
         self._goal: PlaceGoal | None = None
         self._phase = "idle"
-
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[PlaceOutcome] | None:
-        """The result once done."""
-        return self._result
 
     @property
     def phase(self) -> str:

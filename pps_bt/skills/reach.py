@@ -46,6 +46,7 @@ from pps_bt.skills.cartesian_line import check_pose
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
+    SkillBase,
     SkillGoalError,
     SkillResult,
     SkillStatus,
@@ -171,7 +172,7 @@ def arms_by_side(arms: ReactiveArm | Mapping[str, ReactiveArm]) -> dict[str, Rea
     return out
 
 
-class ReachSkill:
+class ReachSkill(SkillBase[ReachOutcome]):
     """Reach a hand pose (see the module docstring).
 
     Args:
@@ -188,27 +189,16 @@ class ReachSkill:
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
                  config: ReachConfig | None = None,
                  planners: Mapping[str, Any] | None = None) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else ReachConfig()
         self._planners: dict[str, Any] = dict(planners or {})
         self._worker: Worker | None = None
         self._job: Job[Any] | None = None
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[ReachOutcome] | None = None
         self._goal: ReachGoal | None = None
 
     # -- Skill protocol ----------------------------------------------------------------
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[ReachOutcome] | None:
-        """The result once done."""
-        return self._result
-
     @property
     def goal(self) -> ReachGoal | None:
         """The goal being worked on."""

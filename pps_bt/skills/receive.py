@@ -67,6 +67,7 @@ from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
     FailureReason,
     Observation,
+    SkillBase,
     SkillGoalError,
     SkillResult,
     SkillStatus,
@@ -204,7 +205,7 @@ class TakeConfig:
     sense: HandSense = field(default_factory=HandSense)
 
 
-class TakeSkill:
+class TakeSkill(SkillBase[TakeOutcome]):
     """Take an object from the partner's hand (see the module docstring).
 
     Args:
@@ -218,25 +219,14 @@ class TakeSkill:
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any,
                  config: TakeConfig | None = None) -> None:
+        super().__init__()
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else TakeConfig()
         self._reach = ReachSkill(self.arms, opc, self.config.reach)
-        self._status = SkillStatus.IDLE
-        self._result: SkillResult[TakeOutcome] | None = None
         self._goal: TakeGoal | None = None
         self._phase = "idle"
         self._side: Side | None = None
-
-    @property
-    def status(self) -> SkillStatus:
-        """The status after the last call."""
-        return self._status
-
-    @property
-    def result(self) -> SkillResult[TakeOutcome] | None:
-        """The result once done."""
-        return self._result
 
     @property
     def phase(self) -> str:

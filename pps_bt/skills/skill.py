@@ -36,6 +36,7 @@ __all__ = [
     "FailureReason",
     "Observation",
     "Skill",
+    "SkillBase",
     "SkillError",
     "SkillGoalError",
     "SkillResult",
@@ -205,3 +206,28 @@ class Skill(Protocol[G]):
     def cancel(self) -> None:
         """Stop within one control period; the arm holds where it is."""
         ...
+
+
+class SkillBase(Generic[R]):
+    """The state a skill keeps and shows: its status and its result.
+
+    A concrete skill calls ``super().__init__()``, sets ``self._status`` and
+    ``self._result`` as it works (the result only once done), and implements ``start``,
+    ``step`` and ``cancel`` of :class:`Skill`.
+    """
+
+    name: str = "skill"
+
+    def __init__(self) -> None:
+        self._status = SkillStatus.IDLE
+        self._result: SkillResult[R] | None = None
+
+    @property
+    def status(self) -> SkillStatus:
+        """The status after the last call."""
+        return self._status
+
+    @property
+    def result(self) -> SkillResult[R] | None:
+        """The result once :attr:`status` is done, else None."""
+        return self._result

@@ -69,3 +69,24 @@ def test_a_skill_on_the_base_shows_its_status_and_result_and_meets_the_protocol(
     assert wave.status is SkillStatus.RUNNING and wave.result is None
     assert wave.step(Observation(0.0, {})) is SkillStatus.SUCCEEDED and wave.result.value == 3
     assert isinstance(wave, Skill)
+
+
+def test_the_goal_check_names_the_skill_the_goal_and_the_arms():
+    from dataclasses import dataclass
+
+    from pps_bt.skills import SkillGoalError
+
+    @dataclass
+    class PointGoal:
+        side: str | None
+
+    class Point(SkillBase[None]):
+        pass
+
+    skill = Point()
+    with pytest.raises(SkillGoalError, match="Point needs a PointGoal, got str"):
+        skill._check_goal("left", PointGoal, {"right": object()})
+    with pytest.raises(SkillGoalError, match=r"no left arm given; arms: \['right'\]"):
+        skill._check_goal(PointGoal("left"), PointGoal, {"right": object()})
+    skill._check_goal(PointGoal(None), PointGoal, {"right": object()})  # any arm will do
+    skill._check_goal(PointGoal("left"), PointGoal)  # no arms to check against

@@ -248,10 +248,7 @@ class OfferSkill(SkillBase[OfferOutcome]):
 
     def start(self, goal: OfferGoal) -> None:
         """Begin an offer (replaces one in progress)."""
-        if not isinstance(goal, OfferGoal):
-            raise SkillGoalError(f"OfferSkill needs an OfferGoal, got {type(goal).__name__}")
-        if goal.side not in self.arms:
-            raise SkillGoalError(f"no {goal.side} arm given; arms: {sorted(self.arms)}")
+        self._check_goal(goal, OfferGoal, self.arms)
         if goal.p_root_hand is None and self.opc is None:
             raise SkillGoalError("OfferGoal.p_root_hand is None and the skill has no OPC: "
                                  "give the partner's hand position or an OPC")
@@ -505,10 +502,7 @@ class ReleaseSkill(SkillBase[ReleaseOutcome]):
 
     def start(self, goal: ReleaseGoal) -> None:
         """Begin the release (replaces one in progress)."""
-        if not isinstance(goal, ReleaseGoal):
-            raise SkillGoalError(f"ReleaseSkill needs a ReleaseGoal, got {type(goal).__name__}")
-        if goal.side not in self.arms:
-            raise SkillGoalError(f"no {goal.side} arm given; arms: {sorted(self.arms)}")
+        self._check_goal(goal, ReleaseGoal, self.arms)
         self._reach.cancel()
         self._goal = goal
         self._arm = self.arms[goal.side]

@@ -255,8 +255,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
 
     def start(self, goal: GraspGoal) -> None:
         """Begin a grasp: the fit starts in the worker now."""
-        if not isinstance(goal, GraspGoal):
-            raise SkillGoalError(f"GraspSkill needs a GraspGoal, got {type(goal).__name__}")
+        self._check_goal(goal, GraspGoal)
         self._goal = goal
         any_arm = next(iter(self.arms.values()))
         self._backend = any_arm.backend

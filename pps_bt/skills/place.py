@@ -177,10 +177,7 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
 
     def start(self, goal: PlaceGoal) -> None:
         """Begin placing."""
-        if not isinstance(goal, PlaceGoal):
-            raise SkillGoalError(f"PlaceSkill needs a PlaceGoal, got {type(goal).__name__}")
-        if goal.side not in self.arms:
-            raise SkillGoalError(f"no {goal.side} arm given; arms: {sorted(self.arms)}")
+        self._check_goal(goal, PlaceGoal, self.arms)
         self._goal = goal
         self._arm = self.arms[goal.side]
         self._backend = self._arm.backend

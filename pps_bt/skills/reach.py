@@ -206,10 +206,7 @@ class ReachSkill(SkillBase[ReachOutcome]):
 
     def start(self, goal: ReachGoal) -> None:
         """Begin a reach (replaces one in progress); checks reachability at the first step."""
-        if not isinstance(goal, ReachGoal):
-            raise SkillGoalError(f"ReachSkill needs a ReachGoal, got {type(goal).__name__}")
-        if goal.side not in self.arms:
-            raise SkillGoalError(f"no {goal.side} arm given; arms: {sorted(self.arms)}")
+        self._check_goal(goal, ReachGoal, self.arms)
         self._drop_plan()
         self._goal = goal
         self._arm = self.arms[goal.side]

@@ -241,10 +241,7 @@ class TakeSkill(SkillBase[TakeOutcome]):
 
     def start(self, goal: TakeGoal) -> None:
         """Begin a take (replaces one in progress)."""
-        if not isinstance(goal, TakeGoal):
-            raise SkillGoalError(f"TakeSkill needs a TakeGoal, got {type(goal).__name__}")
-        if goal.side is not None and goal.side not in self.arms:
-            raise SkillGoalError(f"no {goal.side} arm given; arms: {sorted(self.arms)}")
+        self._check_goal(goal, TakeGoal, self.arms)
         self._reach.cancel()
         self._goal = goal
         self._backend = next(iter(self.arms.values())).backend

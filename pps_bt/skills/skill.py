@@ -231,3 +231,17 @@ class SkillBase(Generic[R]):
     def result(self) -> SkillResult[R] | None:
         """The result once :attr:`status` is done, else None."""
         return self._result
+
+    def _check_goal(self, goal: object, goal_type: type, arms: Mapping[str, object] | None = None
+                    ) -> None:
+        """Refuse a goal of the wrong type, or one naming a side without an arm.
+
+        Raises:
+            SkillGoalError: the message names the skill, what it got and what it has.
+        """
+        if not isinstance(goal, goal_type):
+            raise SkillGoalError(f"{type(self).__name__} needs a {goal_type.__name__}, "
+                                 f"got {type(goal).__name__}")
+        side = getattr(goal, "side", None)
+        if arms is not None and side is not None and side not in arms:
+            raise SkillGoalError(f"no {side} arm given; arms: {sorted(arms)}")

@@ -32,6 +32,9 @@ SUBCOMMANDS: dict[str, tuple[str, ...]] = {
     "pps_bt.experiments.knowledge_fuzz": ("fuzz",),
     "pps_bt.dialogue.cli": ("intent", "dialogue"),
     "pps_bt.bags.cli": ("bag",),
+    "pps_bt.bags.replay_cli": ("replay",),
+    "pps_bt.campaigns.cli": ("campaign",),
+    "pps_bt.perception.learned.cli": ("train", "dataset"),
 }
 
 

@@ -53,7 +53,7 @@ def test_bench_results_must_have_units_and_numbers() -> None:
     with pytest.raises(ConfigurationError, match="lacks"):
         validate_result({"bench": "x"})
     assert set(BENCHES) == {"sim", "knowledge", "pps", "control", "planner", "perception", "grasp",
-                            "dialogue", "handover"}
+                            "dialogue", "handover", "bags", "campaign"}
 
 
 def test_unknown_benchmark_is_refused(capsys: pytest.CaptureFixture[str]) -> None:

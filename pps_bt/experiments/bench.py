@@ -28,6 +28,8 @@ BENCHES: dict[str, str] = {
     "grasp": "pps_bt.experiments.bench_grasp",
     "dialogue": "pps_bt.experiments.bench_dialogue",
     "handover": "pps_bt.experiments.bench_handover",
+    "bags": "pps_bt.experiments.bench_bags",
+    "campaign": "pps_bt.experiments.bench_campaign",
 }
 
 UNIT_SUFFIXES: tuple[str, ...] = (

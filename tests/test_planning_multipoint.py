@@ -174,14 +174,21 @@ def _walled_goal() -> Scene:
     return Scene((scene.obstacles[0], *walls), g)
 
 
-def test_time_budget_gives_a_clear_timeout():
-    cfg = MultiPointConfig(modular_time_s=0.02, total_time_s=0.15, real_arm=False)
+def test_the_iteration_budget_gives_a_clear_timeout():
+    cfg = MultiPointConfig(modular_iterations=100, max_replans=2, real_arm=False)
     planner = MultiPointPlanner(estimate_workspace(), cfg)
     plan = planner.plan(_walled_goal())
-    assert plan.status is PlanStatus.TIMEOUT
-    assert "0.15 s" in plan.message
-    assert plan.plan_time_s < 1.0
-    assert plan.replans >= 1
+    assert plan.status is PlanStatus.TIMEOUT, plan.message
+    assert "after 2 replans" in plan.message and "100 iterations" in plan.message
+    assert plan.replans == 2 and plan.modular_calls == 3 and not plan.wall_capped
+
+
+def test_the_wall_time_cap_is_a_reported_safety_net():
+    cfg = MultiPointConfig(modular_iterations=10**6, wall_cap_s=0.05, real_arm=False)
+    plan = MultiPointPlanner(estimate_workspace(), cfg).plan(_walled_goal())
+    assert plan.status is PlanStatus.TIMEOUT and plan.wall_capped
+    assert "wall-time cap" in plan.message
+    assert plan.plan_time_s < 2.0
 
 
 def test_a_goal_no_arm_posture_clears_is_unreachable_with_evidence(real_planner):
@@ -203,7 +210,11 @@ def test_the_planner_holds_plans_to_the_real_arm_by_default(real_planner):
 
 def test_config_is_validated():
     with pytest.raises(SceneError):
-        MultiPointConfig(total_time_s=0.0)
+        MultiPointConfig(wall_cap_s=0.0)
+    with pytest.raises(SceneError):
+        MultiPointConfig(modular_iterations=0)
+    with pytest.raises(SceneError):
+        MultiPointConfig(max_replans=-1)
     with pytest.raises(SceneError):
         MultiPointConfig(mp_band=1.5)
     with pytest.raises(SceneError):

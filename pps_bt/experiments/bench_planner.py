@@ -19,13 +19,16 @@ against the boxes; never the planner's own points).
   arm posture at the goal (200 IK runs, 50 with ``--quick``):
   ``proposed_no_goal_posture_count``. The thesis' time bins, EE and elbow cost (Eq. 5.3,
   on the plans that pass), the share of plans found without a Cartesian search
-  (``proposed_shortcut_pct``).
+  (``proposed_shortcut_pct``), and the plans the safety-net wall time ended
+  (``proposed_wall_capped_count``; the budgets are counts, so normally 0).
 * **C-space RRT*, PRM*** (§5.3.3, Tables 5.1–5.3) on the first scenes (10 s each as in
   the thesis; 1 s and 4 scenes with ``--quick``): success under the check, time to the
   first solution (``*_first_time_*``), IK time apart (``*_ik_time_*``), cost at the limit.
-* **Timeout sweep** (§5.3.2, Fig. 5.10): the Cartesian RRT*s of the points mode on one
-  fixed scene, the modular time limit stepped up, RRT* refining for the whole limit; EE
-  and elbow cost per step.
+* **Budget sweep** (§5.3.2, Fig. 5.10): the Cartesian RRT*s of the points mode on one
+  fixed scene, the modular budget (RRT* iterations; the thesis steps a time limit)
+  stepped up, RRT* refining for the whole budget; EE and elbow cost and the mean plan
+  time per step. Each trial plans with its own seed (the planner is deterministic by
+  seed).
 
 Metrics are the proposed planner's; the baselines measured in this run and the thesis'
 published numbers go under ``baseline``. Pictures go to ``runs/bench/``.
@@ -97,7 +100,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     n_scenes = trials if trials is not None else (20 if quick else 1000)
     n_cspace = min(n_scenes, 4 if quick else 5)
     cspace_limit_s = 1.0 if quick else 10.0
-    sweep_limits_s = (0.02, 0.05, 0.1, 0.2) if quick else (0.1, 0.5, 1.0, 1.5)
+    sweep_iterations = (200, 500, 1000, 2000) if quick else (1000, 5000, 10000, 15000)
     sweep_trials = 2 if quick else 5
     goal_evidence_tries = 50 if quick else 200
 
@@ -134,6 +137,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics.update({
         "proposed_shortcut_pct": 100.0 * float(np.mean([r.success and r.modular_calls == 0
                                                         for r in plans])),
+        "proposed_wall_capped_count": float(sum(r.wall_capped for r in plans)),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
     })
@@ -166,26 +170,25 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         baseline.update(_stats(f"{name}_ik", [row["ik_time_s"] for row in rows]))
         baseline[f"{name}_time_limit_s"] = cspace_limit_s
 
-    # -- timeout sweep of the Cartesian RRT*s on one fixed scene (§5.3.2)
+    # -- budget sweep of the Cartesian RRT*s on one fixed scene (§5.3.2)
     sweep_scene = scenes[_sweep_scene_index([row["plan"] for row in runs["points"]])]
     sweep_rows = []
-    for limit in sweep_limits_s:
-        cfg = MultiPointConfig(modular_time_s=limit, total_time_s=max(20 * limit, 2.0),
-                               refine_ratio=1e9, real_arm=False)
-        sp = MultiPointPlanner(ws, cfg, seed=seed)
+    for budget in sweep_iterations:
+        cfg = MultiPointConfig(modular_iterations=budget, refine_ratio=1e9, real_arm=False,
+                               wall_cap_s=60.0)
         sh, se, st = [], [], []
-        for _ in range(sweep_trials):
-            r = sp.plan(sweep_scene)
+        for trial in range(sweep_trials):
+            r = MultiPointPlanner(ws, cfg, seed=seed * 1000 + trial).plan(sweep_scene)
             st.append(r.plan_time_s)
             if r.success:
                 sh.append(r.cost_hand_m)
                 se.append(r.cost_elbow_m)
-        tag = f"sweep_{int(round(limit * 1000))}ms"
+        tag = f"sweep_{budget}it"
         if sh:
             metrics[f"{tag}_cost_hand_mean_m"] = float(np.mean(sh))
             metrics[f"{tag}_cost_elbow_mean_m"] = float(np.mean(se))
         metrics[f"{tag}_time_mean_ms"] = 1000.0 * float(np.mean(st))
-        sweep_rows.append((limit, sh, se))
+        sweep_rows.append((float(budget), sh, se))
 
     pictures = _pictures(list(t_arr), sweep_rows)
     config_out = {
@@ -193,12 +196,13 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "seed": seed,
         "cspace_scenes": n_cspace,
         "cspace_time_limit_s": cspace_limit_s,
-        "modular_time_s": config.modular_time_s,
-        "total_time_s": config.total_time_s,
+        "modular_iterations": config.modular_iterations,
+        "max_replans": config.max_replans,
+        "wall_cap_s": config.wall_cap_s,
         "margin_m": config.margin_m,
         "arm_clearance_m": config.arm_clearance_m,
         "dilation_m": config.dilation_m,
-        "sweep_limits_s": list(sweep_limits_s),
+        "sweep_iterations": list(sweep_iterations),
         "sweep_trials": sweep_trials,
         "workspace": {
             "samples": ws.samples,
@@ -301,7 +305,7 @@ def _sweep_scene_index(results: list[Any]) -> int:
 def _pictures(
     times_s: list[float], sweep_rows: list[tuple[float, list[float], list[float]]]
 ) -> list[str]:
-    """Fig. 5.9 (time histogram) and Fig. 5.10 (cost vs modular time) under runs/bench/."""
+    """Fig. 5.9 (time histogram) and Fig. 5.10 (cost vs modular budget) under runs/bench/."""
     try:
         import matplotlib
 
@@ -334,8 +338,8 @@ def _pictures(
         std = [float(np.std(row[k])) for row in sweep_rows if row[k]]
         ax.errorbar(xs, mean, yerr=std, fmt="*", capsize=3)
         ax.set_ylabel(f"{name} cost [m]")
-    axes[1].set_xlabel("modular planner time limit [s]")
-    axes[0].set_title("cost vs planning time (cf. Fig. 5.10)")
+    axes[1].set_xlabel("modular planner budget [RRT* iterations]")
+    axes[0].set_title("cost vs planning budget (cf. Fig. 5.10)")
     fig.tight_layout()
     sweep = out / "planner_timeout_sweep.png"
     fig.savefig(sweep, dpi=120)

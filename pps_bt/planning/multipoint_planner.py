@@ -21,9 +21,14 @@ Control points, planned top-down, each with OMPL's RRT* (:class:`PointRRTStar`):
 
 A failed elbow check re-runs the MP planners on the same hand path with other forearm
 poses (up to ``mp_attempts`` times); a failed MP planner, or the last failed elbow check,
-replans from the top with a fresh EE tree; everything stops when ``total_time_s`` is spent and the
-result says why. Bad input (NaN, inconsistent boxes, start in collision, goal outside
-the workspace) gives a failed result at once.
+replans from the top with a fresh EE tree, up to ``max_replans`` times, and the result
+says why. Bad input (NaN, inconsistent boxes, start in collision, goal outside the
+workspace) gives a failed result at once.
+
+Budgets are counts (RRT* iterations per call, replans per plan), never seconds, and every
+random choice is seeded from the planner's ``seed`` and the call's place in the plan, so
+a plan depends only on scene, start and seed: not on the machine, its load, or what was
+planned before. ``wall_cap_s`` is a safety net; a plan it ends says so (``wall_capped``).
 
 By default (``MultiPointConfig.real_arm``) the plan is held to the arm it commands
 (REALISE, not in the thesis), which the points above cannot promise (the forearm between
@@ -66,7 +71,7 @@ from pps_bt.planning.arm_model import (
 from pps_bt.planning.control_points import ArmGeometry, ControlPoints, control_points
 from pps_bt.planning.cost import path_cost
 from pps_bt.planning.errors import SceneError
-from pps_bt.planning.ompl_rrtstar import AABB, PointProblem, PointRRTStar, Region
+from pps_bt.planning.ompl_rrtstar import AABB, PointPlanResult, PointProblem, PointRRTStar, Region
 from pps_bt.planning.scene import Scene, segment_hits_aabb
 from pps_bt.planning.status import PlanStatus
 from pps_bt.planning.workspace import Workspace, estimate_workspace
@@ -82,15 +87,19 @@ class MultiPointConfig:
     """Settings of Algorithm 3.
 
     Attributes:
-        modular_time_s: time limit of each modular RRT* call [s] (0.1 in the thesis' batch runs).
-        total_time_s: budget of a whole plan, replanning included [s].
+        modular_iterations: RRT* iterations of each modular call, refinement included
+            (the thesis limits each call to 0.1 s; this budget is about that on one core).
+        max_replans: replans from the top before the plan gives up (TIMEOUT).
+        wall_cap_s: safety net: a plan also stops after this wall time [s], reported in
+            :attr:`MultiPointPlan.wall_capped` (the counts above normally end it first).
         margin_m: obstacles grown by this for every control point (arm radius) [m].
         dilation_m: extra growth of obstacles near EE via points for the MP planners [m].
         mp_band: MP within ``(1 ± mp_band)`` × EE–MP distance of the EE segment.
         mp_attempts: MP/elbow attempts per EE path before replanning from the top.
         sweep_step_m: spacing of forearm checks along each segment of the hand [m].
-        refine_ratio: RRT* refines its first solution for this multiple of its time.
-        min_refine_s: RRT* refines at least this long [s].
+        refine_ratio: RRT* refines its first solution for this multiple of the iterations
+            it took to find it.
+        min_refine_iterations: RRT* refines at least this many iterations.
         range_m: RRT* extension step [m]; None lets OMPL choose.
         arm_clearance_m: the real arm's capsules (radius ``margin_m``) are checked against
             the obstacles grown by this much more [m], slack for a controller that tracks
@@ -111,15 +120,16 @@ class MultiPointConfig:
             the benchmark's baseline and a test oracle, not for the robot.
     """
 
-    modular_time_s: float = 0.1
-    total_time_s: float = 2.0
+    modular_iterations: int = 1000
+    max_replans: int = 8
+    wall_cap_s: float = 10.0
     margin_m: float = 0.03
     dilation_m: float = 0.02
     mp_band: float = 0.35
     mp_attempts: int = 2
     sweep_step_m: float = 0.02
     refine_ratio: float = 2.0
-    min_refine_s: float = 0.003
+    min_refine_iterations: int = 20
     range_m: float | None = None
     arm_clearance_m: float = 0.005
     ik_tolerance_m: float = 0.005
@@ -131,21 +141,22 @@ class MultiPointConfig:
     real_arm: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("modular_time_s", "total_time_s", "sweep_step_m", "ik_tolerance_m",
-                     "motion_step_rad"):
+        for name in ("wall_cap_s", "sweep_step_m", "ik_tolerance_m", "motion_step_rad"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise SceneError(f"{name}={v} must be a positive finite number")
-        for name in ("margin_m", "dilation_m", "refine_ratio", "min_refine_s", "arm_clearance_m",
-                     "approach_m"):
+        for name in ("margin_m", "dilation_m", "refine_ratio", "arm_clearance_m", "approach_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise SceneError(f"{name}={v} must be >= 0")
         if not 0.0 < self.mp_band < 1.0:
             raise SceneError(f"mp_band={self.mp_band} must lie in (0, 1)")
-        for name in ("mp_attempts", "goal_postures", "goal_ik_seeds"):
+        for name in ("mp_attempts", "goal_postures", "goal_ik_seeds", "modular_iterations"):
             if getattr(self, name) < 1:
                 raise SceneError(f"{name}={getattr(self, name)} must be >= 1")
+        for name in ("max_replans", "min_refine_iterations", "max_subdivisions"):
+            if getattr(self, name) < 0:
+                raise SceneError(f"{name}={getattr(self, name)} must be >= 0")
 
 
 class _Links(NamedTuple):
@@ -175,6 +186,8 @@ class MultiPointPlan:
         plan_time_s: wall time of the whole call [s].
         replans: how many times planning restarted from the top.
         modular_calls: RRT* calls made (EE and MP).
+        wall_capped: the safety-net wall time (``MultiPointConfig.wall_cap_s``) ended the
+            plan, so it depends on the machine's speed (never on a normal plan).
         q_rad: the arm's joint angles at every via point, shape (N, dof) [rad]; the plan
             moves linearly in joint space between them, and ``hand_m``, ``mp_m`` and
             ``elbow_m`` are their forward kinematics.
@@ -190,6 +203,7 @@ class MultiPointPlan:
     plan_time_s: float = 0.0
     replans: int = 0
     modular_calls: int = 0
+    wall_capped: bool = False
     q_rad: FloatArray = field(default_factory=lambda: _EMPTY_Q)
     hand_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
     elbow_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
@@ -232,10 +246,11 @@ class MultiPointPlan:
         return path_cost(self.elbow_path_m if len(self.elbow_path_m) else self.elbow_m)
 
 
-def _failed(status: PlanStatus, msg: str, t0: float, replans: int, calls: int) -> MultiPointPlan:
+def _failed(status: PlanStatus, msg: str, t0: float, replans: int, calls: int,
+            wall_capped: bool = False) -> MultiPointPlan:
     """A plan that did not succeed, timed from ``t0`` (perf_counter) [s]."""
     return MultiPointPlan(status, msg, plan_time_s=time.perf_counter() - t0, replans=replans,
-                          modular_calls=calls)
+                          modular_calls=calls, wall_capped=wall_capped)
 
 
 class MultiPointPlanner:
@@ -246,8 +261,9 @@ class MultiPointPlanner:
             if None.
         config: settings.
         arm: control point kinematics; the shared one for the workspace's arm if None.
-        seed: seed of the planner's own random choices (forearm poses on retries); OMPL's
-            sampler is seeded once per process by :func:`~pps_bt.planning.seed_ompl`.
+        seed: seed of every random choice of a plan: the forearm poses on retries and each
+            RRT* call's OMPL generators (seeded from it and the call's place in the plan), so
+            the same scene, start and seed give the same plan.
     """
 
     def __init__(
@@ -272,12 +288,16 @@ class MultiPointPlanner:
         self._rrt = PointRRTStar(
             range_m=config.range_m,
             refine_ratio=config.refine_ratio,
-            min_refine_s=config.min_refine_s,
+            min_refine_iterations=config.min_refine_iterations,
+            wall_cap_s=config.wall_cap_s,
         )
         self._directions = _sphere_directions(400)
         if config.real_arm:
             self.model.posture_samples  # noqa: B018 - built here, not in the first plan
+        self.seed = int(seed)
         self._rng = np.random.default_rng(seed)
+        self._ompl_calls = 0  # RRT* calls in the current plan: each one's OMPL seed
+        self._wall_deadline = math.inf  # the current plan's safety-net wall time
 
     # ------------------------------------------------------------------ entry points
 
@@ -331,7 +351,10 @@ class MultiPointPlanner:
         q_start: FloatArray | None = None,
     ) -> MultiPointPlan:
         cfg = self.config
-        deadline = t0 + cfg.total_time_s
+        # every random choice of this plan starts from the planner's seed
+        self._rng = np.random.default_rng(self.seed)
+        self._ompl_calls = 0
+        self._wall_deadline = t0 + cfg.wall_cap_s
 
         def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
             return _failed(status, msg, t0, replans, calls)
@@ -396,7 +419,7 @@ class MultiPointPlanner:
                 f"start hand {np.round(start['hand'], 3).tolist()} m is outside its workspace",
             )
         if not cfg.real_arm:
-            return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
+            return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, t0,
                                 None, None, ())
         if q_start is None:
             sol = self.model.solve(start["hand"], self.model.home(), start["elbow"])
@@ -458,7 +481,7 @@ class MultiPointPlanner:
                 f"({runs} IK runs from the stored postures nearest the goal and from random "
                 "restarts); move the target or the clutter",
             )
-        return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, deadline, t0,
+        return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, t0,
                             q0, links, q_goals)
 
     def _search(
@@ -469,7 +492,6 @@ class MultiPointPlanner:
         boxes: tuple[AABB, ...],
         ee_problem: PointProblem,
         p_shoulder: FloatArray | None,
-        deadline: float,
         t0: float,
         q0: FloatArray | None,
         links: _Links | None,
@@ -478,38 +500,29 @@ class MultiPointPlanner:
         """The planning loop of Algorithm 3 (with REALISE when ``q0`` is given)."""
         cfg = self.config
 
-        def fail(status: PlanStatus, msg: str, replans: int = 0, calls: int = 0) -> MultiPointPlan:
-            return _failed(status, msg, t0, replans, calls)
-
-        replans = 0
         calls = 0
         attempts = 0
-        reason = "no time left"
-        while True:
-            remaining = deadline - time.perf_counter()
-            if remaining <= 1e-4:
-                return fail(
+        reason = "no attempt made"
+        for replans in range(cfg.max_replans + 1):
+            if time.perf_counter() >= self._wall_deadline:
+                return _failed(
                     PlanStatus.TIMEOUT,
-                    f"no collision-free plan within {cfg.total_time_s} s after {replans} "
-                    f"replans (last failure: {reason})",
-                    replans,
-                    calls,
+                    f"the {cfg.wall_cap_s} s wall-time cap (a safety net) fired after "
+                    f"{replans} replans (last failure: {reason}); the machine is too slow "
+                    "or loaded, or the budgets too large",
+                    t0, replans, calls, wall_capped=True,
                 )
-            ee = self._rrt.plan(
-                ee_problem,
-                start["hand"],
-                goal,
-                min(cfg.modular_time_s, remaining),
-                straight_first=replans == 0,
-                taut=replans == 0,
-            )
+            ee = self._plan_point(ee_problem, start["hand"], goal,
+                                  straight_first=replans == 0, taut=replans == 0)
             calls += 1
+            if ee.wall_capped:
+                return _failed(PlanStatus.TIMEOUT, f"hand: {ee.message}", t0, replans, calls,
+                               wall_capped=True)
             if not ee.success or ee.path is None:
                 reason = f"hand: {ee.message}"
                 if ee.status in (PlanStatus.TIMEOUT, PlanStatus.PLANNER_ERROR):
-                    replans += 1
                     continue
-                return fail(ee.status, reason, replans, calls)
+                return _failed(ee.status, reason, t0, replans, calls)
             waypoints: list[P3] = [
                 (float(w[0]), float(w[1]), float(w[2])) for w in ee.path.points_m
             ]
@@ -524,7 +537,7 @@ class MultiPointPlanner:
             dilated = self._dilate(scene, waypoints, start["mp"])
             for _ in range(cfg.mp_attempts):
                 hand, mp, why, n = self._plan_mp(
-                    waypoints, start["mp"], dilated, boxes, deadline, attempts, p_shoulder
+                    waypoints, start["mp"], dilated, boxes, attempts, p_shoulder
                 )
                 attempts += 1
                 calls += n
@@ -549,9 +562,26 @@ class MultiPointPlanner:
                     if qs is not None:
                         return self._solved(qs, t0, replans, calls)
                 reason = why
-                if time.perf_counter() >= deadline:
-                    break
-            replans += 1
+        capped = time.perf_counter() >= self._wall_deadline
+        return _failed(
+            PlanStatus.TIMEOUT,
+            f"no collision-free plan after {cfg.max_replans} replans (last failure: {reason})"
+            + (f"; the {cfg.wall_cap_s} s wall-time cap (a safety net) fired" if capped else ""),
+            t0, cfg.max_replans, calls, wall_capped=capped,
+        )
+
+    def _plan_point(self, problem: PointProblem, start: Sequence[float] | FloatArray,
+                    goal: Sequence[float] | FloatArray,
+                    straight_first: bool = True, taut: bool = True) -> PointPlanResult:
+        """One modular RRT* call: its budget, its seed (the planner's and the call's place
+        in the plan), and the plan's wall-time cap as its own."""
+        self._ompl_calls += 1
+        return self._rrt.plan(
+            problem, start, goal, self.config.modular_iterations,
+            straight_first=straight_first, taut=taut,
+            seed=self.seed * 1_000_003 + self._ompl_calls,
+            wall_cap_s=max(self._wall_deadline - time.perf_counter(), 1e-3),
+        )
 
     def _shortcut(
         self, q0: FloatArray, q_goal: FloatArray, goal: FloatArray, links: _Links
@@ -755,7 +785,6 @@ class MultiPointPlanner:
         mp_start: P3,
         boxes: tuple[AABB, ...],
         margin_boxes: tuple[AABB, ...],
-        deadline: float,
         explore: int = 0,
         p_shoulder: FloatArray | None = None,
     ) -> tuple[FloatArray | None, FloatArray | None, str, int]:
@@ -803,10 +832,7 @@ class MultiPointPlanner:
                 return mp_region(x, y, z)
 
             local = PointProblem(lo, hi, boxes, region, region_step_m=0.01)
-            remaining = deadline - time.perf_counter()
-            if remaining <= 1e-4:
-                return None, None, "time budget spent in the forearm planners", calls
-            r = self._rrt.plan(local, s_mp, g_mp, min(cfg.modular_time_s, remaining), taut=False)
+            r = self._plan_point(local, s_mp, g_mp, taut=False)
             calls += int(r.used_sampling)
             if not r.success or r.path is None:
                 return None, None, f"forearm midpoint on segment {i}: {r.message}", calls

@@ -14,10 +14,17 @@ Two choices keep plans fast without giving up RRT*'s optimality target:
 
 * a straight start–goal segment that is collision-free is the shortest path there is, so
   it is returned without sampling;
-* RRT* refines its first solution for ``refine_ratio`` times the time it took to find it
-  (at least ``min_refine_s``, never beyond the time limit), then OMPL's path simplifier
-  removes redundant via points and pulls the path taut around the boxes (rope
-  shortcutting); the result is re-checked exactly and discarded if it fails.
+* RRT* refines its first solution for ``refine_ratio`` times the iterations it took to find
+  it (at least ``min_refine_iterations``, never beyond the call's iteration budget), then
+  OMPL's path simplifier removes redundant via points and pulls the path taut around the
+  boxes (rope shortcutting); the result is re-checked exactly and discarded if it fails.
+
+**Deterministic by seed.** A call's budget is counted in RRT* iterations, not seconds, and
+OMPL's random generators are reseeded from the call's ``seed`` before any planner,
+sampler or simplifier is built, so the same problem and seed give the same path on any
+machine and under any load, whatever was planned before in the process. A generous wall
+time (``wall_cap_s``) stays only as a safety net; when it ends a call, the result says so
+(``wall_capped``).
 """
 
 from __future__ import annotations
@@ -41,24 +48,20 @@ FloatArray = npt.NDArray[np.float64]
 AABB = tuple[float, float, float, float, float, float]
 Region = Callable[[float, float, float], bool]
 
-_seeded = False
-
-
 def seed_ompl(seed: int) -> None:
-    """Seed OMPL's random number generators (only the first call in a process takes effect).
+    """Reseed OMPL's generator of random seeds: every OMPL RNG built after this is seeded.
 
-    OMPL derives every planner's RNG from one seed drawn at the first RNG construction, so
-    seeding later warns and does nothing; call this before any planning for repeatable
-    sampling. Time-limited planners still differ run to run, since iteration counts depend
-    on the machine's speed.
+    OMPL gives every RNG it builds (planner, state sampler, path simplifier) the next seed
+    of one process-wide generator; this resets that generator (OMPL logs an error when
+    RNGs were built before, but does reset it; its log is silenced here), so what is built
+    next repeats for the same ``seed``. :meth:`PointRRTStar.plan` calls it with its own
+    seed before every call; the time-limited C-space baselines still differ run to run,
+    since their iteration counts depend on the machine's speed.
     """
-    global _seeded
     import ompl.util as ou
 
     ou.setLogLevel(ou.LOG_NONE)
-    if not _seeded:
-        ou.RNG.setSeed(int(seed) & 0x7FFFFFFF)
-        _seeded = True
+    ou.RNG.setSeed(1 + (int(seed) & 0x7FFFFFFF) % 0x7FFFFFFE)  # OMPL ignores seed 0
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,9 @@ class PointPlanResult:
         path: the path when ``status`` is SOLVED, else None.
         time_s: wall time of the call [s].
         used_sampling: False when the straight segment was valid and OMPL was not run.
+        iterations: RRT* iterations run (0 without sampling).
+        wall_capped: the safety-net wall time ended the call before its iteration budget
+            (the result then depends on the machine's speed).
     """
 
     status: PlanStatus
@@ -185,6 +191,8 @@ class PointPlanResult:
     path: PointPath | None
     time_s: float
     used_sampling: bool = True
+    iterations: int = 0
+    wall_capped: bool = False
 
     @property
     def success(self) -> bool:
@@ -211,10 +219,14 @@ class PointRRTStar:
         range_m: RRT*'s maximum extension per step [m]; None lets OMPL pick (20 % of the
             bounds' diagonal).
         goal_bias: probability of sampling the goal.
-        refine_ratio: keep refining the first solution for this multiple of the time it
-            took to find it.
-        min_refine_s: refine at least this long after the first solution [s].
+        refine_ratio: keep refining the first solution for this multiple of the iterations
+            it took to find it.
+        min_refine_iterations: refine at least this many iterations after the first
+            solution.
         simplify: run OMPL's path simplifier on the result.
+        wall_cap_s: safety net: a call also stops after this wall time [s], reported in
+            :attr:`PointPlanResult.wall_capped`; the iteration budget normally ends it long
+            before.
     """
 
     def __init__(
@@ -222,51 +234,63 @@ class PointRRTStar:
         range_m: float | None = None,
         goal_bias: float = 0.05,
         refine_ratio: float = 1.0,
-        min_refine_s: float = 0.002,
+        min_refine_iterations: int = 20,
         simplify: bool = True,
+        wall_cap_s: float = 5.0,
     ) -> None:
         if range_m is not None and not (range_m > 0.0 and math.isfinite(range_m)):
             raise SceneError(f"range_m={range_m} must be a positive length [m] or None")
         if not 0.0 <= goal_bias <= 1.0:
             raise SceneError(f"goal_bias={goal_bias} must be a probability in [0, 1]")
-        if refine_ratio < 0.0 or min_refine_s < 0.0:
-            raise SceneError("refine_ratio and min_refine_s must be >= 0")
+        if not (refine_ratio >= 0.0 and math.isfinite(refine_ratio)) or min_refine_iterations < 0:
+            raise SceneError(f"refine_ratio={refine_ratio} and min_refine_iterations="
+                             f"{min_refine_iterations} must be finite and >= 0")
+        if not (wall_cap_s > 0.0 and math.isfinite(wall_cap_s)):
+            raise SceneError(f"wall_cap_s={wall_cap_s} must be a positive time [s]")
         self.range_m = range_m
         self.goal_bias = goal_bias
         self.refine_ratio = refine_ratio
-        self.min_refine_s = min_refine_s
+        self.min_refine_iterations = int(min_refine_iterations)
         self.simplify = simplify
+        self.wall_cap_s = float(wall_cap_s)
 
     def plan(
         self,
         problem: PointProblem,
         start_m: Sequence[float] | FloatArray,
         goal_m: Sequence[float] | FloatArray,
-        time_limit_s: float,
+        iterations: int,
         straight_first: bool = True,
         taut: bool = True,
+        seed: int = 0,
+        wall_cap_s: float | None = None,
     ) -> PointPlanResult:
         """Plan a collision-free path from ``start_m`` to ``goal_m`` (each (3,) [m]).
 
+        ``iterations`` is the RRT* budget (refinement included); ``seed`` seeds OMPL's
+        random generators for this call, so the same problem and seed give the same path.
         ``straight_first`` returns a valid straight segment without sampling; turn it off to
         get a fresh RRT* path (replanning after the lower levels rejected the straight one).
         ``taut`` pulls the path tight around the boxes (shortest, but with little room to
         spare for the rest of the arm); off, the simplified RRT* path keeps its slack.
+        ``wall_cap_s`` [s] overrides the planner's safety-net wall time for this call.
 
         Returns a failed result (never raises) for NaN input, a start or goal that is
-        invalid, a non-positive time limit, a timeout, or an OMPL error.
+        invalid, a budget that is not a positive integer, no path within the budget
+        (TIMEOUT), or an OMPL error.
         """
         t0 = time.perf_counter()
 
         def fail(status: PlanStatus, message: str) -> PointPlanResult:
             return PointPlanResult(status, message, None, time.perf_counter() - t0)
 
-        if not (
-            isinstance(time_limit_s, int | float)
-            and math.isfinite(time_limit_s)
-            and time_limit_s > 0.0
-        ):
-            return fail(PlanStatus.INVALID_INPUT, f"time_limit_s={time_limit_s!r} must be > 0 s")
+        if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer) \
+                or iterations < 1:
+            return fail(PlanStatus.INVALID_INPUT,
+                        f"iterations={iterations!r} must be a positive integer (RRT* budget)")
+        cap = self.wall_cap_s if wall_cap_s is None else wall_cap_s
+        if not (isinstance(cap, int | float) and math.isfinite(cap) and cap > 0.0):
+            return fail(PlanStatus.INVALID_INPUT, f"wall_cap_s={cap!r} must be > 0 s")
         start = _as_point("start_m", start_m)
         goal = _as_point("goal_m", goal_m)
         if isinstance(start, str):
@@ -295,7 +319,7 @@ class PointRRTStar:
                 used_sampling=False,
             )
         try:
-            return self._solve(problem, start, goal, time_limit_s, t0, taut)
+            return self._solve(problem, start, goal, int(iterations), t0, t0 + cap, taut, seed)
         except Exception as exc:  # noqa: BLE001 - nothing from inside OMPL may escape
             return fail(PlanStatus.PLANNER_ERROR, f"OMPL failed: {type(exc).__name__}: {exc}")
 
@@ -304,14 +328,16 @@ class PointRRTStar:
         problem: PointProblem,
         start: tuple[float, float, float],
         goal: tuple[float, float, float],
-        time_limit_s: float,
+        iterations: int,
         t0: float,
+        wall_deadline: float,
         taut: bool,
+        seed: int,
     ) -> PointPlanResult:
         import ompl.base as ob
         import ompl.geometric as og
 
-        seed_ompl(0)
+        seed_ompl(seed)  # before any OMPL object that draws a seed is built
         space = ob.RealVectorStateSpace(3)
         bounds = ob.RealVectorBounds(3)
         for k in range(3):
@@ -340,28 +366,35 @@ class PointRRTStar:
         planner.setProblemDefinition(pdef)
         planner.setup()
 
-        deadline = t0 + time_limit_s
-        first = [math.inf]
+        # OMPL evaluates the condition once per RRT* iteration: count them. The budget
+        # ends the call; the wall time only as a safety net
+        count = [0]
+        first = [0]  # iterations to the first solution (0: none yet)
+        capped = [False]
 
         def done() -> bool:
-            now = time.perf_counter()
-            if now >= deadline:
+            count[0] += 1
+            n = count[0]
+            if n > iterations:
                 return True
-            if math.isinf(first[0]):
+            if time.perf_counter() >= wall_deadline:
+                capped[0] = True
+                return True
+            if first[0] == 0:
                 if math.isfinite(planner.bestCost().value()):  # RRT* has a solution
-                    first[0] = now
+                    first[0] = n
                 return False
-            found_after = first[0] - t0
-            return now >= first[0] + max(self.min_refine_s, self.refine_ratio * found_after)
+            return n >= first[0] + max(self.min_refine_iterations,
+                                       math.ceil(self.refine_ratio * first[0]))
 
         planner.solve(ob.PlannerTerminationCondition(done))
+        runs = min(count[0], iterations)
         if not pdef.hasExactSolution():
-            return PointPlanResult(
-                PlanStatus.TIMEOUT,
-                f"RRT* found no path within {time_limit_s:.3f} s",
-                None,
-                time.perf_counter() - t0,
-            )
+            why = (f"the {wall_deadline - t0:.1f} s wall-time cap (a safety net) fired after "
+                   f"{runs} iterations" if capped[0] else f"{iterations} iterations")
+            return PointPlanResult(PlanStatus.TIMEOUT, f"RRT* found no path within {why}",
+                                   None, time.perf_counter() - t0, iterations=runs,
+                                   wall_capped=capped[0])
         path = pdef.getSolutionPath()
         raw = _points(path)
         if self.simplify:
@@ -382,9 +415,12 @@ class PointRRTStar:
                 "OMPL returned a path that fails the exact box check",
                 None,
                 time.perf_counter() - t0,
+                iterations=runs,
+                wall_capped=capped[0],
             )
         return PointPlanResult(
-            PlanStatus.SOLVED, "", PointPath(raw, path_cost(raw)), time.perf_counter() - t0
+            PlanStatus.SOLVED, "", PointPath(raw, path_cost(raw)), time.perf_counter() - t0,
+            iterations=runs, wall_capped=capped[0],
         )
 
 

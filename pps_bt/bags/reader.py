@@ -88,10 +88,30 @@ class BagReader:
         self._store = self._typestore(connections)
         self.topics: dict[str, str] = {c.topic: c.msgtype for c in connections}
         """topic -> ROS 2 type of every topic in the bag."""
+        self.custom_data: dict[str, str] = self._custom_data(folder) if self.complete else {}
+        """The bag's ``custom_data`` (``metadata.yaml``; empty for a salvaged bag)."""
         self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
         """topic -> messages the bag holds on it."""
         for m in self._messages:
             self.counts[self._connections[m.connection].topic] += 1
+
+    @staticmethod
+    def _custom_data(folder: Path) -> dict[str, str]:
+        import yaml
+
+        try:
+            meta = yaml.safe_load((folder / "metadata.yaml").read_text("utf-8"))
+            data = meta["rosbag2_bagfile_information"].get("custom_data") or {}
+        except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+            raise BagFormatError(f"{folder}/metadata.yaml is not rosbag2 metadata ({exc})") \
+                from exc
+        return {str(k): str(v) for k, v in dict(data).items()}
+
+    @property
+    def format(self) -> str | None:
+        """pps-bt's format string of the bag (``pps-bt-bag/2``), None if it has none
+        (a foreign or salvaged bag)."""
+        return self.custom_data.get("pps_bt.format")
 
     def _read_complete(self, folder: Path) -> tuple[list[RawConnection], list[RawMessage]]:
         try:

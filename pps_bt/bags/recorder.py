@@ -17,7 +17,22 @@ topic                      type                                written by
 ``/dialogue``              ``pps_bt_msgs/msg/DialogueLine``    :meth:`~BagRecorder.record_line`
 ``/pps/activations``       ``pps_bt_msgs/msg/PPSActivation``   :meth:`~BagRecorder.record_pps`
 ``/control/command``       ``pps_bt_msgs/msg/ControlCommand``  :meth:`~BagRecorder.record_command`
+``/skin/pressures``        ``pps_bt_msgs/msg/SkinPressures``   :meth:`~BagRecorder.on_period`
+``/perception/people``     ``pps_bt_msgs/msg/BodyParts``       :meth:`~BagRecorder.record_scene`
+``/perception/objects``    ``pps_bt_msgs/msg/ObjectStates``    (the OPC's agents and objects,
+``/perception/markers``    ``visualization_msgs/msg/           at ``scene_hz``)
+                           MarkerArray``
+``/truth/partner``         ``pps_bt_msgs/msg/BodyParts``       :meth:`~BagRecorder.record_truth`
+``/run/task``              ``pps_bt_msgs/msg/TaskStart``       :meth:`~BagRecorder.record_task`
+``/control/hand_closure``  ``pps_bt_msgs/msg/HandClosure``     :meth:`~BagRecorder.record_hand`
+``/control/gaze``          ``geometry_msgs/msg/PointStamped``  :meth:`~BagRecorder.record_gaze`
+``/perception/clouds/<o>`` ``sensor_msgs/msg/PointCloud2``     :meth:`~BagRecorder.record_cloud`
+``/perception/viewpoint``  ``geometry_msgs/msg/PointStamped``  (the planner's inputs)
 =========================  ==================================  =============================
+
+``/truth/*`` is the simulator's ground truth, never seen by the robot: a signal for
+regression checks (how close the hand really came to the head), not an input of replay.
+:attr:`RecorderConfig.exclude` leaves topics out; the rates set how often each is written.
 
 A killed run still leaves a bag that reads up to the last flush: the recorder closes the
 pending MCAP chunk (or commits the SQLite transaction) and flushes the file every
@@ -49,8 +64,10 @@ from pps_bt.knowledge import OPC, Event
 __all__ = ["BAG_FORMAT", "BagRecorder", "RecorderConfig", "STANDARD_TOPICS", "Storage",
            "stamp_ns", "walk_tree"]
 
-BAG_FORMAT = "pps-bt-bag/1"
-"""Written into the bag's ``custom_data`` (``pps_bt.format``) on close."""
+BAG_FORMAT = "pps-bt-bag/2"
+"""Written into the bag's ``custom_data`` (``pps_bt.format``) on close. Version 2 added
+skin, people, objects, markers, ground truth and ``/run/task`` (what replay rebuilds the
+tree from); :mod:`pps_bt.bags.playback` refuses a version 1 bag with the reason."""
 
 ROOT_FRAME = "root_link"
 
@@ -64,8 +81,27 @@ STANDARD_TOPICS: dict[str, str] = {
     "/dialogue": msgtype("DialogueLine"),
     "/pps/activations": msgtype("PPSActivation"),
     "/control/command": msgtype("ControlCommand"),
+    "/skin/pressures": msgtype("SkinPressures"),
+    "/perception/people": msgtype("BodyParts"),
+    "/perception/objects": msgtype("ObjectStates"),
+    "/perception/markers": "visualization_msgs/msg/MarkerArray",
+    "/truth/partner": msgtype("BodyParts"),
+    "/run/task": msgtype("TaskStart"),
+    "/control/hand_closure": msgtype("HandClosure"),
+    "/control/gaze": "geometry_msgs/msg/PointStamped",
+    "/perception/viewpoint": "geometry_msgs/msg/PointStamped",
 }
 """The topics every recorder knows, with their types (cameras add two topics each)."""
+
+
+_BONES: tuple[tuple[str, str], ...] = (
+    ("head", "shoulder_center"), ("shoulder_center", "left_shoulder"),
+    ("shoulder_center", "right_shoulder"), ("left_shoulder", "left_elbow"),
+    ("right_shoulder", "right_elbow"), ("left_elbow", "left_hand"),
+    ("right_elbow", "right_hand"), ("shoulder_center", "left_hip"),
+    ("shoulder_center", "right_hip"), ("left_hip", "left_knee"), ("right_hip", "right_knee"),
+    ("left_knee", "left_ankle"), ("right_knee", "right_ankle"))
+"""The bones drawn between body parts in ``/perception/markers``."""
 
 
 def stamp_ns(time_s: float) -> int:
@@ -89,6 +125,10 @@ class RecorderConfig:
         cameras: the cameras to record; None: every camera of the backend.
         flush_period_s: sim time between flushes to disk [s]: what a killed run loses at
             most.
+        skin_hz: rate of ``/skin/pressures`` [Hz]; None: every control period; 0: off.
+        scene_hz: rate of the OPC's people, objects and their markers (and of the
+            ground truth a run adds) [Hz]; 0: off.
+        exclude: topics never written (``("/tf",)``); writes to them are dropped.
     """
 
     joint_states_hz: float | None = None
@@ -96,11 +136,17 @@ class RecorderConfig:
     camera_hz: float = 0.0
     cameras: tuple[str, ...] | None = None
     flush_period_s: float = 1.0
+    skin_hz: float | None = None
+    scene_hz: float = 10.0
+    exclude: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        rates = {"tf_hz": self.tf_hz, "camera_hz": self.camera_hz}
+        rates = {"tf_hz": self.tf_hz, "camera_hz": self.camera_hz, "scene_hz": self.scene_hz}
         if self.joint_states_hz is not None:
             rates["joint_states_hz"] = self.joint_states_hz
+        if self.skin_hz is not None:
+            rates["skin_hz"] = self.skin_hz
+        object.__setattr__(self, "exclude", tuple(self.exclude))
         for name, value in rates.items():
             if not (math.isfinite(value) and value >= 0):
                 raise BagConfigError(f"{name} = {value!r} must be a finite rate >= 0 [Hz]")
@@ -123,6 +169,8 @@ class _Backend(Protocol):
     def link_poses(self) -> dict[str, np.ndarray]: ...
 
     def camera(self, name: str, depth: bool = False) -> Any: ...
+
+    def skin_pressures(self) -> dict[str, float]: ...
 
 
 class _Observation(Protocol):
@@ -214,6 +262,13 @@ class BagRecorder:
         self._joint_rate = _Rate(self.config.joint_states_hz)
         self._tf_rate = _Rate(self.config.tf_hz)
         self._camera_rate = _Rate(self.config.camera_hz)
+        self._skin_rate = _Rate(self.config.skin_hz)
+        self._scene_rate = _Rate(self.config.scene_hz)
+        self._excluded = frozenset(self.config.exclude)
+        self._opc: OPC | None = None
+        self._tf_types = tuple(self._store.types[t] for t in (
+            "geometry_msgs/msg/Vector3", "geometry_msgs/msg/Quaternion",
+            "geometry_msgs/msg/Transform", "geometry_msgs/msg/TransformStamped"))
         self._last_flush_s = -math.inf
         self._ticks = 0
         self.counts: dict[str, int] = {}
@@ -237,6 +292,14 @@ class BagRecorder:
             raise BagConfigError(f"topic {topic} already carries {known}, not {type_name}")
         self._topics[topic] = type_name
 
+    def set_metadata(self, key: str, value: str) -> None:
+        """Keep ``value`` in the bag's ``custom_data`` as ``pps_bt.<key>`` (written to
+        ``metadata.yaml`` on close; :attr:`BagReader.custom_data` reads it back)."""
+        if not key or not key.replace("_", "").replace(".", "").isalnum():
+            raise BagConfigError(f"metadata key {key!r} must be letters, digits, _ and .")
+        with self._lock:
+            self._writer.set_custom_data(f"pps_bt.{key}", str(value))
+
     def message(self, type_name: str, **fields: Any) -> Any:
         """A message of ``type_name`` (a standard or pps-bt type) built from ``fields``."""
         return self._store.types[type_name](**fields)
@@ -256,6 +319,8 @@ class BagRecorder:
             raise UnknownTopicError(
                 f"topic {topic!r} is not recorded; known: {sorted(self._topics)} "
                 "(add_topic(topic, type) adds one)")
+        if topic in self._excluded:
+            return
         if getattr(message, "__msgtype__", None) != type_name:
             raise BagConfigError(f"topic {topic} carries {type_name}, got "
                                  f"{getattr(message, '__msgtype__', type(message).__name__)}")
@@ -300,11 +365,7 @@ class BagRecorder:
         quat = Rotation.from_matrix(T[:, :3, :3]).as_quat() if names else np.zeros((0, 4))
         quat[quat[:, 3] < 0] *= -1  # x, y, z, w with w >= 0
         header = self._header(time_s, ROOT_FRAME)
-        types = self._store.types
-        vector, quaternion = types["geometry_msgs/msg/Vector3"], \
-            types["geometry_msgs/msg/Quaternion"]
-        transform, stamped = types["geometry_msgs/msg/Transform"], \
-            types["geometry_msgs/msg/TransformStamped"]
+        vector, quaternion, transform, stamped = self._tf_types
         msg = self.message("tf2_msgs/msg/TFMessage", transforms=[
             stamped(header=header, child_frame_id=name, transform=transform(
                 translation=vector(x=t[0][3], y=t[1][3], z=t[2][3]),
@@ -386,6 +447,7 @@ class BagRecorder:
         with self._lock:
             now = time_s if time_s is not None else (self._clock() if self._clock else 0.0)
             self.record_opc_state(opc, now)
+            self._opc = opc
             self._unsubscribe.append(opc.subscribe(self.record_opc_event))
 
     def record_line(self, time_s: float, speaker: str, text: str) -> None:
@@ -421,11 +483,164 @@ class BagRecorder:
             status=str(getattr(status, "name", status)), message=str(command.message),
             active_points=int(command.active_points)), time_s)
 
+    def record_skin(self, time_s: float, pressures: Mapping[str, float]) -> None:
+        """``/skin/pressures``: the pressed taxels (pressure > 0) of ``taxel -> [0, 1]``."""
+        pressed = [(k, v) for k, v in pressures.items() if v > 0.0]
+        self.write("/skin/pressures", self.message(
+            msgtype("SkinPressures"), header=self._header(time_s), taxels=[k for k, _ in pressed],
+            pressures=np.array([v for _, v in pressed], dtype=np.float32),
+            total=len(pressures)), time_s)
+
+    def _point(self, p: Any) -> Any:
+        if p is None:
+            return self._point_type(x=math.nan, y=math.nan, z=math.nan)
+        return self._point_type(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+    @property
+    def _point_type(self) -> Any:
+        return self._store.types["geometry_msgs/msg/Point"]
+
+    def _body_parts(self, time_s: float, agent: str, source: str, present: bool,
+                    parts: Mapping[str, tuple[Any, float]]) -> Any:
+        names = sorted(parts)
+        return self.message(
+            msgtype("BodyParts"), header=self._header(time_s, ROOT_FRAME), agent=agent,
+            source=source, present=present, parts=names,
+            positions=[self._point(parts[n][0]) for n in names],
+            confidence=np.array([parts[n][1] for n in names], dtype=np.float64))
+
+    def record_truth(self, time_s: float, parts: Mapping[str, Any], agent: str = "partner"
+                     ) -> None:
+        """``/truth/partner``: the simulator's true ``part -> p_root`` [m] of a person
+        (for regression signals; the robot never sees it)."""
+        self.write("/truth/partner", self._body_parts(
+            time_s, agent, "sim", True, {n: (p, 1.0) for n, p in parts.items()}), time_s)
+
+    def record_scene(self, time_s: float, opc: OPC) -> None:
+        """``/perception/people`` (one message per agent with body parts),
+        ``/perception/objects`` and ``/perception/markers`` (spheres and bones for the
+        people, boxes and labels for the objects, for Foxglove): the OPC as perception
+        left it at ``time_s`` [s]."""
+        agents = [a for a in opc.agents() if a.body_parts]
+        objects = opc.objects()
+        for a in agents:
+            self.write("/perception/people", self._body_parts(
+                time_s, a.name, a.stamp.source if a.stamp else "", bool(a.present),
+                {n: (bp.position, float(bp.confidence)) for n, bp in a.body_parts.items()}),
+                time_s)
+        vec = self._store.types["geometry_msgs/msg/Vector3"]
+        self.write("/perception/objects", self.message(
+            msgtype("ObjectStates"), header=self._header(time_s, ROOT_FRAME),
+            names=[o.name for o in objects], labels=[o.label or "" for o in objects],
+            positions=[self._point(o.position) for o in objects],
+            dimensions=[vec(x=d[0], y=d[1], z=d[2]) for d in
+                        ((o.dimensions or (0.0, 0.0, 0.0)) for o in objects)],
+            present=np.array([bool(o.present) for o in objects], dtype=np.bool_),
+            holders=[str(o.properties.get("holder") or "") for o in objects]), time_s)
+        self.write("/perception/markers", self._markers(time_s, agents, objects), time_s)
+
+    def _markers(self, time_s: float, agents: Sequence[Any], objects: Sequence[Any]) -> Any:
+        types = self._store.types
+        header = self._header(time_s, ROOT_FRAME)
+        color, vec = types["std_msgs/msg/ColorRGBA"], types["geometry_msgs/msg/Vector3"]
+        identity = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+        pose = types["geometry_msgs/msg/Pose"](position=self._point((0.0, 0.0, 0.0)),
+                                               orientation=identity)
+        life = types["builtin_interfaces/msg/Duration"](sec=0, nanosec=200_000_000)
+        empty_image = types["sensor_msgs/msg/CompressedImage"](
+            header=header, format="", data=np.zeros(0, dtype=np.uint8))
+        mesh = types["visualization_msgs/msg/MeshFile"](filename="",
+                                                         data=np.zeros(0, dtype=np.uint8))
+        marker_type = types["visualization_msgs/msg/Marker"]
+
+        def marker(ns: str, id_: int, kind: int, scale: float, rgba: tuple[float, ...],
+                   points: Sequence[Any], at: Any = None, text: str = "") -> Any:
+            p = pose if at is None else types["geometry_msgs/msg/Pose"](
+                position=self._point(at), orientation=identity)
+            return marker_type(
+                header=header, ns=ns, id=id_, type=kind, action=0, pose=p,
+                scale=vec(x=scale, y=scale, z=scale),
+                color=color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]), lifetime=life,
+                frame_locked=False, points=list(points), colors=[], texture_resource="",
+                texture=empty_image, uv_coordinates=[], text=text, mesh_resource="",
+                mesh_file=mesh, mesh_use_embedded_materials=False)
+
+        markers = []
+        for k, a in enumerate(agents):
+            parts = {n: bp.position for n, bp in a.body_parts.items()}
+            markers.append(marker(f"people/{a.name}", 2 * k, 7, 0.06, (0.2, 0.6, 1.0, 1.0),
+                                  [self._point(p) for p in parts.values()]))
+            bones = [self._point(parts[n]) for b in _BONES if all(x in parts for x in b)
+                     for n in b]
+            markers.append(marker(f"people/{a.name}", 2 * k + 1, 5, 0.015,
+                                  (0.2, 0.6, 1.0, 1.0), bones))
+        for k, o in enumerate(objects):
+            if o.position is None:
+                continue
+            markers.append(marker("objects", 2 * k, 1, 0.05, (1.0, 0.6, 0.1, 0.8), [],
+                                  at=o.position))
+            markers.append(marker("objects", 2 * k + 1, 9, 0.04, (1.0, 1.0, 1.0, 1.0), [],
+                                  at=(o.position[0], o.position[1], o.position[2] + 0.06),
+                                  text=o.name))
+        return self.message("visualization_msgs/msg/MarkerArray", markers=markers)
+
+    def record_task(self, time_s: float, tree: str, object: str, line: str, recipe: str
+                    ) -> None:
+        """``/run/task``: a tree the run started, and the ``module:function`` recipe that
+        rebuilds it (:func:`pps_bt.bags.playback.replay`)."""
+        self.write("/run/task", self.message(
+            msgtype("TaskStart"), header=self._header(time_s), tree=tree, object=object,
+            line=line, recipe=recipe), time_s)
+
+    def record_hand(self, time_s: float, side: str, closure: float) -> None:
+        """``/control/hand_closure``: a hand closure command (0 open .. 1 closed)."""
+        self.write("/control/hand_closure", self.message(
+            msgtype("HandClosure"), header=self._header(time_s), side=side,
+            closure=float(closure)), time_s)
+
+    def _point_stamped(self, time_s: float, p: Any) -> Any:
+        return self.message("geometry_msgs/msg/PointStamped",
+                            header=self._header(time_s, ROOT_FRAME), point=self._point(p))
+
+    def record_gaze(self, time_s: float, p_root: Any) -> None:
+        """``/control/gaze``: a gaze fixation point [m] (NaN: the neck released)."""
+        self.write("/control/gaze", self._point_stamped(time_s, p_root), time_s)
+
+    def record_cloud(self, time_s: float, name: str, points: Any,
+                     viewpoint: Any = None) -> None:
+        """``/perception/clouds/<name>`` (``sensor_msgs/PointCloud2``, x y z float32 in
+        ``root_link`` [m]): the cloud perception gave the planner for an object, and the
+        camera position it was seen from on ``/perception/viewpoint``."""
+        topic = f"/perception/clouds/{name}"
+        self._topics.setdefault(topic, "sensor_msgs/msg/PointCloud2")
+        xyz = np.ascontiguousarray(np.asarray(points, dtype=np.float32).reshape(-1, 3))
+        fields = [self.message("sensor_msgs/msg/PointField", name=n, offset=4 * k,
+                               datatype=7, count=1) for k, n in enumerate("xyz")]
+        self.write(topic, self.message(
+            "sensor_msgs/msg/PointCloud2", header=self._header(time_s, ROOT_FRAME), height=1,
+            width=len(xyz), fields=fields, is_bigendian=False, point_step=12,
+            row_step=12 * len(xyz), data=xyz.view(np.uint8).reshape(-1), is_dense=True),
+            time_s)
+        if viewpoint is not None:
+            self.write("/perception/viewpoint", self._point_stamped(time_s, viewpoint), time_s)
+
+    def record_arms(self, time_s: float, arms: Mapping[str, Any]) -> None:
+        """``/control/command`` and ``/pps/activations`` of each arm's last step
+        (:class:`~pps_bt.skills.ReactiveArm`: ``last_command``, ``last_points``)."""
+        for side, arm in arms.items():
+            command = getattr(arm, "last_command", None)
+            if command is not None:
+                self.record_command(time_s, side, command)
+            points = getattr(arm, "last_points", None)
+            if points:
+                self.record_pps(time_s, points)
+
     # ------------------------------------------------------------------ the loop
     def on_period(self, obs: _Observation) -> None:
         """A runtime reactive callback (``runtime.add_reactive(recorder.on_period, ...)``):
-        joint states, link poses and camera images at their rates, then a flush when
-        ``flush_period_s`` has passed."""
+        joint states, skin, link poses, camera images and the watched OPC's scene
+        (:meth:`record_scene`) at their rates, then a flush when ``flush_period_s`` has
+        passed."""
         now = float(obs.time)
         if self._joint_rate.due(now):
             self.record_joint_state(now, obs.q, obs.dq)
@@ -437,6 +652,10 @@ class BagRecorder:
                 names = self.config.cameras
                 for name in backend.camera_names if names is None else names:
                     self.record_camera(backend.camera(name))
+            if self._skin_rate.due(now):
+                self.record_skin(now, backend.skin_pressures())
+        if self._opc is not None and self._scene_rate.due(now):
+            self.record_scene(now, self._opc)
         self.maybe_flush(now)
 
     def maybe_flush(self, now_s: float) -> None:

@@ -2,8 +2,8 @@
 
 The definitions are the ``.msg`` files of ``pps_bt/bags/msg/``; they are registered on top
 of the ROS 2 Humble standard types (``std_msgs``, ``sensor_msgs``, ``geometry_msgs``,
-``tf2_msgs``), so a bag carries the full definition of every type it holds and any
-ROS 2 tool (or a fresh ``rosbags`` typestore) can decode it.
+``tf2_msgs``, ``visualization_msgs``), so a bag carries the full definition of every type
+it holds and any ROS 2 tool (or a fresh ``rosbags`` typestore) can decode it.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ __all__ = ["PACKAGE", "MESSAGE_NAMES", "message_definition", "typestore", "msgty
 PACKAGE = "pps_bt_msgs"
 """The ROS package name of pps-bt's message types."""
 
-MESSAGE_NAMES = ("TreeStatus", "OpcEvent", "DialogueLine", "PPSActivation", "ControlCommand")
+MESSAGE_NAMES = ("TreeStatus", "OpcEvent", "DialogueLine", "PPSActivation", "ControlCommand",
+                 "SkinPressures", "BodyParts", "ObjectStates", "TaskStart", "HandClosure")
 """pps-bt's message types, as named by their ``.msg`` files."""
 
 

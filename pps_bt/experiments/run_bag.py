@@ -1,29 +1,42 @@
-"""Recording a dialogue run (:class:`~pps_bt.experiments.handover.HandoverRun`) to a bag.
+"""Recording a dialogue run (:class:`~pps_bt.experiments.handover.HandoverRun`) to a bag,
+and the recipe that rebuilds its trees for a replay.
 
 :func:`attach_recorder` wires a :class:`~pps_bt.bags.BagRecorder` into a run before it
 starts: one reactive callback (registered last, so it sees the arms' state of the same
-control period) writes the joint states (every period), the links' TF (10 Hz), each arm's
-controller command and velocity bounds, and the dialogue lines said since the previous
-period (PPS points too, once :class:`~pps_bt.skills.ReactiveArm` keeps the points of its
-last step as ``last_points``: it evaluates them inside ``step`` and drops them today).
-The OPC's change events are recorded as they happen. The tree's ticks need the run's
-``BehaviourTree``: ``bt.add_post_tick_handler(recorder.on_tick)`` where the run builds
-it. Close the recorder when the run ends (a killed run keeps what was flushed, up to 1 s
-of sim time before the kill).
+control period) writes the joint states and the links' TF (every period by default: the
+replayed skills read them), the skin, each arm's controller command with its velocity
+bounds and the PPS points that shaped them (``ReactiveArm.last_points``), the OPC's
+people and objects with their markers and the partner's ground truth (10 Hz), each task
+the run starts (``/run/task`` with the recipe :func:`handover_tree`), and the dialogue
+lines. Hand closure and gaze commands, and the point clouds the planner is given, are
+recorded as they are issued. The OPC's change events are recorded as they happen; the
+run adds ``recorder.on_tick`` to each task's tree. Close the recorder when the run ends
+(a killed run keeps what was flushed, up to 1 s of sim time before the kill).
+
+:func:`handover_tree` builds the run's give and receive trees over a replay
+(:func:`pps_bt.bags.playback.replay`) with the same skills, arms and goals as the run.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+import py_trees
+
 from pps_bt.bags import BagConfigError, BagRecorder, RecorderConfig, Storage
 
 if TYPE_CHECKING:
+    from pps_bt.bags.playback import ReplaySetup
     from pps_bt.experiments.handover import HandoverRun
 
-__all__ = ["attach_recorder", "remove_bag"]
+__all__ = ["RECIPE", "attach_recorder", "handover_tree", "remove_bag"]
+
+RECIPE = "pps_bt.experiments.run_bag:handover_tree"
+"""The recipe ``/run/task`` names: :func:`handover_tree`."""
 
 _BAG_FILES = (".mcap", ".db3", ".db3-journal", ".db3-wal", ".yaml")
 
@@ -51,7 +64,8 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
         run: the run, built and not yet started.
         path: the bag folder (``runs/<dialogue>/bag``).
         storage: ``"mcap"`` or ``"sqlite3"``.
-        config: topics and rates (default: joints every period, TF at 10 Hz, no images).
+        config: topics and rates (default: joints and TF every period, scene at 10 Hz,
+            no images).
         name: the name of the runtime callback.
 
     Returns:
@@ -61,25 +75,126 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
     bag_path = Path(path)
     remove_bag(bag_path)
     bag_path.parent.mkdir(parents=True, exist_ok=True)
-    recorder = BagRecorder(bag_path, storage, config=config, backend=run.world)
+    world = run.world
+    dt = float(getattr(world, "control_dt", 0.02))
+    recorder = BagRecorder(bag_path, storage, config=config or RecorderConfig(tf_hz=1.0 / dt),
+                           backend=world)
+    recorder.set_metadata("control_dt", repr(dt))
+    recorder.set_metadata("tree_recipe", RECIPE)
+    settings = getattr(run, "settings", None)
+    if settings is not None:
+        recorder.set_metadata("seed", str(settings.seed))
+        recorder.set_metadata("perception", str(settings.perception))
+    script = getattr(run, "script", None)
+    if script is not None:
+        recorder.set_metadata("dialogue", str(script.name))
     recorder.watch_opc(run.opc)
+    _record_commands(recorder, world)
+    factory = getattr(run, "factory", None)
+    if factory is not None:
+        _record_clouds(recorder, factory, world)
+    truth = _truth(world)
+    truth_rate = _Every(recorder.config.scene_hz)
+    dialogue = getattr(run, "dialogue", None)
     said: set[tuple[float, str, str]] = set()
+    last_task: list[Any] = [None]
 
     def step(obs: Any) -> None:
         now = float(obs.time)
-        for side, arm in run.arms.items():
-            command = arm.last_command
-            if command is not None:
-                recorder.record_command(now, side, command)
-            points = getattr(arm, "last_points", None)  # once ReactiveArm keeps them
-            if points:
-                recorder.record_pps(now, points)
+        task = getattr(dialogue, "running", None)
+        if task is not None and task is not last_task[0]:
+            recorder.record_task(now, task.tree, task.object, task.line, RECIPE)
+        last_task[0] = task
+        recorder.record_arms(now, run.arms)
         for line in run.conversation.transcript():
             key = (line.time_s, line.speaker, line.text)
             if key not in said:
                 said.add(key)
                 recorder.record_line(line.time_s, line.speaker, line.text)
+        if truth is not None and truth_rate.due(now):
+            recorder.record_truth(now, truth(now))
         recorder.on_period(obs)
 
     run.runtime.add_reactive(step, name=name)
     return recorder
+
+
+class _Every:
+    """Due on the first period at or after each multiple of ``1 / hz`` [s] (0: never)."""
+
+    def __init__(self, hz: float) -> None:
+        self.period_s = 1.0 / hz if hz > 0 else None
+        self.next_s = -1.0
+
+    def due(self, now_s: float) -> bool:
+        if self.period_s is None or now_s < self.next_s - 1e-9:
+            return False
+        self.next_s = (int(now_s / self.period_s + 1e-9) + 1) * self.period_s
+        return True
+
+
+def _truth(world: Any) -> Any:
+    """``t -> part -> p_root`` of the sim's partner (None for a backend without one)."""
+    human = getattr(world, "human", None)
+    if human is None or not hasattr(human, "parts"):
+        return None
+    from pps_bt.experiments.bench_perception import part_truth
+
+    return lambda t: part_truth(human.parts(t))
+
+
+def _record_commands(recorder: BagRecorder, world: Any) -> None:
+    """Hand closure and gaze commands, recorded as the world is given them (the skills
+    call ``backend.set_hand_closure``, the trees ``set_gaze``)."""
+    set_closure, set_gaze = world.set_hand_closure, world.set_gaze
+
+    def hand(side: Any, closure: float) -> None:
+        set_closure(side, closure)
+        recorder.record_hand(float(world.time), str(side), float(closure))
+
+    def gaze(p_root: Any) -> None:
+        set_gaze(p_root)
+        recorder.record_gaze(float(world.time), (math.nan,) * 3 if p_root is None else p_root)
+
+    world.set_hand_closure, world.set_gaze = hand, gaze
+
+
+def _record_clouds(recorder: BagRecorder, factory: Any, world: Any) -> None:
+    """The object clouds the planner reads (and the viewpoint they were seen from)."""
+    clouds, viewpoint = factory.clouds, factory.viewpoint
+
+    def cloud(name: str) -> np.ndarray:
+        points = clouds(name)
+        recorder.record_cloud(float(world.time), name, points, viewpoint())
+        return np.asarray(points)
+
+    factory.clouds = cloud
+
+
+def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
+    """The run's give or receive tree (``setup.tree``) over a replay: the same arms
+    (right with the torso, left without, bounded by the PPS of the replayed OPC), skills
+    and goals as :class:`~pps_bt.experiments.handover.HandoverRun`; the planner gets the
+    recorded point clouds. The arms are built once per replay and stepped every period."""
+    from types import SimpleNamespace
+
+    from pps_bt.behaviors import set_task
+    from pps_bt.experiments.handover import HandoverRun, SkillFactory, _Task, arm_stimuli
+    from pps_bt.skills import ArmConfig, ReactiveArm
+
+    arms = setup.shared.get("arms")
+    if arms is None:
+        stimuli = arm_stimuli(setup.opc)
+        arms = {"right": ReactiveArm(setup.backend, ArmConfig(side="right"), stimuli=stimuli),
+                "left": ReactiveArm(setup.backend, ArmConfig(side="left", with_torso=False),
+                                    stimuli=stimuli)}
+        for side, arm in arms.items():
+            setup.runtime.add_arm(arm, name=f"{side} arm")
+        setup.shared["arms"] = arms
+    setup.arms.update(arms)
+    factory = SkillFactory(arms, setup.opc, setup.clouds, setup.viewpoint)
+    set_task(object=setup.task.object)
+    # HandoverRun._tree builds the trees with the run's settings; it only reads .factory
+    root, _ = HandoverRun._tree(SimpleNamespace(factory=factory),  # type: ignore[arg-type]
+                                _Task(setup.tree, setup.task.object, setup.task.line))
+    return root

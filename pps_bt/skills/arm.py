@@ -207,6 +207,9 @@ class ReactiveArm:
         self._T_goal = np.array(self.backend.hand_pose(self.side), dtype=float)
         self._history: collections.deque[tuple[float, float]] = collections.deque()
         self._command: ControlCommand | None = None
+        self.last_points: tuple[Any, ...] = ()
+        """The PPS and touch points (:class:`~pps_bt.pps.PPSPoint`, robot root frame)
+        that shaped the last step's bounds: what a bag records on ``/pps/activations``."""
         self._state: ArmState | None = None
         self._offset = np.zeros(3)
 
@@ -332,6 +335,7 @@ class ReactiveArm:
             b.set_joint_references(cmd.joint_references())
             message = cmd.message
         self._command = cmd
+        self.last_points = tuple(points + touch)
         T_hand = np.array(b.hand_pose(self.side), dtype=float)
         goal_err = float(np.linalg.norm(T_hand[:3, 3] - self._T_goal[:3, 3]))
         angle = float(np.linalg.norm(Rotation.from_matrix(

@@ -196,8 +196,13 @@ def test_a_goal_no_arm_posture_clears_is_unreachable_with_evidence(real_planner)
     plan = real_planner.plan(_walled_goal())
     assert plan.status is PlanStatus.GOAL_UNREACHABLE, plan.message
     cfg = real_planner.config
-    # both clearances from both pools of samples, then random restarts
-    runs = 2 * (cfg.goal_ik_seeds + 4 * cfg.goal_ik_seeds) + 2 * cfg.goal_ik_seeds
+    # at the centre both clearances from both pools of samples, then random restarts; at
+    # every raised goal clear of the lid both clearances from the nearest pool
+    n = cfg.goal_ik_seeds
+    half = 0.5 * tabletop_scene(0).goal.size_m[2]
+    raised = sum(h < half - cfg.margin_m for h in cfg.goal_raise_m)
+    assert raised == 2
+    runs = 2 * (n + 4 * n) + 2 * n + raised * 2 * n
     assert f"({runs} IK runs" in plan.message and "clear of the obstacles" in plan.message
     assert plan.modular_calls == 0  # refused before any Cartesian search
 
@@ -223,3 +228,21 @@ def test_config_is_validated():
         MultiPointConfig(goal_postures=0)
     with pytest.raises(SceneError):
         MultiPointConfig(approach_m=-0.1)
+
+
+def test_a_goal_centre_no_posture_clears_is_reached_from_above(real_planner):
+    # tabletop scene 217: a 0.18 m box 8 cm in front of the goal, in line with it; no arm
+    # posture found puts the hand on the goal box's centre with every link clear (288 IK
+    # runs, and 200 more restarts in the benchmark's evidence search): the hand's goal
+    # rises 2 cm inside the goal box, and the plan passes the independent check
+    from pps_bt.planning import trajectory_from_plan
+    from pps_bt.planning.trajectory_check import check_trajectory
+
+    scene = tabletop_scene(217)
+    plan = real_planner.plan(scene)
+    assert plan.success, plan.message
+    assert plan.goal_raise_m == pytest.approx(0.02)
+    target = np.asarray(scene.goal.centre_m) + (0.0, 0.0, 0.02)
+    assert np.linalg.norm(plan.hand_m[-1] - target) <= real_planner.config.ik_tolerance_m
+    check = check_trajectory(trajectory_from_plan(plan, arm=real_planner.model), scene)
+    assert check.clear and not check.penetrates, check.first_hit

@@ -20,7 +20,9 @@ against the boxes; never the planner's own points).
   ``proposed_no_goal_posture_count``. The thesis' time bins, EE and elbow cost (Eq. 5.3,
   on the plans that pass), the share of plans found without a Cartesian search
   (``proposed_shortcut_pct``), and the plans the safety-net wall time ended
-  (``proposed_wall_capped_count``; the budgets are counts, so normally 0).
+  (``proposed_wall_capped_count``; the budgets are counts, so normally 0); the plans
+  whose hand's goal was raised above the goal box's centre (``proposed_goal_raised_count``,
+  the scenes and heights in ``config.goal_raised_scenes``).
 * **C-space RRT*, PRM*** (§5.3.3, Tables 5.1–5.3) on the first scenes (10 s each as in
   the thesis; 1 s and 4 scenes with ``--quick``): success under the check, time to the
   first solution (``*_first_time_*``), IK time apart (``*_ik_time_*``), cost at the limit.
@@ -138,6 +140,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "proposed_shortcut_pct": 100.0 * float(np.mean([r.success and r.modular_calls == 0
                                                         for r in plans])),
         "proposed_wall_capped_count": float(sum(r.wall_capped for r in plans)),
+        "proposed_goal_raised_count": float(sum(r.success and r.goal_raise_m > 0 for r in plans)),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
     })
@@ -214,6 +217,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "failures": [f"{i}: {row['status']}: {row['why']}"
                      for i, row in enumerate(runs["proposed"]) if not row["ok"]][:20],
         "no_goal_posture_scenes": no_goal,
+        "goal_raised_scenes": {str(i): r.goal_raise_m for i, r in enumerate(plans)
+                               if r.success and r.goal_raise_m > 0},
         "points_check_failures": [f"{i}: {row['first_hit']}" for i, row
                                   in enumerate(runs["points"])
                                   if row["solved"] and not row["clear"]][:20],

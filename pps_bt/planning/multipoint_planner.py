@@ -112,7 +112,10 @@ class MultiPointConfig:
             once per plan; the plan ends in one of them.
         approach_m: height above the goal of the shortcut's approach posture [m].
         goal_ik_seeds: IK runs looking for them, from the stored postures nearest the goal
-            (:meth:`ArmModel.postures_at`); none found is GOAL_UNREACHABLE.
+            (:meth:`ArmModel.postures_at`).
+        goal_raise_m: where no posture reaches the goal box's centre with every link clear,
+            the hand's goal is raised by these heights in turn [m] (kept inside the goal
+            box: the target reached from above); none found is GOAL_UNREACHABLE.
         real_arm: hold the plan to the real arm (REALISE, on by default): goal postures,
             IK at every via point, the links' capsules checked along the joint motion
             between them; the plan carries ``q_rad``. False gives the thesis' Cartesian
@@ -138,6 +141,7 @@ class MultiPointConfig:
     goal_postures: int = 4
     approach_m: float = 0.1
     goal_ik_seeds: int = 24
+    goal_raise_m: tuple[float, ...] = (0.02, 0.04, 0.06)
     real_arm: bool = True
 
     def __post_init__(self) -> None:
@@ -149,6 +153,8 @@ class MultiPointConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise SceneError(f"{name}={v} must be >= 0")
+        if not all(math.isfinite(h) and h > 0.0 for h in self.goal_raise_m):
+            raise SceneError(f"goal_raise_m={self.goal_raise_m} must hold positive heights [m]")
         if not 0.0 < self.mp_band < 1.0:
             raise SceneError(f"mp_band={self.mp_band} must lie in (0, 1)")
         for name in ("mp_attempts", "goal_postures", "goal_ik_seeds", "modular_iterations"):
@@ -157,6 +163,16 @@ class MultiPointConfig:
         for name in ("max_replans", "min_refine_iterations", "max_subdivisions"):
             if getattr(self, name) < 0:
                 raise SceneError(f"{name}={getattr(self, name)} must be >= 0")
+
+
+class _GoalPostures(NamedTuple):
+    """What the goal-posture search gave: postures (for the Cartesian search), the link
+    model they hold to, the IK runs made, and the shortcut's joint path if one was clear."""
+
+    q_goals: list[FloatArray]
+    links: _Links
+    runs: int
+    plan: FloatArray | None
 
 
 class _Links(NamedTuple):
@@ -188,6 +204,8 @@ class MultiPointPlan:
         modular_calls: RRT* calls made (EE and MP).
         wall_capped: the safety-net wall time (``MultiPointConfig.wall_cap_s``) ended the
             plan, so it depends on the machine's speed (never on a normal plan).
+        goal_raise_m: how far above the goal box's centre the hand's goal was raised [m]
+            (0 unless no arm posture reaches the centre with its links clear).
         q_rad: the arm's joint angles at every via point, shape (N, dof) [rad]; the plan
             moves linearly in joint space between them, and ``hand_m``, ``mp_m`` and
             ``elbow_m`` are their forward kinematics.
@@ -204,6 +222,7 @@ class MultiPointPlan:
     replans: int = 0
     modular_calls: int = 0
     wall_capped: bool = False
+    goal_raise_m: float = 0.0
     q_rad: FloatArray = field(default_factory=lambda: _EMPTY_Q)
     hand_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
     elbow_path_m: FloatArray = field(default_factory=lambda: _EMPTY)
@@ -440,9 +459,41 @@ class MultiPointPlanner:
             )
         # goal postures, sampled once per plan: the joint line to one of them (or through a
         # posture above the goal) is the shortcut, tried as each is found; every realised
-        # hand path ends in one. The links keep arm_clearance_m of slack where start and
-        # goal allow it, else only their radius (what the independent check asks), checked
-        # then at a quarter of motion_step_rad (the check's own resolution)
+        # hand path ends in one. Where no posture puts the hand on the goal box's centre
+        # with every link clear, the hand's goal rises inside the goal box (the target
+        # reached from above, as the thesis' tabletop scenes allow)
+        runs = 0
+        for raise_m in (0.0, *cfg.goal_raise_m):
+            g = (goal[0], goal[1], goal[2] + raise_m)
+            if raise_m and not (g[2] < scene.goal.upper_m[2] and ee_problem.valid(*g)):
+                continue
+            found = self._goal_postures(scene, q0, g, boxes, thorough=not raise_m)
+            runs += found.runs
+            if found.plan is not None:
+                return self._solved(found.plan, t0, 0, 0, raise_m)
+            if found.q_goals:
+                return self._search(scene, start, g, boxes, ee_problem, p_shoulder, t0,
+                                    q0, found.links, found.q_goals, raise_m)
+        return fail(
+            PlanStatus.GOAL_UNREACHABLE,
+            f"no arm posture puts the hand at the goal {np.round(goal, 3).tolist()} m, or up "
+            f"to {max(cfg.goal_raise_m, default=0.0):.2f} m above it, with upper arm, forearm "
+            f"and hand {cfg.margin_m} m clear of the obstacles ({runs} IK runs from the "
+            "stored postures nearest the goal and from random restarts); move the target or "
+            "the clutter",
+        )
+
+    def _goal_postures(self, scene: Scene, q0: FloatArray, goal: P3,
+                       boxes: tuple[AABB, ...], thorough: bool = True) -> _GoalPostures:
+        """Goal postures for the hand at ``goal`` [m], trying the shortcut to each found.
+
+        The links keep ``arm_clearance_m`` of slack where start and goal allow it, else only
+        their radius (what the independent check asks), checked then at a quarter of
+        ``motion_step_rad`` (the check's own resolution): first IK from the stored samples
+        nearest the goal, then (``thorough``: the goal box's centre) from a wider pool,
+        then random restarts.
+        """
+        cfg = self.config
         q_goals: list[FloatArray] = []
         runs = 0
         slack = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
@@ -451,6 +502,8 @@ class MultiPointPlanner:
                  (slack, POSTURE_POOL, 4 * n, n), (boxes, POSTURE_POOL, 4 * n, n),
                  (boxes, 0, 2 * n, 0))  # last, random restarts
         links = _Links(boxes, 0.25 * cfg.motion_step_rad)
+        if not thorough:
+            tiers = tiers[:2]
         for arm_boxes, pool, n_runs, skip in tiers:
             if not self.model.capsules_clear(q0, arm_boxes):
                 continue
@@ -467,22 +520,13 @@ class MultiPointPlanner:
                     continue
                 qs = self._shortcut(q0, q_goal, np.asarray(goal), links)
                 if qs is not None:
-                    return self._solved(qs, t0, 0, 0)
+                    return _GoalPostures(q_goals, links, runs, qs)
                 q_goals.append(q_goal)
                 if len(q_goals) >= cfg.goal_postures:
                     break
             if q_goals:
                 break
-        if not q_goals:
-            return fail(
-                PlanStatus.GOAL_UNREACHABLE,
-                f"no arm posture puts the hand at the goal {np.round(goal, 3).tolist()} m "
-                f"with upper arm, forearm and hand {cfg.margin_m} m clear of the obstacles "
-                f"({runs} IK runs from the stored postures nearest the goal and from random "
-                "restarts); move the target or the clutter",
-            )
-        return self._search(scene, start, goal, boxes, ee_problem, p_shoulder, t0,
-                            q0, links, q_goals)
+        return _GoalPostures(q_goals, links, runs, None)
 
     def _search(
         self,
@@ -496,6 +540,7 @@ class MultiPointPlanner:
         q0: FloatArray | None,
         links: _Links | None,
         q_goals: Sequence[FloatArray],
+        raise_m: float = 0.0,
     ) -> MultiPointPlan:
         """The planning loop of Algorithm 3 (with REALISE when ``q0`` is given)."""
         cfg = self.config
@@ -532,7 +577,7 @@ class MultiPointPlanner:
                 for q_goal in q_goals:
                     qs, why = self._realise_kinematic(np.array(waypoints), q0, q_goal, links)
                     if qs is not None:
-                        return self._solved(qs, t0, replans, calls)
+                        return self._solved(qs, t0, replans, calls, raise_m)
                     reason = why
             dilated = self._dilate(scene, waypoints, start["mp"])
             for _ in range(cfg.mp_attempts):
@@ -560,7 +605,7 @@ class MultiPointPlanner:
                 if ok and q0 is not None and links is not None:
                     qs, why = self._realise(hand, elbow, q0, links, q_goals[0])
                     if qs is not None:
-                        return self._solved(qs, t0, replans, calls)
+                        return self._solved(qs, t0, replans, calls, raise_m)
                 reason = why
         capped = time.perf_counter() >= self._wall_deadline
         return _failed(
@@ -742,7 +787,8 @@ class MultiPointPlanner:
             return second
         return first + second
 
-    def _solved(self, qs: FloatArray, t0: float, replans: int, calls: int) -> MultiPointPlan:
+    def _solved(self, qs: FloatArray, t0: float, replans: int, calls: int,
+                raise_m: float = 0.0) -> MultiPointPlan:
         pts = np.array([self.model.points(q) for q in qs])
         dense = self.model.dense_points(qs, self.config.motion_step_rad)
         return MultiPointPlan(
@@ -754,6 +800,7 @@ class MultiPointPlanner:
             plan_time_s=time.perf_counter() - t0,
             replans=replans,
             modular_calls=calls,
+            goal_raise_m=raise_m,
             q_rad=qs,
             hand_path_m=dense[:, 3],
             elbow_path_m=dense[:, 1],

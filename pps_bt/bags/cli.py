@@ -1,9 +1,12 @@
-"""``pps-bt bag info BAG``, ``pps-bt bag opc BAG --at T``, ``pps-bt bag tree BAG --at T``.
+"""``pps-bt bag info BAG``, ``pps-bt bag opc BAG --at T``, ``pps-bt bag tree BAG --at T``,
+``pps-bt bag export BAG --topic T --csv [--out FILE]``.
 
 ``info`` lists the topics (type, message count) and the time span; ``opc`` prints the OPC
 rebuilt from the recorded events at sim time T [s] as a JSON snapshot (the form of
 ``pps-bt opc at``); ``tree`` prints the tree's last recorded tick at or before T. A bag
 salvaged from a killed run is read up to its last flush, and ``info`` says so.
+``export`` writes one topic as CSV, one row per message with its fields flattened
+(:mod:`pps_bt.bags.export`).
 """
 
 from __future__ import annotations
@@ -54,6 +57,24 @@ def _tree(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from pps_bt.bags.errors import BagError
+    from pps_bt.bags.export import write_csv
+    from pps_bt.bags.reader import BagReader
+
+    try:
+        bag = BagReader(args.bag)
+        if args.out:
+            with open(args.out, "w", encoding="utf-8", newline="") as f:
+                write_csv(bag, args.topic, f, start_s=args.start, end_s=args.end)
+        else:
+            write_csv(bag, args.topic, sys.stdout, start_s=args.start, end_s=args.end)
+    except BagError as exc:
+        print(f"pps-bt bag export: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add the ``bag`` subcommand and its actions to the ``pps-bt`` parser."""
     bag = subparsers.add_parser("bag", help="inspect a recorded run (rosbag2 / MCAP bag)")
@@ -69,3 +90,14 @@ def register(subparsers: Any) -> None:
     tree.add_argument("bag", help="bag folder (or its .mcap / .db3 file)")
     tree.add_argument("--at", type=float, required=True, help="sim time [s]")
     tree.set_defaults(func=_tree)
+    export = actions.add_parser("export", help="one topic as CSV (a row per message)")
+    export.add_argument("bag", help="bag folder (or its .mcap / .db3 file)")
+    export.add_argument("--topic", required=True, help="the topic (pps-bt bag info lists them)")
+    export.add_argument("--csv", action="store_true", required=True,
+                        help="CSV output (the one format for now)")
+    export.add_argument("--out", default=None, help="file to write (default: stdout)")
+    export.add_argument("--start", type=float, default=None, help="window start [s]")
+    export.add_argument("--end", type=float, default=None, help="window end [s]")
+    export.set_defaults(func=_export)
+    from pps_bt.bags.samples import add_samples_parser  # pps-bt bag samples --out tests/bags
+    add_samples_parser(actions)

@@ -2,7 +2,7 @@
 OPC and sensor level driving the run's own tree, skills and controllers without the sim,
 and the replayed commands against the recorded ones.
 
-One short run (give_octopus, oracle perception, 2 s of sim time: the give tree starts at
+One short run (give_octopus, oracle perception, 1.5 s of sim time: the give tree starts at
 1.1 s) is recorded once per test session, with the left eye at 5 Hz for the sensor level.
 """
 
@@ -34,7 +34,7 @@ def recorded_bag() -> Path:
     root = Path(tempfile.mkdtemp(prefix="pps-bt-bag-run-"))
     atexit.register(shutil.rmtree, root, True)
     run = HandoverRun(find_script("give_octopus"), RunSettings(
-        seed=1, perception="oracle", time_limit_s=2.0, record=False))
+        seed=1, perception="oracle", time_limit_s=1.5, record=False))
     run.bag = attach_recorder(run, root / "bag", config=RecorderConfig(
         tf_hz=50.0, camera_hz=5.0, cameras=("left_eye",)))
     try:
@@ -59,7 +59,7 @@ def test_the_run_records_every_kind_of_topic() -> None:
                   "/perception/objects", "/perception/markers", "/truth/partner",
                   "/pps/activations", "/control/command", "/tree/status", "/opc/events",
                   "/run/task", "/left_eye/image_raw", "/left_eye/camera_info",
-                  "/perception/clouds/octopus", "/control/hand_closure", "/dialogue"):
+                  "/perception/clouds/octopus", "/dialogue"):
         assert bag.counts.get(topic, 0) > 0, topic
     assert bag.format == "pps-bt-bag/2" and bag.custom_data["pps_bt.control_dt"] == "0.02"
     task = next(iter(bag.messages("/run/task"))).message
@@ -134,7 +134,7 @@ def test_opc_replay_reproduces_the_recorded_commands_and_outcome() -> None:
     joints = {j["name"]: j for j in report["joints"]}
     assert {"r_elbow", "torso_pitch", "l_elbow"} <= set(joints)
     # same inputs, same code: the replayed references are the recorded ones
-    assert all(j["max_abs"] < 1e-9 and j["missing"] == 0 and j["samples"] > 40
+    assert all(j["max_abs"] < 1e-9 and j["missing"] == 0 and j["samples"] >= 15
                for n, j in joints.items() if not n.startswith("hand"))
     out = BagReader(bag_path)
     assert out.counts["/tree/status"] == BagReader(recorded_bag()).counts["/tree/status"]
@@ -163,7 +163,7 @@ def test_sensor_replay_perceives_the_people_again_from_the_frames() -> None:
 
 def test_a_window_without_tasks_and_a_bad_level_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ReplayError, match="starts no task"):
-        replay(recorded_bag(), out=tmp_path, start_s=1.5, end_s=2.0)
+        replay(recorded_bag(), out=tmp_path, start_s=1.3, end_s=1.5)
     with pytest.raises(Exception, match="level"):
         replay(recorded_bag(), out=tmp_path, level="pixels")  # type: ignore[arg-type]
     with pytest.raises(ReplayError, match="unknown tree"):

@@ -174,7 +174,8 @@ def _expand(kind: str, seeds: list[int], params: dict[str, Param],
         if both:
             raise CampaignConfigError(f"parameter(s) {sorted(both)} given both fixed and "
                                       "varied: keep one")
-    check_params(kind, {**params, **(combos[0] if combos else {})})
+    for combo in combos or [{}]:
+        check_params(kind, {**params, **combo})
     return [Trial(kind, s, {**params, **combo}, time_limit_s)
             for combo in (combos or [{}]) for s in seeds]
 

@@ -3,7 +3,8 @@
 The journal (``results.jsonl``) gets one line per finished trial, flushed and fsynced
 before the next trial is recorded, so a campaign killed at any moment loses at most the
 trials that were running; a torn last line (the write the kill cut) is skipped on
-reading. A restarted campaign reads it to skip what already finished.
+reading. A restarted campaign reads it to skip what already finished (and cuts the torn line
+before it appends).
 
 The Parquet table (``results.parquet``) is the journal consolidated for analysis (pandas,
 polars, DuckDB): one row per trial with typed columns ``kind``, ``seed``, ``status``,
@@ -65,12 +66,20 @@ class Journal:
     def append(self, result: TrialResult) -> None:
         """Write ``result`` as one line and fsync it."""
         if self._f is None:
+            self._drop_torn_tail()
             self._f = self.path.open("a", encoding="utf-8")
-            if self._f.tell() and not self.path.read_bytes().endswith(b"\n"):
-                self._f.write("\n")  # end a torn line so the next one stands alone
         self._f.write(json.dumps(result.to_json(), allow_nan=False) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
+
+    def _drop_torn_tail(self) -> None:
+        """Cut a last line without its newline (a write a kill cut short)."""
+        if not self.path.exists():
+            return
+        data = self.path.read_bytes()
+        if data and not data.endswith(b"\n"):
+            with self.path.open("r+b") as f:
+                f.truncate(data.rfind(b"\n") + 1)
 
     def close(self) -> None:
         """Close the file (appending again reopens it)."""

@@ -76,8 +76,10 @@ here against ~25 s with the oracle, hence the subset.
 ``--quick``: one trial per object with the oracle, no eyes run. ``--trials N``: N trials
 per object (default 10, as the thesis).
 
-Every trial runs sequentially in this process; times are wall-clock on this machine and
-the config records the load average.
+The trials run through the campaign runner (:func:`run_trials_of`, kind ``handover`` of
+:mod:`pps_bt.campaigns`: one worker process, so one after the other; a trial that hangs is
+ended by the runner's time limit and counted as crashed); times are wall-clock on this
+machine and the config records the load average.
 """
 
 from __future__ import annotations
@@ -94,6 +96,8 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
+from pps_bt.campaigns import Trial, TrialOutcome, TrialResult, run_trials
+from pps_bt.campaigns.stats import wilson_pct
 from pps_bt.dialogue import DialogueScript, IntentParser, load_cases, parse_script, score
 from pps_bt.dialogue.script import shipped_scripts
 from pps_bt.errors import ConfigurationError
@@ -111,12 +115,14 @@ __all__ = [
     "TrialRecord",
     "Rate",
     "aggregate",
+    "campaign_trial",
     "failure_reasons",
     "judge_subtasks",
     "record_from_report",
     "retreats_s",
     "run",
     "run_trial",
+    "run_trials_of",
     "subtask_reasons",
     "summary",
     "subtask_table",
@@ -286,6 +292,22 @@ class TrialRecord:
                 sub["duration_s"] = None
         return raw
 
+    @classmethod
+    def from_json(cls, raw: Mapping[str, Any]) -> TrialRecord:
+        """The record of :meth:`to_json` (None back to NaN)."""
+        def num(x: Any) -> float:
+            return math.nan if x is None else float(x)
+
+        fields = dict(raw)
+        fields["subtasks"] = tuple(
+            SubTaskOutcome(s["name"], s["outcome"], num(s["duration_s"]), s["message"])
+            for s in raw["subtasks"])
+        fields["retreats_s"] = tuple(float(x) for x in raw["retreats_s"])
+        for key in ("task_s", "closest_head_m", "tick_p50_s", "tick_p99_s",
+                    "partner_height_m", "sim_s", "wall_s"):
+            fields[key] = num(raw[key])
+        return cls(**fields)
+
 
 def retreats_s(t: Sequence[float], distance_m: Sequence[float],
                contact_m: float = CONTACT_M, clear_m: float = CLEAR_M) -> list[float]:
@@ -403,7 +425,7 @@ def record_from_report(report: Any, timeline: Any, kind: TrialKind, obj: str,
         wall_s=float(report.wall_s if wall_s is None else wall_s))
 
 
-def _crashed(seed: int, kind: TrialKind, obj: str, perception: str, error: BaseException,
+def _crashed(seed: int, kind: TrialKind, obj: str, perception: str, error: str,
              wall_s: float) -> TrialRecord:
     from pps_bt.sim.partner_behaviour import PartnerTrial
 
@@ -417,7 +439,7 @@ def _crashed(seed: int, kind: TrialKind, obj: str, perception: str, error: BaseE
         closest_head_m=math.nan, head_contact_periods=0, other_hand_contact_periods=0,
         partner_contact_periods=0, retreats_s=(), tick_p50_s=math.nan, tick_p99_s=math.nan,
         partner_height_m=math.nan, interference=inter, sim_s=math.nan, wall_s=wall_s,
-        error=f"{type(error).__name__}: {error}")
+        error=error)
 
 
 def run_trial(seed: int, kind: TrialKind, obj: str, perception: str = "oracle",
@@ -433,6 +455,17 @@ def run_trial(seed: int, kind: TrialKind, obj: str, perception: str = "oracle",
         perception: what feeds the OPC (:data:`~pps_bt.experiments.handover.PERCEPTIONS`).
         time_limit_s: the dialogue's simulated-time limit [s].
     """
+    wall0 = time.perf_counter()
+    try:
+        return _run_trial(seed, kind, obj, perception, time_limit_s)
+    except Exception as error:  # noqa: BLE001 - a bug in one trial is counted, not fatal
+        return _crashed(seed, kind, obj, perception, f"{type(error).__name__}: {error}",
+                        time.perf_counter() - wall0)
+
+
+def _run_trial(seed: int, kind: TrialKind, obj: str, perception: str,
+               time_limit_s: float) -> TrialRecord:
+    """:func:`run_trial`, raising what the run raises."""
     import pps_bt.sim  # noqa: F401 - first: it picks the headless renderer
     from pps_bt.experiments.handover import HandoverRun, RunSettings
 
@@ -449,11 +482,57 @@ def run_trial(seed: int, kind: TrialKind, obj: str, perception: str = "oracle",
         reasons = subtask_reasons(roots[-1], SUBTASKS[kind]) if roots else {}
         return record_from_report(report, timeline, kind, obj,
                                   time.perf_counter() - wall0, reasons)
-    except Exception as error:  # noqa: BLE001 - a bug in one trial is counted, not fatal
-        return _crashed(seed, kind, obj, perception, error, time.perf_counter() - wall0)
     finally:
         if run is not None:
             run.close()
+
+
+def campaign_trial(seed: int, task: TrialKind, object: str,  # noqa: A002 - the thesis' word
+                   perception: str = "oracle",
+                   time_limit_s: float = TRIAL_TIME_LIMIT_S) -> TrialOutcome:
+    """The ``handover`` trial kind of :mod:`pps_bt.campaigns`: one trial
+    (:func:`run_trial`'s, raising what the run raises so the campaign records the
+    traceback) as a campaign outcome.
+
+    Args:
+        seed: the trial's seed; task: ``receive`` or ``give``; object: its object.
+        perception: what feeds the OPC; time_limit_s: the simulated-time limit [s].
+
+    Returns:
+        success: the object ended where the dialogue says (ground truth); the sub-tasks
+        judged in sequence (:func:`judge_subtasks`); metrics ``task_s``, ``sim_s`` [s],
+        ``closest_head_m`` [m], contact counts, ``tick_p99_ms``; the whole
+        :class:`TrialRecord` as data (:meth:`TrialRecord.from_json` rebuilds it).
+    """
+    rec = _run_trial(seed, task, object, perception, time_limit_s)
+    verdicts = judge_subtasks(rec.subtasks)
+    failed = next((s for s, v in zip(rec.subtasks, verdicts, strict=True) if v == "failed"),
+                  None)
+    return TrialOutcome(
+        success=rec.task_success,
+        subtasks={s.name: v for s, v in zip(rec.subtasks, verdicts, strict=True)},
+        metrics={"task_s": rec.task_s, "sim_s": rec.sim_s,
+                 "closest_head_m": rec.closest_head_m,
+                 "head_contact_periods_count": rec.head_contact_periods,
+                 "other_hand_contact_periods_count": rec.other_hand_contact_periods,
+                 "tick_p99_ms": 1e3 * rec.tick_p99_s},
+        failure="" if rec.task_success else (
+            f"in {rec.place}" + ("" if failed is None else
+                                 f": {failed.name} failed: {failed.message or failed.outcome}")),
+        data=rec.to_json())
+
+
+def _record_of(result: TrialResult) -> TrialRecord:
+    """A campaign result of :func:`campaign_trial` back as its record (a crash or a
+    timeout as a crashed record)."""
+    t = result.trial
+    kind: TrialKind = t.params["task"]  # type: ignore[assignment]
+    obj, perception = str(t.params["object"]), str(t.params.get("perception", "oracle"))
+    if result.status == "ok":
+        return TrialRecord.from_json(result.data)
+    lines = [ln for ln in result.traceback.strip().splitlines() if ln.strip()]
+    return _crashed(t.seed, kind, obj, perception, lines[-1].strip() if lines else
+                    result.status, result.wall_s)
 
 
 # ---------------------------------------------------------------------------- aggregation
@@ -496,21 +575,6 @@ class Rate:
     def pct(self) -> float:
         """Successes over the trials that reached it [%] (NaN if none did)."""
         return 100.0 * self.success / self.reached if self.reached else math.nan
-
-
-def wilson_pct(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of ``k`` successes in ``n`` trials (95 % for the default
-    ``z``) [%]; (0, 100) when ``n`` is 0.
-
-    .. math:: \\frac{\\hat p + z^2/2n \\pm z\\sqrt{\\hat p(1-\\hat p)/n + z^2/4n^2}}{1 + z^2/n}
-    """
-    if n <= 0:
-        return 0.0, 100.0
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return 100.0 * max(0.0, centre - half), 100.0 * min(1.0, centre + half)
 
 
 def subtask_table(records: Iterable[TrialRecord]
@@ -645,17 +709,27 @@ def _thesis_baseline() -> dict[str, float]:
     return out
 
 
-def _trials(seed: int, n: int, perception: str) -> list[TrialRecord]:
-    """The trials in order, one progress line each on stderr."""
-    out: list[TrialRecord] = []
-    for k in range(n):
-        for kind in TRIAL_KINDS:
-            for obj in OBJECTS[kind]:
-                rec = run_trial(trial_seed(seed, k), kind, obj, perception)
-                print(f"[bench handover] {perception} {summary(rec)}", file=sys.stderr,
-                      flush=True)
-                out.append(rec)
-    return out
+def run_trials_of(seed: int, n: int, perception: str = "oracle", workers: int = 1,
+                  ray: str | None = None) -> list[TrialRecord]:
+    """The bench's trials (``n`` per object, seeds :func:`trial_seed`) through the
+    campaign runner (:func:`pps_bt.campaigns.run_trials`), in order, one summary line
+    each on stderr as they finish.
+
+    Args:
+        seed: the bench seed; n: trials per object; perception: what feeds the OPC.
+        workers: worker processes (1: the trials one after the other, as the bench's
+            timings assume); ray: run on Ray instead (see ``run_trials``).
+    """
+    trials = [Trial("handover", trial_seed(seed, k),
+                    {"task": kind, "object": obj, "perception": perception})
+              for k in range(n) for kind in TRIAL_KINDS for obj in OBJECTS[kind]]
+
+    def show(result: TrialResult) -> None:
+        print(f"[bench handover] {perception} {summary(_record_of(result))}",
+              file=sys.stderr, flush=True)
+
+    results = run_trials(trials, workers=workers, ray=ray, on_result=show)
+    return [_record_of(r) for r in results]
 
 
 def summary(rec: TrialRecord) -> str:
@@ -678,7 +752,7 @@ EYES_PERCEPTION = "rgbd"
 
 def _eyes_baseline(seed: int, n_eyes: int, oracle: Sequence[TrialRecord]
                    ) -> tuple[dict[str, float], list[TrialRecord]]:
-    eyes = _trials(seed, n_eyes, EYES_PERCEPTION)
+    eyes = run_trials_of(seed, n_eyes, EYES_PERCEPTION)
     seeds = {trial_seed(seed, k) for k in range(n_eyes)}
     same = aggregate([r for r in oracle if r.seed in seeds])
     out = {f"eyes_{k}": v for k, v in aggregate(eyes).items()
@@ -697,7 +771,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         raise ConfigurationError(f"--trials {n} must be >= 1")
     load0 = os.getloadavg()[0]
     wall0 = time.perf_counter()
-    records = _trials(seed, n, "oracle")
+    records = run_trials_of(seed, n, "oracle")
     metrics = aggregate(records)
     intents = score(IntentParser(), load_cases())
     metrics["intent_accuracy_pct"] = round(intents.accuracy_pct, 2)

@@ -6,7 +6,7 @@ judged once per file (:func:`~pps_bt.bags.scenario.check_bag`); a failed item pr
 property, the instant it failed and why, the signals in the half second around that
 instant, and which tree nodes ran, succeeded and failed. A property (or scenario) marked
 ``xfail: why`` in the file is reported as an expected failure (strict: if it passes,
-the test fails). A file that does not load, a missing bag or a signal the bag does not
+the test fails), and its report is printed at the end of the run. A file that does not load, a missing bag or a signal the bag does not
 hold fails its items with the error's message, never passes.
 
 Use it from a ``conftest.py`` next to the scenarios (the hooks act on that folder only)::
@@ -103,11 +103,8 @@ class ScenarioItem(pytest.Item):
         assert isinstance(parent, ScenarioFile)
         scenario = parent.scenario
         reason = None
-        if scenario is not None:
-            reason = scenario.xfail
-            if kind == "property":
-                spec = next(p for p in scenario.properties if p.name == key)
-                reason = spec.xfail or reason
+        if scenario is not None and kind == "property":
+            reason = next(p for p in scenario.properties if p.name == key).xfail
         if reason is not None:
             self.add_marker(pytest.mark.xfail(reason=reason, strict=True,
                                               raises=PropertyFailed))
@@ -152,11 +149,19 @@ class ScenarioItem(pytest.Item):
 
 
 def pytest_terminal_summary(terminalreporter: Any) -> None:
-    """After the run: each scenario's tree coverage (nodes that ran, succeeded, failed)."""
+    """After the run: each scenario's tree coverage (nodes that ran, succeeded, failed),
+    and the report of each property that failed as its ``xfail`` mark expected (pytest
+    shows only the mark's reason for those)."""
     if not _REPORTS:
         return
     terminalreporter.section("bag scenarios: tree coverage")
     for report in _REPORTS:
         terminalreporter.write_line(f"{report.scenario.path.name} ({report.bag_path.name}): "
                                     + report.coverage.format().replace("\n", "\n    "))
+    expected = [(r, p) for r in _REPORTS for p in r.properties
+                if p.spec.xfail is not None and not p.passed and p.error is None]
+    if expected:
+        terminalreporter.section("bag scenarios: expected failures")
+        for report, p in expected:
+            terminalreporter.write_line(f"{report.scenario.path.name}::{p.format()}")
     _REPORTS.clear()

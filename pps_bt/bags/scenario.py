@@ -54,7 +54,7 @@ RECORDED = "recorded"
 OUTCOMES = ("SUCCESS", "FAILURE", "INTERRUPTED", "not run")
 """What a sub-task may end as (the run report's outcomes)."""
 
-_TOP = ("bag", "tree", "description", "outcomes", "properties", "xfail")
+_TOP = ("bag", "tree", "description", "outcomes", "properties")
 _PROPERTY = ("check", "xfail", "description")
 
 
@@ -103,7 +103,6 @@ class Scenario:
         description: free text.
         outcomes: the expected sub-task outcomes, in file order.
         properties: the named properties, in file order.
-        xfail: why the whole scenario is expected to fail (None: it must pass).
         bag_line: the line of ``bag:`` (for messages).
     """
 
@@ -113,7 +112,6 @@ class Scenario:
     description: str = ""
     outcomes: tuple[OutcomeSpec, ...] = ()
     properties: tuple[PropertySpec, ...] = ()
-    xfail: str | None = None
     bag_line: int = 1
 
     def where(self, line: int) -> str:
@@ -165,15 +163,12 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     bag = file.parent / _text(data["bag"], f"{file}:{bag_line}", "bag")
     tree = _text(data.get("tree", RECORDED), f"{file}:{_line(data, 'tree')}", "tree")
     description = str(data.get("description") or "").strip()
-    xfail = None
-    if "xfail" in data:
-        xfail = _text(data["xfail"], f"{file}:{_line(data, 'xfail')}", "xfail (the reason)")
     outcomes = _outcomes(file, data)
     properties = _properties(file, data)
     if not outcomes and not properties:
         raise ScenarioError(f"{file}:1: the scenario expects nothing: give outcomes: or "
                             "properties:")
-    return Scenario(file, bag, tree, description, outcomes, properties, xfail, bag_line)
+    return Scenario(file, bag, tree, description, outcomes, properties, bag_line)
 
 
 def _outcomes(file: Path, data: CommentedMap) -> tuple[OutcomeSpec, ...]:
@@ -259,7 +254,8 @@ class PropertyResult:
         if self.error:
             lines.append("    " + self.error.replace("\n", "\n    "))
         elif not self.passed and self.verdict is not None and self.instant_s is not None:
-            lines.append(f"    failed at t = {self.instant_s:.3f} s: {self.reason}")
+            reason = self.reason.removeprefix(f"at t = {self.instant_s:.3f} s: ")
+            lines.append(f"    failed at t = {self.instant_s:.3f} s: {reason}")
             table = self.verdict.window(self.instant_s, window_s)
             lines.append("    " + table.replace("\n", "\n    "))
         return "\n".join(lines)
@@ -357,8 +353,6 @@ class ScenarioReport:
     @property
     def as_expected(self) -> bool:
         """Every failure is one the scenario marks ``xfail``, and nothing marked passed."""
-        if self.scenario.xfail is not None:
-            return not self.passed
         return all(o.passed for o in self.outcomes) and all(
             p.passed == (p.spec.xfail is None) for p in self.properties)
 

@@ -12,7 +12,7 @@ def global_draws(seed: int, scale: float = 1.0) -> dict[str, object]:
     """Uses the global generators only: equal results on every worker prove the runner
     seeds them from the trial's seed."""
     a = random.random()
-    b = float(np.random.random_sample())
+    b = float(np.random.random_sample())  # noqa: NPY002 - the global generator is the point
     return {"success": a < 0.5, "metrics": {"a_m": scale * a, "b_m": scale * b}}
 
 

@@ -135,3 +135,20 @@ def test_custom_cones_and_bad_arguments() -> None:
         Approach("x", (0.0, 0.0, -1.0), 2.0)
     with pytest.raises(PPSBTError, match="non-zero"):
         Approach("x", (0.0, 0.0, 0.0), 0.1)
+
+
+def test_closing_fingers_driven_into_the_table_are_rejected() -> None:
+    # a flat dome (2 cm tall) from above: the open hand clears the table, but the closing
+    # fingertips sweep 5 cm in front of the palm and meet the table before the object
+    flat = Superquadric((0.035, 0.0275, 0.01), (1.0, 1.0), (-0.33, 0.0, TABLE_Z + 0.01))
+    loose = grasp_candidates(flat, table_z_m=TABLE_Z, config=GraspConfig(sweep_table_depth_m=1.0))
+    strict = grasp_candidates(flat, table_z_m=TABLE_Z, config=GraspConfig(sweep_table_depth_m=0.0))
+    jammed = dict(strict.rejected).get("closing fingers hit the table", 0)
+    assert loose.candidates and jammed > 0
+    assert len(strict.candidates) == len(loose.candidates) - jammed
+    assert all(g.table_clearance_m >= 0.0 for g in strict.candidates)
+    assert min(g.table_clearance_m for g in loose.candidates) < -0.01
+    # the ladybug's best top grasps press the fingertips only a centimetre onto the table
+    gs = grasp_candidates(LADYBUG, table_z_m=TABLE_Z)
+    assert gs.best is not None and gs.best.approach == "top"
+    assert all(g.table_clearance_m >= -GraspConfig().sweep_table_depth_m for g in gs.candidates)

@@ -11,8 +11,10 @@ surface (the union of its primitives, ~2000 points, area-weighted):
   each other), moved along the ray by depth noise of σ = 3 mm × z² (z [m], the depth
   camera's model).
 
-On each cloud :func:`fit_superquadric` runs with no prior (box, cylinder and blob tried,
-the best kept; ``viewpoint`` = the eye for partial clouds) and
+On each cloud, completed as the grasp skill completes it (:func:`complete_cloud`: the
+table's points dropped, the footprint on Table 2's top added and, for partial clouds, the
+hidden side mirrored from the eye), :func:`fit_superquadric` runs with no prior (box,
+cylinder and blob tried, the best kept) and
 :func:`grasp_candidates` on the fitted superquadric with Table 2's top, both hands and
 the default reach test. Per prop and cloud:
 
@@ -23,8 +25,9 @@ the default reach test. Per prop and cloud:
 * ``fit_ms``: time of one fit; ``grasp_ms``: one grasp-pose search (goal: 100 ms);
 * ``grasp_found_pct``: trials with at least one feasible candidate.
 
-The baseline is the same on the same clouds with the ellipsoid alone (``blob`` prior, one
-fit, the plain superquadric-model recipe without priors). Times are wall-clock on this
+The baseline is the plain superquadric-model recipe on the same clouds as seen: the
+ellipsoid alone (``blob`` prior, one fit, ``viewpoint`` = the eye for partial clouds), no
+completion. Times are wall-clock on this
 machine; the config records the load average.
 
 **Sim trials** (:func:`pps_bt.experiments.grasp_trial.pick_trial`): the skills pick the prop
@@ -53,6 +56,7 @@ import numpy as np
 from pps_bt.experiments.prop_cloud import SURFACE_POINTS, prop_cloud
 from pps_bt.grasping import (
     Superquadric,
+    complete_cloud,
     default_reach,
     fit_superquadric,
     grasp_candidates,
@@ -154,8 +158,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
                       "partial": (_seen(P_true, N_true, eye, rng), eye)}
             for cloud, (P, view) in clouds.items():
                 for variant, prior in (("", None), ("blob_", "blob")):
-                    fit = fit_superquadric(P, prior, viewpoint=view,  # type: ignore[arg-type]
-                                           seed=int(rng.integers(1 << 30)))
+                    if variant:  # the baseline: the plain recipe on the cloud as seen
+                        fit = fit_superquadric(P, prior, viewpoint=view,  # type: ignore[arg-type]
+                                               seed=int(rng.integers(1 << 30)))
+                    else:  # what the grasp skill fits: the cloud completed on the table
+                        Q = complete_cloud(P, table_z_m=TABLE_TOP_Z, viewpoint=view).points
+                        fit = fit_superquadric(Q, seed=int(rng.integers(1 << 30)))
                     sq = fit.superquadric
                     key = f"{variant}{name}_{cloud}"
                     r = rows.setdefault(key, {})

@@ -43,9 +43,10 @@ def true_cloud(world: World, prop: str, rng: np.random.Generator, n: int = 400) 
     return np.asarray(P @ T[:3, :3].T + T[:3, 3])
 
 
-def perceived_cloud(world: World, prop: str) -> np.ndarray | None:
-    """The prop's cloud as the object stage tracks it from the left eye (renderer depth),
-    after looking at Table 2; None when perception does not confirm a track of it."""
+def perceived_cloud(world: World, prop: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The prop's cloud (N, 3) as the object stage tracks it from the left eye (renderer
+    depth) after looking at Table 2, and the eye's position (3,) when it saw it (the
+    cloud's viewpoint), root frame [m]; None when perception does not confirm a track."""
     from pps_bt.experiments import perception_objects_eval as ev
 
     world.set_gaze(ev.TABLE_GAZE)
@@ -53,13 +54,15 @@ def perceived_cloud(world: World, prop: str) -> np.ndarray | None:
         world.step()
     stage = ev.object_stage()
     exclude = [*ev.robot_volumes(world), *ev.partner_volumes(world)]
+    eye = np.zeros(3)
     for _ in range(2):  # two frames confirm a track
         depth, image = ev.oracle_depth(world)
+        eye = np.asarray(depth.T_root_camera, dtype=float)[:3, 3]
         stage.run(depth, image, hands=(), exclude=exclude)
         world.step()
     world.set_gaze(None)
     try:
-        return np.asarray(stage.point_cloud(prop), dtype=float)
+        return np.asarray(stage.point_cloud(prop), dtype=float), eye
     except Exception:  # noqa: BLE001 - not tracked: the trial reports it
         return None
 
@@ -96,7 +99,9 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     rng = np.random.default_rng(seed)
     arms = {"right": ReactiveArm(world, ArmConfig(side="right")),
             "left": ReactiveArm(world, ArmConfig(side="left", with_torso=False))}
-    P = true_cloud(world, prop, rng) if cloud == "true" else perceived_cloud(world, prop)
+    seen = None if cloud == "true" else perceived_cloud(world, prop)
+    P = true_cloud(world, prop, rng) if cloud == "true" else None if seen is None else seen[0]
+    eye = None if seen is None else (float(seen[1][0]), float(seen[1][1]), float(seen[1][2]))
     T0 = world.prop_pose(prop)
     out: dict[str, Any] = {"prop": prop, "seed": seed, "cloud": cloud,
                            "prop_start_m": T0[:3, 3].round(4).tolist()}
@@ -108,7 +113,7 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     wall0 = time.perf_counter()
     grasp = GraspSkill(arms)
     t0 = world.time
-    grasp.start(GraspGoal(prop, P, table_z_m=TABLE_TOP_Z))
+    grasp.start(GraspGoal(prop, P, table_z_m=TABLE_TOP_Z, viewpoint=eye))
     _drive(world, arms, grasp, 60.0, each)
     r = grasp.result
     assert r is not None

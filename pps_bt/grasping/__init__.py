@@ -3,10 +3,12 @@
 Thesis §4.3.2 (superquadric-lib): :func:`fit_superquadric` turns an object's points into a
 :class:`Superquadric` (11 parameters); :func:`grasp_candidates` places either hand on it
 (the hand as an ellipsoid on the surface, approach cones, table and obstacle clearance,
-reachability) and ranks the poses. A library: it imports no simulator, no experiments and
-no plotting.
+reachability) and ranks the poses; :func:`complete_cloud` fills in the hidden side and
+the bottom of a one-sided cloud of an object on a table before the fit. A library: it
+imports no simulator, no experiments and no plotting.
 """
 
+from pps_bt.grasping.cloud import CompletedCloud, complete_cloud
 from pps_bt.grasping.errors import FitError, GraspingError, PointCloudError
 from pps_bt.grasping.grasp_pose import (
     Approach,
@@ -35,6 +37,7 @@ __all__ = [
     "MIN_POINTS",
     "PRIORS",
     "Approach",
+    "CompletedCloud",
     "DistanceReach",
     "FitError",
     "GraspCandidate",
@@ -48,6 +51,7 @@ __all__ = [
     "ShapePrior",
     "Superquadric",
     "SuperquadricFit",
+    "complete_cloud",
     "default_approaches",
     "default_reach",
     "euler_zyz_from_matrix",

@@ -66,6 +66,24 @@ _OPEN_HAND_RIGHT = np.array(
 )
 
 
+# The fingertips of the right hand while it closes on nothing, in its DH frame [m]: the
+# tip of the index finger of the simulation's hand (pps_bt/sim/hand.py) at closure 0,
+# 0.25, 0.5, 0.75 and 1 (measured at rest), as (x, z); every finger (y of HandGeometry)
+# sweeps the same arc. The closing fingers reach 5 cm in front of the palm at closure 0.5.
+_CLOSING_TIP_XZ = np.array([[0.086, -0.006], [0.068, 0.037], [0.029, 0.054],
+                            [-0.005, 0.042], [-0.017, 0.020]])
+_FINGER_Y = (0.0215, 0.0072, -0.0072, -0.0215)
+_FINGER_RADIUS_M = 0.0068
+
+
+def _closing_sweep(samples: int = 13) -> FloatArray:
+    """(4, samples, 3) fingertip points of the closing right hand, open to closed."""
+    k = np.linspace(0.0, len(_CLOSING_TIP_XZ) - 1.0, samples)
+    x = np.interp(k, np.arange(len(_CLOSING_TIP_XZ)), _CLOSING_TIP_XZ[:, 0])
+    z = np.interp(k, np.arange(len(_CLOSING_TIP_XZ)), _CLOSING_TIP_XZ[:, 1])
+    return np.stack([np.stack([x, np.full(samples, y), z], axis=1) for y in _FINGER_Y])
+
+
 def _read_only(a: npt.ArrayLike) -> FloatArray:
     out = np.array(a, dtype=float)
     out.flags.writeable = False
@@ -83,15 +101,26 @@ class HandModel:
         check_points_m: points (K, 3) of the open right hand in its frame [m], kept clear
             of the table and the obstacles.
         palm_clearance_m: how far short of the surface the palm stops [m].
+        closing_sweep_m: (fingers, samples, 3) the fingertips of the right hand closing
+            on nothing, open to closed, in its frame [m]: a finger sweeps its arc until it
+            meets the object, and that swept part must stay out of the table.
+        finger_radius_m: the fingertips' radius [m] (the swept points are their centres).
     """
 
     ellipsoid_semi_axes_m: tuple[float, float, float] = (0.03, 0.06, 0.03)
     ellipsoid_center_m: tuple[float, float, float] = (0.01, 0.0, 0.03)
     check_points_m: FloatArray = field(default_factory=lambda: _read_only(_OPEN_HAND_RIGHT))
     palm_clearance_m: float = 0.005
+    closing_sweep_m: FloatArray = field(default_factory=lambda: _read_only(_closing_sweep()))
+    finger_radius_m: float = _FINGER_RADIUS_M
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "check_points_m", _read_only(self.check_points_m))
+        object.__setattr__(self, "closing_sweep_m", _read_only(self.closing_sweep_m))
+        if self.closing_sweep_m.ndim != 3 or self.closing_sweep_m.shape[2] != 3:
+            raise ConfigurationError(
+                f"closing_sweep_m must be (fingers, samples, 3), got "
+                f"{self.closing_sweep_m.shape}")
         if self.check_points_m.ndim != 2 or self.check_points_m.shape[1] != 3:
             raise ConfigurationError(
                 f"check_points_m must be (K, 3), got {self.check_points_m.shape}")
@@ -153,6 +182,10 @@ class GraspConfig:
         hand: the hand model.
         pregrasp_distance_m: how far back along the approach the pre-grasp pose is [m].
         table_margin_m: the open hand stays this far above the table top [m].
+        sweep_table_depth_m: the closing fingertips, until they meet the object, may go
+            at most this far below the table top [m]: a fingertip pressed a centimetre or
+            so onto the table slides under a low object (the ladybug's best top grasps
+            reach 1-1.5 cm), one driven deeper jams.
         obstacle_margin_m: and this far outside the obstacle boxes [m].
         spins: finger directions tried about each approach direction.
         rings: rings of tilted directions inside each cone (at k/rings of the half-angle).
@@ -164,6 +197,7 @@ class GraspConfig:
     hand: HandModel = field(default_factory=HandModel)
     pregrasp_distance_m: float = 0.09
     table_margin_m: float = 0.005
+    sweep_table_depth_m: float = 0.02
     obstacle_margin_m: float = 0.01
     spins: int = 8
     rings: int = 2
@@ -194,7 +228,8 @@ class GraspCandidate:
         shape_cost: mean (F^ε1 − 1)² of the hand ellipsoid's points on the object.
         tilt_rad: angle between the approach direction and the cone axis [rad].
         table_clearance_m: lowest open-hand point above the table top, grasp to
-            pre-grasp [m] (inf without a table).
+            pre-grasp, and of the closing fingertips until they meet the object [m] (inf
+            without a table; negative where the fingertips press onto the table).
         obstacle_clearance_m: nearest open-hand point to an obstacle box [m] (inf when
             none).
         shoulder_distance_m: distance of the grasp from the shoulder [m].
@@ -394,6 +429,24 @@ def grasp_candidates(
             hit = ok & (clear_obs < cfg.obstacle_margin_m)
             rejected["hand in an obstacle"] += int(hit.sum())
             ok &= ~hit
+            if table_z_m is not None and ok.any():
+                # the closing fingers sweep until they meet the object: that part of
+                # their arcs must stay above the table (a fingertip that lands on the
+                # table jams there and the grip closes on the table's edge, not around
+                # the object)
+                sw = np.flatnonzero(ok)
+                arcs = hand.closing_sweep_m * mirror                      # (F, S, 3)
+                A = np.einsum("cij,fsj->cfsi", R[sw], arcs) + p[sw, None, None, :]
+                with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                    outside = superquadric.inside_outside(A.reshape(-1, 3)).reshape(
+                        A.shape[:3]) > 1.0
+                reached = np.cumprod(outside, axis=2).astype(bool)
+                lowest = np.where(reached, A[..., 2], np.inf).min(axis=(1, 2)) \
+                    - hand.finger_radius_m
+                jam = lowest < table_z_m - cfg.sweep_table_depth_m
+                rejected["closing fingers hit the table"] += int(jam.sum())
+                ok[sw[jam]] = False
+                clear_table[sw] = np.minimum(clear_table[sw], lowest - table_z_m)
             idx = np.flatnonzero(ok)
             if len(idx) == 0:
                 continue

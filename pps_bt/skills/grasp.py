@@ -4,7 +4,9 @@
 superquadric, the table height, the other objects) in these phases, one control period
 per :meth:`GraspSkill.step`:
 
-1. **fit** (worker thread): :func:`pps_bt.grasping.fit_superquadric` on the cloud and
+1. **fit** (worker thread): :func:`pps_bt.grasping.complete_cloud` (with the goal's table
+   and viewpoint: the table's points dropped, the footprint and the hidden side added),
+   :func:`pps_bt.grasping.fit_superquadric` on the completed cloud and
    :func:`pps_bt.grasping.grasp_candidates` for the hands that have an arm. Like the reach
    skill's plans, the result is taken up exactly ``compute_latency_s`` of backend time
    after the request (a :class:`~pps_bt.skills.worker.Worker` job, waited for when the
@@ -28,8 +30,13 @@ per :meth:`GraspSkill.step`:
 The verdict comes from the robot's own sensors only (finger curl, palm pressure); the
 simulator's ground truth checks it in tests and benches. A failed attempt opens the hand,
 backs off to the pre-grasp pose and tries the next candidate (``max_attempts`` in all,
-skipping candidates within 2 cm of a failed one); the last attempt's verdict is the
-skill's failure reason.
+skipping candidates that grip like a failed one: palm within 2 cm and fingers within 45
+degrees); the last attempt's verdict is the skill's failure reason.
+
+A grip the fingers hold only just short of an empty hand's curl (the fingertips on an
+edge) is no grip to carry: after the squeeze it is given up before the lift, and one that
+slides there during the lift or the hold is put back where it was picked (lowered until it
+touches down) before the next candidate; the verdict is ``weak`` (SLIPPED).
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from pps_bt.arrays import readonly
+from pps_bt.errors import PPSBTError
 from pps_bt.robot import Side
 from pps_bt.skills.arm import ReactiveArm
 from pps_bt.skills.hand_sense import HandFeel, HandSense
@@ -105,8 +113,8 @@ class GraspOutcome:
     """How the grasp went (the :attr:`SkillResult.value`).
 
     Attributes:
-        verdict: ``"held"``, ``"slipped"``, ``"missed"``, ``"collided"`` or ``"none"``
-            (no attempt reached the object).
+        verdict: ``"held"``, ``"slipped"``, ``"weak"`` (a fingertip grip given up),
+            ``"missed"``, ``"collided"`` or ``"none"`` (no attempt reached the object).
         side: the hand of the last attempt (None if none was made).
         attempts: candidates tried.
         candidate: the last :class:`pps_bt.grasping.GraspCandidate` tried, or None.
@@ -150,6 +158,10 @@ class GraspConfig:
         squeeze: closure added to the stopped closure: the grip force margin.
         empty_margin: after the close, a curl this close to an empty hand's at the
             commanded closure means the object is gone [0, 1].
+        weak_margin: a curl closer than this to an empty hand's after the squeeze is a
+            fingertip grip: the attempt is given up before the lift (verdict ``weak``,
+            SLIPPED) and the next candidate tried [0, 1]. A palm grip on the props stops
+            0.3-0.6 short; a fingertip grip 0.1-0.15.
         palm_saturation: palm pressure that stops the closing [0, 1].
         collision_pressure: forearm pressure that ends an approach COLLIDED [0, 1].
         cluster_gap_m: points further apart than this belong to different objects [m].
@@ -171,6 +183,7 @@ class GraspConfig:
     stop_curl_rate_per_s: float = 0.05
     squeeze: float = 0.25
     empty_margin: float = 0.05
+    weak_margin: float = 0.15
     palm_saturation: float = 0.95
     collision_pressure: float = 0.5
     cluster_gap_m: float = 0.045
@@ -215,6 +228,16 @@ def check_cloud(points: np.ndarray, gap_m: float = 0.045) -> str:
     return ""
 
 
+def _same_grasp(T_a: np.ndarray, T_b: np.ndarray, near_m: float = 0.02,
+                angle_rad: float = 0.8) -> bool:
+    """Two hand poses (4, 4) [m] that grip alike: palms within ``near_m`` and fingers
+    (hand x) within ``angle_rad`` of each other (a grasp turned 90 degrees about the
+    approach closes across the other axis of the object: not the same)."""
+    if np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]) >= near_m:
+        return False
+    return bool(float(np.dot(T_a[:3, 0], T_b[:3, 0])) > np.cos(angle_rad))
+
+
 class GraspSkill(SkillBase[GraspOutcome]):
     """Pick an object (see the module docstring).
 
@@ -244,8 +267,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
 
     @property
     def phase(self) -> str:
-        """The current phase (``fit``, ``pregrasp``, ``approach``, ``close``, ``lift``,
-        ``hold``, ``retreat``, ``done``)."""
+        """The current phase (``fit``, ``pregrasp``, ``approach``, ``close``, ``squeeze``,
+        ``lift``, ``hold``, ``putback``, ``retreat``, ``done``)."""
         return self._phase
 
     @property
@@ -263,7 +286,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._status = SkillStatus.RUNNING
         self._result = None
         self._candidates: list[Any] = []
-        self._failed: list[np.ndarray] = []
+        self._failed: list[np.ndarray] = []  # hand poses (4, 4) of the failed attempts
         self._attempts = 0
         self._verdict = "none"
         self._reason: FailureReason | None = None
@@ -275,6 +298,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._candidate: Any = None
         self._side = None
         self._T_hand_object: np.ndarray | None = None
+        self._T_grip = np.eye(4)  # the hand pose of the grip, before the lift
+        self._why_weak = ""
         self._reach_s = 0.0
         if self._worker is None:
             backend = self._backend
@@ -302,7 +327,12 @@ class GraspSkill(SkillBase[GraspOutcome]):
     # -- the worker --------------------------------------------------------------------
     def _compute(self, goal: GraspGoal, q_seed: Mapping[str, float]
                  ) -> tuple[str, FailureReason | None, Any, float, Any]:
-        from pps_bt.grasping import GraspingError, fit_superquadric, grasp_candidates
+        from pps_bt.grasping import (
+            GraspingError,
+            complete_cloud,
+            fit_superquadric,
+            grasp_candidates,
+        )
 
         sq, rms = goal.superquadric, float("nan")
         if sq is None:
@@ -311,9 +341,13 @@ class GraspSkill(SkillBase[GraspOutcome]):
             if why:
                 return why, FailureReason.BAD_INPUT, None, rms, None
             try:
-                fit = fit_superquadric(goal.points, viewpoint=goal.viewpoint,
-                                       seed=self.config.seed)
-            except GraspingError as e:
+                P = goal.points
+                if goal.table_z_m is not None or goal.viewpoint is not None:
+                    # the table and the hidden side from the scene, not guessed by the fit
+                    P = complete_cloud(P, table_z_m=goal.table_z_m, viewpoint=goal.viewpoint,
+                                       seed=self.config.seed).points
+                fit = fit_superquadric(P, seed=self.config.seed)
+            except PPSBTError as e:  # the grasping errors and a bad table or viewpoint
                 return f"cannot fit the cloud: {e}", FailureReason.BAD_INPUT, None, rms, None
             sq, rms = fit.superquadric, fit.rms_radial_m
         try:
@@ -349,6 +383,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
                 self._ik[side] = PoseIK(arm.side, arm.config.with_torso)
         out: list[Any] = []
         for c in candidates[:cfg.ik_checks]:
+            if any(_same_grasp(c.T_root_hand, o.T_root_hand) for o in out):
+                continue  # a retry should close along another axis or elsewhere
             ik = self._ik[c.side]
             a = ik.solve(c.T_root_pregrasp, q_seed)
             if not a.within(cfg.ik_position_m, cfg.ik_orientation_rad):
@@ -404,8 +440,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
         cfg = self.config
         while self._candidates:
             c = self._candidates.pop(0)
-            p = c.T_root_hand[:3, 3]
-            if any(np.linalg.norm(p - f) < 0.02 for f in self._failed):
+            if any(_same_grasp(c.T_root_hand, f) for f in self._failed):
                 continue
             if self._attempts >= cfg.max_attempts:
                 break
@@ -429,7 +464,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
     def _attempt_failed(self, verdict: str, reason: FailureReason, why: str) -> SkillStatus:
         self._verdict, self._reason, self._why = verdict, reason, why
         if self._candidate is not None:
-            self._failed.append(np.asarray(self._candidate.T_root_hand[:3, 3]))
+            self._failed.append(np.asarray(self._candidate.T_root_hand))
         assert self._side is not None
         arm = self.arms[self._side]
         self._backend.set_hand_closure(self._side, 0.0)
@@ -462,7 +497,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
             self._verdict, self._reason = "none", r.reason
             self._why = f"pre-grasp reach: {r.message}"
             if self._candidate is not None:
-                self._failed.append(np.asarray(self._candidate.T_root_hand[:3, 3]))
+                self._failed.append(np.asarray(self._candidate.T_root_hand))
             if self._attempts >= self.config.max_attempts:
                 return self._fail(r.reason or FailureReason.STALLED, self._why)
             return self._next_candidate()
@@ -505,6 +540,18 @@ class GraspSkill(SkillBase[GraspOutcome]):
                   empty_curl(self._closure) - self.config.empty_margin)
         return self._feel.curl >= top
 
+    def _margin(self) -> float:
+        """How far the curl is short of an empty hand's at the closure commanded."""
+        from pps_bt.skills.handover import empty_curl
+
+        return empty_curl(self._closure) - self._feel.curl
+
+    def _weak(self) -> bool:
+        """The fingers stopped only just short of an empty hand's curl: they hold the
+        object by the fingertips (an edge or the far side of a surface the fit put too
+        near), a grip that lifts it and loses it on the way or while waiting."""
+        return self._margin() < self.config.weak_margin
+
     def _line_s(self) -> float:
         assert self._side is not None
         tgt = self.arms[self._side].target
@@ -519,7 +566,9 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._last_curl = curl
         self._stopped_s = self._stopped_s + dt if (rate < cfg.stop_curl_rate_per_s
                                                    and self._closure > 0.2) else 0.0
-        saturated = self._feel.palm_pressure >= cfg.palm_saturation
+        # the palm pressed by the approach saturates before the fingers move: only a
+        # closing hand's saturated palm stops it
+        saturated = self._feel.palm_pressure >= cfg.palm_saturation and self._closure > 0.4
         if curl >= cfg.sense.empty_curl:
             return self._attempt_failed("missed", FailureReason.MISSED,
                                         f"fingers closed on nothing (curl {curl:.2f})")
@@ -540,14 +589,40 @@ class GraspSkill(SkillBase[GraspOutcome]):
         if self._empty():
             return self._attempt_failed("missed", FailureReason.MISSED,
                                         f"fingers closed on nothing (curl {self._feel.curl:.2f})")
+        if self._weak():  # fingertips on an edge: it would hold the lift and drop later
+            return self._attempt_failed("weak", FailureReason.SLIPPED,
+                                        f"a fingertip grip (curl {self._feel.curl:.2f}, "
+                                        f"{self._margin():.2f} short of an empty hand's)")
         arm = self.arms[self._side]
         T_hand = arm.hand_pose
         if self._sq is not None:
             self._T_hand_object = readonly(np.linalg.inv(T_hand) @ self._sq.T_root_sq)
+        self._T_grip = T_hand
         up = T_hand.copy()
         up[2, 3] += self._goal.lift_m if self._goal else 0.1
         arm.move_to(up, self.config.lift_speed_m_s)
         self._enter("lift")
+        return self._status
+
+    def _put_back(self, during: str) -> SkillStatus:
+        """The grip slid to the fingertips while lifted: lower the object back to where
+        it was picked (not dropped from the air), then open and try the next candidate."""
+        assert self._side is not None
+        self._why_weak = (f"the grip slid to the fingertips during the {during} (curl "
+                          f"{self._feel.curl:.2f}, {self._margin():.2f} short of an empty "
+                          f"hand's): put back")
+        T = self._T_grip.copy()
+        T[2, 3] += 0.005
+        self.arms[self._side].move_to(T, self.config.lift_speed_m_s)
+        self._enter("putback")
+        return self._status
+
+    def _step_putback(self, t: float) -> SkillStatus:
+        assert self._side is not None
+        state = self.arms[self._side].state
+        if state is not None and (state.path_done or state.tracking_error_m > 0.012
+                                  or self._empty()):
+            return self._attempt_failed("weak", FailureReason.SLIPPED, self._why_weak)
         return self._status
 
     def _step_lift(self, t: float) -> SkillStatus:
@@ -556,6 +631,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
             return self._attempt_failed("slipped", FailureReason.SLIPPED,
                                         f"the fingers closed during the lift "
                                         f"(curl {self._feel.curl:.2f})")
+        if self._weak():
+            return self._put_back("lift")
         state = self.arms[self._side].state
         if state is not None and state.path_done:
             self._enter("hold")
@@ -567,6 +644,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
             return self._attempt_failed("slipped", FailureReason.SLIPPED,
                                         f"the fingers closed during the hold "
                                         f"(curl {self._feel.curl:.2f})")
+        if self._weak():
+            return self._put_back("hold")
         if t - self._t_phase >= self._goal.hold_s:
             self._verdict = "held"
             return self._finish(SkillStatus.SUCCEEDED, None,

@@ -115,10 +115,16 @@ class PlaceConfig:
         lower_speed_m_s: peak speed of the lowering line [m/s].
         lower_extra_m: the lowering aims this far below the estimated place [m] and stops
             where the object is felt to touch down (the estimate of the object in the hand
-            is off by a centimetre or two after the grip settles).
+            is off by a centimetre or more after the grip settles: an object let go above
+            the table drops and rolls off the spot).
         landing_lag_m: hand lag behind the lowering reference that means touch-down [m].
         landing_pressure: palm pressure rise that means touch-down [0, 1].
         landing_curl: finger curl change that means touch-down [0, 1].
+        lower_wait_s: how long the hand may rest at the lowering line's end for a
+            touch-down before it opens anyway [s].
+        held_curl: at the start, a curl under this with no palm pressure is an open hand
+            (NOT_HELD); a wide object (the bottle from the side) stops the fingers at
+            0.2-0.3 [0, 1].
         open_s: time to loosen the grip to ``release_closure`` [s].
         release_closure: the closure the grip is loosened to before the hand backs off.
         back_off_m: how far the loosened hand backs off against its palm's normal [m],
@@ -132,7 +138,9 @@ class PlaceConfig:
     lower_speed_m_s: float = 0.05
     open_s: float = 0.6
     release_closure: float = 0.3
-    lower_extra_m: float = 0.03
+    lower_extra_m: float = 0.08
+    lower_wait_s: float = 0.5
+    held_curl: float = 0.15
     landing_lag_m: float = 0.012
     landing_pressure: float = 0.3
     landing_curl: float = 0.1
@@ -187,6 +195,7 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
         self._result = None
         self._release: np.ndarray | None = None
         self._feel = HandFeel(0.0, 0.0)
+        self._landing = ""
         self._enter("check")
 
     def cancel(self) -> None:
@@ -228,7 +237,8 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
             arm.hold()
             return self._fail(FailureReason.TIMEOUT, f"not done after {goal.time_limit_s} s")
         if self._phase == "check":
-            if empty or self._feel.curl < self.config.open_curl:
+            if empty or not (self._feel.curl >= self.config.held_curl
+                             or self._feel.palm_pressure > 0.05):
                 return self._fail(FailureReason.NOT_HELD, f"nothing in the {goal.side} hand "
                                   f"(finger curl {self._feel.curl:.2f})")
             arm.exempt_touch(("hand", "fingertips"))
@@ -257,7 +267,13 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
             return self._status
         state = arm.state
         if self._phase == "lower":
-            if state is not None and (state.path_done or self._landed(state.tracking_error_m)):
+            landed = state is not None and self._landed(state.tracking_error_m)
+            if state is not None and state.path_done and not landed:
+                if t - self._t_phase < self._line_s() + self.config.lower_wait_s:
+                    return self._status  # the hand settles onto the line's end
+                self._landing = "the lowering ended without a touch-down"
+                landed = True
+            if landed:
                 arm.hold()
                 self._release = arm.hand_pose
                 self._closure = 1.0
@@ -296,7 +312,8 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
                                   f"{err * 1e3:.0f} mm from where it was put")
             return self._finish(SkillStatus.SUCCEEDED, None, "placed and released"
                                 + (f"; seen {err * 1e3:.0f} mm from the goal"
-                                   if np.isfinite(err) else ""))
+                                   if np.isfinite(err) else "")
+                                + (f" ({self._landing})" if self._landing else ""))
         return self._status
 
     def _landed(self, tracking_error_m: float) -> bool:

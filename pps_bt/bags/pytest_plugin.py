@@ -4,10 +4,11 @@ Every ``*.scenario.yaml`` file becomes a test file with one item per expected su
 outcome (``outcome[Grasp]``) and one per property (``hand_clear_of_head``). The bag is
 judged once per file (:func:`~pps_bt.bags.scenario.check_bag`); a failed item prints the
 property, the instant it failed and why, the signals in the half second around that
-instant, and which tree nodes ran, succeeded and failed. A property (or scenario) marked
-``xfail: why`` in the file is reported as an expected failure (strict: if it passes,
-the test fails), and its report is printed at the end of the run. A file that does not load, a missing bag or a signal the bag does not
-hold fails its items with the error's message, never passes.
+instant, and which tree nodes ran, succeeded and failed. A property marked ``xfail:
+why`` in the file is reported as an expected failure (strict: if it passes, the test
+fails), and its report is printed at the end of the run. A file that does not load, a
+missing bag or a signal the bag does not hold fails its items with the error's message
+(an error is never an expected failure, and never a pass).
 
 Use it from a ``conftest.py`` next to the scenarios (the hooks act on that folder only)::
 

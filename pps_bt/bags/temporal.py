@@ -843,12 +843,12 @@ class _Checker:
             rise = self.rise(self.value(node.a))
             ev = self.eventually(self.value(node.b), 0.0, node.d_s)
             j = i + int(np.flatnonzero((rise[i:] == 1) & (ev[i:] == 0))[0])
-            lo, hi = self.span(j, 0.0, node.d_s)
-            short = " (the bag ends first)" if self.t[hi - 1] < self.t[j] + node.d_s - 1e-9 \
-                else ""
+            due = self.t[j] + node.d_s
+            short = " (the bag ends first)" if due > self.t[-1] + 1e-9 else ""
             return self.t[j], (f"{src(node.a)} becomes true at {self.at(j)} and "
-                               f"{src(node.b)} is not true by {self.at(hi - 1)} "
-                               f"(within {node.d_s:g} s){short}")
+                               f"{src(node.b)} is not true by t = "
+                               f"{min(due, float(self.t[-1])):.3f} s (within "
+                               f"{node.d_s:g} s){short}")
         raise TypeError(f"not a property node: {node!r}")
 
     def closest(self, node: Node, lo: int, hi: int) -> str:

@@ -283,3 +283,72 @@ def test_hand_pose_is_the_dh_frame_of_the_urdf():
     np.testing.assert_allclose(T, T_link @ T_link_dh, atol=1e-9)
     np.testing.assert_allclose(T[:3, 3], c.hand_position(), atol=0)
     assert c.hand_site == "r_hand_dh"
+
+
+def _joint_line_path(c: ReactiveController, q_b: dict[str, float], duration_s: float):
+    """References of hand, elbow and midpoint along the joint line HOME -> q_b (FK of one
+    rigid arm, as a planner's joint path gives them), 11 via points."""
+    from pps_bt.planning.supervisor import CartesianTrajectory
+
+    pts: dict[str, list[np.ndarray]] = {"hand": [], "elbow": [], "mp": []}
+    for s in np.linspace(0.0, 1.0, 11):
+        c.kinematics({k: ARM_HOME[k] + s * (q_b[k] - ARM_HOME[k]) for k in ARM_HOME})
+        for p, v in pts.items():
+            v.append(c.point_position(p))
+    return CartesianTrajectory(np.linspace(0.0, duration_s, 11),
+                               {k: np.array(v) for k, v in pts.items()})
+
+
+def test_tracked_elbow_follows_its_reference_where_the_band_alone_lets_it_lag():
+    q_b = dict(ARM_HOME, r_shoulder_roll=0.65, r_shoulder_yaw=0.5, r_elbow=1.0, torso_yaw=0.15)
+    path = _joint_line_path(make(torso=True), q_b, 3.0)
+    final = {}
+    for cost in (0.0, 0.5):
+        c = make(torso=True)
+        target = PlannerPathTarget(path, {"elbow": 0.02, "mp": 0.02},
+                                   track_cost={"elbow": cost, "mp": cost})
+        q = dict(ARM_HOME)
+        worst = 0.0
+        for k in range(200):
+            t = k * c.config.dt
+            cmd = c.step(q, target.sample(t + c.config.dt))
+            q.update(cmd.joint_references())
+            c.kinematics(q)
+            worst = max(worst, float(np.linalg.norm(
+                c.point_position("elbow") - path.sample(t + c.config.dt)["elbow"])))
+            assert cmd.status is ControlStatus.OK
+        final[cost] = (worst, cmd.band_errors_m["elbow"], cmd.hand_error_m)
+    assert final[0.0][1] > 0.02  # the band alone: the elbow settles at its band's edge
+    assert final[0.5][0] < 0.01 and final[0.5][1] < 0.005  # tracked: within 1 cm throughout
+    assert final[0.5][2] < 5e-3 and final[0.0][2] < 5e-3  # the hand reaches its goal either way
+
+
+def test_point_task_rows_are_the_points_jacobian_and_error():
+    import mujoco
+
+    from pps_bt.control import point_task_rows
+    from pps_bt.control.control_model import point_position, point_sites
+
+    c = make(torso=True)
+    data = c.kinematics(ARM_HOME)
+    ref = c.point_position("elbow") + [0.01, -0.02, 0.03]
+    W, b = point_task_rows(c.model, data, "right", {"elbow": ref, "mp": ref},
+                           {"elbow": 0.5, "mp": 0.0}, c.dofs, 0.02, 0.3)
+    assert W.shape == (3, len(c.dofs)) and b.shape == (3,)  # a zero cost adds no rows
+    np.testing.assert_allclose(b, 0.5 * 0.3 * (ref - c.point_position("elbow")))
+    sites = point_sites(c.model, "right", "elbow")
+    rng = np.random.default_rng(0)
+    for j in rng.choice(len(c.dofs), 4, replace=False):  # columns vs finite differences
+        eps = 1e-6
+        d = mujoco.MjData(c.model)
+        d.qpos[:] = data.qpos
+        d.qpos[c.model.jnt_qposadr[c.model.dof_jntid[c.dofs[j]]]] += eps
+        mujoco.mj_kinematics(c.model, d)
+        fd = (point_position(d, sites) - point_position(data, sites)) / eps
+        np.testing.assert_allclose(W[:, j], 0.5 * 0.02 * fd, atol=1e-6)
+    with pytest.raises(UnknownFrameError):
+        point_task_rows(c.model, data, "right", {"hand": ref}, {"hand": 1.0}, c.dofs, 0.02, 0.3)
+    with pytest.raises(TargetError, match="no reference"):
+        TargetSample(ref, None, {}, {}, {"elbow": 0.5})
+    with pytest.raises(TargetError, match="tracking cost"):
+        TargetSample(ref, None, {"elbow": ref}, {}, {"elbow": -1.0})

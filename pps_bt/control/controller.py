@@ -5,7 +5,9 @@ the PPS / tactile points and
 
 1. builds Eq. (3.2) as a QP (:class:`~pps_bt.control.problem.QPBuilder`): the hand
    tracks its target (mink's frame-task residual; gain ``task_gain``), a light posture
-   task settles the redundant DoFs, the joint ranges bound the step, the PPS and touch
+   task settles the redundant DoFs (with soft tasks for other control points a target
+   tracks, :func:`~pps_bt.control.multi_target.point_task_rows`), the joint ranges bound
+   the step, the PPS and touch
    reshape the velocity bounds (:class:`~pps_bt.control.pps_limit.PPSLimit`, Eq. 4.4) and
    the tolerance bands of Eq. (5.2) add coupled rows
    (:class:`~pps_bt.control.multi_target.ToleranceBandLimit`);
@@ -50,7 +52,7 @@ from pps_bt.control.errors import (
 )
 from pps_bt.control.integrator import PositionIntegrator
 from pps_bt.control.min_jerk import MinJerkFilter
-from pps_bt.control.multi_target import ToleranceBandLimit
+from pps_bt.control.multi_target import ToleranceBandLimit, point_task_rows
 from pps_bt.control.pps_limit import AVOIDANCE_RULES, AvoidancePoint, AvoidanceRule, PPSLimit
 from pps_bt.control.problem import ControlProblem, DaqpSolver, QPBuilder
 from pps_bt.control.safe_stop import safe_stop_velocity
@@ -493,6 +495,12 @@ class ReactiveController:
         pps = self.pps_limit.bounds(data)
         problem = self._builder.build(data, pose, R is not None, self._posture, pps.lower,
                                       pps.upper)
+        if target.track_cost:
+            W, b = point_task_rows(self.model, data, self.config.side, target.points,
+                                   target.track_cost, self.dofs, self.config.dt,
+                                   self.config.task_gain)
+            if len(b):
+                problem = problem.with_tasks(W, b)
         if self.band_limit.bands:
             rows = self.band_limit.compute_qp_inequalities(self.configuration, self.config.dt)
             assert rows.G is not None and rows.h is not None

@@ -22,6 +22,16 @@ infeasible; each face then only forbids moving farther out:
 
 so :math:`\\Delta q = 0` always satisfies the bands and they alone never make the QP
 infeasible.
+
+A band only stops a point from drifting farther out; nothing in it pulls the point back
+to its reference, so a point the hand's task does not move settles near its band's edge.
+Where the references belong to one rigid arm (a planner's joint path), the same points
+can also be tracked softly in the objective (:func:`point_task_rows`), in the residual
+form of the hand's task with a lighter weight :math:`w_k`:
+
+.. math::
+
+    \\min \\; \\| w_k (T_S J_{C,k} \\dot q - g (x_{d,k} - \\bar x_k)) \\|^2
 """
 
 from __future__ import annotations
@@ -36,7 +46,7 @@ from pps_bt.control.control_model import CONTROL_POINTS, point_jacobian, point_p
 from pps_bt.control.errors import TargetError, UnknownFrameError
 from pps_bt.robot import Side
 
-__all__ = ["BAND_DIRECTIONS", "INSCRIBED_FACE_RATIO", "ToleranceBandLimit"]
+__all__ = ["BAND_DIRECTIONS", "INSCRIBED_FACE_RATIO", "ToleranceBandLimit", "point_task_rows"]
 
 
 def _directions() -> np.ndarray:
@@ -149,3 +159,43 @@ class ToleranceBandLimit(mink.Limit):
             G_list.append(BAND_DIRECTIONS @ J)
             h_list.append(np.maximum(radius * INSCRIBED_FACE_RATIO - BAND_DIRECTIONS @ offset, 0.0))
         return mink.Constraint(G=np.vstack(G_list), h=np.concatenate(h_list))
+
+
+def point_task_rows(model: mujoco.MjModel, data: mujoco.MjData, side: Side,
+                    references: Mapping[str, np.ndarray], costs: Mapping[str, float],
+                    dofs: np.ndarray, dt: float, gain: float) -> tuple[np.ndarray, np.ndarray]:
+    """Objective rows pulling control points towards their references (soft Eq. 5.2).
+
+    Args:
+        model: the controller's model.
+        data: its data, kinematics up to date (``mink.Configuration.update``).
+        side: the arm.
+        references: ``name -> (3,)`` reference [m] per point (``mp``, ``elbow``), root frame.
+        costs: ``name -> w_k`` [1/m]; points with a cost of 0 or without a reference add
+            no rows.
+        dofs: (n,) the controlled DoF indices (the QP's variables, in order).
+        dt: control period :math:`T_S` [s].
+        gain: share of the error one step asks to remove (the hand task's gain).
+
+    Returns:
+        ``(W (3 k, n), b (3 k,))``: rows of ``‖W v − b‖²`` in the joint velocities v [rad/s].
+
+    Raises:
+        UnknownFrameError: a name is not one of the arm's control points other than the hand.
+    """
+    W_rows: list[np.ndarray] = []
+    b_rows: list[np.ndarray] = []
+    for name, w in costs.items():
+        if name not in CONTROL_POINTS or name == "hand":
+            raise UnknownFrameError(name, "tracked control point",
+                                    [p for p in CONTROL_POINTS if p != "hand"])
+        if w <= 0.0 or name not in references:
+            continue
+        sites = point_sites(model, side, name)
+        J = point_jacobian(model, data, sites)[:, dofs]
+        W_rows.append(w * dt * J)
+        b_rows.append(w * gain * (np.asarray(references[name], dtype=float)
+                                  - point_position(data, sites)))
+    if not W_rows:
+        return np.zeros((0, len(dofs))), np.zeros(0)
+    return np.vstack(W_rows), np.concatenate(b_rows)

@@ -183,6 +183,21 @@ class ControlProblem:
         return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer,
                                           self.W.shape[0], G, h)
 
+    def with_tasks(self, W: np.ndarray, b: np.ndarray) -> ControlProblem:
+        """The same problem with more objective rows ``‖W v − b‖²`` (e.g. the soft point
+        tasks of :func:`~pps_bt.control.multi_target.point_task_rows`), box and coupled
+        rows kept.
+
+        Args:
+            W: (m2, n) weighted, period-scaled task Jacobian rows.
+            b: (m2,) their weighted errors.
+        """
+        return ControlProblem(self.joint_names, self.dt, np.vstack([self.W, W]),
+                              np.concatenate([self.b, np.asarray(b, dtype=float)]), self.rho,
+                              self.lower, self.upper,
+                              self.G if self.G.shape[0] else None,
+                              self.h if self.G.shape[0] else None)
+
     def without_coupled_rows(self) -> ControlProblem:
         """The same problem without the coupled rows (the bands), keeping the box."""
         return ControlProblem.from_buffer(self.joint_names, self.dt, self._buffer, self.W.shape[0])

@@ -2,7 +2,8 @@
 
 A target is anything with ``sample(t) -> TargetSample``: the hand's reference position
 (and optionally orientation) at time ``t`` [s], plus references for other control points
-(``mp``, ``elbow``) that Eq. (5.2) keeps within tolerance bands. All positions are in the
+(``mp``, ``elbow``) that Eq. (5.2) keeps within tolerance bands, or that the objective
+tracks with a lighter weight beside the hand (``track_cost``). All positions are in the
 robot root frame [m]; orientations are (3, 3) rotation matrices ``R_root_hand`` of the
 hand DH frame.
 """
@@ -59,13 +60,18 @@ class TargetSample:
         p_root_hand: (3,) hand reference position [m].
         R_root_hand: (3, 3) hand reference orientation, or None to track position only.
         points: other control points' references ``name -> (3,)`` [m] (``mp``, ``elbow``).
-        band_radius_m: tolerance band ``name -> e_U`` [m] of each entry of ``points``.
+        band_radius_m: tolerance band ``name -> e_U`` [m] of entries of ``points``.
+        track_cost: ``name -> weight`` [1/m] of entries of ``points`` the objective also
+            pulls towards their references, beside the hand (whose weight is the
+            controller's ``position_cost``): a soft task in the hand's redundancy, where a
+            band alone only stops a point from drifting farther out.
     """
 
     p_root_hand: np.ndarray
     R_root_hand: np.ndarray | None = None
     points: Mapping[str, np.ndarray] = field(default_factory=dict)
     band_radius_m: Mapping[str, float] = field(default_factory=dict)
+    track_cost: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_root_hand", _vec3(self.p_root_hand, "hand target position"))
@@ -78,6 +84,14 @@ class TargetSample:
             if not (np.isfinite(r) and r > 0):
                 raise TargetError(f"tolerance band of {k!r} must be > 0 [m], got {r}")
         object.__setattr__(self, "band_radius_m", radii)
+        costs = {str(k): float(c) for k, c in self.track_cost.items()}
+        for k, c in costs.items():
+            if k not in pts:
+                raise TargetError(f"tracked point {k!r} has no reference; points: {sorted(pts)}")
+            if not (np.isfinite(c) and c >= 0):
+                raise TargetError(f"tracking cost of {k!r} must be finite and >= 0 [1/m], "
+                                  f"got {c}")
+        object.__setattr__(self, "track_cost", costs)
 
 
 class Target(Protocol):
@@ -184,13 +198,18 @@ class PlannerPathTarget:
     Attributes:
         path: the planner's trajectory; its ``"hand"`` entry drives the hand.
         band_radius_m: tolerance ``e_U`` [m] per other control point (e.g. ``{"elbow": 0.05,
-            "mp": 0.05}``); points of the path not listed here are ignored.
+            "mp": 0.05}``).
         R_root_hand: hand orientation, or None for position only (planners give positions).
+        track_cost: weight [1/m] per other control point that the objective also pulls
+            towards its reference (e.g. ``{"elbow": 0.5}``; the hand's is the controller's
+            ``position_cost``). The planner's points belong to one rigid arm, so the pulls
+            agree with the hand's; points of the path in neither map are ignored.
     """
 
     path: CartesianPath
     band_radius_m: Mapping[str, float] = field(default_factory=lambda: {"elbow": 0.05, "mp": 0.05})
     R_root_hand: np.ndarray | None = None
+    track_cost: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for k, r in self.band_radius_m.items():
@@ -204,6 +223,8 @@ class PlannerPathTarget:
         pts = dict(self.path.sample(t))
         if "hand" not in pts:
             raise TargetError(f"planner path sample has no 'hand' point; it has {sorted(pts)}")
-        others = {k: v for k, v in pts.items() if k in self.band_radius_m}
+        others = {k: v for k, v in pts.items()
+                  if k in self.band_radius_m or k in self.track_cost}
         return TargetSample(pts["hand"], self.R_root_hand, others,
-                            {k: self.band_radius_m[k] for k in others})
+                            {k: r for k, r in self.band_radius_m.items() if k in others},
+                            {k: c for k, c in self.track_cost.items() if k in others})

@@ -880,7 +880,8 @@ def _settle(world: Any, q: dict[str, float], seconds: float = 1.5) -> None:
 def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
                          band_radius_m: float = 0.02, peak_speed_m_s: float = 0.15,
                          settle_s: float = 1.0,
-                         lookahead_s: float | None = None) -> dict[str, Any]:
+                         lookahead_s: float | None = None,
+                         track_cost: float = 0.5) -> dict[str, Any]:
     """§5.3.4: the controller tracks the multiple-Cartesian-point planner's trajectories.
 
     For each seed ``seed .. seed + runs - 1``: the sim's right arm (with torso) is driven
@@ -906,6 +907,10 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
         lookahead_s: the references handed to the controller at time t are those of
             ``t + lookahead_s`` [s]; None: one control period (Eq. 5.2 bounds the
             one-step prediction, i.e. the point at t + T_S).
+        track_cost: weight [1/m] with which the objective also pulls the elbow and the
+            midpoint towards their references, beside the hand's 1
+            (``PlannerPathTarget.track_cost``); 0: the bands alone (the thesis' Eq. 5.2),
+            which only stop a point from drifting farther out.
 
     Returns:
         The JSON summary: per run and aggregated RMS / mean / max errors [m], with the
@@ -949,7 +954,8 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
             continue
         t0 = world.time + world.control_dt
         traj = trajectory_from_plan(plan, peak_speed_m_s=peak_speed_m_s, start_s=t0)
-        target = PlannerPathTarget(traj, {"elbow": band_radius_m, "mp": band_radius_m})
+        target = PlannerPathTarget(traj, {"elbow": band_radius_m, "mp": band_radius_m},
+                                   track_cost={"elbow": track_cost, "mp": track_cost})
         ctrl.reset(q_all)
         # the plan's elbow start (FIND-ELBOW, geometric) vs the arm's own elbow centre
         elbow_start_offset = float(np.linalg.norm(plan.elbow_m[0] - ctrl.point_position("elbow")))
@@ -999,6 +1005,7 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
             aggregate[f"{key}_max"] = float(vals.max())
     summary = {"experiment": "planner-tracking", "section": "§5.3.4", "seed": seed,
                "runs": runs, "band_radius_m": band_radius_m, "peak_speed_m_s": peak_speed_m_s,
+               "track_cost": track_cost,
                "thesis_mean_error_m": THESIS_TRACKING_M,
                "obstacles_in_sim": False, "aggregate": aggregate, "per_run": per_run}
     (out / "planner-tracking.json").write_text(json.dumps(summary, indent=2))

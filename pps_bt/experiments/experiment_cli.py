@@ -69,7 +69,7 @@ def _experiment(args: argparse.Namespace) -> int:
         return 0
     if args.name == "planner-tracking":
         summary = run_planner_tracking(args.out, seed=args.seed, runs=args.runs,
-                                       band_radius_m=args.band)
+                                       band_radius_m=args.band, track_cost=args.track_cost)
     else:
         vc = None if args.avoidance_speed is None else math.radians(args.avoidance_speed)
         overrides: dict[str, object] = {}
@@ -116,6 +116,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="head-speed-sweep: runs per speed (default: --runs for each)")
     p.add_argument("--band", type=float, default=0.02, metavar="M",
                    help="planner-tracking: tolerance band of elbow and forearm midpoint [m]")
+    p.add_argument("--track-cost", type=float, default=0.5, metavar="PER_M",
+                   help="planner-tracking: weight pulling elbow and forearm midpoint to their "
+                        "references beside the hand's 1 [1/m]; 0: the bands alone")
     p.add_argument("--perception", choices=("oracle", "rgbd", "stereo"), default=None,
                    help="static-target, modulated-target, circle: the PPS reads the partner "
                         "from an OPC a perception node fills from the eyes (oracle: ground "

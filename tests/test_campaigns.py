@@ -270,9 +270,7 @@ def test_planner_scenes_run_end_to_end() -> None:
         assert r.status == "ok", r.traceback
         assert list(r.subtasks) == ["Solve", "Check"]
         assert r.success == all(v == "success" for v in r.subtasks.values())
-        assert 0 < r.metrics["plan_time_s"] < r.wall_s
+        assert 0 < r.metrics["plan_wall_s"] < r.wall_s
         assert r.metrics["obstacles_count"] >= 1
-    here = planner_trial(3, "proposed")
-    assert here.success == results[0].success
-    assert here.metrics["cost_hand_m"] == pytest.approx(results[0].metrics["cost_hand_m"]) \
-        or not here.success
+    here = TrialResult.from_outcome(trials[0], 0, planner_trial(3, "proposed"))
+    assert here.outcome_key() == results[0].outcome_key()  # costs, sub-tasks: by the seed

@@ -64,8 +64,9 @@ def planner_trial(seed: int, mode: Literal["proposed", "points"] = "proposed",
 
     Returns:
         sub-tasks ``Solve`` (the planner says SOLVED) and ``Check`` (the plan passes the
-        check); metrics ``plan_time_s`` [s], ``cost_hand_m`` / ``cost_elbow_m`` (Eq. 5.3,
-        NaN unless both pass) [m], ``replans_count``, ``obstacles_count``.
+        check); metrics ``plan_wall_s`` (the plan's wall-clock time) [s],
+        ``cost_hand_m`` / ``cost_elbow_m`` (Eq. 5.3, NaN unless both pass) [m],
+        ``replans_count``, ``obstacles_count``.
     """
     from dataclasses import replace
 
@@ -95,7 +96,7 @@ def planner_trial(seed: int, mode: Literal["proposed", "points"] = "proposed",
     ok = plan.success and clear
     return TrialOutcome(
         success=ok, subtasks=sequential_verdicts(("Solve", "Check"), (plan.success, clear)),
-        metrics={"plan_time_s": plan.plan_time_s,
+        metrics={"plan_wall_s": plan.plan_time_s,
                  "cost_hand_m": plan.cost_hand_m if ok else math.nan,
                  "cost_elbow_m": plan.cost_elbow_m if ok else math.nan,
                  "replans_count": plan.replans,

@@ -21,8 +21,9 @@ from typing import Any, Literal, get_args
 
 from pps_bt.campaigns.errors import CampaignConfigError
 
-__all__ = ["DEFAULT_TIME_LIMIT_S", "Param", "STATUSES", "SUBTASK_VERDICTS", "Status",
-           "SubtaskVerdict", "Trial", "TrialOutcome", "TrialResult", "outcome_from"]
+__all__ = ["DEFAULT_TIME_LIMIT_S", "MACHINE_METRIC_SUFFIXES", "Param", "STATUSES",
+           "SUBTASK_VERDICTS", "Status", "SubtaskVerdict", "Trial", "TrialOutcome",
+           "TrialResult", "outcome_from"]
 
 Param = str | int | float | bool
 """A trial parameter's value: a JSON scalar (lists would make grids ambiguous)."""
@@ -36,6 +37,9 @@ SubtaskVerdict = Literal["success", "failed", "not reached"]
 SUBTASK_VERDICTS: tuple[SubtaskVerdict, ...] = get_args(SubtaskVerdict)
 """A sub-task's verdict in a trial (judged in sequence: the first that is not a success
 is failed, the later ones are not reached; the form of thesis Tables 4.1/4.2)."""
+
+MACHINE_METRIC_SUFFIXES = ("_wall_s", "_wall_ms", "_cpu_s", "_cpu_ms")
+"""Metric name endings of figures that measure the machine, not the trial."""
 
 DEFAULT_TIME_LIMIT_S = 600.0
 """A trial's wall-clock limit unless the campaign sets one [s]."""
@@ -133,8 +137,11 @@ class TrialOutcome:
     Attributes:
         success: the trial's task succeeded.
         subtasks: sub-task -> verdict (:data:`SUBTASK_VERDICTS`), in the task's order.
-        metrics: name -> number, the unit in the name's suffix (``plan_time_s``,
-            ``closest_head_m``); NaN where a figure has no value.
+        metrics: name -> number, the unit in the name's suffix (``cost_hand_m``,
+            ``closest_head_m``); NaN where a figure has no value. Figures that measure
+            the machine rather than the trial (wall-clock or CPU time) end in
+            ``_wall_s``, ``_wall_ms``, ``_cpu_s`` or ``_cpu_ms``: they are left out when
+            results of two backends are compared (:meth:`TrialResult.outcome_key`).
         failure: why it failed (an expected failure, e.g. ``Plan failed: no path``).
         bag: the path of the run's bag, ``""`` if none was recorded.
         data: the kind's own JSON-ready record (e.g. a handover trial's full record).
@@ -244,7 +251,7 @@ class TrialResult:
         worker): equal for the same trial on any backend."""
         metrics = tuple((k, None if math.isnan(v) else round(v, 9))
                         for k, v in sorted(self.metrics.items())
-                        if not k.endswith(("_wall_s", "_wall_ms", "_cpu_s", "_cpu_ms")))
+                        if not k.endswith(MACHINE_METRIC_SUFFIXES))
         return (self.trial.id, self.status, self.success, tuple(self.subtasks.items()),
                 metrics, self.failure)
 

@@ -501,7 +501,7 @@ def campaign_trial(seed: int, task: TrialKind, object: str,  # noqa: A002 - the 
     Returns:
         success: the object ended where the dialogue says (ground truth); the sub-tasks
         judged in sequence (:func:`judge_subtasks`); metrics ``task_s``, ``sim_s`` [s],
-        ``closest_head_m`` [m], contact counts, ``tick_p99_ms``; the whole
+        ``closest_head_m`` [m], contact counts, ``tick_p99_cpu_ms`` (CPU time); the whole
         :class:`TrialRecord` as data (:meth:`TrialRecord.from_json` rebuilds it).
     """
     rec = _run_trial(seed, task, object, perception, time_limit_s)
@@ -515,7 +515,7 @@ def campaign_trial(seed: int, task: TrialKind, object: str,  # noqa: A002 - the 
                  "closest_head_m": rec.closest_head_m,
                  "head_contact_periods_count": rec.head_contact_periods,
                  "other_hand_contact_periods_count": rec.other_hand_contact_periods,
-                 "tick_p99_ms": 1e3 * rec.tick_p99_s},
+                 "tick_p99_cpu_ms": 1e3 * rec.tick_p99_s},
         failure="" if rec.task_success else (
             f"in {rec.place}" + ("" if failed is None else
                                  f": {failed.name} failed: {failed.message or failed.outcome}")),

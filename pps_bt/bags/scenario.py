@@ -336,6 +336,8 @@ class ScenarioReport:
         outcomes: each expected sub-task outcome, checked.
         properties: each property, judged.
         coverage: the tree's node coverage in the bag.
+        given: the bag was given to :func:`check_bag` (judged as it is, e.g. a bag that
+            ``pps-bt replay`` wrote), not read from the scenario.
     """
 
     scenario: Scenario
@@ -344,6 +346,7 @@ class ScenarioReport:
     outcomes: tuple[OutcomeResult, ...]
     properties: tuple[PropertyResult, ...]
     coverage: Coverage = field(default_factory=Coverage)
+    given: bool = False
 
     @property
     def passed(self) -> bool:
@@ -367,8 +370,11 @@ class ScenarioReport:
     def format(self) -> str:
         """The whole report as text: one block per outcome and property, the coverage,
         and a last line with the counts."""
-        tree = "the recorded tree" if not self.replayed else \
-            f"tree {self.scenario.tree!r} (replayed at OPC level, open loop)"
+        tree = "the recorded tree"
+        if self.replayed:
+            tree = f"tree {self.scenario.tree!r} (replayed at OPC level, open loop)"
+        elif self.given:
+            tree = "the bag as given"
         lines = [f"scenario {self.scenario.path} on {self.bag_path} ({tree})"]
         lines += ["  " + o.format() for o in self.outcomes]
         lines += ["  " + p.format().replace("\n", "\n  ") for p in self.properties]
@@ -412,7 +418,7 @@ def check_bag(scenario: Scenario, bag_path: str | os.PathLike[str] | None = None
     Raises:
         ScenarioError: the bag cannot be opened, or a replay is needed and unavailable.
     """
-    replayed = False
+    replayed, given = False, bag_path is not None
     if bag_path is None:
         if not scenario.bag.exists():
             raise ScenarioError(
@@ -448,4 +454,4 @@ def check_bag(scenario: Scenario, bag_path: str | os.PathLike[str] | None = None
         results.append(PropertyResult(p, verdict.passed, verdict.instant_s, verdict.reason,
                                       None, verdict))
     return ScenarioReport(scenario, Path(bag_path), replayed, tuple(outcomes), tuple(results),
-                          Coverage.from_statuses(signals.coverage()))
+                          Coverage.from_statuses(signals.coverage()), given)

@@ -425,10 +425,11 @@ class BagSignals:
         if "/tf" not in self.bag.topics and "/opc/events" not in self.bag.topics:
             raise SignalError(f"point {name!r} needs /tf or /opc/events; {self.bag.path} holds "
                               f"neither ({sorted(self.bag.topics)})")
+        frames = f"a robot frame on /tf ({_closest(name, self.frames())})" \
+            if "/tf" in self.bag.topics else "a robot frame (this bag holds no /tf)"
         raise UnknownSignalError(
-            f"no point {name!r} in {self.bag.path}: a point is a robot frame on /tf "
-            f"({_closest(name, self.frames())}) or an OPC point, agent.part or object "
-            f"({_closest(name, self.opc_points())})")
+            f"no point {name!r} in {self.bag.path}: a point is {frames} or an OPC point, "
+            f"agent.part or object ({_closest(name, self.opc_points())})")
 
     def _distance(self, call: SignalCall) -> Series:
         a, b = self._args(call, 2)

@@ -173,6 +173,10 @@ def test_planner_tracking_follows_the_hand_path(tmp_path):
     assert run["hand_error_mean_m"] < THESIS_TRACKING_M["hand"]
     assert run["hand_error_max_m"] < 0.05
     assert run["hand_error_final_m"] < 0.01
+    # the elbow tracked beside the hand (track_cost): within issue 12's 20 mm goal (the
+    # thesis: 17.4 mm); the bands alone left it about 37 mm behind
+    assert run["elbow_error_mean_m"] < 0.02 and run["hand_error_mean_m"] < 0.01
+    assert summary["track_cost"] > 0
     assert (tmp_path / "planner-tracking.json").exists()
     assert (tmp_path / "planner-tracking.png").exists()
     with pytest.raises(ControllerConfigError, match="band_radius_m"):

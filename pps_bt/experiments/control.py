@@ -890,7 +890,8 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
     :func:`~pps_bt.planning.trajectory_from_plan` times it, and the 10-DoF
     :class:`~pps_bt.control.controller.ReactiveController` tracks the hand reference while
     the forearm midpoint and the elbow are held within ``band_radius_m`` of theirs
-    (Eq. 5.2, :class:`~pps_bt.control.targets.PlannerPathTarget`). The scene's boxes exist
+    (Eq. 5.2, :class:`~pps_bt.control.targets.PlannerPathTarget`) and pulled towards them
+    with ``track_cost`` (the plan's points belong to one rigid arm). The scene's boxes exist
     only for the planner (the sim has no such obstacles): the run measures tracking, not
     collisions. Errors are distances of the simulated control points (hand = origin of
     ``r_hand_dh``; elbow and midpoint from the sim's link poses with the controller
@@ -922,10 +923,9 @@ def run_planner_tracking(out_dir: str | Path, seed: int = 0, runs: int = 1,
         raise ControllerConfigError(f"band_radius_m={band_radius_m} must be > 0 [m]")
     from pps_bt.control.controller import ControllerConfig, ReactiveController
     from pps_bt.control.targets import PlannerPathTarget
-    from pps_bt.planning import MultiPointPlanner, seed_ompl, tabletop_scene, trajectory_from_plan
+    from pps_bt.planning import MultiPointPlanner, tabletop_scene, trajectory_from_plan
     from pps_bt.sim import World, WorldConfig
 
-    seed_ompl(seed)  # first call per process only; time-limited RRT* still varies with load
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     world = World(WorldConfig(seed=seed, eyes=False, props=()))

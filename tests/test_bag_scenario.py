@@ -84,6 +84,7 @@ def test_xfail_marks_and_as_expected(bag: Path) -> None:
     ("bag: run\nproperties:\n  a: always distance(r_hand, partner.head) >> 0.1\n", 3,
      "property 'a'.*expected a condition"),
     ("bag: run\nproperties:\n  a: always x > 0.1\n", 3, "not a signal call"),
+    ("bag: run\nproperties:\n  a: always status('Give') > 1\n", 3, "do not compare"),
     ("bag: run\nproperties: [\n", 3, "not valid YAML"),
     ("bag: run\nwhen: now\nproperties:\n  a: eventually opc('x')\n", 2, "unknown key 'when'"),
     ("bag: run\noutcomes:\n  Give: DONE\n", 3, "not one of SUCCESS"),

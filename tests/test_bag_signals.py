@@ -12,7 +12,13 @@ import py_trees
 import pytest
 
 from pps_bt.bags import BagReader, BagRecorder, opc_at
-from pps_bt.bags.signals import BagSignals, SignalCall, SignalError, UnknownSignalError
+from pps_bt.bags.signals import (
+    SIGNAL_KINDS,
+    BagSignals,
+    SignalCall,
+    SignalError,
+    UnknownSignalError,
+)
 from pps_bt.knowledge import OPC, Agent, Object, Relation
 
 DT = 0.1
@@ -159,3 +165,13 @@ def test_a_missing_topic_names_the_topic(tmp_path: Path) -> None:
     signals = BagSignals(record_synthetic(tmp_path / "bag", pps=False))
     with pytest.raises(SignalError, match="/pps/activations.*record it"):
         signals.signal("activation", "right_hand")
+
+
+def test_each_function_gives_the_kind_it_declares(signals: BagSignals) -> None:
+    calls = {"distance": ("r_hand", "partner.head"), "position": ("octopus", "z"),
+             "activation": ("any",), "status": ("Give",), "opc": ("kind == object",),
+             "said": ("robot", "give"),
+             "rate": (SignalCall("distance", ("r_hand", "partner.head")),)}
+    assert set(calls) == set(SIGNAL_KINDS)
+    for function, args in calls.items():
+        assert signals.signal(function, *args).kind == SIGNAL_KINDS[function], function

@@ -57,7 +57,7 @@ from pps_bt.knowledge.query import evaluate as evaluate_query
 from pps_bt.knowledge.query import parse as parse_query
 
 __all__ = ["Kind", "Series", "SignalCall", "BagSignals", "SignalError", "UnknownSignalError",
-           "STATUSES", "SIGNAL_FUNCTIONS"]
+           "STATUSES", "SIGNAL_FUNCTIONS", "SIGNAL_KINDS"]
 
 Kind = Literal["number", "bool", "string", "event"]
 """What a series holds: floats (NaN unknown), booleans as 1.0 / 0.0 (NaN unknown), strings
@@ -77,6 +77,11 @@ SIGNAL_FUNCTIONS: dict[str, str] = {
     "rate": "rate(S): time derivative of a number signal [unit/s]",
 }
 """Every signal function, with its form (the help text of an unknown-signal error)."""
+
+SIGNAL_KINDS: dict[str, Kind] = {
+    "distance": "number", "position": "number", "activation": "number", "status": "string",
+    "opc": "bool", "said": "event", "rate": "number"}
+"""What each signal function gives (a property's kinds are checked when it is parsed)."""
 
 
 class SignalError(BagError, ConfigurationError):
@@ -427,9 +432,11 @@ class BagSignals:
                               f"neither ({sorted(self.bag.topics)})")
         frames = f"a robot frame on /tf ({_closest(name, self.frames())})" \
             if "/tf" in self.bag.topics else "a robot frame (this bag holds no /tf)"
+        points = f"({_closest(name, self.opc_points())})" \
+            if "/opc/events" in self.bag.topics else "(this bag holds no /opc/events)"
         raise UnknownSignalError(
             f"no point {name!r} in {self.bag.path}: a point is {frames} or an OPC point, "
-            f"agent.part or object ({_closest(name, self.opc_points())})")
+            f"agent.part or object {points}")
 
     def _distance(self, call: SignalCall) -> Series:
         a, b = self._args(call, 2)

@@ -57,14 +57,14 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Union
 
 import numpy as np
 
 from pps_bt.bags.errors import BagError
-from pps_bt.bags.signals import STATUSES, Kind, Series, SignalCall, SignalError
+from pps_bt.bags.signals import SIGNAL_KINDS, STATUSES, Kind, Series, SignalCall, SignalError
 from pps_bt.errors import ConfigurationError
 
 __all__ = [
@@ -543,6 +543,8 @@ def parse_property(text: str) -> Property:
     Raises:
         PropertySyntaxError: with the position of the first error and how to fix it; also
             when a signal is not under a temporal operator.
+        PropertyTypeError: a comparison of mismatched kinds, a number as a condition
+            (known from the signal functions, :data:`~pps_bt.bags.signals.SIGNAL_KINDS`).
     """
     if not isinstance(text, str):
         raise PropertySyntaxError(repr(text), 0, f"a property is a string, not "
@@ -562,7 +564,10 @@ def parse_property(text: str) -> Property:
             walk(child, scoped or isinstance(node, _TEMPORAL))
 
     walk(root, False)
-    return Property(text, root, tuple(calls))
+    prop = Property(text, root, tuple(calls))
+    kinds = {c: SIGNAL_KINDS.get(c.function) for c in prop.calls}
+    _Checker(prop, np.zeros(0), {}, kinds).check_types(root)
+    return prop
 
 
 # ---------------------------------------------------------------------------- checking
@@ -636,7 +641,8 @@ class _Checker:
     """Values of every node on the timeline (memoised), and why a node is false."""
 
     def __init__(self, prop: Property, timeline: np.ndarray,
-                 samples: dict[SignalCall, np.ndarray], kinds: dict[SignalCall, Kind]) -> None:
+                 samples: dict[SignalCall, np.ndarray],
+                 kinds: Mapping[SignalCall, Kind | None]) -> None:
         self.prop, self.t, self.samples, self.kinds = prop, timeline, samples, kinds
         self.n = int(timeline.size)
         self.memo: dict[int, np.ndarray] = {}
@@ -649,7 +655,9 @@ class _Checker:
                 return "bool"
             return "number" if isinstance(node.value, float) else "string"
         if isinstance(node, Signal):
-            k = self.kinds[node.call]
+            k = self.kinds.get(node.call)
+            if k is None:  # an unknown function: the signal lookup reports it
+                return "any"
             return "bool" if k == "event" else k
         return "bool"
 
@@ -659,6 +667,8 @@ class _Checker:
     def check_types(self, node: Node) -> None:
         if isinstance(node, Compare):
             lk, rk = self.kind(node.left), self.kind(node.right)
+            if "any" in (lk, rk):
+                return
             if lk != rk:
                 raise self.type_error(node, f"{self.prop.source(node.left)} is a {lk} and "
                                       f"{self.prop.source(node.right)} a {rk}: they do not "
@@ -673,7 +683,7 @@ class _Checker:
                                           f"not {const.value!r}")
             return
         if isinstance(node, Const | Signal):
-            if self.kind(node) != "bool":
+            if self.kind(node) not in ("bool", "any"):
                 raise self.type_error(node, f"{self.prop.source(node)} is a {self.kind(node)}, "
                                       "not a condition: compare it (e.g. > 0.1, == SUCCESS)")
             return

@@ -27,7 +27,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 env: sysdeps $(STAMP)
 
 test: env
-	$(BIN)/python -m pytest tests -q --durations=10
+	$(BIN)/python -m pytest tests -q -n 2 --dist loadfile --durations=10
 
 demo: env
 	$(BIN)/pps-bt demo --out runs

@@ -158,6 +158,14 @@ def test_another_tree_is_replayed_first(bag: Path, tmp_path: Path,
     report = check_bag(scenario, bag)  # a bag given is judged as it is
     assert not report.replayed and len(calls) == 1
 
+    def broken(source: Path, **kwargs: Any) -> None:
+        raise ScenarioError("no /run/task in the bag")
+
+    monkeypatch.setattr(scenario_module.importlib, "import_module",
+                        lambda name: SimpleNamespace(replay=broken))
+    with pytest.raises(ScenarioError, match="replay of .* with tree 'give' failed: no /run"):
+        check_bag(scenario, replay_dir=tmp_path)
+
     def missing(name: str) -> None:
         raise ImportError(f"No module named {name!r}")
 

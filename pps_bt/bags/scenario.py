@@ -396,7 +396,11 @@ def _replay(scenario: Scenario, replay_dir: Path | None) -> Path:
             f"(pps_bt.bags.playback.replay), which this pps-bt does not have ({exc}); "
             f"judge the recorded run with tree: {RECORDED}") from None
     out = replay_dir or Path(tempfile.mkdtemp(prefix="pps-bt-replay-"))
-    result = replay(scenario.bag, tree=scenario.tree, level="opc", out=out)
+    try:
+        result = replay(scenario.bag, tree=scenario.tree, level="opc", out=out)
+    except PPSBTError as exc:
+        raise ScenarioError(f"{scenario.where(1)}: the replay of {scenario.bag} with tree "
+                            f"{scenario.tree!r} failed: {exc}") from exc
     return Path(result.bag_path)
 
 

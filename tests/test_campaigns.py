@@ -7,6 +7,9 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -21,6 +24,7 @@ from pps_bt.campaigns import (
     UnknownKindError,
     check_params,
     grid,
+    load_campaign,
     parse_campaign,
     read_results,
     run_campaign,
@@ -150,12 +154,11 @@ def test_crashing_dying_and_hanging_trials_are_recorded_and_the_rest_finish() ->
 
 def test_plugin_kinds_by_path_get_seeded_global_generators() -> None:
     trials = [Trial("campaign_trials:global_draws", s, {"scale": 2.0}) for s in range(6)]
-    one = run_trials(trials, workers=1)
+    one = run_trials([*trials, Trial("campaign_trials:not_json", 0)], workers=1)
     two = run_trials(list(reversed(trials)), workers=2)
-    assert [r.outcome_key() for r in one] == [r.outcome_key() for r in reversed(two)]
-    assert len({r.metrics["a_m"] for r in one}) == 6
-    (bad,) = run_trials([Trial("campaign_trials:not_json", 0)], workers=1)
-    assert bad.status == "crashed" and "JSON" in bad.traceback
+    assert [r.outcome_key() for r in one[:6]] == [r.outcome_key() for r in reversed(two)]
+    assert len({r.metrics["a_m"] for r in one[:6]}) == 6
+    assert one[6].status == "crashed" and "JSON" in one[6].traceback
 
 
 class _Stop(KeyboardInterrupt):
@@ -190,6 +193,36 @@ def test_an_interrupted_campaign_resumes_where_it_stopped(tmp_path: Path) -> Non
     again: list[int] = []
     run_trials(trials, workers=2, journal=journal, on_result=lambda r: again.append(r.index))
     assert again == []
+
+
+def test_a_killed_campaign_leaves_no_worker_and_resumes(tmp_path: Path) -> None:
+    f = tmp_path / "slow.yaml"
+    f.write_text("name: slow\ntrials:\n  - kind: probe\n    seeds: 12\n"
+                 "    params: {sleep_s: 0.3}\n")
+    out = tmp_path / "out"
+    code = ("import sys; from pps_bt.campaigns import load_campaign, run_campaign; "
+            "run_campaign(load_campaign(sys.argv[1]), sys.argv[2], workers=2, progress=False)")
+    driver = subprocess.Popen([sys.executable, "-c", code, str(f), str(out)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / JOURNAL
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (
+            not journal.exists() or journal.read_text().count("\n") < 3):
+        time.sleep(0.05)
+    driver.kill()  # SIGKILL: no clean-up of any kind
+    driver.wait()
+    first = read_journal(journal)
+    assert 3 <= len(first) < 12
+    pids = {int(r.worker.split("pid ")[1]) for r in first}
+    time.sleep(2.5)  # the workers notice their parent is gone within a second
+    for pid in pids:
+        assert not Path(f"/proc/{pid}").exists() or \
+            "zombie" in Path(f"/proc/{pid}/status").read_text().lower(), pid
+    rerun: list[int] = []
+    results = run_campaign(load_campaign(f), out, workers=2, progress=False,
+                           on_result=lambda r: rerun.append(r.index))
+    assert len(rerun) == 12 - len(first) and all(r.status == "ok" for r in results)
+    assert len(pq.read_table(out / PARQUET)) == 12
 
 
 def test_the_report_matches_the_raw_parquet_rows(tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ import os
 import random
 import signal
 import sys
+import threading
 import time
 import traceback
 from typing import Any
@@ -72,6 +73,14 @@ def execute(payload: dict[str, Any], worker: str) -> dict[str, Any]:
                            finished_at=time.time()).to_json()
 
 
+def _exit_with_parent(parent: int, period_s: float = 1.0) -> None:
+    """End this worker once its parent is gone (killed with SIGKILL, say), even in the
+    middle of a trial that hangs: no orphan keeps running."""
+    while os.getppid() == parent:
+        time.sleep(period_s)
+    os._exit(1)
+
+
 def local_worker_main(conn: Any, name: str) -> None:
     """The loop of a local worker process: ``"ready"``, then one result per trial received
     on ``conn`` (a :class:`multiprocessing.connection.Connection`), until it receives
@@ -80,6 +89,7 @@ def local_worker_main(conn: Any, name: str) -> None:
     for var in _THREAD_VARS:  # one core per worker unless the user said otherwise
         os.environ.setdefault(var, "1")
     label = f"{name} pid {os.getpid()}"
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
     conn.send("ready")
     while True:
         try:

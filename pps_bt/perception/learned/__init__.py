@@ -1,0 +1,2 @@
+"""Learned perception: a keypoint network and a teachable object recogniser (torch, CPU).
+"""

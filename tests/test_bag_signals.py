@@ -15,6 +15,7 @@ from pps_bt.bags import BagReader, BagRecorder, opc_at
 from pps_bt.bags.signals import (
     SIGNAL_KINDS,
     BagSignals,
+    Series,
     SignalCall,
     SignalError,
     UnknownSignalError,
@@ -175,3 +176,30 @@ def test_each_function_gives_the_kind_it_declares(signals: BagSignals) -> None:
     assert set(calls) == set(SIGNAL_KINDS)
     for function, args in calls.items():
         assert signals.signal(function, *args).kind == SIGNAL_KINDS[function], function
+
+
+def changes(s: Series) -> list[tuple[float, object]]:
+    """The (time, value) of each sample whose value differs from the one before."""
+    out: list[tuple[float, object]] = []
+    for t, v in zip(s.times_s.tolist(), s.values.tolist(), strict=True):
+        if not out or out[-1][1] != v:
+            out.append((round(t, 6), v))
+    return out
+
+
+def test_a_compact_copy_keeps_the_events_and_thins_the_poses(bag: Path, tmp_path: Path) -> None:
+    from pps_bt.bags.samples import compact
+
+    counts = compact(bag, tmp_path / "small", rate_hz=2.0)
+    small = BagSignals(tmp_path / "small")
+    full = BagSignals(bag)
+    assert counts["/tf"] == 11 and counts["/dialogue"] == 2  # 2 Hz over 5 s; every line
+    # the statuses change at 1 s and 3 s: those ticks are kept, and one a second between
+    ticks = small.signal("status", "Release")
+    assert {1.0, 3.0} <= set(np.round(ticks.times_s, 6)) and len(ticks) < 51 / 2
+    for call in (("opc", "name == octopus and relation(partner, holds, self)"),
+                 ("status", "Release"), ("said", "partner", "give me")):
+        assert changes(full.signal(*call)) == changes(small.signal(*call)), call
+    d = small.signal("distance", "r_hand", "partner.head")
+    assert d.values[np.isfinite(d.values)] == pytest.approx(
+        [np.linalg.norm(hand_at(t) - HEAD) for t in d.times_s[np.isfinite(d.values)]])

@@ -288,6 +288,10 @@ def test_cli_runs_reports_and_compares(tmp_path: Path, capsys: pytest.CaptureFix
     capsys.readouterr()
     assert main(["campaign", "compare", str(out_a), str(out_b)]) == 0
     assert "0 significant change(s)" in capsys.readouterr().out
+    f.write_text("name: cli\nworkers: 1\ntrials:\n  - kind: probe\n    seeds: 4\n")
+    assert main(["campaign", "run", str(f), "--out", str(out_a), "--no-progress"]) == 0
+    assert "4 of 4 trials finished" in (out_a / "report.md").read_text()  # 6 in the journal
+    assert len(pq.read_table(out_a / PARQUET)) == 4 and len(read_journal(out_a / JOURNAL)) == 6
     f.write_text("name: cli\ntrials:\n  - kind: probe\n    params: {p: 1}\n")
     assert main(["campaign", "run", str(f), "--out", str(out_a)]) == 1
     assert f"{f}:4: trials[0]: trial kind 'probe' has no parameter 'p'" in \

@@ -445,8 +445,10 @@ def run_campaign(campaign: Any, out_dir: str | Path, *, workers: int | None = No
     try:
         results = run_trials(campaign.trials, workers=n, ray=ray, journal=out / JOURNAL,
                              progress=progress, on_result=on_result, desc=campaign.name)
-    finally:
-        finished = read_journal(out / JOURNAL)
+    finally:  # also when interrupted: what finished, of this campaign's trials
+        ids = {t.id: i for i, t in enumerate(campaign.trials)}
+        finished = [dataclasses.replace(r, index=ids[r.trial.id])
+                    for r in read_journal(out / JOURNAL) if r.trial.id in ids]
         if finished:
             write_parquet(finished, out / PARQUET)
     write_parquet(results, out / PARQUET)

@@ -20,7 +20,7 @@ from typing import Any
 from pps_bt.campaigns.journal import read_results
 from pps_bt.campaigns.report import CampaignTables, tables, to_html, to_markdown
 from pps_bt.campaigns.runner import CAMPAIGN_FILE
-from pps_bt.campaigns.trial import TrialResult
+from pps_bt.campaigns.trial import Trial, TrialResult
 
 __all__ = ["MAX_HISTOGRAMS", "plot", "write_report"]
 
@@ -103,12 +103,16 @@ def plot(t: CampaignTables, out_dir: Path) -> list[tuple[str, str]]:
 def write_report(directory: str | Path, results: list[TrialResult] | None = None,
                  plots: bool = True) -> Path:
     """Write the report of the campaign folder ``directory`` (its results unless
-    ``results`` are given); return the path of ``report.md``."""
+    ``results`` are given, those of the trials in its ``campaign.json``); return the path
+    of ``report.md``."""
     d = Path(directory)
     results = read_results(d) if results is None else results
     meta: dict[str, Any] = {}
     if (d / CAMPAIGN_FILE).exists():
         meta = json.loads((d / CAMPAIGN_FILE).read_text(encoding="utf-8"))
+    if "trials" in meta:  # only the campaign's trials: a journal may hold an older version's
+        ids = {Trial.from_json(raw).id for raw in meta["trials"]}
+        results = [r for r in results if r.trial.id in ids]
     t = tables(results, name=str(meta.get("name", d.name)),
                planned=len(meta["trials"]) if "trials" in meta else None)
     made = [(c, f"plots/{n}") for c, n in plot(t, d / "plots")] if plots else []

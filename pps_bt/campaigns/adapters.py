@@ -166,7 +166,7 @@ def pursuit_trial(seed: int, hand_back: bool = True, chest: bool = False) -> Tri
     keeps = report["head_closest_m"] >= GOAL_M or not report["retreat_allowed"]
     metrics: dict[str, float] = {}
     for k, v in report.items():
-        if isinstance(v, bool) or not isinstance(v, int | float):
+        if isinstance(v, bool) or not isinstance(v, int | float) or k == "seed":
             continue
         name = k if k.endswith(("_m", "_s", "_rad", "_rad_s", "_m_s")) else \
             k.removesuffix("_steps") + "_steps_count" if k.endswith("_steps") else k

@@ -175,12 +175,12 @@ def test_another_tree_is_replayed_first(bag: Path, tmp_path: Path,
 
 
 @pytest.mark.parametrize("name", ["give_octopus", "put_duck_in_basket"])
-def test_the_sample_bags_are_small_and_their_scenarios_pass(name: str) -> None:
+def test_the_sample_bags_are_small_and_have_a_scenario(name: str) -> None:
+    # (pytest tests/bags/ judges the scenarios themselves)
     folder = SAMPLES / name
     assert sum(f.stat().st_size for f in folder.iterdir()) < 1_000_000
-    report = check_bag(load_scenario(SAMPLES / f"{name}.scenario.yaml"))
-    assert report.passed, report.format()
-    assert len(report.properties) >= 6 and len(report.outcomes) == 4
+    scenario = load_scenario(SAMPLES / f"{name}.scenario.yaml")
+    assert scenario.bag == folder and len(scenario.outcomes) == 4
 
 
 def test_the_strict_sample_fails_where_the_signal_crosses_the_threshold() -> None:

@@ -311,3 +311,34 @@ def test_planner_scenes_run_end_to_end() -> None:
         assert r.metrics["obstacles_count"] >= 1
     here = TrialResult.from_outcome(trials[0], 0, planner_trial(3, "proposed"))
     assert here.outcome_key() == results[0].outcome_key()  # costs, sub-tasks: by the seed
+
+
+def test_the_handover_bench_reads_its_records_back_from_campaign_results() -> None:
+    from pps_bt.experiments.bench_handover import (
+        SubTaskOutcome,
+        TrialRecord,
+        _record_of,
+        aggregate,
+    )
+
+    rec = TrialRecord(
+        seed=3, kind="give", object="box", perception="oracle",
+        subtasks=(SubTaskOutcome("Detect", "SUCCESS", 1.5, ""),
+                  SubTaskOutcome("Plan", "FAILURE", 0.5, "no path"),
+                  SubTaskOutcome("Grasp", "not run", math.nan, ""),
+                  SubTaskOutcome("Give", "not run", math.nan, "")),
+        task_success=False, verdict_passed=False, place="robot_table", task_s=2.0,
+        closest_head_m=0.31, head_contact_periods=0, other_hand_contact_periods=0,
+        partner_contact_periods=0, retreats_s=(0.1,), tick_p50_s=1e-4, tick_p99_s=5e-4,
+        partner_height_m=1.7, interference="none", sim_s=12.0, wall_s=20.0)
+    trial = Trial("handover", 3, {"task": "give", "object": "box"})
+    ok = TrialResult(trial, 0, "ok", data=json.loads(json.dumps(rec.to_json())))
+    back = _record_of(ok)
+    assert back.subtasks[1] == rec.subtasks[1] and math.isnan(back.subtasks[2].duration_s)
+    assert (back.retreats_s, back.closest_head_m, back.place) == ((0.1,), 0.31, "robot_table")
+    hung = TrialResult(trial, 1, "timeout", wall_s=600.0,
+                       traceback="TimeoutError: the trial ran past its time limit of 600 s")
+    crashed = _record_of(hung)
+    assert crashed.error.startswith("TimeoutError") and not crashed.task_success
+    m = aggregate([back, crashed])
+    assert m["crashed_count"] == 1 and m["give_box_plan_pct"] == 0.0

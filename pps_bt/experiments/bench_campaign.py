@@ -17,7 +17,8 @@ bench (``ray2_*``; ``ray_start_s`` its start-up). Two trial kinds:
   planner trial [MiB].
 
 ``backends_agree_pct``: the share of trials whose outcome (status, success, sub-tasks,
-metrics) is the same on all three backends (goal 100). Each call journals to a temporary
+metrics) is the same on all three backends (goal 100; ``config.disagreements`` lists the
+others with each backend's verdict). Each call journals to a temporary
 file, as a campaign does. ``--quick``: 100 probes and 6 scenes per backend;
 default 400 and 40; ``--trials N`` sets the scenes.
 """
@@ -90,8 +91,12 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         finally:
             ray.shutdown()
     keys = [[r.outcome_key() for r in rs] for rs in outcomes.values()]
-    same = sum(len({k[i] for k in keys}) == 1 for i in range(len(keys[0])))
-    metrics["backends_agree_pct"] = round(100.0 * same / len(keys[0]), 2)
+    differ = [i for i in range(len(keys[0])) if len({k[i] for k in keys}) > 1]
+    metrics["backends_agree_pct"] = round(100.0 * (1 - len(differ) / len(keys[0])), 2)
+    disagreements = [
+        f"{outcomes['local1'][i].trial.group} seed {outcomes['local1'][i].trial.seed}: "
+        + "; ".join(f"{name} {rs[i].status} success={rs[i].success} {rs[i].reason}"
+                    for name, rs in outcomes.items()) for i in differ]
     metrics["overhead_goal_ms"] = OVERHEAD_GOAL_MS
     metrics["overhead_max_ms"] = max(v for k, v in metrics.items()
                                      if k.endswith("_overhead_per_trial_ms"))
@@ -103,6 +108,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             3)},
         "config": {"quick": quick, "seed": seed, "probe_trials": n_probe,
                    "planner_scenes": n_scenes, "backends": list(outcomes),
+                   "disagreements": disagreements,
                    "cpus": len(os.sched_getaffinity(0)), "load_average_start": load0,
                    "load_average_end": os.getloadavg()[0],
                    "time": time.strftime("%Y-%m-%d %H:%M:%S")},

@@ -29,6 +29,9 @@ from pps_bt.bags.recorder import (
                                 Storage,
                                 stamp_ns,
 )
+from pps_bt.bags.scenario import Scenario, ScenarioError, ScenarioReport, check_bag, load_scenario
+from pps_bt.bags.signals import BagSignals, Series, SignalError, UnknownSignalError
+from pps_bt.bags.temporal import PropertySyntaxError, parse_property
 from pps_bt.bags.time_travel import NodeState, TreeState, opc_at, tree_at
 from pps_bt.bags.types import MESSAGE_NAMES, message_definition, msgtype, typestore
 
@@ -37,4 +40,8 @@ __all__ = [
     "BagFormatError", "BagMessage", "BagNotFoundError", "BagReader", "BagRecorder",
     "NodeState", "RecorderConfig", "Storage", "TreeState", "UnknownTopicError",
     "message_definition", "msgtype", "opc_at", "stamp_ns", "tree_at", "typestore",
+    # bag regression tests (docs/bag_tests.md)
+    "BagSignals", "PropertySyntaxError", "Scenario", "ScenarioError", "ScenarioReport",
+    "Series", "SignalError", "UnknownSignalError", "check_bag", "load_scenario",
+    "parse_property",
 ]

@@ -174,6 +174,11 @@ def test_pps_types_decode_with_a_fresh_typestore_from_the_bags_definitions(
                                     0.4, True)])
         rec.record_command(0.4, "left", _Command(("l_elbow",), np.zeros(1), -np.ones(1),
                                                  np.ones(1), np.zeros(1), "OK", "", 0))
+        rec.record_skin(0.5, {"r_palm_0": 0.2, "r_palm_1": 0.0})
+        rec.record_truth(0.5, {"head": (-0.8, 0.0, 0.3)})
+        rec.record_scene(0.5, opc)
+        rec.record_task(0.5, "give", "duck", "give me the duck", "m:f")
+        rec.record_hand(0.5, "right", 0.6)
     seen = set()
     with Reader(tmp_path / "bag") as reader:  # plain rosbags, nothing of pps-bt
         for connection, _ts, raw in reader.messages():

@@ -50,8 +50,9 @@ import py_trees
 from scipy.spatial.transform import Rotation
 
 from pps_bt.bags.errors import BagConfigError, BagError
+from pps_bt.bags.fast_tf import TFEncoder
 from pps_bt.bags.reader import BagReader
-from pps_bt.bags.recorder import BAG_FORMAT, BagRecorder, RecorderConfig
+from pps_bt.bags.recorder import BAG_FORMAT, ROOT_FRAME, BagRecorder, RecorderConfig
 from pps_bt.errors import ConfigurationError
 from pps_bt.knowledge import OPC, entity_from_json
 from pps_bt.robot.backend import CameraFrame
@@ -155,16 +156,23 @@ class BagPlayback:
         links_t: list[float] = []
         links: list[dict[str, np.ndarray]] = []
         optical: dict[str, tuple[list[float], list[np.ndarray]]] = {}
-        for m in (self.bag.messages("/tf") if "/tf" in self.bag.topics else ()):
-            frames = {str(t.child_frame_id): t for t in m.message.transforms}
+        encoder: TFEncoder | None = None
+        for time_s, data in (self.bag.raw("/tf") if "/tf" in self.bag.topics else ()):
+            fast = encoder.decode(data) if encoder is not None else None
+            if fast is not None and encoder is not None:  # the robot's links, as recorded
+                links_t.append(time_s)
+                links.append(dict(zip(encoder.names, fast[1], strict=True)))
+                continue
+            frames = {str(t.child_frame_id): t for t in self.bag.decode("/tf", data).transforms}
             if len(frames) == 1 and next(iter(frames)).endswith("_optical"):
                 name, t = next(iter(frames.items()))
                 times, poses = optical.setdefault(name[: -len("_optical")], ([], []))
-                times.append(m.time_s)
+                times.append(time_s)
                 poses.append(_pose(t))
             else:
-                links_t.append(m.time_s)
+                links_t.append(time_s)
                 links.append({k: _pose(t) for k, t in frames.items()})
+                encoder = TFEncoder(ROOT_FRAME, tuple(frames))
         self._links = _Held(links_t, links)
         self._optical = {k: _Held(*v) for k, v in optical.items()}
         self._images: dict[str, _Held] = {}
@@ -410,8 +418,16 @@ class OpcFeed:
                 if name in opc:
                     opc.delete(name, source=source)
                 return
+            name = self._names.get(rid, str(payload.get("name", "")))
+            if kind == "changed" and name in opc:
+                # the changed fields only, in their JSON form (the store validates them)
+                extra = payload.get("properties") or {}
+                changes = {str(f): payload[f] if f in payload else extra.get(f)
+                           for f in ev.changed if f not in ("id", "stamp", "kind")}
+                opc.set(name, source=source, **changes)
+                self._names[rid] = str(payload.get("name", name))
+                return
             entity = entity_from_json(payload)
-            name = self._names.get(rid, entity.name)
             if name not in opc:
                 fresh = dataclasses.replace(entity, id=None, stamp=None)
                 opc.add(fresh, source=source)
@@ -911,7 +927,9 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
             bt.add_post_tick_handler(recorder.on_tick)
             recorder.record_task(backend.time, kind, task.object, task.line, task.recipe)
             next_start = tasks[k + 1].start_s if k + 1 < len(tasks) else end
-            limit = max(min(task.end_s, next_start, end) - backend.time, backend.control_dt)
+            # the replayed tree may run until the next task (or the bag's end): a tree that
+            # takes longer than the recorded one shows as such, not as cut at its end
+            limit = max(min(next_start, end) - backend.time, backend.control_dt)
             t0 = backend.time
             result = runtime.run(bt, time_limit_s=limit + _EPS)
             windows.append((t0, backend.time))

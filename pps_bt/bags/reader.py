@@ -190,6 +190,20 @@ class BagReader:
                 continue
             yield BagMessage(c.topic, t, c.msgtype, self._store.deserialize_cdr(m.data, c.msgtype))
 
+    def raw(self, topic: str) -> Iterator[tuple[float, bytes]]:
+        """``(stamp [s], CDR bytes)`` of every message on ``topic``, undecoded (for a
+        reader that parses a known layout itself), in stamp order."""
+        if topic not in self.topics:
+            raise UnknownTopicError(f"{self.path} has no topic {topic}; it holds "
+                                    f"{sorted(self.topics)}")
+        for m in self._messages:
+            if self._connections[m.connection].topic == topic:
+                yield m.timestamp_ns * 1e-9, m.data
+
+    def decode(self, topic: str, data: bytes) -> Any:
+        """One message of ``topic`` from its CDR bytes (see :meth:`raw`)."""
+        return self._store.deserialize_cdr(data, self.topics[topic])
+
     @staticmethod
     def _bound(value: float | None, name: str, default: float) -> float:
         if value is None:

@@ -55,9 +55,9 @@ from typing import Any, Literal, Protocol
 import numpy as np
 import py_trees
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from scipy.spatial.transform import Rotation
 
 from pps_bt.bags.errors import BagConfigError, UnknownTopicError
+from pps_bt.bags.fast_tf import TFEncoder
 from pps_bt.bags.types import msgtype, typestore
 from pps_bt.knowledge import OPC, Event
 
@@ -266,9 +266,12 @@ class BagRecorder:
         self._scene_rate = _Rate(self.config.scene_hz)
         self._excluded = frozenset(self.config.exclude)
         self._opc: OPC | None = None
-        self._tf_types = tuple(self._store.types[t] for t in (
-            "geometry_msgs/msg/Vector3", "geometry_msgs/msg/Quaternion",
-            "geometry_msgs/msg/Transform", "geometry_msgs/msg/TransformStamped"))
+        self._tf_encoders: dict[tuple[str, ...], TFEncoder] = {}
+        for type_name in {*self._topics.values(), "sensor_msgs/msg/Image",
+                          "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2"}:
+            # rosbags generates each type's serialiser on first use (~10 ms a type): here
+            # once per process, not inside a control period
+            self._store.get_msgdef(type_name)
         self._last_flush_s = -math.inf
         self._ticks = 0
         self.counts: dict[str, int] = {}
@@ -325,7 +328,19 @@ class BagRecorder:
             raise BagConfigError(f"topic {topic} carries {type_name}, got "
                                  f"{getattr(message, '__msgtype__', type(message).__name__)}")
         ns = stamp_ns(time_s)
-        data = self._store.serialize_cdr(message, type_name)
+        self._put(topic, type_name, ns, self._store.serialize_cdr(message, type_name))
+
+    def write_raw(self, topic: str, data: bytes, time_s: float) -> None:
+        """Write one message already serialised to CDR (as :meth:`write`, without the
+        type check: the caller vouches that ``data`` is the topic's type)."""
+        if topic not in self._topics:
+            raise UnknownTopicError(f"topic {topic!r} is not recorded; known: "
+                                    f"{sorted(self._topics)}")
+        if topic in self._excluded:
+            return
+        self._put(topic, self._topics[topic], stamp_ns(time_s), data)
+
+    def _put(self, topic: str, type_name: str, ns: int, data: bytes | memoryview) -> None:
         with self._lock:
             if self._closed:
                 raise BagConfigError(f"the recorder of {self.path} is closed")
@@ -357,21 +372,16 @@ class BagRecorder:
         self.write("/joint_states", msg, time_s)
 
     def record_tf(self, time_s: float, T_root_frames: Mapping[str, np.ndarray]) -> None:
-        """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m]."""
-        names = list(T_root_frames)
+        """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m] (encoded by a
+        :class:`~pps_bt.bags.fast_tf.TFEncoder` kept per frame set)."""
+        names = tuple(T_root_frames)
         T = np.asarray([T_root_frames[n] for n in names], dtype=float).reshape(-1, 4, 4)
         if T.shape[0] != len(names) or not np.isfinite(T).all():
             raise BagConfigError(f"the poses of {names} must be finite (4, 4) matrices")
-        quat = Rotation.from_matrix(T[:, :3, :3]).as_quat() if names else np.zeros((0, 4))
-        quat[quat[:, 3] < 0] *= -1  # x, y, z, w with w >= 0
-        header = self._header(time_s, ROOT_FRAME)
-        vector, quaternion, transform, stamped = self._tf_types
-        msg = self.message("tf2_msgs/msg/TFMessage", transforms=[
-            stamped(header=header, child_frame_id=name, transform=transform(
-                translation=vector(x=t[0][3], y=t[1][3], z=t[2][3]),
-                rotation=quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
-            for name, t, q in zip(names, T.tolist(), quat.tolist(), strict=True)])
-        self.write("/tf", msg, time_s)
+        encoder = self._tf_encoders.get(names)
+        if encoder is None:
+            encoder = self._tf_encoders[names] = TFEncoder(ROOT_FRAME, names)
+        self.write_raw("/tf", encoder.encode(stamp_ns(time_s), T), time_s)
 
     def record_camera(self, frame: Any) -> None:
         """``/<name>/image_raw`` (rgb8) and ``/<name>/camera_info`` of a

@@ -1,0 +1,123 @@
+"""``tf2_msgs/msg/TFMessage`` encoded straight to CDR bytes, for the recorder's hot path.
+
+The robot's links form the same frame set every period, so the message's bytes are the
+same but for the stamps and the seven numbers of each transform. :class:`TFEncoder`
+lays the message out once for a frame set (little-endian CDR, as rosbags writes it: a
+4-byte encapsulation header, then each field aligned to its size from there) and fills
+those numbers in with two vectorised copies per period; building ~200 message objects
+and serialising them field by field costs over ten times more. The result is checked
+against rosbags' own serialiser in the tests.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["TFEncoder", "quat_xyzw"]
+
+
+def quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions ``x, y, z, w`` (w >= 0) of (N, 3, 3) rotation matrices.
+
+    Each component's magnitude from the diagonal, its sign from the antisymmetric part
+    (w >= 0): a handful of vector operations for the whole set, within ~1e-8 of the
+    exact quaternion (then normalised).
+    """
+    m = np.asarray(R, dtype=float)
+    d = np.einsum("nii->ni", m)
+    q = np.empty((len(m), 4))
+    q[:, 3] = 1.0 + d[:, 0] + d[:, 1] + d[:, 2]
+    q[:, 0] = 1.0 + d[:, 0] - d[:, 1] - d[:, 2]
+    q[:, 1] = 1.0 - d[:, 0] + d[:, 1] - d[:, 2]
+    q[:, 2] = 1.0 - d[:, 0] - d[:, 1] + d[:, 2]
+    np.sqrt(np.maximum(q, 0.0, out=q), out=q)
+    q[:, 0] = np.copysign(q[:, 0], m[:, 2, 1] - m[:, 1, 2])
+    q[:, 1] = np.copysign(q[:, 1], m[:, 0, 2] - m[:, 2, 0])
+    q[:, 2] = np.copysign(q[:, 2], m[:, 1, 0] - m[:, 0, 1])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q
+
+
+class TFEncoder:
+    """CDR bytes of a ``TFMessage`` over a fixed frame set (see the module docstring).
+
+    Args:
+        frame_id: the parent frame of every transform (``root_link``).
+        names: the child frames, in order.
+    """
+
+    def __init__(self, frame_id: str, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+        body = bytearray()
+
+        def align(n: int) -> None:
+            body.extend(b"\x00" * (-len(body) % n))
+
+        def string(text: str) -> None:
+            align(4)
+            data = text.encode("utf-8") + b"\x00"
+            body.extend(struct.pack("<I", len(data)))
+            body.extend(data)
+
+        body.extend(struct.pack("<I", len(self.names)))
+        stamp_at, values_at = [], []
+        for name in self.names:
+            align(4)
+            stamp_at.append(len(body))
+            body.extend(b"\x00" * 8)  # int32 sec, uint32 nanosec
+            string(frame_id)
+            string(name)
+            align(8)
+            values_at.append(len(body))
+            body.extend(b"\x00" * 56)  # translation x y z, rotation x y z w: float64
+        self._template = np.frombuffer(b"\x00\x01\x00\x00" + bytes(body), dtype=np.uint8)
+        head = 4
+        self._stamp_idx = (np.asarray(stamp_at, dtype=np.intp)[:, None] + head
+                           + np.arange(8)).ravel()
+        self._value_idx = (np.asarray(values_at, dtype=np.intp)[:, None] + head
+                           + np.arange(56)).ravel()
+        fixed = np.ones(len(self._template), dtype=bool)
+        fixed[self._stamp_idx] = False
+        fixed[self._value_idx] = False
+        self._fixed = fixed
+
+    def decode(self, data: bytes | memoryview) -> tuple[int, np.ndarray] | None:
+        """``(stamp [ns] of the first transform, (N, 4, 4) poses [m])`` of a message laid
+        out as :meth:`encode` lays out this frame set; None for any other message (other
+        frames, another layout: decode it the general way)."""
+        raw = np.frombuffer(data, dtype=np.uint8)
+        if not self.names or len(raw) != len(self._template) or not np.array_equal(
+                raw[self._fixed], self._template[self._fixed]):
+            return None
+        n = len(self.names)
+        values = raw[self._value_idx].view("<f8").reshape(n, 7)
+        sec, nsec = raw[self._stamp_idx[:8]].view("<u4")
+        x, y, z, w = values[:, 3], values[:, 4], values[:, 5], values[:, 6]
+        T = np.zeros((n, 4, 4))
+        T[:, 0, 0] = 1 - 2 * (y * y + z * z)
+        T[:, 0, 1] = 2 * (x * y - z * w)
+        T[:, 0, 2] = 2 * (x * z + y * w)
+        T[:, 1, 0] = 2 * (x * y + z * w)
+        T[:, 1, 1] = 1 - 2 * (x * x + z * z)
+        T[:, 1, 2] = 2 * (y * z - x * w)
+        T[:, 2, 0] = 2 * (x * z - y * w)
+        T[:, 2, 1] = 2 * (y * z + x * w)
+        T[:, 2, 2] = 1 - 2 * (x * x + y * y)
+        T[:, :3, 3] = values[:, :3]
+        T[:, 3, 3] = 1.0
+        return int(sec) * 10**9 + int(nsec), T
+
+    def encode(self, time_ns: int, T: np.ndarray) -> bytes:
+        """The message at ``time_ns`` for the (N, 4, 4) poses of :attr:`names` [m]."""
+        n = len(self.names)
+        values = np.empty((n, 7))
+        values[:, :3] = T[:, :3, 3]
+        values[:, 3:] = quat_xyzw(T[:, :3, :3])
+        stamp = np.array([time_ns // 10**9, time_ns % 10**9], dtype="<u4")
+        out = self._template.copy()
+        out[self._stamp_idx] = np.tile(stamp.view(np.uint8), n)
+        out[self._value_idx] = values.astype("<f8").view(np.uint8).ravel()
+        return out.tobytes()

@@ -1,0 +1,151 @@
+"""``pps-bt bench bags``: what recording a run costs, how fast a bag replays, how big it is.
+
+One dialogue (``give_octopus``, oracle perception, seeded) runs in the sim twice on the
+same seeded steps: without images, and with both eyes at 10 Hz. In each, every entry point
+of the recorder (the period callback, OPC events, tree ticks, commands, lines) is timed
+in CPU time of the calling thread, only the outermost call counted; the figure is that
+time per control period, and its share of the 20 ms period:
+
+* ``record_us`` / ``record_pct``: the recorder without images (goal <= 1 % of the period);
+* ``record_images_us`` / ``record_images_pct``: with the eyes at 10 Hz, serialisation and
+  writing of the images included, their rendering not (``render_images_us``: the sim's
+  rendering the recorder asked for, which a perception run pays anyway; goal <= 5 %);
+* ``bag_per_min_mb`` and ``bag_images_per_min_mb``: bag size per minute of sim time [MB];
+* ``replay_opc_x``: replay at OPC level (the recorded tree, skills and both arms'
+  controllers run again over the playback) in x real time (goal >= 50);
+  ``replay_sensor_x`` at sensor level (people perceived again from the frames);
+  ``playback_opc_x``: the playback and the OPC feed alone (no tree, no arms).
+
+Wall-clock figures depend on the machine's load (``config.loadavg``).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["run"]
+
+_TIMED = ("on_period", "record_arms", "record_line", "record_truth", "record_task",
+          "record_opc_event", "on_tick", "record_hand", "record_gaze", "record_cloud")
+
+
+class _Meter:
+    """CPU time of the outermost recorder calls (thread time) [s]."""
+
+    def __init__(self) -> None:
+        self.cpu_s = 0.0
+        self.render_s = 0.0
+        self.depth = 0
+
+    def wrap(self, fn: Any) -> Any:
+        @functools.wraps(fn)
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            if self.depth:
+                return fn(*args, **kwargs)
+            self.depth += 1
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.cpu_s += time.thread_time() - t0
+                self.depth -= 1
+        return timed
+
+
+def _record(out: Path, seed: int, time_limit_s: float, camera_hz: float) -> dict[str, float]:
+    from pps_bt.bags import BagRecorder, RecorderConfig
+    from pps_bt.experiments.handover import HandoverRun, RunSettings, find_script
+    from pps_bt.experiments.run_bag import attach_recorder
+
+    meter = _Meter()
+    saved = {name: getattr(BagRecorder, name) for name in _TIMED}
+    for name, fn in saved.items():
+        setattr(BagRecorder, name, meter.wrap(fn))
+    run = HandoverRun(find_script("give_octopus"), RunSettings(
+        seed=seed, perception="oracle", time_limit_s=time_limit_s, record=False))
+    world = run.world
+    camera = world.camera
+
+    def timed_camera(name: str, depth: bool = False) -> Any:
+        t0 = time.thread_time()
+        try:
+            return camera(name, depth)
+        finally:
+            meter.render_s += time.thread_time() - t0
+
+    try:
+        run.bag = attach_recorder(run, out, config=RecorderConfig(
+            tf_hz=50.0, camera_hz=camera_hz))
+        world.camera = timed_camera  # type: ignore[method-assign]
+        report = run.run()
+    finally:
+        for name, fn in saved.items():
+            setattr(BagRecorder, name, fn)
+        run.close()
+    periods = max(round(report.sim_s / 0.02), 1)
+    size = sum(p.stat().st_size for p in out.iterdir())
+    return {"record_us": (meter.cpu_s - meter.render_s) / periods * 1e6,
+            "render_us": meter.render_s / periods * 1e6,
+            "mb_per_min": size / 1e6 / report.sim_s * 60.0, "sim_s": report.sim_s}
+
+
+def _playback_x(bag: Path) -> float:
+    from pps_bt.bags import BagReader
+    from pps_bt.bags.playback import BagPlayback, OpcFeed
+    from pps_bt.knowledge import OPC
+
+    reader = BagReader(bag)
+    t0 = time.perf_counter()
+    robot = BagPlayback(reader)
+    opc = OPC(clock=lambda: robot.time)
+    feed = OpcFeed(reader)
+    while not robot.finished:
+        feed.apply_until(opc, robot.time)
+        robot.joint_positions()
+        robot.link_poses()
+        robot.skin_pressures()
+        robot.step()
+    return (robot.end_s - robot.start_s) / (time.perf_counter() - t0)
+
+
+def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
+    """The measurements of the module docstring (``quick``: 3 s of sim time, else 10 s)."""
+    from pps_bt.bags.playback import replay
+
+    sim_s = 3.0 if quick else 10.0
+    root = Path(tempfile.mkdtemp(prefix="pps-bt-bench-bags-"))
+    try:
+        plain = _record(root / "plain", seed, sim_s, 0.0)
+        images = _record(root / "images", seed, sim_s, 10.0)
+        opc = replay(root / "plain", out=root / "replay_opc").report
+        sensor = replay(root / "images", level="sensor", out=root / "replay_sensor").report
+        playback = _playback_x(root / "plain")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    period_us = 20_000.0
+    metrics = {
+        "record_us": plain["record_us"],
+        "record_pct": 100.0 * plain["record_us"] / period_us,
+        "record_images_us": images["record_us"],
+        "record_images_pct": 100.0 * images["record_us"] / period_us,
+        "render_images_us": images["render_us"],
+        "bag_per_min_mb": plain["mb_per_min"],
+        "bag_images_per_min_mb": images["mb_per_min"],
+        "replay_opc_x": opc.speed_x,
+        "replay_sensor_x": sensor.speed_x,
+        "playback_opc_x": playback,
+        "replay_opc_max_ref_diff_rad": max((j.max_abs for j in opc.joints
+                                            if not j.name.startswith("hand")), default=0.0),
+    }
+    return {"bench": "bags", "metrics": metrics,
+            "baseline": {"record_goal_pct": 1.0, "record_images_goal_pct": 5.0,
+                         "replay_opc_goal_x": 50.0},
+            "config": {"dialogue": "give_octopus", "perception": "oracle", "seed": seed,
+                       "sim_s": sim_s, "camera_hz": 10.0, "tf_hz": 50.0,
+                       "loadavg": os.getloadavg()[0], "quick": quick}}

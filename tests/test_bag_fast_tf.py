@@ -1,0 +1,44 @@
+"""The recorder's direct TF encoding gives the bytes rosbags' serialiser gives (same
+message decoded back), and its quaternions are scipy's within 1e-8."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pps_bt.bags import typestore
+from pps_bt.bags.fast_tf import TFEncoder, quat_xyzw
+
+
+def test_quaternions_match_scipy_including_near_identity_and_half_turns() -> None:
+    rng = np.random.default_rng(3)
+    R = Rotation.random(500, random_state=4)
+    special = Rotation.from_rotvec([[1e-9, 0, 0], [np.pi, 0, 0], [0, np.pi - 1e-7, 0],
+                                    [0, 0, 0], *rng.normal(size=(5, 3))])
+    for rot in (R, special):
+        q = quat_xyzw(rot.as_matrix())
+        assert np.allclose(np.linalg.norm(q, axis=1), 1.0) and (q[:, 3] >= 0).all()
+        back = Rotation.from_quat(q).as_matrix()
+        assert np.abs(back - rot.as_matrix()).max() < 2e-8
+
+
+def test_encoded_tf_decodes_to_the_same_message_as_rosbags_serialises() -> None:
+    store = typestore()
+    rng = np.random.default_rng(5)
+    names = ("torso_1", "r_hand_dh", "a_longer_link_name_7")
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[:, :3, :3] = Rotation.random(3, random_state=6).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(3, 3))
+    ns = 12_345_678_901
+    data = TFEncoder("root_link", names).encode(ns, T)
+    msg = store.deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
+    assert [t.child_frame_id for t in msg.transforms] == list(names)
+    for t, pose in zip(msg.transforms, T, strict=True):
+        assert (t.header.stamp.sec, t.header.stamp.nanosec) == (12, 345_678_901)
+        assert t.header.frame_id == "root_link"
+        p, q = t.transform.translation, t.transform.rotation
+        assert np.allclose([p.x, p.y, p.z], pose[:3, 3], atol=0)
+        assert np.abs(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+                      - pose[:3, :3]).max() < 1e-8
+    again = store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage")
+    assert bytes(again) == data  # byte for byte what rosbags writes

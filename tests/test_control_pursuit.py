@@ -27,6 +27,23 @@ def test_the_report_names_the_chest_in_7dof_and_joints_at_their_limit():
     assert retreat_verdict("r_hand", False, []) == (True, "")
 
 
+def test_speed_saturation_counts_the_approach_at_the_joint_speed_limit():
+    import numpy as np
+
+    from pps_bt.experiments.pursuit import APPROACH_M, speed_saturation
+
+    vmax = 0.4
+    clearance = np.array([0.5, 0.4, 0.29, 0.25, 0.2, 0.1, 0.2])  # within 30 cm from step 2
+    qdot = np.zeros((7, 2))
+    qdot[:2, 0] = vmax  # before the approach: not counted
+    qdot[2:4, 0] = -vmax  # at the limit (either sign) for 2 of the 4 approach steps
+    qdot[4, 1] = 0.99 * vmax
+    share, joints = speed_saturation(clearance, qdot, 5, vmax, ("a", "b"))
+    assert clearance[2] < APPROACH_M <= clearance[1]
+    assert share == 0.75 and joints == ["a"]  # "b" only 1 of 4 steps: under the 30 % share
+    assert speed_saturation(clearance, np.zeros((7, 2)), 5, vmax, ("a", "b")) == (0.0, [])
+
+
 def _fake_report(case: PursuitCase) -> dict:
     body = "chest" if case.seed == 1 else "r_hand"
     allowed, reason = retreat_verdict(body, case.with_torso, [])

@@ -21,9 +21,11 @@ lean cannot bring it closer. The run ends 1 s after the pursuit ends (or at a ti
 Each run's report (:func:`run_pursuit_case`) says how close the head came and to which
 robot body, whether MuJoCo saw a contact between head and robot, whether the joint
 ranges allowed the arm to keep 15 cm and why not (the chest, which does not move in 7-DoF
-mode, or a joint at its limit), and the joint limit checks. :func:`run_pursuit` appends
-one JSON line per run to ``pursuit.jsonl`` (a stopped batch resumes where it stopped) and
-writes the summary ``pursuit.json``.
+mode, or a joint at its limit), where they allowed it and 15 cm was not kept a diagnosis
+(the PPS hardly saw the head; the arm retreated at its joint speed limit and the head
+outran it, :func:`speed_saturation`; or neither), and the joint limit checks.
+:func:`run_pursuit` appends one JSON line per run to ``pursuit.jsonl`` (a stopped batch
+resumes where it stopped) and writes the summary ``pursuit.json``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from pps_bt.experiments.control import SCENARIOS, min_geom_distance, robot_geoms
 from pps_bt.sim.partner_draw import PartnerDraw
 
 __all__ = ["DIRECTIONS", "PursuitCase", "run_pursuit_case", "run_pursuit", "summarise_reports",
-           "GOAL_M", "retreat_verdict"]
+           "GOAL_M", "retreat_verdict", "speed_saturation"]
 
 Direction = Literal["front", "side", "above"]
 
@@ -62,6 +64,37 @@ STILL_BODIES = ("chest", "torso_1", "torso_2")
 """Robot bodies that move only when the torso is controlled (10 DoF)."""
 START_S = 1.0
 """When the pursuit starts [s]."""
+APPROACH_M = 0.30
+"""The approach :func:`speed_saturation` looks at starts where the head comes this close [m]."""
+SATURATED_SHARE = 0.3
+"""A retreat counts as speed-limited when a joint ran at its speed limit for this share of
+the approach."""
+
+
+def speed_saturation(clearance_m: np.ndarray, qdot: np.ndarray, k: int, max_speed: float,
+                     names: tuple[str, ...]) -> tuple[float, list[str]]:
+    """How much of the head's approach the arm spent at its joint speed limit.
+
+    Args:
+        clearance_m: (T,) head clearance per step [m].
+        qdot: (T, n) commanded joint velocities [rad/s].
+        k: the step of the closest approach.
+        max_speed: the joint speed limit [rad/s].
+        names: the n joint names.
+
+    Returns:
+        (share of the steps from the first within :data:`APPROACH_M` to ``k`` with some
+        joint commanded within 2 % of the limit, the joints there for more than
+        :data:`SATURATED_SHARE` of them).
+    """
+    near = np.flatnonzero(np.asarray(clearance_m[: k + 1]) < APPROACH_M)
+    start = int(near[0]) if len(near) else 0
+    at = np.abs(np.asarray(qdot)[start: k + 1]) >= 0.98 * max_speed
+    if not len(at):
+        return 0.0, []
+    share = at.mean(axis=0)
+    return float(at.any(axis=1).mean()), [names[j] for j in range(len(names))
+                                          if share[j] > SATURATED_SHARE]
 
 
 @dataclass(frozen=True)
@@ -224,12 +257,19 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
     torso = [j for j, n in enumerate(names) if n.startswith("torso")]
     closest = float(clearance[k])
     activation = float(max(np.max(log.activation["hand"]), np.max(log.activation["forearm"])))
+    saturated, sat_joints = speed_saturation(clearance, qdot, k, max_speed, names)
     diagnosis = ""
     if closest < GOAL_M and allowed:
-        diagnosis = (f"the PPS hardly saw the head (activation max {activation:.2f}): no "
-                     "receptive field faces it" if activation < 0.2 else
-                     f"the PPS saw it (activation max {activation:.2f}) but the arm did not "
-                     "retreat far enough")
+        diagnosis = (
+            f"the PPS hardly saw the head (activation max {activation:.2f}): no "
+            "receptive field faces it" if activation < 0.2 else
+            f"the arm retreated at its joint speed limit ({', '.join(sat_joints)} at "
+            f"{math.degrees(max_speed):.0f} deg/s for {100 * saturated:.0f} % of the "
+            f"approach): the head at {case.speed_m_s:.2f} m/s outran it"
+            if saturated >= SATURATED_SHARE else
+            f"the PPS saw it (activation max {activation:.2f}) but the arm did not retreat "
+            f"far enough (a joint at its speed limit for {100 * saturated:.0f} % of the "
+            "approach)")
     report = {
         **case.as_dict(),
         "head_closest_m": closest,
@@ -247,6 +287,8 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
         "reason": reason,
         "diagnosis": diagnosis,
         "pps_activation_max": activation,
+        "speed_saturated_share": saturated,
+        "speed_saturated_joints": sat_joints,
         "partner_contact_steps": state["partner_contact_steps"],
         "meets_goal": state["head_contact_steps"] == 0 and (closest >= GOAL_M or not allowed),
         "position_limit_excess_rad": float(max(np.max(q_lo - q), np.max(q - q_hi), 0.0)),
@@ -275,7 +317,7 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
                    for r in reports if not r["retreat_allowed"]]
     below = [{k: r.get(k) for k in ("seed", "direction", "with_torso", "speed_m_s",
                                     "head_closest_m", "head_closest_body", "head_stop",
-                                    "diagnosis")}
+                                    "speed_saturated_share", "diagnosis")}
              for r in allowed if r["head_closest_m"] < GOAL_M]
     groups: dict[str, Any] = {}
     for key in ("direction", "with_torso", "hand_pursues"):

@@ -102,7 +102,8 @@ def planner_trial(seed: int, mode: Literal["proposed", "points"] = "proposed",
                  "replans_count": plan.replans,
                  "obstacles_count": len(sc.obstacles) - 1},
         failure="" if ok else f"{plan.status.value}: {why}",
-        data={"status": plan.status.value, "via_points": len(plan.hand_m)})
+        data={"status": plan.status.value, "via_points": len(plan.hand_m),
+              "wall_capped": bool(plan.wall_capped)})
 
 
 # ------------------------------------------------------------------------------ grasp

@@ -498,7 +498,8 @@ class MultiPointPlanner:
         runs = 0
         slack = tuple(scene.aabbs(cfg.margin_m + cfg.arm_clearance_m))
         n = cfg.goal_ik_seeds
-        tiers = ((slack, 8 * n, n, 0), (boxes, 8 * n, n, 0),  # the nearest samples first
+        tiers: tuple[tuple[tuple[AABB, ...], int, int, int], ...] = (
+                 (slack, 8 * n, n, 0), (boxes, 8 * n, n, 0),  # the nearest samples first
                  (slack, POSTURE_POOL, 4 * n, n), (boxes, POSTURE_POOL, 4 * n, n),
                  (boxes, 0, 2 * n, 0))  # last, random restarts
         links = _Links(boxes, 0.25 * cfg.motion_step_rad)

@@ -170,3 +170,30 @@ def test_a_window_without_tasks_and_a_bad_level_are_refused(tmp_path: Path) -> N
         replay(recorded_bag(), out=tmp_path, tree="dance")
     tasks = recorded_tasks(BagReader(recorded_bag()))
     assert [(t.tree, t.outcome) for t in tasks] == [("give", "RUNNING")]
+
+
+def test_realtime_playback_keeps_pace_with_the_wall_clock() -> None:
+    import time
+
+    robot = BagPlayback(recorded_bag(), start_s=0.0, end_s=0.1, realtime=True)
+    t0 = time.perf_counter()
+    while not robot.finished:
+        robot.step()
+    assert time.perf_counter() - t0 >= 0.1 - 0.02  # never ahead of the wall clock
+
+
+def test_replay_cli_reports_and_checks_a_scenario(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    from pps_bt import cli
+
+    scenario = tmp_path / "s.scenario.yaml"
+    scenario.write_text(f"bag: {recorded_bag()}\nproperties:\n"
+                        "  detected: eventually status(\"Detect\") == SUCCESS\n"
+                        "  never_detected: always status(\"Detect\") != SUCCESS\n")
+    rc = cli.main(["replay", str(recorded_bag()), "--out", str(tmp_path / "r"),
+                   "--check", str(scenario)])
+    out = capsys.readouterr().out
+    assert "OPEN LOOP" in out and "task give 'octopus'" in out
+    assert rc == 1  # one property fails
+    assert "FAIL never_detected" in out and "detected" in out
+    assert (tmp_path / "r" / "replay.json").is_file()

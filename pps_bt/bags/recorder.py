@@ -43,6 +43,7 @@ root frame (URDF ``root_link``) [m]; times are sim time [s], stored as nanosecon
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -549,18 +550,27 @@ class BagRecorder:
             holders=[str(o.properties.get("holder") or "") for o in objects]), time_s)
         self.write("/perception/markers", self._markers(time_s, agents, objects), time_s)
 
+    @functools.cached_property
+    def _marker_parts(self) -> Callable[[], tuple[Any, ...]]:
+        """The constant parts of every marker (built once: a marker has 19 fields)."""
+        types = self._store.types
+        identity = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+        parts = (identity,
+                 types["geometry_msgs/msg/Pose"](position=self._point((0.0, 0.0, 0.0)),
+                                                 orientation=identity),
+                 types["builtin_interfaces/msg/Duration"](sec=0, nanosec=200_000_000),
+                 types["sensor_msgs/msg/CompressedImage"](
+                     header=self._header(0.0, ROOT_FRAME), format="",
+                     data=np.zeros(0, dtype=np.uint8)),
+                 types["visualization_msgs/msg/MeshFile"](filename="",
+                                                          data=np.zeros(0, dtype=np.uint8)))
+        return lambda: parts
+
     def _markers(self, time_s: float, agents: Sequence[Any], objects: Sequence[Any]) -> Any:
         types = self._store.types
         header = self._header(time_s, ROOT_FRAME)
         color, vec = types["std_msgs/msg/ColorRGBA"], types["geometry_msgs/msg/Vector3"]
-        identity = types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
-        pose = types["geometry_msgs/msg/Pose"](position=self._point((0.0, 0.0, 0.0)),
-                                               orientation=identity)
-        life = types["builtin_interfaces/msg/Duration"](sec=0, nanosec=200_000_000)
-        empty_image = types["sensor_msgs/msg/CompressedImage"](
-            header=header, format="", data=np.zeros(0, dtype=np.uint8))
-        mesh = types["visualization_msgs/msg/MeshFile"](filename="",
-                                                         data=np.zeros(0, dtype=np.uint8))
+        identity, pose, life, empty_image, mesh = self._marker_parts()
         marker_type = types["visualization_msgs/msg/Marker"]
 
         def marker(ns: str, id_: int, kind: int, scale: float, rgba: tuple[float, ...],

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import shutil
 import subprocess
 import sys
@@ -50,6 +51,12 @@ def test_trial_ids_depend_on_kind_params_and_seed_only() -> None:
     assert a.id != Trial("probe", 4, {"p_success": 0.5, "sleep_s": 0.0}).id
     assert a.id != Trial("probe", 3, {"p_success": 0.6, "sleep_s": 0.0}).id
     assert a.group == "probe p_success=0.5 sleep_s=0.0"
+    assert len({a, Trial("probe", 3, {"sleep_s": 0.0, "p_success": 0.5})}) == 1
+    r = TrialResult.from_outcome(a, 0, probe_trial(3, 0.5), wall_s=0.1)
+    assert pickle.loads(pickle.dumps(r)).to_json() == r.to_json()  # NaN != NaN: compare JSON
+    assert pickle.loads(pickle.dumps(a)) == a
+    with pytest.raises(TypeError):
+        a.params["seed"] = 1  # type: ignore[index]
     with pytest.raises(CampaignConfigError, match="seed"):
         Trial("probe", 1, {"seed": 2})
     with pytest.raises(CampaignConfigError, match="string, number or boolean"):

@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 from typing import Any, Literal, get_args
 
@@ -47,6 +47,12 @@ DEFAULT_TIME_LIMIT_S = 600.0
 
 def _frozen(mapping: Mapping[str, Any]) -> Mapping[str, Any]:
     return MappingProxyType(dict(mapping))
+
+
+def _reduce(obj: Any) -> tuple[Any, tuple[Any, ...]]:
+    """Pickle support for the dataclasses here (their read-only mappings do not pickle)."""
+    values = (getattr(obj, f.name) for f in fields(obj))
+    return type(obj), tuple(dict(v) if isinstance(v, MappingProxyType) else v for v in values)
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,11 @@ class Trial:
             raise CampaignConfigError(
                 f"time_limit_s = {self.time_limit_s!r} must be a positive number of seconds")
         object.__setattr__(self, "params", _frozen(dict(sorted(self.params.items()))))
+
+    def __hash__(self) -> int:
+        return hash(self.id)
+
+    __reduce__ = _reduce
 
     @property
     def id(self) -> str:
@@ -162,6 +173,8 @@ class TrialOutcome:
                            _frozen(_clean_metrics(self.metrics, "trial outcome")))
         object.__setattr__(self, "data", _frozen(self.data))
 
+    __reduce__ = _reduce
+
 
 def outcome_from(value: Any) -> TrialOutcome:
     """A trial function's return value as a :class:`TrialOutcome`: an outcome itself, a
@@ -230,6 +243,8 @@ class TrialResult:
         object.__setattr__(self, "subtasks", _frozen(self.subtasks))
         object.__setattr__(self, "metrics", _frozen(self.metrics))
         object.__setattr__(self, "data", _frozen(self.data))
+
+    __reduce__ = _reduce
 
     @classmethod
     def from_outcome(cls, trial: Trial, index: int, outcome: TrialOutcome,

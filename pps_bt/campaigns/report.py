@@ -248,13 +248,13 @@ def _sections(t: CampaignTables) -> list[tuple[str, list[str], list[list[str]]]]
                 [[g.group, str(g.trials), str(g.success), str(g.crashed), str(g.timeout),
                   _num(g.wall.median)] for g in t.groups]))
     for kind in dict.fromkeys(g.kind for g in t.groups):
-        gs = [g for g in t.groups if g.kind == kind and g.subtasks]
-        names = list(dict.fromkeys(n for g in gs for n in g.subtasks))
-        if names:
+        # one table per set of sub-tasks (a handover campaign: receive and give)
+        for names in dict.fromkeys(tuple(g.subtasks) for g in t.groups
+                                   if g.kind == kind and g.subtasks):
+            gs = [g for g in t.groups if g.kind == kind and tuple(g.subtasks) == names]
             out.append((f"{kind}: success per sub-task, over the trials that reached it",
                         ["group", *names],
-                        [[g.group, *(str(g.subtasks[n]) if n in g.subtasks else "-"
-                                     for n in names)] for g in gs]))
+                        [[g.group, *(str(g.subtasks[n]) for n in names)] for g in gs]))
         gm = [g for g in t.groups if g.kind == kind and g.metrics]
         metrics = list(dict.fromkeys(m for g in gm for m in g.metrics))
         if metrics:

@@ -27,8 +27,16 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / "campaigns" / campaign.name
     print(f"campaign {campaign.name}: {len(campaign.trials)} trials into {out}",
           file=sys.stderr)
-    results = run_campaign(campaign, out, workers=args.workers, ray=args.ray,
-                           progress=not args.no_progress)
+    try:
+        results = run_campaign(campaign, out, workers=args.workers, ray=args.ray,
+                               progress=not args.no_progress)
+    except KeyboardInterrupt:
+        from pps_bt.campaigns.journal import JOURNAL, read_journal
+
+        done = len(read_journal(out / JOURNAL))
+        print(f"interrupted: {done} trial result(s) in {out / JOURNAL}; run the same "
+              "command again to resume", file=sys.stderr)
+        return 130
     report = write_report(out, results)
     bad = [r for r in results if r.status != "ok"]
     print(f"{sum(r.success for r in results)} of {len(results)} trials succeeded, "

@@ -208,10 +208,11 @@ class _Actor:
 
 
 class _RayPool:
-    """Ray actors of one CPU each; ``address`` ``"auto"`` starts a local cluster unless
-    Ray is already initialised in this process (then that cluster is used)."""
+    """Ray actors of one CPU each (``workers``, or the cluster's CPUs, at ``most``);
+    ``address`` ``"auto"`` starts a local cluster unless Ray is already initialised in
+    this process (then that cluster is used)."""
 
-    def __init__(self, address: str, workers: int | None) -> None:
+    def __init__(self, address: str, workers: int | None, most: int) -> None:
         try:
             import ray
         except ImportError as exc:
@@ -233,7 +234,7 @@ class _RayPool:
                                    f"{exc}") from exc
             self._owns = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
-        n = workers if workers is not None else max(1, cpus)
+        n = min(most, workers if workers is not None else max(1, cpus))
         self._cls = ray.remote(num_cpus=1, max_restarts=0)(RayWorker)
         self._actors = [self._start() for _ in range(n)]
 
@@ -378,7 +379,7 @@ def run_trials(trials: Sequence[Trial], *, workers: int | None = None,
     if not todo:
         return [results[i] for i in range(len(trials))]
     n_local = workers if workers is not None else max(1, len(os.sched_getaffinity(0)))
-    backend: _Backend = (_RayPool(ray, workers) if ray is not None
+    backend: _Backend = (_RayPool(ray, workers, len(todo)) if ray is not None
                          else _LocalPool(min(n_local, len(todo))))
     failures = sum(not r.success for r in results.values())
     try:

@@ -211,6 +211,7 @@ def test_the_planner_holds_plans_to_the_real_arm_by_default(real_planner):
     assert MultiPointConfig().real_arm
     plan = real_planner.plan(tabletop_scene(3))
     assert plan.success and plan.q_rad.shape == (len(plan.hand_m), 10)
+    assert 0.0 < plan.plan_cpu_s <= plan.plan_time_s + 0.01  # one thread: CPU <= wall
 
 
 def test_config_is_validated():

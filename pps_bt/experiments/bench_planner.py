@@ -13,7 +13,9 @@ against the boxes; never the planner's own points).
   the 10 torso and arm joints (``rrtconnect_*``) on the same capsules, motion resolution
   and goal postures (:class:`CSpacePlanner`). ``*_success_pct`` under the check,
   ``*_solved_pct`` what the planner claims, ``*_check_fail_pct`` the share of SOLVED plans
-  that fail the check; plan time p50/p95/mean/max; the time ratios
+  that fail the check; plan time p50/p95/mean/max (wall clock) and the planning thread's
+  CPU time (``proposed_cpu_*``, ``points_cpu_*``: the cost apart from waiting for the
+  cores of a loaded machine); the time ratios
   ``time_p50_vs_<baseline>_x`` (baseline p50 / proposed p50; > 1: the proposed is
   faster). For every proposed failure, ``goal_postures`` searches for any collision-free
   arm posture at the goal (200 IK runs, 50 with ``--quick``):
@@ -119,6 +121,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     # -- batch (§5.3.1): the planner and its two baselines on every scene, one after the
     # other (same load), each plan held to the independent check
     runs: dict[str, list[dict[str, Any]]] = {"proposed": [], "points": [], "rrtconnect": []}
+    baseline: dict[str, float] = dict(_THESIS)
     plans: list[Any] = []
     for scene in scenes:
         r = planner.plan(scene)
@@ -128,7 +131,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         runs["rrtconnect"].append(
             _verify_cspace(rrtconnect.plan(scene, time_limit_s=cspace_limit_s), scene, planner))
     metrics = _batch_metrics("proposed", runs["proposed"])
-    baseline: dict[str, float] = dict(_THESIS)
+    metrics.update(_stats("proposed_cpu", [r.plan_cpu_s for r in plans]))
+    baseline.update(_stats("points_cpu", [row["plan"].plan_cpu_s for row in runs["points"]]))
     for name in ("points", "rrtconnect"):
         baseline.update(_batch_metrics(name, runs[name]))
         metrics[f"time_p50_vs_{name}_x"] = baseline[f"{name}_time_p50_ms"] / max(

@@ -55,7 +55,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -200,6 +200,8 @@ class MultiPointPlan:
         mp_m: forearm midpoint via points, shape (N, 3) [m].
         elbow_m: elbow via points, shape (N, 3) [m].
         plan_time_s: wall time of the whole call [s].
+        plan_cpu_s: CPU time of the planning thread in the call [s]: its cost apart from
+            waiting for the cores of a loaded machine.
         replans: how many times planning restarted from the top.
         modular_calls: RRT* calls made (EE and MP).
         wall_capped: the safety-net wall time (``MultiPointConfig.wall_cap_s``) ended the
@@ -219,6 +221,7 @@ class MultiPointPlan:
     mp_m: FloatArray = field(default_factory=lambda: _EMPTY)
     elbow_m: FloatArray = field(default_factory=lambda: _EMPTY)
     plan_time_s: float = 0.0
+    plan_cpu_s: float = 0.0
     replans: int = 0
     modular_calls: int = 0
     wall_capped: bool = False
@@ -353,12 +356,14 @@ class MultiPointPlanner:
         start posture is ``q_start`` [rad], or found by IK for the start hand and elbow.
         """
         t0 = time.perf_counter() if t0 is None else t0
+        c0 = time.thread_time()
         try:
-            return self._plan(scene, start_m, t0, q_start)
+            plan = self._plan(scene, start_m, t0, q_start)
         except SceneError as exc:  # malformed start values reach here
-            return MultiPointPlan(
+            plan = MultiPointPlan(
                 PlanStatus.INVALID_INPUT, str(exc), plan_time_s=time.perf_counter() - t0
             )
+        return replace(plan, plan_cpu_s=time.thread_time() - c0)
 
     # ------------------------------------------------------------------ Algorithm 3
 

@@ -189,6 +189,11 @@ def test_the_wall_time_cap_is_a_reported_safety_net():
     assert plan.status is PlanStatus.TIMEOUT and plan.wall_capped
     assert "wall-time cap" in plan.message
     assert plan.plan_time_s < 2.0
+    # it covers the goal-posture search of the real-arm mode too
+    real = MultiPointPlanner(estimate_workspace(), MultiPointConfig(wall_cap_s=1e-3))
+    plan = real.plan(tabletop_scene(217))
+    assert plan.status is PlanStatus.TIMEOUT and plan.wall_capped
+    assert "goal postures" in plan.message and plan.plan_time_s < 2.0
 
 
 def test_a_goal_no_arm_posture_clears_is_unreachable_with_evidence(real_planner):

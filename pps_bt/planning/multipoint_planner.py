@@ -125,7 +125,7 @@ class MultiPointConfig:
 
     modular_iterations: int = 1000
     max_replans: int = 8
-    wall_cap_s: float = 10.0
+    wall_cap_s: float = 30.0
     margin_m: float = 0.03
     dilation_m: float = 0.02
     mp_band: float = 0.35
@@ -173,6 +173,7 @@ class _GoalPostures(NamedTuple):
     links: _Links
     runs: int
     plan: FloatArray | None
+    wall_capped: bool = False
 
 
 class _Links(NamedTuple):
@@ -474,6 +475,12 @@ class MultiPointPlanner:
                 continue
             found = self._goal_postures(scene, q0, g, boxes, thorough=not raise_m)
             runs += found.runs
+            if found.wall_capped:
+                return _failed(
+                    PlanStatus.TIMEOUT,
+                    f"the {cfg.wall_cap_s} s wall-time cap (a safety net) fired in the search "
+                    f"for goal postures after {runs} IK runs; the machine is too slow or "
+                    "loaded", t0, 0, 0, wall_capped=True)
             if found.plan is not None:
                 return self._solved(found.plan, t0, 0, 0, raise_m)
             if found.q_goals:
@@ -521,6 +528,8 @@ class MultiPointPlanner:
                                            tolerance_m=cfg.ik_tolerance_m))
             for q_goal in found:
                 runs += 1
+                if time.perf_counter() >= self._wall_deadline:
+                    return _GoalPostures(q_goals, links, runs, None, wall_capped=True)
                 if q_goal is None or any(float(np.max(np.abs(q_goal - o))) < 0.1
                                          for o in q_goals):
                     continue

@@ -1,5 +1,5 @@
 """The recorder's direct TF encoding gives the bytes rosbags' serialiser gives (same
-message decoded back), and its quaternions are scipy's within 1e-8."""
+message decoded back), and its quaternions are scipy's within 1e-12."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def test_quaternions_match_scipy_including_near_identity_and_half_turns() -> Non
         q = quat_xyzw(rot.as_matrix())
         assert np.allclose(np.linalg.norm(q, axis=1), 1.0) and (q[:, 3] >= 0).all()
         back = Rotation.from_quat(q).as_matrix()
-        assert np.abs(back - rot.as_matrix()).max() < 2e-8
+        assert np.abs(back - rot.as_matrix()).max() < 1e-12
 
 
 def test_encoded_tf_decodes_to_the_same_message_as_rosbags_serialises() -> None:
@@ -39,6 +39,6 @@ def test_encoded_tf_decodes_to_the_same_message_as_rosbags_serialises() -> None:
         p, q = t.transform.translation, t.transform.rotation
         assert np.allclose([p.x, p.y, p.z], pose[:3, 3], atol=0)
         assert np.abs(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-                      - pose[:3, :3]).max() < 1e-8
+                      - pose[:3, :3]).max() < 1e-12
     again = store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage")
     assert bytes(again) == data  # byte for byte what rosbags writes

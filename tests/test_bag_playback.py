@@ -80,7 +80,7 @@ def test_playback_serves_the_recording_and_logs_commands_without_executing() -> 
     bag = BagReader(recorded_bag())
     js = list(bag.messages("/joint_states"))
     robot = BagPlayback(bag, start_s=0.5, end_s=0.6)
-    assert robot.control_dt == 0.02 and robot.time == 0.5
+    assert robot.control_dt == 0.02 and math.isclose(robot.time, 0.5)  # the run's clock value
     k = next(i for i, m in enumerate(js) if abs(m.time_s - 0.5) < 1e-6)
     q = robot.joint_positions()
     assert q == dict(zip(js[k].message.name, js[k].message.position.tolist(), strict=True))
@@ -99,7 +99,7 @@ def test_playback_serves_the_recording_and_logs_commands_without_executing() -> 
         robot.step()
     assert math.isclose(robot.time, 0.6)
     robot.seek(0.5)
-    assert robot.time == 0.5
+    assert math.isclose(robot.time, 0.5)
     frame = robot.camera("left_eye")
     assert frame.image.shape[2] == 3 and frame.time <= 0.5 and frame.K[0, 0] > 0
     skin = robot.skin_pressures()
@@ -140,6 +140,12 @@ def test_opc_replay_reproduces_the_recorded_commands_and_outcome() -> None:
     assert out.counts["/tree/status"] == BagReader(recorded_bag()).counts["/tree/status"]
     assert {"/opc/events", "/control/command", "/run/task", "/truth/partner"} <= set(out.topics)
     assert out.custom_data["pps_bt.replay_level"] == "opc"
+    recorded = {(round(m.time_s, 3), m.message.arm): np.asarray(m.message.q_ref)
+                for m in BagReader(recorded_bag()).messages("/control/command")}
+    again = {(round(m.time_s, 3), m.message.arm): np.asarray(m.message.q_ref)
+             for m in out.messages("/control/command")}
+    assert len(again) >= 0.9 * len(recorded)  # every period the replay ran
+    assert max(np.abs(recorded[k] - v).max() for k, v in again.items()) < 1e-6
 
 
 def test_two_replays_are_identical() -> None:

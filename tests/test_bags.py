@@ -179,6 +179,7 @@ def test_pps_types_decode_with_a_fresh_typestore_from_the_bags_definitions(
         rec.record_scene(0.5, opc)
         rec.record_task(0.5, "give", "duck", "give me the duck", "m:f")
         rec.record_hand(0.5, "right", 0.6)
+        rec.record_clock(0.5)
     seen = set()
     with Reader(tmp_path / "bag") as reader:  # plain rosbags, nothing of pps-bt
         for connection, _ts, raw in reader.messages():

@@ -22,23 +22,29 @@ __all__ = ["TFEncoder", "quat_xyzw"]
 def quat_xyzw(R: np.ndarray) -> np.ndarray:
     """(N, 4) unit quaternions ``x, y, z, w`` (w >= 0) of (N, 3, 3) rotation matrices.
 
-    Each component's magnitude from the diagonal, its sign from the antisymmetric part
-    (w >= 0): a handful of vector operations for the whole set, within ~1e-8 of the
-    exact quaternion (then normalised).
+    Shepperd's method: the largest of the four components from the diagonal, the others
+    from the off-diagonal sums and differences divided by it, so every component keeps
+    full precision (a replay rebuilds the link poses from these).
     """
     m = np.asarray(R, dtype=float)
-    d = np.einsum("nii->ni", m)
-    q = np.empty((len(m), 4))
-    q[:, 3] = 1.0 + d[:, 0] + d[:, 1] + d[:, 2]
-    q[:, 0] = 1.0 + d[:, 0] - d[:, 1] - d[:, 2]
-    q[:, 1] = 1.0 - d[:, 0] + d[:, 1] - d[:, 2]
-    q[:, 2] = 1.0 - d[:, 0] - d[:, 1] + d[:, 2]
-    np.sqrt(np.maximum(q, 0.0, out=q), out=q)
-    q[:, 0] = np.copysign(q[:, 0], m[:, 2, 1] - m[:, 1, 2])
-    q[:, 1] = np.copysign(q[:, 1], m[:, 0, 2] - m[:, 2, 0])
-    q[:, 2] = np.copysign(q[:, 2], m[:, 1, 0] - m[:, 0, 1])
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    return q
+    n = len(m)
+    rows = np.arange(n)
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    sq = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+                   1 - m00 - m11 + m22], axis=1)  # 4 w^2, 4 x^2, 4 y^2, 4 z^2
+    k = np.argmax(sq, axis=1)
+    r = np.sqrt(np.maximum(sq[rows, k], 1e-300))  # 2 |largest|
+    a21, a02, a10 = m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]
+    s01, s02, s12 = m[:, 0, 1] + m[:, 1, 0], m[:, 0, 2] + m[:, 2, 0], m[:, 1, 2] + m[:, 2, 1]
+    rr = r * r
+    cand = np.stack([  # (w, x, y, z) * 2r for each choice of the largest
+        np.stack([rr, a21, a02, a10], axis=1), np.stack([a21, rr, s01, s02], axis=1),
+        np.stack([a02, s01, rr, s12], axis=1), np.stack([a10, s02, s12, rr], axis=1)], axis=1)
+    wxyz = cand[rows, k] / (2 * r)[:, None]
+    wxyz /= np.linalg.norm(wxyz, axis=1, keepdims=True)
+    wxyz[wxyz[:, 0] < 0] *= -1
+    out: np.ndarray = wxyz[:, [1, 2, 3, 0]]
+    return out
 
 
 class TFEncoder:

@@ -204,8 +204,11 @@ class BagPlayback:
             raise BagConfigError(f"window [{start_s}, {end_s}] s must be finite times with "
                                  f"start <= end inside the bag ({self.bag.start_s:.3f} .. "
                                  f"{self.bag.end_s:.3f} s)")
+        # the run's own clock values (exact floats), when recorded: see step()
+        self._clock = np.array([float(m.message.time_s) for m in self.bag.messages(
+            "/clock/sim")]) if "/clock/sim" in self.bag.topics else np.zeros(0)
         self.realtime = bool(realtime)
-        self._t = self.start_s
+        self._t = self._exact(self.start_s)
         self._wall0: float | None = None
         self.issued: list[IssuedCommand] = []
         """Every command given, in order (never executed: playback is open loop)."""
@@ -226,19 +229,30 @@ class BagPlayback:
         """The clock has reached the window's end."""
         return self._t >= self.end_s - _EPS
 
+    def _exact(self, t: float) -> float:
+        """The recorded clock value within half a period of ``t`` (the sim's clock sums
+        its steps in floating point: 9.959999999999978, not 9.96), else ``t``."""
+        c = self._clock
+        if not len(c):
+            return t
+        k = int(np.clip(np.searchsorted(c, t), 1, len(c) - 1)) if len(c) > 1 else 0
+        best = min((k - 1, k) if len(c) > 1 else (0,), key=lambda i: abs(c[i] - t))
+        return float(c[best]) if abs(c[best] - t) < 0.5 * self._dt else t
+
     def seek(self, time_s: float) -> None:
         """Move the clock to ``time_s`` [s] (inside the window)."""
         t = float(time_s)
         if not (math.isfinite(t) and self.start_s - _EPS <= t <= self.end_s + _EPS):
             raise BagConfigError(f"seek to {time_s!r} s: outside the window "
                                  f"[{self.start_s:.3f}, {self.end_s:.3f}] s")
-        self._t = t
+        self._t = self._exact(t)
         self._wall0 = None
 
     def step(self) -> float:
         """Advance one control period (waiting for the wall clock when ``realtime``);
         returns the new time [s]. Nothing is applied: the recording goes on as it was."""
-        self._t = self.start_s + round((self._t - self.start_s) / self._dt + 1) * self._dt
+        self._t = self._exact(
+            self.start_s + round((self._t - self.start_s) / self._dt + 1) * self._dt)
         if self.realtime:
             now = _time.perf_counter()
             if self._wall0 is None:
@@ -881,6 +895,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     setup_shared: dict[str, Any] = {}
     arms: dict[str, Any] = {}
     said = [0]
+    issued_at = [0]
 
     def record_step(obs: Any) -> None:
         nonlocal truth_at
@@ -889,13 +904,19 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
             recorder.write("/truth/partner", truth[truth_at].message, truth[truth_at].time_s)
             truth_at += 1
         recorder.record_arms(now, arms)
+        for c in backend.issued[issued_at[0]:]:  # hand and gaze as the replayed code gave them
+            if c.kind == "hand":
+                for side, closure in c.values.items():
+                    recorder.record_hand(c.time_s, side, closure)
+            elif c.kind == "gaze":
+                recorder.record_gaze(c.time_s, tuple(c.values.get(a, math.nan) for a in "xyz"))
+        issued_at[0] = len(backend.issued)
         lines = speech.transcript()
         for u in lines[said[0]:]:
             recorder.record_line(u.time_s, u.speaker, u.text)
         said[0] = len(lines)
         recorder.on_period(obs)
 
-    runtime.add_reactive(record_step, name="replay bag")
     clouds_at = _clouds(reader)
     viewpoints = [(m.time_s, (m.message.point.x, m.message.point.y, m.message.point.z))
                   for m in reader.messages("/perception/viewpoint")] \
@@ -919,6 +940,8 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
                                 viewpoint, setup_shared, arms)
             root = recipes[task.recipe](setup)
             arms.update(setup.arms)
+            if k == 0:  # after the recipe's arms: the bag then sees each period's commands
+                runtime.add_reactive(record_step, name="replay bag")
             if backend.time < task.start_s - _EPS:
                 # between tasks the run's arms held: step them (and the feed) until the task
                 runtime.run(py_trees.behaviours.Running("Idle"),

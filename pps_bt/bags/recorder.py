@@ -28,6 +28,7 @@ topic                      type                                written by
 ``/control/gaze``          ``geometry_msgs/msg/PointStamped``  :meth:`~BagRecorder.record_gaze`
 ``/perception/clouds/<o>`` ``sensor_msgs/msg/PointCloud2``     :meth:`~BagRecorder.record_cloud`
 ``/perception/viewpoint``  ``geometry_msgs/msg/PointStamped``  (the planner's inputs)
+``/clock/sim``             ``pps_bt_msgs/msg/SimClock``        :meth:`~BagRecorder.on_period`
 =========================  ==================================  =============================
 
 ``/truth/*`` is the simulator's ground truth, never seen by the robot: a signal for
@@ -91,6 +92,7 @@ STANDARD_TOPICS: dict[str, str] = {
     "/control/hand_closure": msgtype("HandClosure"),
     "/control/gaze": "geometry_msgs/msg/PointStamped",
     "/perception/viewpoint": "geometry_msgs/msg/PointStamped",
+    "/clock/sim": msgtype("SimClock"),
 }
 """The topics every recorder knows, with their types (cameras add two topics each)."""
 
@@ -494,6 +496,11 @@ class BagRecorder:
             status=str(getattr(status, "name", status)), message=str(command.message),
             active_points=int(command.active_points)), time_s)
 
+    def record_clock(self, time_s: float) -> None:
+        """``/clock/sim``: the period's sim time as the exact float [s]."""
+        self.write("/clock/sim", self.message(msgtype("SimClock"), header=self._header(time_s),
+                                              time_s=float(time_s)), time_s)
+
     def record_skin(self, time_s: float, pressures: Mapping[str, float]) -> None:
         """``/skin/pressures``: the pressed taxels (pressure > 0) of ``taxel -> [0, 1]``."""
         pressed = [(k, v) for k, v in pressures.items() if v > 0.0]
@@ -663,6 +670,7 @@ class BagRecorder:
         passed."""
         now = float(obs.time)
         if self._joint_rate.due(now):
+            self.record_clock(now)
             self.record_joint_state(now, obs.q, obs.dq)
         backend = self.backend
         if backend is not None:

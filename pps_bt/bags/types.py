@@ -20,7 +20,8 @@ PACKAGE = "pps_bt_msgs"
 """The ROS package name of pps-bt's message types."""
 
 MESSAGE_NAMES = ("TreeStatus", "OpcEvent", "DialogueLine", "PPSActivation", "ControlCommand",
-                 "SkinPressures", "BodyParts", "ObjectStates", "TaskStart", "HandClosure")
+                 "SkinPressures", "BodyParts", "ObjectStates", "TaskStart", "HandClosure",
+                 "SimClock")
 """pps-bt's message types, as named by their ``.msg`` files."""
 
 

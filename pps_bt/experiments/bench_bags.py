@@ -7,6 +7,8 @@ in CPU time of the calling thread, only the outermost call counted; the figure i
 time per control period, and its share of the 20 ms period:
 
 * ``record_us`` / ``record_pct``: the recorder without images (goal <= 1 % of the period);
+  ``run_without_recorder_us``: the same seeded run's CPU time per period with no recorder
+  (sim, perception, arms, tree), and ``record_of_run_pct`` the recorder's share of it;
 * ``record_images_us`` / ``record_images_pct``: with the eyes at 10 Hz, serialisation and
   writing of the images included, their rendering not (``render_images_us``: the sim's
   rendering the recorder asked for, which a perception run pays anyway; goal <= 5 %);
@@ -95,6 +97,21 @@ def _record(out: Path, seed: int, time_limit_s: float, camera_hz: float) -> dict
             "mb_per_min": size / 1e6 / report.sim_s * 60.0, "sim_s": report.sim_s}
 
 
+def _run_cpu_us(seed: int, time_limit_s: float) -> float:
+    """CPU time per control period of the same run without a recorder [us]."""
+    from pps_bt.experiments.handover import HandoverRun, RunSettings, find_script
+
+    run = HandoverRun(find_script("give_octopus"), RunSettings(
+        seed=seed, perception="oracle", time_limit_s=time_limit_s, record=False))
+    try:
+        t0 = time.thread_time()
+        report = run.run()
+        cpu = time.thread_time() - t0
+    finally:
+        run.close()
+    return cpu / max(round(report.sim_s / 0.02), 1) * 1e6
+
+
 def _playback_x(bag: Path) -> float:
     from pps_bt.bags import BagReader
     from pps_bt.bags.playback import BagPlayback, OpcFeed
@@ -122,6 +139,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     root = Path(tempfile.mkdtemp(prefix="pps-bt-bench-bags-"))
     try:
         plain = _record(root / "plain", seed, sim_s, 0.0)
+        bare_us = _run_cpu_us(seed, sim_s)
         images = _record(root / "images", seed, sim_s, 10.0)
         opc = replay(root / "plain", out=root / "replay_opc").report
         sensor = replay(root / "images", level="sensor", out=root / "replay_sensor").report
@@ -132,6 +150,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics = {
         "record_us": plain["record_us"],
         "record_pct": 100.0 * plain["record_us"] / period_us,
+        "run_without_recorder_us": bare_us,
+        "record_of_run_pct": 100.0 * plain["record_us"] / bare_us,
         "record_images_us": images["record_us"],
         "record_images_pct": 100.0 * images["record_us"] / period_us,
         "render_images_us": images["render_us"],

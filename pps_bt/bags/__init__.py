@@ -7,6 +7,9 @@
 * :class:`BagReader` iterates messages by topic and time window, decoded with the
   bag's own type definitions; :func:`opc_at` rebuilds what the robot believed at a time,
   :func:`tree_at` the tree's state then.
+* :class:`BagPlayback` serves a bag as a :class:`~pps_bt.robot.RobotBackend` (open loop:
+  commands are logged, not executed); :func:`replay` runs the recorded trees again over it
+  without the simulator and compares the commands and outcomes with the recording.
 
 See ``docs/bags.md``.
 """
@@ -19,6 +22,14 @@ from pps_bt.bags.errors import (
                                 BagFormatError,
                                 BagNotFoundError,
                                 UnknownTopicError,
+)
+from pps_bt.bags.playback import (
+                                BagPlayback,
+                                OpcFeed,
+                                ReplayError,
+                                ReplayReport,
+                                ReplayResult,
+                                replay,
 )
 from pps_bt.bags.reader import BagMessage, BagReader
 from pps_bt.bags.recorder import (
@@ -37,9 +48,10 @@ from pps_bt.bags.types import MESSAGE_NAMES, message_definition, msgtype, typest
 
 __all__ = [
     "BAG_FORMAT", "MESSAGE_NAMES", "STANDARD_TOPICS", "BagConfigError", "BagError",
-    "BagFormatError", "BagMessage", "BagNotFoundError", "BagReader", "BagRecorder",
-    "NodeState", "RecorderConfig", "Storage", "TreeState", "UnknownTopicError",
-    "message_definition", "msgtype", "opc_at", "stamp_ns", "tree_at", "typestore",
+    "BagFormatError", "BagMessage", "BagNotFoundError", "BagPlayback", "BagReader",
+    "BagRecorder", "NodeState", "OpcFeed", "RecorderConfig", "ReplayError", "ReplayReport",
+    "ReplayResult", "Storage", "TreeState", "UnknownTopicError", "message_definition",
+    "msgtype", "opc_at", "replay", "stamp_ns", "tree_at", "typestore",
     # bag regression tests (docs/bag_tests.md)
     "BagSignals", "PropertySyntaxError", "Scenario", "ScenarioError", "ScenarioReport",
     "Series", "SignalError", "UnknownSignalError", "check_bag", "load_scenario",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.grasping import Superquadric, complete_cloud, fit_superquadric
+from pps_bt.grasping import PointCloudError, Superquadric, complete_cloud, fit_superquadric
 
 TABLE_Z = -0.10  # Table 2's top, root frame [m]
 EYE = np.array([-0.082, -0.034, 0.352])  # the left eye looking down at Table 2 [m]
@@ -60,9 +60,11 @@ def test_table_points_are_dropped_and_bad_arguments_refused() -> None:
     done = complete_cloud(np.vstack([P, table, [[np.nan, 0.0, 0.0]]]), table_z_m=TABLE_Z)
     assert done.table_dropped == 50 and done.seen == len(P) and done.mirrored == 0
     # a cloud with nothing above the table is left as it is, not emptied
-    flat = complete_cloud(table, table_z_m=TABLE_Z)
-    assert flat.table_dropped == 0 and flat.footprint == 0 and len(flat.points) == 50
+    low = complete_cloud(P - (0.0, 0.0, 0.2), table_z_m=TABLE_Z)
+    assert low.table_dropped == 0 and low.footprint == 0 and len(low.points) == len(P)
+    with pytest.raises(PointCloudError, match="plane"):  # the table alone is no object
+        complete_cloud(table, table_z_m=TABLE_Z)
     with pytest.raises(ConfigurationError, match="viewpoint"):
         complete_cloud(P, viewpoint=(0.0, np.nan, 0.0))
-    with pytest.raises(ConfigurationError, match=r"\(N, 3\)"):
+    with pytest.raises(PointCloudError, match=r"\(N, 3\)"):
         complete_cloud(P[:, :2])

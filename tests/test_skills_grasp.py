@@ -62,6 +62,27 @@ def test_box_on_the_table_ends_held_and_moves_with_the_hand(world, arms):
     assert np.linalg.norm(p1 - world.hand_pose(r.value.side)[:3, 3]) < 0.07
 
 
+def test_one_sided_cloud_is_completed_and_the_grip_holds_the_lift(world, arms):
+    # what the left eye sees of the box: the faces towards it, not the last centimetre
+    # above the table; the skill completes the hidden side and the bottom before the fit
+    eye = np.array([-0.082, -0.034, 0.352])
+    T = world.prop_pose("box")
+    P, N = prop_cloud("box", np.random.default_rng(1), 800)
+    P, N = P @ T[:3, :3].T + T[:3, 3], N @ T[:3, :3].T
+    seen = P[(np.einsum("ij,ij->i", N, eye - P) > 0) & (P[:, 2] > TABLE_TOP_Z + 0.01)]
+    p0 = T[:3, 3].copy()
+    skill = GraspSkill(arms)
+    skill.start(GraspGoal("box", seen, table_z_m=TABLE_TOP_Z, viewpoint=tuple(eye)))
+    status = _drive(world, arms, skill)
+    r = skill.result
+    assert status is SkillStatus.SUCCEEDED, r.message
+    # the fit sits on the table around the true centre, not on the seen faces
+    assert np.linalg.norm(np.subtract(r.value.superquadric.center, p0)) < 0.012
+    p1 = world.prop_pose("box")[:3, 3]
+    assert p1[2] - p0[2] > 0.08  # ground truth: lifted with the hand
+    assert np.linalg.norm(p1 - world.hand_pose(r.value.side)[:3, 3]) < 0.07
+
+
 def test_box_taken_away_after_the_fit_is_missed_not_assumed(world, arms):
     skill = GraspSkill(arms, config=GraspConfig(max_attempts=1))
     skill.start(GraspGoal("box", _cloud(world), table_z_m=TABLE_TOP_Z))

@@ -41,6 +41,8 @@ def _drive(world, arms, skill, max_s=40.0):
 
 
 def test_pick_and_place_puts_the_box_on_the_spot_and_lets_go(world, arms):
+    # the object's pose in the hand is taken 3 cm too low (a fit off, the grip slid): the
+    # hand lowers until the box touches down, it does not let go in the air
     T = world.prop_pose("box")
     P, _ = prop_cloud("box", np.random.default_rng(0), 400)
     grasp = GraspSkill(arms)
@@ -49,7 +51,9 @@ def test_pick_and_place_puts_the_box_on_the_spot_and_lets_go(world, arms):
     held = grasp.result.value
     spot = T[:3, 3] + (0.0, 0.08, 0.004)  # 8 cm to the robot's right on Table 2
     place = PlaceSkill(arms)
-    place.start(PlaceGoal(held.side, spot, held.T_hand_object, "box"))
+    T_hand_object = np.array(held.T_hand_object)
+    T_hand_object[:3, 3] += world.hand_pose(held.side)[:3, :3].T @ (0.0, 0.0, -0.03)
+    place.start(PlaceGoal(held.side, spot, T_hand_object, "box", closure=held.closure))
     assert _drive(world, arms, place) is SkillStatus.SUCCEEDED, place.result.message
     for _ in range(25):  # half a second later: the box rests where it was put
         for arm in arms.values():

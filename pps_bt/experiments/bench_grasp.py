@@ -41,7 +41,9 @@ held / not held matches the ground truth),
 ``..._place_success_pct`` (of all trials: the prop rests upright within 4 cm of the spot,
 the hand away), ``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
 ``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box; otherwise
-``max(1, trials // 10)`` per prop and cloud.
+``max(1, trials // 10)`` per prop and cloud. They run as ``grasp`` trials of the campaigns
+runner (:func:`pps_bt.campaigns.run_trials`) on the machine's CPUs, one world per worker
+and prop; a trial that crashes or hangs counts as failed (``..._crashed_count``).
 """
 
 from __future__ import annotations
@@ -110,28 +112,35 @@ def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d**2)) * 1e3)
 
 
-def _sim_trials(props: tuple[str, ...], trials: int, seed: int) -> dict[str, float]:
-    """Pick-and-place trials of the skills in the simulated world (see the docstring)."""
-    from pps_bt.experiments.grasp_trial import CLOUDS, pick_trial
-    from pps_bt.sim import World, WorldConfig
+def _sim_trials(props: tuple[str, ...], trials: int, seed: int,
+                workers: int | None = None) -> dict[str, float]:
+    """Pick-and-place trials of the skills in the simulated world (see the docstring), run
+    as ``grasp`` trials of :func:`pps_bt.campaigns.run_trials` on ``workers`` processes
+    (default: the CPUs this process may use); every trial resets its world from its seed,
+    so the figures do not depend on how the trials are shared out."""
+    from pps_bt.campaigns import Trial, run_trials
 
+    todo = [Trial("grasp", seed * 1000 + k, {"prop": name, "cloud": cloud}, time_limit_s=900.0)
+            for name in props for k in range(trials) for cloud in ("perceived", "true")]
+    results = run_trials(todo, workers=workers, desc="grasp trials")
     out: dict[str, float] = {}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    for name in props:
-        world = World(WorldConfig(seed=seed, props=(name,), eyes=True))
-        for k in range(trials):
-            for cloud in CLOUDS:
-                rows.setdefault(f"{name}_{cloud}", []).append(
-                    pick_trial(world, name, seed * 1000 + k, cloud))
-        world.close()
+    rows: dict[str, list[Any]] = {}
+    for r in results:
+        rows.setdefault(f"{r.trial.params['prop']}_{r.trial.params['cloud']}", []).append(r)
     for key, rs in rows.items():
         n = len(rs)
-        out[f"sim_{key}_grasp_success_pct"] = 100.0 * sum(r["held_truth"] for r in rs) / n
-        out[f"sim_{key}_verdict_correct_pct"] = 100.0 * sum(r["verdict_correct"] for r in rs) / n
-        out[f"sim_{key}_place_success_pct"] = 100.0 * sum(r["placed_truth"] for r in rs) / n
-        out[f"sim_{key}_reach_s"] = float(np.mean([r.get("reach_s", 0.0) for r in rs]))
-        out[f"sim_{key}_grasp_s"] = float(np.mean([r.get("grasp_s", 0.0) for r in rs]))
+        held = [r.subtasks.get("Grasp") == "success" for r in rs]
+        out[f"sim_{key}_grasp_success_pct"] = 100.0 * sum(held) / n
+        out[f"sim_{key}_verdict_correct_pct"] = 100.0 * sum(
+            bool(r.data.get("verdict_correct")) for r in rs) / n
+        out[f"sim_{key}_place_success_pct"] = 100.0 * sum(
+            r.subtasks.get("Place") == "success" for r in rs) / n
+        out[f"sim_{key}_reach_s"] = float(np.nanmean([r.metrics.get("reach_s", np.nan)
+                                                      for r in rs]))
+        out[f"sim_{key}_grasp_s"] = float(np.nanmean([r.metrics.get("grasp_s", np.nan)
+                                                      for r in rs]))
         out[f"sim_{key}_trials_count"] = float(n)
+        out[f"sim_{key}_crashed_count"] = float(sum(r.status != "ok" for r in rs))
     for cloud in ("true", "perceived"):
         keys = [k for k in rows if k.endswith(f"_{cloud}")]
         for m in ("grasp_success_pct", "place_success_pct", "verdict_correct_pct"):

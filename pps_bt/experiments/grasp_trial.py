@@ -161,5 +161,7 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     out.update(place_status=rp.status.value, place_reason=rp.reason.value if rp.reason else None,
                place_message=rp.message, place_s=round(world.time - t1, 3),
                place_error_m=round(off, 4), placed_truth=placed,
+               place_height_error_m=round(float(T2[2, 3] - T0[2, 3]), 4),
+               place_upright=round(upright, 3), place_hand_away_m=round(away, 4),
                place_verdict_correct=bool(rp.ok == placed), spot_m=spot.round(4).tolist())
     return out

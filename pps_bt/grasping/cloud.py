@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.grasping.superquadric import MIN_POINTS
+from pps_bt.grasping.superquadric import MIN_POINTS, _check_cloud, _principal_axes
 
 __all__ = ["CompletedCloud", "complete_cloud"]
 
@@ -82,13 +82,12 @@ def complete_cloud(points: npt.ArrayLike, *, table_z_m: float | None = None,
         applied (the cloud is returned as the fit would see it, finite rows only).
 
     Raises:
-        ConfigurationError: ``points`` not (N, 3), or a non-finite table height or
-            viewpoint.
+        PointCloudError: ``points`` not (N, 3), under :data:`pps_bt.grasping.MIN_POINTS`
+            finite rows, or on a point, a line or a plane (as the fit would say).
+        ConfigurationError: a non-finite table height or viewpoint.
     """
-    P = np.asarray(points, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 3:
-        raise ConfigurationError(f"points must be (N, 3) [m], got {P.shape}")
-    P = P[np.isfinite(P).all(axis=1)]
+    P, _ = _check_cloud(points)
+    _principal_axes(P)  # a point, a line or a plane stays refused: completion would hide it
     n_in = len(P)
     if table_z_m is not None:
         if not np.isfinite(table_z_m):

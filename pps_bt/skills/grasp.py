@@ -156,13 +156,25 @@ class GraspConfig:
         close_rate_per_s: closure command increase per second while closing.
         stop_curl_rate_per_s: fingers flexing slower than this have stopped [1/s].
         squeeze: closure added to the stopped closure: the grip force margin.
+        settle_s: after the squeeze the lift waits at most this long [s] for the fingers
+            to stop again for 0.15 s (0.3 s: the waits of 1.2 s and a firmer close, palm
+            saturation ignored below closure 0.7 and squeeze 0.3, pushed the round props,
+            ladybug and duck, out towards the fingertips in trials).
+        open_s: a failed attempt opens the hand over this long while it backs out [s].
         empty_margin: after the close, a curl this close to an empty hand's at the
             commanded closure means the object is gone [0, 1].
         weak_margin: a curl closer than this to an empty hand's after the squeeze is a
             fingertip grip: the attempt is given up before the lift (verdict ``weak``,
             SLIPPED) and the next candidate tried [0, 1]. A palm grip on the props stops
             0.3-0.6 short; a fingertip grip 0.1-0.15.
-        palm_saturation: palm pressure that stops the closing [0, 1].
+        palm_saturation: palm pressure that stops the closing once the closure is over
+            ``saturation_closure`` [0, 1].
+        saturation_closure: below this closure a saturated palm does not stop the closing
+            [0, 1] (0: it always does).
+        weak_palm_pressure: a grip with the palm pressed over this is never a fingertip
+            grip [0, 1].
+        weak_curl: nor is one whose fingers curl less than this (a light closure stops
+            near an empty hand's curl on any object) [0, 1].
         collision_pressure: forearm pressure that ends an approach COLLIDED [0, 1].
         cluster_gap_m: points further apart than this belong to different objects [m].
         ik_checks: best candidates checked with :class:`~pps_bt.skills.pose_ik.PoseIK`.
@@ -182,9 +194,14 @@ class GraspConfig:
     close_rate_per_s: float = 1.2
     stop_curl_rate_per_s: float = 0.05
     squeeze: float = 0.25
+    settle_s: float = 0.3
+    open_s: float = 0.6
     empty_margin: float = 0.05
     weak_margin: float = 0.15
     palm_saturation: float = 0.95
+    saturation_closure: float = 0.0
+    weak_palm_pressure: float = 0.3
+    weak_curl: float = 0.8
     collision_pressure: float = 0.5
     cluster_gap_m: float = 0.045
     ik_checks: int = 40
@@ -299,6 +316,9 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._side = None
         self._T_hand_object: np.ndarray | None = None
         self._T_grip = np.eye(4)  # the hand pose of the grip, before the lift
+        self._open_from = 0.0  # the closure a failed attempt opens from
+        self._last_curl = 0.0
+        self._stopped_s = 0.0
         self._why_weak = ""
         self._reach_s = 0.0
         if self._worker is None:
@@ -467,19 +487,28 @@ class GraspSkill(SkillBase[GraspOutcome]):
             self._failed.append(np.asarray(self._candidate.T_root_hand))
         assert self._side is not None
         arm = self.arms[self._side]
-        self._backend.set_hand_closure(self._side, 0.0)
-        self._closure = 0.0
+        self._open_from = self._closure  # opened over open_s in the retreat: fingers that
+        # snap open flick a light or tall object off the table
         arm.exempt_touch(("hand", "fingertips"))
-        up = arm.hand_pose
-        up[2, 3] = max(up[2, 3], self._candidate.T_root_pregrasp[2, 3]) + 0.03
-        arm.move_to(up, 0.1)
+        # back out along the approach while the fingers open (straight up, the opening
+        # fingers would flick the object aside), then the next pre-grasp reach
+        back = arm.hand_pose
+        palm = back[:3, 2] if self._side == "right" else -back[:3, 2]
+        back[:3, 3] += -0.06 * palm + (0.0, 0.0, 0.02)
+        arm.move_to(back, 0.08)
         self._enter("retreat")
         return self._status
 
     def _step_retreat(self, t: float) -> SkillStatus:
         assert self._side is not None
+        self._closure = self._open_from * max(0.0, 1.0 - (t - self._t_phase)
+                                              / self.config.open_s)
+        self._backend.set_hand_closure(self._side, self._closure)
         state = self.arms[self._side].state
-        if state is not None and (state.path_done or t - self._t_phase > 4.0):
+        if state is not None and ((state.path_done and self._closure == 0.0)
+                                  or t - self._t_phase > 4.0):
+            self._backend.set_hand_closure(self._side, 0.0)
+            self._closure = 0.0
             self.arms[self._side].exempt_touch(())
             if self._attempts >= self.config.max_attempts:
                 return self._fail(self._reason or FailureReason.NO_GRASP,
@@ -549,8 +578,11 @@ class GraspSkill(SkillBase[GraspOutcome]):
     def _weak(self) -> bool:
         """The fingers stopped only just short of an empty hand's curl: they hold the
         object by the fingertips (an edge or the far side of a surface the fit put too
-        near), a grip that lifts it and loses it on the way or while waiting."""
-        return self._margin() < self.config.weak_margin
+        near), a grip that lifts it and loses it on the way or while waiting; a small
+        part pressed into the palm (the duck's neck) curls them as far and holds."""
+        return (self._feel.curl >= self.config.weak_curl
+                and self._margin() < self.config.weak_margin
+                and self._feel.palm_pressure < self.config.weak_palm_pressure)
 
     def _line_s(self) -> float:
         assert self._side is not None
@@ -566,9 +598,8 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._last_curl = curl
         self._stopped_s = self._stopped_s + dt if (rate < cfg.stop_curl_rate_per_s
                                                    and self._closure > 0.2) else 0.0
-        # the palm pressed by the approach saturates before the fingers move: only a
-        # closing hand's saturated palm stops it
-        saturated = self._feel.palm_pressure >= cfg.palm_saturation and self._closure > 0.4
+        saturated = (self._feel.palm_pressure >= cfg.palm_saturation
+                     and self._closure > cfg.saturation_closure)
         if curl >= cfg.sense.empty_curl:
             return self._attempt_failed("missed", FailureReason.MISSED,
                                         f"fingers closed on nothing (curl {curl:.2f})")
@@ -576,6 +607,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
             self._closure = min(1.0, self._closure + cfg.squeeze)
             self._backend.set_hand_closure(self._side, self._closure)
             self._grip_curl = curl
+            self._stopped_s = 0.0
             self._enter("squeeze")
             return self._status
         self._closure = min(1.0, self._closure + cfg.close_rate_per_s * dt)
@@ -584,7 +616,15 @@ class GraspSkill(SkillBase[GraspOutcome]):
 
     def _step_squeeze(self, t: float) -> SkillStatus:
         assert self._side is not None
-        if t - self._t_phase < 0.3:
+        dt = float(self._backend.control_dt)
+        rate = (self._feel.curl - self._last_curl) / dt
+        self._last_curl = self._feel.curl
+        self._stopped_s = self._stopped_s + dt if rate < self.config.stop_curl_rate_per_s \
+            else 0.0
+        # the fingers wrap the object while the table still holds it: lifted half-wrapped
+        # it turns in the grip and sits elsewhere in the hand than the fit said
+        if t - self._t_phase < 0.3 or (self._stopped_s < 0.15
+                                       and t - self._t_phase < self.config.settle_s):
             return self._status
         if self._empty():
             return self._attempt_failed("missed", FailureReason.MISSED,
@@ -620,8 +660,9 @@ class GraspSkill(SkillBase[GraspOutcome]):
     def _step_putback(self, t: float) -> SkillStatus:
         assert self._side is not None
         state = self.arms[self._side].state
-        if state is not None and (state.path_done or state.tracking_error_m > 0.012
-                                  or self._empty()):
+        down = state is not None and (state.T_root_hand[2, 3] < self._T_grip[2, 3] + 0.03
+                                      and state.tracking_error_m > 0.015)  # touched down
+        if state is not None and (state.path_done or down or self._empty()):
             return self._attempt_failed("weak", FailureReason.SLIPPED, self._why_weak)
         return self._status
 

@@ -48,13 +48,15 @@ def empty_curl(closure: float) -> float:
 
 
 def grips(feel: HandFeel, sense: HandSense, closure: float | None, open_curl: float = 0.3,
-          margin: float = 0.08) -> bool:
-    """Whether the fingers are stopped on something: curl at least ``open_curl`` and
-    ``margin`` short of what an empty hand reaches at ``closure`` (None: the closure is
-    unknown, only :attr:`HandSense.empty_curl` bounds it)."""
+          margin: float = 0.08, palm_pressure: float = 0.05) -> bool:
+    """Whether the fingers are stopped on something: curl ``margin`` short of what an
+    empty hand reaches at ``closure`` (None: the closure is unknown, only
+    :attr:`HandSense.empty_curl` bounds it), and either at least ``open_curl`` or the palm
+    pressed over ``palm_pressure`` (a wide object, the bottle from the side, stops the
+    fingers at a curl of 0.2-0.3 against the palm)."""
     top = sense.empty_curl if closure is None else min(sense.empty_curl,
                                                        empty_curl(closure) - margin)
-    return open_curl <= feel.curl < top
+    return (open_curl <= feel.curl or feel.palm_pressure > palm_pressure) and feel.curl < top
 
 
 def _vec3(value: Iterable[float], what: str) -> tuple[float, float, float]:

@@ -126,6 +126,8 @@ class PlaceConfig:
             (NOT_HELD); a wide object (the bottle from the side) stops the fingers at
             0.2-0.3 [0, 1].
         open_s: time to loosen the grip to ``release_closure`` [s].
+        settle_s: the arm holds still this long after the touch-down before the grip
+            loosens [s].
         release_closure: the closure the grip is loosened to before the hand backs off.
         back_off_m: how far the loosened hand backs off against its palm's normal [m],
             before it opens fully and retreats up.
@@ -136,7 +138,8 @@ class PlaceConfig:
     """
 
     lower_speed_m_s: float = 0.05
-    open_s: float = 0.6
+    open_s: float = 1.0
+    settle_s: float = 0.3
     release_closure: float = 0.3
     lower_extra_m: float = 0.08
     lower_wait_s: float = 0.5
@@ -248,7 +251,9 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
                                         target_object=goal.object_name))
             self._enter("transport")
             return self._status
-        if self._phase in ("transport", "lower") and empty:
+        # while lowering, fingers closing further are the object pushed in the grip as it
+        # touches down (a landing, below), not a reason to stop with it in the air
+        if self._phase == "transport" and empty:
             self._reach.cancel()
             arm.hold()
             return self._fail(FailureReason.SLIPPED, f"the object left the hand during the "
@@ -267,7 +272,7 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
             return self._status
         state = arm.state
         if self._phase == "lower":
-            landed = state is not None and self._landed(state.tracking_error_m)
+            landed = state is not None and (self._landed(state.tracking_error_m) or empty)
             if state is not None and state.path_done and not landed:
                 if t - self._t_phase < self._line_s() + self.config.lower_wait_s:
                     return self._status  # the hand settles onto the line's end
@@ -280,10 +285,13 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
                 self._enter("open")
             return self._status
         if self._phase == "open":  # loosen the grip, not a full opening: fingers that
-            # straighten around an object standing on the table sweep it aside
-            c = max(self.config.release_closure, 1.0 - (t - self._t_phase) / self.config.open_s)
+            # straighten around an object standing on the table sweep it aside; first a
+            # still moment, the arm holding where it touched down (no push left in it)
+            k = max(0.0, t - self._t_phase - self.config.settle_s) / self.config.open_s
+            c0 = goal.closure if goal.closure is not None else 1.0  # the grip's closure
+            c = max(self.config.release_closure, c0 - k * (c0 - self.config.release_closure))
             self._backend.set_hand_closure(goal.side, c)
-            if t - self._t_phase >= self.config.open_s + 0.2:
+            if t - self._t_phase >= self.config.settle_s + self.config.open_s + 0.2:
                 T = arm.hand_pose
                 palm = T[:3, 2] if goal.side == "right" else -T[:3, 2]  # where the palm faces
                 T[:3, 3] += -self.config.back_off_m * palm + (0.0, 0.0, 0.01)

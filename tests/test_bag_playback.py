@@ -196,7 +196,7 @@ def test_replay_cli_reports_and_checks_a_scenario(tmp_path: Path,
     scenario.write_text(f"bag: {recorded_bag()}\nproperties:\n"
                         "  detected: eventually status(\"Detect\") == SUCCESS\n"
                         "  never_detected: always status(\"Detect\") != SUCCESS\n")
-    rc = cli.main(["replay", str(recorded_bag()), "--out", str(tmp_path / "r"),
+    rc = cli.main(["replay", str(recorded_bag()), "--out", str(tmp_path / "r"), "--start", "1.0",
                    "--check", str(scenario)])
     out = capsys.readouterr().out
     assert "OPEN LOOP" in out and "task give 'octopus'" in out

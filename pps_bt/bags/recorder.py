@@ -58,6 +58,7 @@ import numpy as np
 import py_trees
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
+from pps_bt.bags.cdr import CdrWriter
 from pps_bt.bags.errors import BagConfigError, UnknownTopicError
 from pps_bt.bags.fast_tf import TFEncoder
 from pps_bt.bags.types import msgtype, typestore
@@ -366,13 +367,10 @@ class BagRecorder:
         """``/joint_states``: positions [rad] (and velocities [rad/s]) by URDF joint name."""
         names = list(positions)
         vel = velocities or {}
-        msg = self.message(
-            "sensor_msgs/msg/JointState", header=self._header(time_s), name=names,
-            position=np.array([positions[n] for n in names], dtype=np.float64),
-            velocity=np.array([vel.get(n, math.nan) for n in names] if vel else [],
-                              dtype=np.float64),
-            effort=np.zeros(0, dtype=np.float64))
-        self.write("/joint_states", msg, time_s)
+        ns = stamp_ns(time_s)
+        self.write_raw("/joint_states", CdrWriter().header(ns).strings(names).f64s(
+            [positions[n] for n in names]).f64s([vel.get(n, math.nan) for n in names]
+                                                if vel else ()).f64s(()).bytes(), time_s)
 
     def record_tf(self, time_s: float, T_root_frames: Mapping[str, np.ndarray]) -> None:
         """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m] (encoded by a
@@ -472,42 +470,36 @@ class BagRecorder:
     def record_pps(self, time_s: float, points: Iterable[Any]) -> None:
         """``/pps/activations``: one message per :class:`~pps_bt.pps.PPSPoint` (side,
         part, link, activation, ``p_root`` [m], ``n_root``, tactile) in ``root_link``."""
+        ns = stamp_ns(time_s)
         for p in points:
             pos, n = np.asarray(p.p_root, dtype=float), np.asarray(p.n_root, dtype=float)
-            self.write("/pps/activations", self.message(
-                msgtype("PPSActivation"), header=self._header(time_s, ROOT_FRAME),
-                side=str(p.side), body_part=str(p.part), link=str(p.link),
-                activation=float(p.activation),
-                point=self.message("geometry_msgs/msg/Point", x=pos[0], y=pos[1], z=pos[2]),
-                normal=self.message("geometry_msgs/msg/Vector3", x=n[0], y=n[1], z=n[2]),
-                tactile=bool(p.tactile)), time_s)
+            self.write_raw("/pps/activations", CdrWriter().header(ns, ROOT_FRAME).string(
+                str(p.side)).string(str(p.part)).string(str(p.link)).f64(
+                float(p.activation)).point(float(pos[0]), float(pos[1]), float(pos[2])).point(
+                float(n[0]), float(n[1]), float(n[2])).boolean(bool(p.tactile)).bytes(),
+                time_s)
 
     def record_command(self, time_s: float, arm: str, command: Any) -> None:
         """``/control/command``: a :class:`~pps_bt.control.ControlCommand` (joint names,
         qdot, lower and upper bounds [rad/s], q_ref [rad], status) of one arm."""
         status = command.status
-        self.write("/control/command", self.message(
-            msgtype("ControlCommand"), header=self._header(time_s), arm=arm,
-            joint_names=list(command.joint_names),
-            qdot=np.asarray(command.qdot, dtype=np.float64),
-            lower=np.asarray(command.lower, dtype=np.float64),
-            upper=np.asarray(command.upper, dtype=np.float64),
-            q_ref=np.asarray(command.q_ref, dtype=np.float64),
-            status=str(getattr(status, "name", status)), message=str(command.message),
-            active_points=int(command.active_points)), time_s)
+        self.write_raw("/control/command", CdrWriter().header(stamp_ns(time_s)).string(
+            arm).strings([str(n) for n in command.joint_names]).f64s(command.qdot).f64s(
+            command.lower).f64s(command.upper).f64s(command.q_ref).string(
+            str(getattr(status, "name", status))).string(str(command.message)).u32(
+            int(command.active_points)).bytes(), time_s)
 
     def record_clock(self, time_s: float) -> None:
         """``/clock/sim``: the period's sim time as the exact float [s]."""
-        self.write("/clock/sim", self.message(msgtype("SimClock"), header=self._header(time_s),
-                                              time_s=float(time_s)), time_s)
+        self.write_raw("/clock/sim", CdrWriter().header(stamp_ns(time_s)).f64(
+            float(time_s)).bytes(), time_s)
 
     def record_skin(self, time_s: float, pressures: Mapping[str, float]) -> None:
         """``/skin/pressures``: the pressed taxels (pressure > 0) of ``taxel -> [0, 1]``."""
         pressed = [(k, v) for k, v in pressures.items() if v > 0.0]
-        self.write("/skin/pressures", self.message(
-            msgtype("SkinPressures"), header=self._header(time_s), taxels=[k for k, _ in pressed],
-            pressures=np.array([v for _, v in pressed], dtype=np.float32),
-            total=len(pressures)), time_s)
+        self.write_raw("/skin/pressures", CdrWriter().header(stamp_ns(time_s)).strings(
+            [k for k, _ in pressed]).f32s([v for _, v in pressed]).u32(len(pressures)).bytes(),
+            time_s)
 
     def _point(self, p: Any) -> Any:
         if p is None:

@@ -1,0 +1,68 @@
+"""The per-period messages the recorder writes with its own CDR writer are byte for byte
+what rosbags serialises for the same message (decoded back and serialised again)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pps_bt.bags import BagReader, BagRecorder, typestore
+
+
+@dataclass(frozen=True)
+class _Point:
+    side: str
+    part: str
+    link: str
+    p_root: np.ndarray
+    n_root: np.ndarray
+    activation: float
+    tactile: bool
+
+
+@dataclass(frozen=True)
+class _Command:
+    joint_names: tuple[str, ...]
+    qdot: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    q_ref: np.ndarray
+    status: str
+    message: str
+    active_points: int
+
+
+def test_direct_cdr_matches_rosbags_for_every_per_period_message(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    with BagRecorder(tmp_path / "bag") as rec:
+        for k in range(3):
+            t = 0.02 * k + 1.0
+            rec.record_clock(t)
+            rec.record_joint_state(t, {"r_elbow": 0.3 * k, "torso_yaw": -0.1},
+                                   {"r_elbow": 0.5} if k else None)
+            rec.record_skin(t, {"r_palm_0": 0.25 * k, "r_palm_1": 0.0, "l_forearm_3": 0.9})
+            rec.record_pps(t, [_Point("right", "forearm", "r_forearm", rng.normal(size=3),
+                                      np.array([0.0, 0.6, 0.8]), 0.4 * k, bool(k % 2))])
+            n = 3 + k
+            rec.record_command(t, "left", _Command(
+                tuple(f"j{i}" for i in range(n)), rng.normal(size=n), -np.ones(n),
+                np.ones(n), rng.normal(size=n), "OK" if k else "STALLED", "é" * k, k))
+    bag = BagReader(tmp_path / "bag")
+    store = typestore()
+    topics = ("/clock/sim", "/joint_states", "/skin/pressures", "/pps/activations",
+              "/control/command")
+    for topic in topics:
+        raws = list(bag.raw(topic))
+        assert len(raws) == 3, topic
+        for _t, data in raws:
+            msg = bag.decode(topic, data)
+            assert bytes(store.serialize_cdr(msg, bag.topics[topic])) == data, topic
+    js = [m.message for m in bag.messages("/joint_states")]
+    assert list(js[0].name) == ["r_elbow", "torso_yaw"] and len(js[0].velocity) == 0
+    assert np.isnan(js[1].velocity[1]) and js[1].velocity[0] == 0.5
+    cmd = [m.message for m in bag.messages("/control/command")][2]
+    assert cmd.message == "éé" and cmd.active_points == 2 and len(cmd.q_ref) == 5
+    clock = [m.message.time_s for m in bag.messages("/clock/sim")]
+    assert clock == [1.0, 1.02, 1.04]

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pps_bt.bags import BagReader, BagRecorder, typestore
+from pps_bt.knowledge import OPC, Agent, Object
 
 
 @dataclass(frozen=True)
@@ -36,9 +37,15 @@ class _Command:
 
 def test_direct_cdr_matches_rosbags_for_every_per_period_message(tmp_path: Path) -> None:
     rng = np.random.default_rng(2)
+    now = [1.0]
+    opc = OPC(clock=lambda: now[0])
+    opc.add(Agent(name="partner", body_parts={"head": ((-0.6, 0.0, 0.4), 0.9)}))
     with BagRecorder(tmp_path / "bag") as rec:
+        rec.watch_opc(opc, time_s=1.0)
         for k in range(3):
             t = 0.02 * k + 1.0
+            now[0] = t
+            opc.add(Object(name=f"cup{k}", position=(0.1 * k, 0.0, 0.0)), source="ü")
             rec.record_clock(t)
             rec.record_joint_state(t, {"r_elbow": 0.3 * k, "torso_yaw": -0.1},
                                    {"r_elbow": 0.5} if k else None)
@@ -53,10 +60,10 @@ def test_direct_cdr_matches_rosbags_for_every_per_period_message(tmp_path: Path)
     store = typestore()
     topics = ("/clock/sim", "/joint_states", "/skin/pressures", "/pps/activations",
               "/control/command")
-    for topic in topics:
-        raws = list(bag.raw(topic))
-        assert len(raws) == 3, topic
-        for _t, data in raws:
+    assert all(len(list(bag.raw(t))) == 3 for t in topics)
+    assert len(list(bag.raw("/opc/events"))) == 4  # present, then three added
+    for topic in (*topics, "/opc/events"):
+        for _t, data in bag.raw(topic):
             msg = bag.decode(topic, data)
             assert bytes(store.serialize_cdr(msg, bag.topics[topic])) == data, topic
     js = [m.message for m in bag.messages("/joint_states")]

@@ -1,8 +1,9 @@
 """A small little-endian CDR writer for the recorder's per-period messages.
 
 rosbags serialises a message from its message objects, field by field, through generated
-code; for the few messages written every control period (joint states, each arm's
-command, PPS points, skin, the clock) building those objects costs more than the bytes.
+code; for the messages written every control period (joint states, each arm's command,
+PPS points, skin, the clock, the OPC's change events) building those objects costs more
+than the bytes.
 :class:`CdrWriter` writes the same bytes directly: a 4-byte encapsulation header, then
 each field aligned to its size counted from after the header, strings as a ``uint32``
 length (with the NUL) and the bytes, sequences as a ``uint32`` count and the elements.
@@ -22,6 +23,7 @@ __all__ = ["CdrWriter"]
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _F64 = struct.Struct("<d")
+_U64 = struct.Struct("<Q")
 _POINT = struct.Struct("<ddd")
 
 
@@ -39,6 +41,11 @@ class CdrWriter:
     def u32(self, value: int) -> CdrWriter:
         self._align(4)
         self.buf += _U32.pack(value)
+        return self
+
+    def u64(self, value: int) -> CdrWriter:
+        self._align(8)
+        self.buf += _U64.pack(value)
         return self
 
     def f64(self, value: float) -> CdrWriter:

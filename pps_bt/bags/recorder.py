@@ -436,13 +436,11 @@ class BagRecorder:
 
     def _write_entity(self, time_s: float, seq: int, kind: str, id_: int,
                       payload: Mapping[str, Any], changed: Sequence[str], source: str) -> None:
-        msg = self.message(
-            msgtype("OpcEvent"), header=self._header(time_s), time_s=float(time_s), seq=seq,
-            kind=kind, id=id_,
-            name=str(payload.get("name", "")), entity_kind=str(payload.get("kind", "")),
-            changed=list(changed), payload=json.dumps(payload, sort_keys=True),
-            source=source)
-        self.write("/opc/events", msg, time_s)
+        self.write_raw("/opc/events", CdrWriter().header(stamp_ns(time_s)).f64(
+            float(time_s)).u64(seq).string(kind).u64(id_).string(
+            str(payload.get("name", ""))).string(str(payload.get("kind", ""))).strings(
+            [str(c) for c in changed]).string(json.dumps(payload, sort_keys=True)).string(
+            source).bytes(), time_s)
 
     def record_opc_state(self, opc: OPC, time_s: float) -> None:
         """``/opc/events`` of kind ``present``: every entity the store holds now (so that

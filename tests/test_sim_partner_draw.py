@@ -97,3 +97,38 @@ def test_a_head_pursues_on_its_lean_sphere_and_stops_at_the_lean_limit():
     assert np.isclose(np.linalg.norm(head - pivot), 0.7)
     assert pursuit.stopped == "reach"
     assert np.degrees(np.arccos(head[2] / 0.7)) <= 60.0 + 1e-6
+
+
+def test_a_partner_leans_just_enough_to_reach_a_far_hand_target():
+    """A hand target beyond the upright reach tilts the trunk by the smallest angle that
+    brings the shoulder within 97 % of the arm's reach; the head stays on the trunk's axis
+    (a short partner offering at the robot's handover point must not bow over it)."""
+    from pps_bt.sim import World
+    from pps_bt.sim.human import upright_shoulder
+
+    draw = PartnerDraw.sample(2)  # 1.57 m: the handover point is 17 cm beyond its reach
+    world = World(draw.world_config(seed=0, eyes=False, skin=False, props=()))
+    try:
+        human, body = world.human, draw.body
+        pose = human.pose_at(world.time)
+        upright = human.parts()
+        shoulder0 = upright_shoulder(body, pose.root, "right", FLOOR, pose.seat)
+        target = np.array([-0.40, 0.12, 0.10])
+        excess = np.linalg.norm(target - shoulder0) - 0.97 * body.arm_reach
+        assert excess > 0.1
+        human.steer("right_hand", target)
+        parts = human.parts()
+        assert np.linalg.norm(parts["right_hand"][0] - target) < 0.01  # reached
+        shoulder = parts["right_shoulder"][0]
+        assert abs(np.linalg.norm(target - shoulder) - 0.97 * body.arm_reach) < 0.005
+        hip, head = parts["hip_center"][0], parts["head"][0]
+        centre = parts["shoulder_center"][0]
+        trunk = (centre - hip) / np.linalg.norm(centre - hip)
+        lean = np.arccos(np.clip(trunk[2], -1, 1))
+        assert 0.1 < lean < np.deg2rad(45.0)
+        forward = np.linalg.norm((head - upright["head"][0])[:2])
+        assert abs(forward - body.hip_to_head * np.sin(lean)) < 0.005
+        human.steer("right_hand", shoulder0 + 0.5 * (target - shoulder0))  # within reach
+        assert np.allclose(human.parts()["head"][0], upright["head"][0])  # upright again
+    finally:
+        world.close()

@@ -23,6 +23,7 @@ WORKSPACE_BOUNDS = np.array([[-3.5, 1.0], [-3.0, 3.0], [-0.732, 1.6]])
 """Where the partner's targets may lie: (x, y, z) min/max in the root frame [m]."""
 
 _LEAN_REACH = 0.35  # extra reach [m] the partner gets by leaning the trunk
+_MAX_LEAN_RAD = float(np.deg2rad(45.0))  # the furthest forward a seated trunk leans
 
 
 class Partner:
@@ -172,25 +173,50 @@ class Partner:
         return pose
 
     def _auto_lean(self, pose: HumanPose) -> np.ndarray | None:
-        """Lean forward when a hand target is beyond the upright reach (people do)."""
-        worst = 0.0
+        """Lean forward when a hand target is beyond the upright reach (people do).
+
+        The trunk tilts about the hips by the smallest angle (up to
+        :data:`_MAX_LEAN_RAD`) that brings the shoulder within 97 % of the arm's reach of
+        the target: the shoulder moves ``hip_to_shoulder * sin(phi)`` forward, and the
+        head, which :func:`~pps_bt.sim.human.solve_pose` keeps on the trunk's axis,
+        ``hip_to_head * sin(phi)``. The returned point is the head on that axis.
+        """
+        body = self._entity.body
+        root, seat = pose.root, pose.seat
+        fwd = np.array([np.cos(root[2]), np.sin(root[2]), 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        reach = 0.97 * body.arm_reach
+        targets = []
         for side in ("right", "left"):
             target = getattr(pose, f"{side}_hand")
             if target is None:
                 continue
-            shoulder = upright_shoulder(
-                self._entity.body, pose.root, side, self._floor_z, pose.seat
-            )
-            d = float(np.linalg.norm(np.asarray(target) - shoulder))
-            worst = max(worst, d - 0.97 * self._entity.body.arm_reach)
-        if worst <= 0.0:
+            shoulder = upright_shoulder(body, root, side, self._floor_z, seat)
+            if float(np.linalg.norm(np.asarray(target) - shoulder)) > reach:
+                targets.append((np.asarray(target, dtype=float), shoulder))
+        if not targets:
             return None
-        head = np.array(
-            [pose.root[0], pose.root[1], self._floor_z + self._entity.body.head_height(pose.seat)]
-        )
-        fwd = np.array([np.cos(pose.root[2]), np.sin(pose.root[2]), 0.0])
-        lean = min(worst * 1.6, 0.5) * fwd - np.array([0.0, 0.0, min(worst, 0.3)])
-        return np.asarray(head + lean, dtype=float)
+
+        def short_of(phi: float) -> float:
+            shift = body.hip_to_shoulder * (np.sin(phi) * fwd + (np.cos(phi) - 1.0) * up)
+            return max(float(np.linalg.norm(t - (s + shift))) - reach for t, s in targets)
+
+        lo, hi = 0.0, _MAX_LEAN_RAD
+        if short_of(hi) > 0.0:
+            lo = hi  # out of reach even leaning fully: lean fully (the hand stops short)
+        for _ in range(24):  # bisection to ~1e-7 rad
+            if lo >= hi:
+                break
+            mid = 0.5 * (lo + hi)
+            if short_of(mid) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        phi = hi
+        hip_z = self._floor_z + (1 - seat) * body.hip_z + seat * body.seat_hip_z
+        hip = np.array([root[0], root[1], hip_z])
+        return np.asarray(hip + body.hip_to_head * (np.sin(phi) * fwd + np.cos(phi) * up),
+                          dtype=float)
 
     def mocap_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Mocap positions (n, 3) and quaternions (n, 4) of the segments at time t.

@@ -21,8 +21,9 @@ lifting's own accuracy), the depth camera (``rgbd_*``, :class:`DepthCamera`) and
 (``stereo_*``, :class:`StereoDepth` on both eyes). Baselines in the same process on the
 same frames: the published recipe (plain window mean, no surface offset) and the oracle
 source (the fast mode). The depth maps' own errors
-(``perception_depth_eval.measure_depth``) and the objects
-(``perception_objects_eval.measure_objects``) are merged in.
+(``perception_depth_eval.measure_depth``), the objects
+(``perception_objects_eval.measure_objects``) and the learned detector and recogniser on
+held-out data (``learned_perception_eval.measure_learned``, ``learned_*``) are merged in.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from pps_bt.perception import (
     DepthCamera,
     DepthCameraConfig,
     DepthSource,
+    KeypointDetector,
     KeypointSkeletons,
     NodeConfig,
     OracleSkeletons,
@@ -53,6 +55,7 @@ from pps_bt.perception import (
     StereoDepth,
     VisionInputs,
 )
+from pps_bt.perception.learned.detector import LearnedKeypoints
 from pps_bt.pps import Stimulus
 from pps_bt.robot.backend import CameraFrame
 
@@ -308,9 +311,16 @@ def _human_geoms(world: Any) -> np.ndarray:
 def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
                     config: SkeletonConfig | None = None,
                     variants: Mapping[str, SkeletonConfig] | None = None,
-                    depths: tuple[str, ...] = ("renderer",)) -> dict[str, Any]:
+                    depths: tuple[str, ...] = ("renderer",),
+                    detector: str = "stand-in") -> dict[str, Any]:
     """Run the scenes, one node per depth source (:data:`DEPTH_SOURCES`, the first is the
-    main one) on every vision frame; accuracy and stage timings per source."""
+    main one) on every vision frame; accuracy and stage timings per source.
+
+    ``detector``: ``"stand-in"`` (:class:`ProjectedKeypoints` on the ground truth) or
+    ``"learned"`` (the shipped network, :class:`LearnedKeypoints`, on the eye image).
+    """
+    if detector not in ("stand-in", "learned"):
+        raise ValueError(f"detector {detector!r}: 'stand-in' or 'learned'")
     from pps_bt.sim import World, WorldConfig
 
     unknown = [d for d in depths if d not in DEPTH_SOURCES]
@@ -351,9 +361,11 @@ def evaluate_scenes(quick: bool, seed: int, trials: int | None = None,
                 make, stereo = DEPTH_SOURCES[d]
                 opcs[d] = OPC(clock=world_clock(world))
                 # the same detector seed for every source: the same keypoints
-                detector = ProjectedKeypoints(truth=truth, seed=seed + rep * 10 + k)
+                det: KeypointDetector = (
+                    ProjectedKeypoints(truth=truth, seed=seed + rep * 10 + k)
+                    if detector == "stand-in" else LearnedKeypoints())
                 nodes[d] = PerceptionNode(
-                    shared, opcs[d], KeypointSkeletons(detector, SkeletonLifter(config)),
+                    shared, opcs[d], KeypointSkeletons(det, SkeletonLifter(config)),
                     make(seed + rep * 10 + k),
                     NodeConfig(right_camera="right_eye" if stereo else None))
             lifters = {name: SkeletonLifter(cfg) for name, cfg in (variants or {}).items()}
@@ -500,6 +512,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     _merge("perception_depth_eval", "measure_depth", quick, seed, metrics, baseline, config)
     _merge("perception_objects_eval", "measure_objects", quick, seed, metrics, baseline, config,
            "objects_")
+    _merge("learned_perception_eval", "measure_learned", quick, seed, metrics, baseline, config,
+           "learned_")
     return {"bench": "perception", "metrics": metrics, "baseline": baseline, "config": config}
 
 
@@ -507,18 +521,22 @@ PERCEPTION_MODES: tuple[str, ...] = ("oracle", "rgbd", "stereo")
 """What ``pps-bt experiment ... --perception`` may feed the PPS from."""
 
 
-def partner_perception(world: Any, mode: str, seed: int = 0
+def partner_perception(world: Any, mode: str, seed: int = 0, detector: str = "learned"
                        ) -> tuple[PerceptionNode, OPC]:
     """A perception node on ``world`` that fills a new OPC with the partner.
 
     ``mode``: ``"oracle"`` (the ground truth through the node and the OPC: what the
-    OPC path itself adds), ``"rgbd"`` (the stand-in detector lifted on
-    :class:`DepthCamera` depth) or ``"stereo"`` (the same on :class:`StereoDepth`); the eyes
-    follow the perceived head (:class:`LookAtHead`). The caller points the
-    eyes first (``world.set_gaze``) and ticks the node every period.
+    OPC path itself adds), ``"rgbd"`` (2D keypoints lifted on :class:`DepthCamera`
+    depth) or ``"stereo"`` (the same on :class:`StereoDepth`); the eyes follow the
+    perceived head (:class:`LookAtHead`). ``detector``: the 2D keypoints' source,
+    ``"learned"`` (the shipped network on the eye image) or ``"stand-in"`` (the ground
+    truth projected with a detector's noise). The caller points the eyes first
+    (``world.set_gaze``) and ticks the node every period.
     """
     if mode not in PERCEPTION_MODES:
         raise ValueError(f"perception {mode!r}: one of {list(PERCEPTION_MODES)}")
+    if detector not in ("learned", "stand-in"):
+        raise ValueError(f"detector {detector!r}: 'learned' or 'stand-in'")
     opc = OPC(clock=world_clock(world))
     if mode == "oracle":
         def parts_now(t: float) -> dict[str, dict[str, np.ndarray]]:
@@ -533,7 +551,9 @@ def partner_perception(world: Any, mode: str, seed: int = 0
         return {"partner": keypoint_truth(world.human.parts(t))}
 
     make, stereo = DEPTH_SOURCES[mode]
-    people = KeypointSkeletons(ProjectedKeypoints(truth=truth, seed=seed), SkeletonLifter())
+    det: KeypointDetector = (LearnedKeypoints() if detector == "learned"
+                             else ProjectedKeypoints(truth=truth, seed=seed))
+    people = KeypointSkeletons(det, SkeletonLifter())
     node = PerceptionNode(world, opc, people, make(seed),
                           NodeConfig(right_camera="right_eye" if stereo else None))
     node.add_stage(LookAtHead())

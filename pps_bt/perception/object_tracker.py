@@ -555,6 +555,9 @@ class ObjectStage:
                 :meth:`ObjectTracker.update`).
         """
         volumes = (*exclude, *self.fixtures)
+        set_image = getattr(self.recogniser, "set_image", None)
+        if callable(set_image):  # a recogniser that looks at the pixels (LearnedRecogniser)
+            set_image(image)
         # a hand whose elbow was not seen: its forearm is not known to be skin, so what
         # it holds must be something the recogniser knows
         armless = {h.holder for h in hands if h.elbow_root is None}

@@ -444,12 +444,21 @@ class SkeletonSource(Protocol):
 class KeypointSkeletons:
     """The vision path: a 2D :class:`KeypointDetector` followed by a :class:`SkeletonLifter`.
 
+    Without a detector it runs the learned one the package ships
+    (:class:`~pps_bt.perception.learned.detector.LearnedKeypoints`); the stand-in
+    :class:`~pps_bt.perception.keypoints.ProjectedKeypoints` is the oracle baseline.
+
     Attributes:
         last_keypoints: the detections of the latest frame (for drawing and debugging).
     """
 
-    def __init__(self, detector: KeypointDetector, lifter: SkeletonLifter | None = None) -> None:
-        self.detector = detector
+    def __init__(self, detector: KeypointDetector | None = None,
+                 lifter: SkeletonLifter | None = None) -> None:
+        if detector is None:  # the shipped network (pps_bt.perception.learned)
+            from pps_bt.perception.learned.detector import LearnedKeypoints
+
+            detector = LearnedKeypoints()
+        self.detector: KeypointDetector = detector
         self.lifter = lifter or SkeletonLifter()
         self.last_keypoints: list[Keypoints2D] = []
 

@@ -52,17 +52,20 @@ def _command() -> str:
 
 def train_keypoints_command(data: str | Path, out: str | Path, epochs: int | None = None,
                             seed: int = 0, threads: int = 2, limit: int | None = None,
-                            command: str | None = None, verbose: bool = True
-                            ) -> dict[str, Any]:
+                            command: str | None = None, verbose: bool = True,
+                            config: Any = None) -> dict[str, Any]:
     """Train the keypoint network on a dataset folder; writes ``out`` (.pt), its
-    ``.json`` metrics and ``.onnx`` export. Returns the metrics."""
+    ``.json`` metrics and ``.onnx`` export. Returns the metrics. ``config``: a
+    :class:`~pps_bt.perception.learned.keypoint_net.TrainConfig` in place of the recipe's
+    (with ``epochs``, ``seed`` and ``threads``)."""
     from pps_bt.perception.learned.dataset import load_keypoints
     from pps_bt.perception.learned.detector import ModelSpec, export_onnx
     from pps_bt.perception.learned.keypoint_net import TrainConfig, save_weights, train_keypoints
 
     t0 = time.time()
     data_set = load_keypoints(data, limit)
-    cfg = (TrainConfig(seed=seed, threads=threads) if epochs is None
+    cfg = (config if config is not None
+           else TrainConfig(seed=seed, threads=threads) if epochs is None
            else TrainConfig(epochs=epochs, seed=seed, threads=threads))
     net, metrics = train_keypoints(data_set.images, data_set.uv, data_set.vis, data_set.world,
                                    cfg, log=(lambda s: print(s, flush=True)) if verbose else None)

@@ -135,18 +135,17 @@ def coco_to_pps(uv: np.ndarray, conf: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return out_uv, out_c
 
 
-def _decode(heat: np.ndarray, calibration: float, cell: tuple[float, float]
+def _decode(maps: np.ndarray, calibration: float, cell: tuple[float, float], logits: bool
             ) -> tuple[np.ndarray, np.ndarray]:
-    """One image's (K, h, w) maps in [0, 1] -> uv (K, 2) [px of the source image] and
-    confidence (K,): the peak refined by a parabola through its log neighbours."""
-    from pps_bt.perception.learned.keypoint_net import decode_heatmaps
+    """One image's (K, h, w) maps -> uv (K, 2) [px of the source image] and confidence
+    (K,): the peak refined by a parabola through its log neighbours
+    (:func:`~pps_bt.perception.learned.keypoint_net.decode_heatmaps`), its cells
+    ``cell`` = (width, height) [px] each."""
+    from pps_bt.perception.learned.keypoint_net import STRIDE, decode_heatmaps
 
-    uv, conf = decode_heatmaps(heat[None], calibration)
-    # decode_heatmaps maps cells at the shipped stride; rescale for another model's
+    uv, conf = decode_heatmaps(maps[None], calibration, logits)
+    cells = (uv[0] + 0.5) / STRIDE                 # back to cell units
     sx, sy = cell
-    from pps_bt.perception.learned.keypoint_net import STRIDE
-
-    cells = (uv[0] + 0.5) / STRIDE
     return np.stack([cells[:, 0] * sx - 0.5, cells[:, 1] * sy - 0.5], axis=1), conf[0]
 
 
@@ -189,20 +188,26 @@ class OnnxKeypoints:
         self.spec = spec or stored or ModelSpec()
         self._run = (_ort_runner(data, where, threads) if engine == "onnxruntime"
                      else _cv_runner(data, where))
-        self._mean = np.asarray(self.spec.mean, np.float32)
-        self._std = np.asarray(self.spec.std, np.float32)
+        # (x / 255 - mean) / std as one affine map of the 0-255 values, per channel
+        self._mean = (255.0 * np.asarray(self.spec.mean, np.float32)).reshape(1, 3, 1, 1)
+        self._scale = (1.0 / (255.0 * np.asarray(self.spec.std, np.float32))).reshape(
+            1, 3, 1, 1)
 
-    def heatmaps(self, image: np.ndarray) -> np.ndarray:
-        """The model's (K, h, w) maps in [0, 1] for one (H, W, 3) uint8 RGB image."""
+    def _raw(self, image: np.ndarray) -> np.ndarray:
+        """The model's (K, h, w) output maps (logits or confidences, as the spec says)."""
         w, h = self.spec.input_size
         im = image if image.shape[:2] == (h, w) else cv2.resize(
             image, (w, h), interpolation=cv2.INTER_AREA)
         if self.spec.channel_order == "BGR":
             im = im[..., ::-1]
-        x = (im.astype(np.float32) * (1.0 / 255.0) - self._mean) / self._std
-        x = np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+        x = (im.transpose(2, 0, 1)[None].astype(np.float32) - self._mean) * self._scale
         out = self._run(x)[self.spec.output]
         maps: np.ndarray = np.asarray(out, dtype=np.float32)[0]
+        return maps
+
+    def heatmaps(self, image: np.ndarray) -> np.ndarray:
+        """The model's (K, h, w) maps in [0, 1] for one (H, W, 3) uint8 RGB image."""
+        maps = self._raw(image)
         if self.spec.logits:
             maps = 1.0 / (1.0 + np.exp(-np.clip(maps, -30.0, 30.0)))
         return maps
@@ -210,10 +215,10 @@ class OnnxKeypoints:
     def keypoints(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``uv`` (14, 2) [px] and ``confidence`` (14,) of :data:`KEYPOINT_NAMES` in one
         (H, W, 3) uint8 RGB image (no filtering)."""
-        maps = self.heatmaps(image)
+        maps = self._raw(image)
         H, W = image.shape[:2]
         cell = (W / maps.shape[2], H / maps.shape[1])
-        uv, conf = _decode(maps, self.spec.calibration, cell)
+        uv, conf = _decode(maps, self.spec.calibration, cell, self.spec.logits)
         if self.spec.layout == "coco17":
             uv, conf = coco_to_pps(uv, conf)
         return uv, conf

@@ -123,17 +123,33 @@ def normalise(small: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.transpose(0, 3, 1, 2))
 
 
-def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0
+def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0, logits: bool = False
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(B, K, h, w) heatmaps in [0, 1] (after the sigmoid) -> ``uv`` (B, K, 2) [px, full
-    resolution] and ``confidence`` (B, K) in [0, 1] (see the module docstring)."""
+    """(B, K, h, w) heatmaps -> ``uv`` (B, K, 2) [px, full resolution] and ``confidence``
+    (B, K) in [0, 1] (see the module docstring).
+
+    Args:
+        heat: the maps, in [0, 1] (after the sigmoid) or, with ``logits``, before it
+            (the sigmoid is then taken at the peaks and their neighbours only).
+        calibration: confidences are multiplied by this (clipped to 1).
+        logits: ``heat`` holds logits.
+    """
     b, k, h, w = heat.shape
     flat = heat.reshape(b, k, -1)
     idx = flat.argmax(axis=2)
-    peak = np.take_along_axis(flat, idx[..., None], axis=2)[..., 0]
     y, x = np.divmod(idx, w)
-    logh = np.log(np.clip(heat, 1e-6, 1.0))
     bi, ki = np.meshgrid(np.arange(b), np.arange(k), indexing="ij")
+    xm, xp = np.clip(x - 1, 0, w - 1), np.clip(x + 1, 0, w - 1)
+    ym, yp = np.clip(y - 1, 0, h - 1), np.clip(y + 1, 0, h - 1)
+    # the peak and its four neighbours: (5, B, K)
+    vals = np.stack([heat[bi, ki, y, x], heat[bi, ki, y, xm], heat[bi, ki, y, xp],
+                     heat[bi, ki, ym, x], heat[bi, ki, yp, x]]).astype(np.float64)
+    if logits:
+        logp = -np.logaddexp(0.0, -vals)            # log sigmoid
+        peak = np.exp(logp[0])
+    else:
+        logp = np.log(np.clip(vals, 1e-6, 1.0))
+        peak = vals[0]
 
     def offset(lm: np.ndarray, l0: np.ndarray, lp: np.ndarray) -> np.ndarray:
         den = lm - 2.0 * l0 + lp
@@ -141,10 +157,8 @@ def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0
             off = np.where(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
         return np.clip(off, -0.5, 0.5)
 
-    xm, xp = np.clip(x - 1, 0, w - 1), np.clip(x + 1, 0, w - 1)
-    ym, yp = np.clip(y - 1, 0, h - 1), np.clip(y + 1, 0, h - 1)
-    dx = offset(logh[bi, ki, y, xm], logh[bi, ki, y, x], logh[bi, ki, y, xp])
-    dy = offset(logh[bi, ki, ym, x], logh[bi, ki, y, x], logh[bi, ki, yp, x])
+    dx = offset(logp[1], logp[0], logp[2])
+    dy = offset(logp[3], logp[0], logp[4])
     dx = np.where((x > 0) & (x < w - 1), dx, 0.0)
     dy = np.where((y > 0) & (y < h - 1), dy, 0.0)
     uv = np.stack([STRIDE * (x + dx + 0.5) - 0.5, STRIDE * (y + dy + 0.5) - 0.5], axis=-1)
@@ -215,7 +229,7 @@ class TrainConfig:
         widths: the network's encoder channels.
     """
 
-    def __init__(self, epochs: int = 10, batch: int = 16, lr: float = 3e-3, seed: int = 0,
+    def __init__(self, epochs: int = 16, batch: int = 16, lr: float = 3e-3, seed: int = 0,
                  threads: int = 1, val_fraction: float = 0.08, sigma_cells: float = 1.0,
                  foreground_weight: float = 30.0, crop: tuple[int, int] = (96, 80),
                  widths: tuple[int, int, int] = (12, 24, 48)) -> None:
@@ -331,7 +345,9 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
         log: where progress lines go (None: nowhere).
 
     Returns:
-        The network (eval mode) and its training metrics: ``loss_per_epoch``, validation
+        The network (eval mode) and its training metrics: ``loss_per_epoch`` (augmented
+        batches), ``probe_loss_before`` / ``_after`` (32 training frames as they are,
+        before and after training), validation
         PCK and median error, the confidence calibration, wall time.
     """
     cfg = config or TrainConfig()
@@ -353,6 +369,18 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
     total = cfg.epochs * steps_per_epoch
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(s / total, 1.0))))
+    probe = train_idx[:32]
+
+    def probe_loss() -> float:
+        """The loss on up to 32 training frames as they are (no augmentation)."""
+        net.eval()
+        with torch.no_grad():
+            target = torch.from_numpy(_targets(uv[probe], vis[probe], cfg.sigma_cells))
+            pred = torch.sigmoid(net(torch.from_numpy(normalise(small[probe]))))
+            weight = 1.0 + cfg.foreground_weight * target
+            return float((weight * (pred - target) ** 2).mean())
+
+    loss_before = probe_loss()
     losses: list[float] = []
     for epoch in range(cfg.epochs):
         net.train()
@@ -377,6 +405,8 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
                 f"({time.time() - t0:.0f} s)")
     net.eval()
     metrics: dict[str, Any] = {"loss_per_epoch": [round(v, 6) for v in losses],
+                               "probe_loss_before": loss_before,
+                               "probe_loss_after": probe_loss(),
                                "train_frames": int(len(train_idx)),
                                "val_frames": int(len(val_idx))}
     calib_idx = val_idx if len(val_idx) else train_idx[:200]

@@ -493,7 +493,7 @@ class ObjectTrainConfig:
         val_fraction: crops held out for the validation figures.
     """
 
-    epochs: int = 12
+    epochs: int = 20
     batch: int = 64
     lr: float = 3e-3
     seed: int = 0
@@ -503,7 +503,16 @@ class ObjectTrainConfig:
 
 
 def _augment_crops(crops: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Mirror, zoom (0.8-1.25 about a jittered centre: another box size), brightness,
+    colour gains, noise and a shift of up to 4 px."""
     out = crops.copy()
+    n = out.shape[1]
+    for i in range(len(out)):
+        z = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
+        c = (n - 1) / 2.0 + rng.uniform(-3, 3, 2)
+        a = np.array([[z, 0.0, (n - 1) / 2.0 - z * c[0]], [0.0, z, (n - 1) / 2.0 - z * c[1]]])
+        out[i] = cv2.warpAffine(out[i], a, (n, n), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REPLICATE)
     flip = rng.random(len(out)) < 0.5
     out[flip] = out[flip, :, ::-1]
     f: np.ndarray = out.astype(np.float32)

@@ -42,7 +42,7 @@ def test_a_corrupt_bag_is_refused(tmp_path: Path) -> None:
     bag = _copy(tmp_path)
     mcap = next(bag.glob("*.mcap"))
     mcap.write_bytes(b"\x89MCAP0\r\n" + b"\x00garbage" * 100)
-    with pytest.raises(BagFormatError, match="cannot read the bag"):
+    with pytest.raises(BagFormatError, match="cannot read the bag.*record the run again"):
         BagReader(bag)
 
 

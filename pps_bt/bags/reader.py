@@ -121,7 +121,10 @@ class BagReader:
                 messages = [RawMessage(c.id, int(ts), bytes(data))
                             for c, ts, data in reader.messages()]
         except (ReaderError, KeyError, ValueError) as exc:
-            raise BagFormatError(f"cannot read the bag {folder}: {exc}") from exc
+            raise BagFormatError(
+                f"cannot read the bag {folder}: {exc}. The storage file is damaged or not "
+                "what metadata.yaml describes; if its writer was killed, move metadata.yaml "
+                "away to read it up to its last flush, else record the run again") from exc
         return connections, messages
 
     @staticmethod

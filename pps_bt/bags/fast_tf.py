@@ -118,12 +118,20 @@ class TFEncoder:
 
     def encode(self, time_ns: int, T: np.ndarray) -> bytes:
         """The message at ``time_ns`` for the (N, 4, 4) poses of :attr:`names` [m]."""
+        return self.encode_many([time_ns], np.asarray(T, dtype=float)[None])[0]
+
+    def encode_many(self, times_ns: Sequence[int], T: np.ndarray) -> list[bytes]:
+        """The messages at ``times_ns`` (M stamps [ns]) for the (M, N, 4, 4) poses of
+        :attr:`names` [m]: one vectorised pass (quaternions and bytes) over all M."""
         n = len(self.names)
-        values = np.empty((n, 7))
-        values[:, :3] = T[:, :3, 3]
-        values[:, 3:] = quat_xyzw(T[:, :3, :3])
-        stamp = np.array([time_ns // 10**9, time_ns % 10**9], dtype="<u4")
-        out = self._template.copy()
-        out[self._stamp_idx] = np.tile(stamp.view(np.uint8), n)
-        out[self._value_idx] = values.astype("<f8").view(np.uint8).ravel()
-        return out.tobytes()
+        m = len(times_ns)
+        T = np.asarray(T, dtype=float).reshape(m, n, 4, 4)
+        values = np.empty((m, n, 7))
+        values[:, :, :3] = T[:, :, :3, 3]
+        values[:, :, 3:] = quat_xyzw(T[:, :, :3, :3].reshape(-1, 3, 3)).reshape(m, n, 4)
+        t = np.asarray(times_ns, dtype=np.int64)
+        stamp = np.stack([t // 10**9, t % 10**9], axis=1).astype("<u4")
+        out = np.tile(self._template, (m, 1))
+        out[:, self._stamp_idx] = np.tile(stamp.view(np.uint8).reshape(m, 8), (1, n))
+        out[:, self._value_idx] = values.astype("<f8").view(np.uint8).reshape(m, -1)
+        return [row.tobytes() for row in out]

@@ -48,7 +48,9 @@ import functools
 import json
 import math
 import os
+import queue
 import threading
+import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -106,6 +108,12 @@ _BONES: tuple[tuple[str, str], ...] = (
     ("shoulder_center", "right_hip"), ("left_hip", "left_knee"), ("right_hip", "right_knee"),
     ("left_knee", "left_ankle"), ("right_knee", "right_ankle"))
 """The bones drawn between body parts in ``/perception/markers``."""
+
+
+_Payload = bytes | memoryview | Callable[[], bytes | memoryview]
+"""A queued message: its CDR bytes, or a function the writer calls to make them."""
+_Entry = tuple[str, str, int, _Payload]
+"""topic, type name, stamp [ns], payload."""
 
 
 def stamp_ns(time_s: float) -> int:
@@ -218,6 +226,70 @@ def walk_tree(root: py_trees.behaviour.Behaviour) -> list[tuple[py_trees.behavio
     return out
 
 
+def _joint_state_cdr(ns: int, names: tuple[str, ...], pos: np.ndarray,
+                     vel: np.ndarray | None) -> bytes:
+    return CdrWriter().header(ns).strings(names).f64s(pos).f64s(
+        () if vel is None else vel).f64s(()).bytes()
+
+
+def _entity_cdr(ns: int, time_s: float, seq: int, kind: str, id_: int,
+                payload: Mapping[str, Any], changed: Sequence[str], source: str) -> bytes:
+    return CdrWriter().header(ns).f64(time_s).u64(seq).string(kind).u64(id_).string(
+        str(payload.get("name", ""))).string(str(payload.get("kind", ""))).strings(
+        [str(c) for c in changed]).string(json.dumps(payload, sort_keys=True)).string(
+        source).bytes()
+
+
+def _pps_cdr(ns: int, p: Any) -> bytes:
+    pos, n = np.asarray(p.p_root, dtype=float), np.asarray(p.n_root, dtype=float)
+    return CdrWriter().header(ns, ROOT_FRAME).string(str(p.side)).string(
+        str(p.part)).string(str(p.link)).f64(float(p.activation)).point(
+        float(pos[0]), float(pos[1]), float(pos[2])).point(
+        float(n[0]), float(n[1]), float(n[2])).boolean(bool(p.tactile)).bytes()
+
+
+def _command_cdr(ns: int, arm: str, command: Any) -> bytes:
+    status = command.status
+    return CdrWriter().header(ns).string(arm).strings(
+        [str(n) for n in command.joint_names]).f64s(command.qdot).f64s(
+        command.lower).f64s(command.upper).f64s(command.q_ref).string(
+        str(getattr(status, "name", status))).string(str(command.message)).u32(
+        int(command.active_points)).bytes()
+
+
+def _clock_cdr(ns: int, time_s: float) -> bytes:
+    return CdrWriter().header(ns).f64(time_s).bytes()
+
+
+def _skin_cdr(ns: int, pressures: Mapping[str, float]) -> bytes:
+    pressed = [(k, v) for k, v in pressures.items() if v > 0.0]
+    return CdrWriter().header(ns).strings([k for k, _ in pressed]).f32s(
+        [v for _, v in pressed]).u32(len(pressures)).bytes()
+
+
+class _TFBatch:
+    """The ``/tf`` messages of one frame set between two hand-overs, encoded together on
+    the writer (one vectorised pass over all of them: quaternions and bytes)."""
+
+    def __init__(self, encoder: TFEncoder) -> None:
+        self.encoder = encoder
+        self.times: list[int] = []
+        self.poses: list[np.ndarray] = []
+        self._out: list[bytes] | None = None
+
+    def add(self, ns: int, T: np.ndarray) -> Callable[[], bytes]:
+        """Keep one message ((N, 4, 4) poses, owned by the batch from now on); returns the
+        function that gives its bytes."""
+        self.times.append(ns)
+        self.poses.append(T)
+        return functools.partial(self.get, len(self.times) - 1)
+
+    def get(self, k: int) -> bytes:
+        if self._out is None:
+            self._out = self.encoder.encode_many(self.times, np.stack(self.poses))
+        return self._out[k]
+
+
 class BagRecorder:
     """Writes one rosbag2 bag (see the module docstring for topics and types).
 
@@ -271,6 +343,8 @@ class BagRecorder:
         self._excluded = frozenset(self.config.exclude)
         self._opc: OPC | None = None
         self._tf_encoders: dict[tuple[str, ...], TFEncoder] = {}
+        self._tf_batches: dict[tuple[str, ...], _TFBatch] = {}
+        self._joint_names: tuple[str, ...] = ()
         for type_name in {*self._topics.values(), "sensor_msgs/msg/Image",
                           "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2"}:
             # rosbags generates each type's serialiser on first use (~10 ms a type): here
@@ -278,6 +352,17 @@ class BagRecorder:
             self._store.get_msgdef(type_name)
         self._last_flush_s = -math.inf
         self._ticks = 0
+        self._pending: list[_Entry] = []
+        self._error: Exception | None = None
+        self.writer_cpu_s = 0.0
+        """CPU time spent serialising and writing [s] (the writer thread's, for MCAP)."""
+        self._jobs: queue.SimpleQueue[tuple[list[_Entry], bool, threading.Event | None]
+                                      | None] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        if storage == "mcap":
+            self._thread = threading.Thread(target=self._writer_loop, daemon=True,
+                                            name=f"bag writer {self.path.name}")
+            self._thread.start()
         self.counts: dict[str, int] = {}
         """Messages written so far, per topic."""
 
@@ -313,7 +398,8 @@ class BagRecorder:
 
     def write(self, topic: str, message: Any, time_s: float) -> None:
         """Write one message (a typestore message object) on a known topic at sim time
-        ``time_s`` [s].
+        ``time_s`` [s]. The message is serialised later, on the writer (keep it as it
+        is: do not change it after the call).
 
         Raises:
             UnknownTopicError: the topic is not one of :attr:`topics` (see
@@ -321,105 +407,209 @@ class BagRecorder:
             BagConfigError: a non-finite or negative stamp, a closed recorder, or a
                 message of another type than the topic's.
         """
+        type_name = self._known(topic)
+        if type_name is None:
+            return
+        if getattr(message, "__msgtype__", None) != type_name:
+            raise BagConfigError(f"topic {topic} carries {type_name}, got "
+                                 f"{getattr(message, '__msgtype__', type(message).__name__)}")
+        self._put(topic, type_name, stamp_ns(time_s),
+                  functools.partial(self._store.serialize_cdr, message, type_name))
+
+    def write_raw(self, topic: str, data: bytes, time_s: float) -> None:
+        """Write one message already serialised to CDR (as :meth:`write`, without the
+        type check: the caller vouches that ``data`` is the topic's type)."""
+        type_name = self._known(topic)
+        if type_name is not None:
+            self._put(topic, type_name, stamp_ns(time_s), data)
+
+    def _known(self, topic: str) -> str | None:
+        """The topic's type; None when it is excluded; raises for an unknown topic."""
         type_name = self._topics.get(topic)
         if type_name is None:
             raise UnknownTopicError(
                 f"topic {topic!r} is not recorded; known: {sorted(self._topics)} "
                 "(add_topic(topic, type) adds one)")
-        if topic in self._excluded:
-            return
-        if getattr(message, "__msgtype__", None) != type_name:
-            raise BagConfigError(f"topic {topic} carries {type_name}, got "
-                                 f"{getattr(message, '__msgtype__', type(message).__name__)}")
-        ns = stamp_ns(time_s)
-        self._put(topic, type_name, ns, self._store.serialize_cdr(message, type_name))
+        return None if topic in self._excluded else type_name
 
-    def write_raw(self, topic: str, data: bytes, time_s: float) -> None:
-        """Write one message already serialised to CDR (as :meth:`write`, without the
-        type check: the caller vouches that ``data`` is the topic's type)."""
-        if topic not in self._topics:
-            raise UnknownTopicError(f"topic {topic!r} is not recorded; known: "
-                                    f"{sorted(self._topics)}")
-        if topic in self._excluded:
-            return
-        self._put(topic, self._topics[topic], stamp_ns(time_s), data)
+    def _later(self, topic: str, ns: int, make: Callable[[], bytes | memoryview]) -> None:
+        """Queue a message whose CDR bytes ``make()`` builds on the writer (from values
+        the caller captured: copies, or frozen objects)."""
+        type_name = self._known(topic)
+        if type_name is not None:
+            self._put(topic, type_name, ns, make)
 
-    def _put(self, topic: str, type_name: str, ns: int, data: bytes | memoryview) -> None:
+    def _later_msg(self, topic: str, ns: int, build: Callable[[], Any]) -> None:
+        """Queue a message object that ``build()`` makes on the writer (and serialises)."""
+        type_name = self._known(topic)
+        if type_name is None:
+            return
+        store = self._store
+
+        def make() -> bytes | memoryview:
+            data: bytes | memoryview = store.serialize_cdr(build(), type_name)
+            return data
+        self._put(topic, type_name, ns, make)
+
+    def _put(self, topic: str, type_name: str, ns: int, data: _Payload) -> None:
+        """Queue one message (its bytes, or a function that makes them on the writer)."""
         with self._lock:
             if self._closed:
                 raise BagConfigError(f"the recorder of {self.path} is closed")
-            connection = self._connections.get(topic)
-            if connection is None:
-                connection = self._writer.add_connection(topic, type_name, typestore=self._store)
-                self._connections[topic] = connection
-            self._writer.write(connection, ns, data)
+            self._pending.append((topic, type_name, ns, data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
 
-    def _header(self, time_s: float, frame_id: str = "") -> Any:
-        ns = stamp_ns(time_s)
+    def _write_batch(self, batch: list[_Entry], flush_file: bool) -> None:
+        """Serialise and write ``batch`` in order (on the writer thread for MCAP), then
+        put the file on disk when ``flush_file``."""
+        t0 = time.thread_time()
+        try:
+            for topic, type_name, ns, data in batch:
+                connection = self._connections.get(topic)
+                if connection is None:
+                    connection = self._writer.add_connection(topic, type_name,
+                                                             typestore=self._store)
+                    self._connections[topic] = connection
+                self._writer.write(connection, ns, data if isinstance(
+                    data, bytes | memoryview) else data())
+            if flush_file:
+                # rosbags (0.10, 0.11) has no public flush: close the pending MCAP chunk,
+                # or commit the SQLite transaction, through the storage plugin's members
+                storage: Any = self._writer.storage
+                if self.storage == "mcap":
+                    if storage.chunk.bio.tell():
+                        storage.close_chunk()
+                    storage.bio.flush()  # to the OS: survives a killed process (no
+                    # fsync: a power cut may lose the last flush; fsync costs ms per call)
+                else:
+                    storage.conn.commit()
+        except Exception as exc:  # noqa: BLE001 - raised on the caller's next flush/close
+            if self._error is None:
+                self._error = exc
+        finally:
+            self.writer_cpu_s += time.thread_time() - t0
+
+    def _writer_loop(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            batch, flush_file, done = job
+            self._write_batch(batch, flush_file)
+            if done is not None:
+                done.set()
+
+    def _hand_over(self, flush_file: bool, wait: bool) -> None:
+        """Give the pending messages to the writer (MCAP: the writer thread; SQLite: here,
+        as its connection belongs to this thread); ``wait`` until they are written."""
+        done: threading.Event | None = None
+        with self._lock:
+            batch, self._pending = self._pending, []
+            self._tf_batches = {}  # the next messages start new batches
+            if self._thread is None:
+                self._write_batch(batch, flush_file)
+            else:
+                done = threading.Event() if wait else None
+                self._jobs.put((batch, flush_file, done))
+        if done is not None:
+            done.wait()
+        self._raise_error()
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise BagConfigError(f"writing the bag {self.path} failed: {exc} (a message "
+                                 "with a field of the wrong type or size?)") from exc
+
+    def _header_ns(self, ns: int, frame_id: str = "") -> Any:
         stamp = self.message("builtin_interfaces/msg/Time", sec=ns // 10**9,
                              nanosec=ns % 10**9)
         return self.message("std_msgs/msg/Header", stamp=stamp, frame_id=frame_id)
+
+    def _header(self, time_s: float, frame_id: str = "") -> Any:
+        return self._header_ns(stamp_ns(time_s), frame_id)
 
     # ------------------------------------------------------------------ each kind
     def record_joint_state(self, time_s: float, positions: Mapping[str, float],
                            velocities: Mapping[str, float] | None = None) -> None:
         """``/joint_states``: positions [rad] (and velocities [rad/s]) by URDF joint name."""
-        names = list(positions)
-        vel = velocities or {}
+        names = tuple(positions)
+        if names != self._joint_names:  # the same joints every period: one tuple kept
+            self._joint_names = names
+        n = len(names)
+        pos = np.fromiter(positions.values(), dtype=float, count=n)
+        vel = None
+        if velocities:
+            vel = (np.fromiter(velocities.values(), dtype=float, count=n)
+                   if tuple(velocities) == names else
+                   np.array([velocities.get(k, math.nan) for k in names], dtype=float))
         ns = stamp_ns(time_s)
-        self.write_raw("/joint_states", CdrWriter().header(ns).strings(names).f64s(
-            [positions[n] for n in names]).f64s([vel.get(n, math.nan) for n in names]
-                                                if vel else ()).f64s(()).bytes(), time_s)
+        self._later("/joint_states", ns, functools.partial(
+            _joint_state_cdr, ns, self._joint_names, pos, vel))
 
     def record_tf(self, time_s: float, T_root_frames: Mapping[str, np.ndarray]) -> None:
         """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m] (encoded by a
-        :class:`~pps_bt.bags.fast_tf.TFEncoder` kept per frame set)."""
+        :class:`~pps_bt.bags.fast_tf.TFEncoder` kept per frame set, in batches)."""
         names = tuple(T_root_frames)
-        T = np.asarray([T_root_frames[n] for n in names], dtype=float).reshape(-1, 4, 4)
+        T = np.array(list(T_root_frames.values()), dtype=float).reshape(-1, 4, 4)
         if T.shape[0] != len(names) or not np.isfinite(T).all():
             raise BagConfigError(f"the poses of {names} must be finite (4, 4) matrices")
-        encoder = self._tf_encoders.get(names)
-        if encoder is None:
-            encoder = self._tf_encoders[names] = TFEncoder(ROOT_FRAME, names)
-        self.write_raw("/tf", encoder.encode(stamp_ns(time_s), T), time_s)
+        type_name = self._known("/tf")
+        if type_name is None:
+            return
+        ns = stamp_ns(time_s)
+        with self._lock:
+            batch = self._tf_batches.get(names)
+            if batch is None:
+                encoder = self._tf_encoders.get(names)
+                if encoder is None:
+                    encoder = self._tf_encoders[names] = TFEncoder(ROOT_FRAME, names)
+                batch = self._tf_batches[names] = _TFBatch(encoder)
+            self._put("/tf", type_name, ns, batch.add(ns, T))
 
     def record_camera(self, frame: Any) -> None:
         """``/<name>/image_raw`` (rgb8) and ``/<name>/camera_info`` of a
         :class:`~pps_bt.robot.CameraFrame`, and its optical frame ``<name>_optical`` on
-        ``/tf`` (OpenCV convention: z out of the camera)."""
+        ``/tf`` (OpenCV convention: z out of the camera). The image is copied here and
+        serialised on the writer."""
         name, time_s = str(frame.name), float(frame.time)
-        image = np.ascontiguousarray(frame.image, dtype=np.uint8)
+        image = np.array(frame.image, dtype=np.uint8, order="C", copy=True)
         h, w = image.shape[:2]
         optical = f"{name}_optical"
         for suffix, type_name in (("image_raw", "sensor_msgs/msg/Image"),
                                   ("camera_info", "sensor_msgs/msg/CameraInfo")):
             self._topics.setdefault(f"/{name}/{suffix}", type_name)
-        self.write(f"/{name}/image_raw", self.message(
-            "sensor_msgs/msg/Image", header=self._header(time_s, optical), height=h, width=w,
-            encoding="rgb8", is_bigendian=0, step=3 * w, data=image.reshape(-1)), time_s)
-        K = np.asarray(frame.K, dtype=np.float64)
-        P = np.zeros((3, 4))
-        P[:, :3] = K
-        roi = self.message("sensor_msgs/msg/RegionOfInterest", x_offset=0, y_offset=0,
-                           height=0, width=0, do_rectify=False)
-        self.write(f"/{name}/camera_info", self.message(
-            "sensor_msgs/msg/CameraInfo", header=self._header(time_s, optical), height=h,
-            width=w, distortion_model="plumb_bob", d=np.zeros(5), k=K.reshape(-1),
-            r=np.eye(3).reshape(-1), p=P.reshape(-1), binning_x=0, binning_y=0, roi=roi),
-            time_s)
+        ns = stamp_ns(time_s)
+        self._later_msg(f"/{name}/image_raw", ns, lambda: self.message(
+            "sensor_msgs/msg/Image", header=self._header_ns(ns, optical), height=h, width=w,
+            encoding="rgb8", is_bigendian=0, step=3 * w, data=image.reshape(-1)))
+        K = np.array(frame.K, dtype=np.float64)
+
+        def info() -> Any:
+            P = np.zeros((3, 4))
+            P[:, :3] = K
+            roi = self.message("sensor_msgs/msg/RegionOfInterest", x_offset=0, y_offset=0,
+                               height=0, width=0, do_rectify=False)
+            return self.message(
+                "sensor_msgs/msg/CameraInfo", header=self._header_ns(ns, optical), height=h,
+                width=w, distortion_model="plumb_bob", d=np.zeros(5), k=K.reshape(-1),
+                r=np.eye(3).reshape(-1), p=P.reshape(-1), binning_x=0, binning_y=0, roi=roi)
+        self._later_msg(f"/{name}/camera_info", ns, info)
         self.record_tf(time_s, {optical: frame.T_root_camera})
 
     def record_tree(self, root: py_trees.behaviour.Behaviour, time_s: float) -> None:
-        """``/tree/status``: every node's status and feedback after a tick."""
+        """``/tree/status``: every node's status and feedback after a tick (read here,
+        serialised on the writer)."""
         nodes = walk_tree(root)
-        msg = self.message(
-            msgtype("TreeStatus"), header=self._header(time_s), tree=root.name,
-            tick=self._ticks, names=[n.name for n, _ in nodes],
-            statuses=[n.status.name for n, _ in nodes],
-            feedback=[str(n.feedback_message or "") for n, _ in nodes],
-            parents=np.array([p for _, p in nodes], dtype=np.int32))
-        self.write("/tree/status", msg, time_s)
+        ns = stamp_ns(time_s)
+        tree, tick = root.name, self._ticks
+        names = [n.name for n, _ in nodes]
+        statuses = [n.status.name for n, _ in nodes]
+        feedback = [str(n.feedback_message or "") for n, _ in nodes]
+        parents = np.array([p for _, p in nodes], dtype=np.int32)
+        self._later_msg("/tree/status", ns, lambda: self.message(
+            msgtype("TreeStatus"), header=self._header_ns(ns), tree=tree, tick=tick,
+            names=names, statuses=statuses, feedback=feedback, parents=parents))
         self._ticks += 1
 
     def on_tick(self, tree: py_trees.trees.BehaviourTree) -> None:
@@ -430,25 +620,23 @@ class BagRecorder:
         self.record_tree(tree.root, self._clock())
 
     def record_opc_event(self, event: Event) -> None:
-        """``/opc/events``: one OPC change, stamped with the change's store time."""
-        self._write_entity(event.stamp.time_s, event.seq, event.type, event.id,
-                           event.entity.to_json(), sorted(event.changed), event.stamp.source)
-
-    def _write_entity(self, time_s: float, seq: int, kind: str, id_: int,
-                      payload: Mapping[str, Any], changed: Sequence[str], source: str) -> None:
-        self.write_raw("/opc/events", CdrWriter().header(stamp_ns(time_s)).f64(
-            float(time_s)).u64(seq).string(kind).u64(id_).string(
-            str(payload.get("name", ""))).string(str(payload.get("kind", ""))).strings(
-            [str(c) for c in changed]).string(json.dumps(payload, sort_keys=True)).string(
-            source).bytes(), time_s)
+        """``/opc/events``: one OPC change, stamped with the change's store time (the
+        event and its entity are frozen: their JSON is made on the writer)."""
+        time_s = event.stamp.time_s
+        ns = stamp_ns(time_s)
+        self._later("/opc/events", ns, lambda: _entity_cdr(
+            ns, float(time_s), event.seq, event.type, event.id, event.entity.to_json(),
+            sorted(event.changed), event.stamp.source))
 
     def record_opc_state(self, opc: OPC, time_s: float) -> None:
         """``/opc/events`` of kind ``present``: every entity the store holds now (so that
         a bag started after the store replays from a full state)."""
+        ns = stamp_ns(time_s)
         for payload in opc.snapshot()["entities"]:
             stamp = payload.get("stamp") or {}
-            self._write_entity(time_s, 0, "present", int(payload.get("id") or 0), payload,
-                               (), str(stamp.get("source", "")))
+            self.write_raw("/opc/events", _entity_cdr(
+                ns, float(time_s), 0, "present", int(payload.get("id") or 0), payload, (),
+                str(stamp.get("source", ""))), time_s)
 
     def watch_opc(self, opc: OPC, time_s: float | None = None) -> None:
         """Record what ``opc`` holds now (at ``time_s`` [s], default the recorder's
@@ -461,43 +649,36 @@ class BagRecorder:
 
     def record_line(self, time_s: float, speaker: str, text: str) -> None:
         """``/dialogue``: one line said (``robot``) or heard (``partner``)."""
-        self.write("/dialogue", self.message(msgtype("DialogueLine"),
-                                             header=self._header(time_s), speaker=speaker,
-                                             text=text), time_s)
+        ns = stamp_ns(time_s)
+        speaker, text = str(speaker), str(text)
+        self._later_msg("/dialogue", ns, lambda: self.message(
+            msgtype("DialogueLine"), header=self._header_ns(ns), speaker=speaker, text=text))
 
     def record_pps(self, time_s: float, points: Iterable[Any]) -> None:
         """``/pps/activations``: one message per :class:`~pps_bt.pps.PPSPoint` (side,
-        part, link, activation, ``p_root`` [m], ``n_root``, tactile) in ``root_link``."""
+        part, link, activation, ``p_root`` [m], ``n_root``, tactile) in ``root_link``
+        (the points are frozen: encoded on the writer)."""
         ns = stamp_ns(time_s)
         for p in points:
-            pos, n = np.asarray(p.p_root, dtype=float), np.asarray(p.n_root, dtype=float)
-            self.write_raw("/pps/activations", CdrWriter().header(ns, ROOT_FRAME).string(
-                str(p.side)).string(str(p.part)).string(str(p.link)).f64(
-                float(p.activation)).point(float(pos[0]), float(pos[1]), float(pos[2])).point(
-                float(n[0]), float(n[1]), float(n[2])).boolean(bool(p.tactile)).bytes(),
-                time_s)
+            self._later("/pps/activations", ns, functools.partial(_pps_cdr, ns, p))
 
     def record_command(self, time_s: float, arm: str, command: Any) -> None:
         """``/control/command``: a :class:`~pps_bt.control.ControlCommand` (joint names,
-        qdot, lower and upper bounds [rad/s], q_ref [rad], status) of one arm."""
-        status = command.status
-        self.write_raw("/control/command", CdrWriter().header(stamp_ns(time_s)).string(
-            arm).strings([str(n) for n in command.joint_names]).f64s(command.qdot).f64s(
-            command.lower).f64s(command.upper).f64s(command.q_ref).string(
-            str(getattr(status, "name", status))).string(str(command.message)).u32(
-            int(command.active_points)).bytes(), time_s)
+        qdot, lower and upper bounds [rad/s], q_ref [rad], status) of one arm (frozen:
+        encoded on the writer)."""
+        ns = stamp_ns(time_s)
+        self._later("/control/command", ns, functools.partial(_command_cdr, ns, str(arm),
+                                                              command))
 
     def record_clock(self, time_s: float) -> None:
         """``/clock/sim``: the period's sim time as the exact float [s]."""
-        self.write_raw("/clock/sim", CdrWriter().header(stamp_ns(time_s)).f64(
-            float(time_s)).bytes(), time_s)
+        ns = stamp_ns(time_s)
+        self._later("/clock/sim", ns, functools.partial(_clock_cdr, ns, float(time_s)))
 
     def record_skin(self, time_s: float, pressures: Mapping[str, float]) -> None:
         """``/skin/pressures``: the pressed taxels (pressure > 0) of ``taxel -> [0, 1]``."""
-        pressed = [(k, v) for k, v in pressures.items() if v > 0.0]
-        self.write_raw("/skin/pressures", CdrWriter().header(stamp_ns(time_s)).strings(
-            [k for k, _ in pressed]).f32s([v for _, v in pressed]).u32(len(pressures)).bytes(),
-            time_s)
+        ns = stamp_ns(time_s)
+        self._later("/skin/pressures", ns, functools.partial(_skin_cdr, ns, dict(pressures)))
 
     def _point(self, p: Any) -> Any:
         if p is None:
@@ -521,31 +702,39 @@ class BagRecorder:
                      ) -> None:
         """``/truth/partner``: the simulator's true ``part -> p_root`` [m] of a person
         (for regression signals; the robot never sees it)."""
-        self.write("/truth/partner", self._body_parts(
-            time_s, agent, "sim", True, {n: (p, 1.0) for n, p in parts.items()}), time_s)
+        held = {n: (np.array(p, dtype=float), 1.0) for n, p in parts.items()}
+        agent = str(agent)
+        self._later_msg("/truth/partner", stamp_ns(time_s), lambda: self._body_parts(
+            time_s, agent, "sim", True, held))
 
     def record_scene(self, time_s: float, opc: OPC) -> None:
         """``/perception/people`` (one message per agent with body parts),
         ``/perception/objects`` and ``/perception/markers`` (spheres and bones for the
         people, boxes and labels for the objects, for Foxglove): the OPC as perception
-        left it at ``time_s`` [s]."""
+        left it at ``time_s`` [s]. The entities are frozen values: only they are taken
+        here; the messages are built on the writer."""
         agents = [a for a in opc.agents() if a.body_parts]
         objects = opc.objects()
+        ns = stamp_ns(time_s)
         for a in agents:
-            self.write("/perception/people", self._body_parts(
-                time_s, a.name, a.stamp.source if a.stamp else "", bool(a.present),
-                {n: (bp.position, float(bp.confidence)) for n, bp in a.body_parts.items()}),
-                time_s)
+            self._later_msg("/perception/people", ns, functools.partial(self._person,
+                                                                        time_s, a))
         vec = self._store.types["geometry_msgs/msg/Vector3"]
-        self.write("/perception/objects", self.message(
+        self._later_msg("/perception/objects", ns, lambda: self.message(
             msgtype("ObjectStates"), header=self._header(time_s, ROOT_FRAME),
             names=[o.name for o in objects], labels=[o.label or "" for o in objects],
             positions=[self._point(o.position) for o in objects],
             dimensions=[vec(x=d[0], y=d[1], z=d[2]) for d in
                         ((o.dimensions or (0.0, 0.0, 0.0)) for o in objects)],
             present=np.array([bool(o.present) for o in objects], dtype=np.bool_),
-            holders=[str(o.properties.get("holder") or "") for o in objects]), time_s)
-        self.write("/perception/markers", self._markers(time_s, agents, objects), time_s)
+            holders=[str(o.properties.get("holder") or "") for o in objects]))
+        self._later_msg("/perception/markers", ns, functools.partial(
+            self._markers, time_s, agents, objects))
+
+    def _person(self, time_s: float, a: Any) -> Any:
+        return self._body_parts(
+            time_s, a.name, a.stamp.source if a.stamp else "", bool(a.present),
+            {n: (bp.position, float(bp.confidence)) for n, bp in a.body_parts.items()})
 
     @functools.cached_property
     def _marker_parts(self) -> Callable[[], tuple[Any, ...]]:
@@ -605,15 +794,16 @@ class BagRecorder:
                     ) -> None:
         """``/run/task``: a tree the run started, and the ``module:function`` recipe that
         rebuilds it (:func:`pps_bt.bags.playback.replay`)."""
-        self.write("/run/task", self.message(
-            msgtype("TaskStart"), header=self._header(time_s), tree=tree, object=object,
-            line=line, recipe=recipe), time_s)
+        ns = stamp_ns(time_s)
+        self._later_msg("/run/task", ns, lambda: self.message(
+            msgtype("TaskStart"), header=self._header_ns(ns), tree=tree, object=object,
+            line=line, recipe=recipe))
 
     def record_hand(self, time_s: float, side: str, closure: float) -> None:
         """``/control/hand_closure``: a hand closure command (0 open .. 1 closed)."""
-        self.write("/control/hand_closure", self.message(
-            msgtype("HandClosure"), header=self._header(time_s), side=side,
-            closure=float(closure)), time_s)
+        ns, closure = stamp_ns(time_s), float(closure)
+        self._later_msg("/control/hand_closure", ns, lambda: self.message(
+            msgtype("HandClosure"), header=self._header_ns(ns), side=side, closure=closure))
 
     def _point_stamped(self, time_s: float, p: Any) -> Any:
         return self.message("geometry_msgs/msg/PointStamped",
@@ -621,7 +811,9 @@ class BagRecorder:
 
     def record_gaze(self, time_s: float, p_root: Any) -> None:
         """``/control/gaze``: a gaze fixation point [m] (NaN: the neck released)."""
-        self.write("/control/gaze", self._point_stamped(time_s, p_root), time_s)
+        p = None if p_root is None else tuple(float(v) for v in p_root)
+        self._later_msg("/control/gaze", stamp_ns(time_s),
+                        lambda: self._point_stamped(time_s, p))
 
     def record_cloud(self, time_s: float, name: str, points: Any,
                      viewpoint: Any = None) -> None:
@@ -679,36 +871,42 @@ class BagRecorder:
     def maybe_flush(self, now_s: float) -> None:
         """:meth:`flush` if ``flush_period_s`` [s] of sim time passed since the last."""
         if now_s - self._last_flush_s >= self.config.flush_period_s - 1e-9:
-            self.flush()
+            if not self._closed:
+                self._hand_over(flush_file=True, wait=False)
             self._last_flush_s = now_s
 
     def flush(self) -> None:
-        """Put everything written so far on disk: a run killed after this reads up to
-        here."""
-        with self._lock:
-            if self._closed:
-                return
-            # rosbags (0.10, 0.11) has no public flush: close the pending MCAP chunk, or
-            # commit the SQLite transaction, through the storage plugin's own members
-            storage: Any = self._writer.storage
-            if self.storage == "mcap":
-                if storage.chunk.bio.tell():
-                    storage.close_chunk()
-                storage.bio.flush()  # to the OS: survives a killed process (no fsync:
-                # a power cut may lose the last flush; fsync costs ms per call here)
-            else:
-                storage.conn.commit()
+        """Put everything written so far on disk, and return when it is there: a run
+        killed after this reads up to here."""
+        if self._closed:
+            return
+        self._hand_over(flush_file=True, wait=True)
 
     def close(self) -> None:
-        """Stop watching, write the index and ``metadata.yaml``; idempotent."""
+        """Stop watching, write what is pending, the index and ``metadata.yaml``;
+        idempotent.
+
+        Raises:
+            BagConfigError: a message could not be serialised (its fields do not fit its
+                type); the bag is closed all the same.
+        """
         with self._lock:
             if self._closed:
                 return
             for unsubscribe in self._unsubscribe:
                 unsubscribe()
             self._unsubscribe.clear()
+            batch, self._pending = self._pending, []
+            self._tf_batches = {}
             self._closed = True
-            self._writer.close()
+        if self._thread is not None:
+            self._jobs.put((batch, False, None))
+            self._jobs.put(None)
+            self._thread.join()
+        else:
+            self._write_batch(batch, False)
+        self._writer.close()
+        self._raise_error()
 
     def __enter__(self) -> BagRecorder:
         return self

@@ -45,8 +45,17 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every available subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with every available subcommand.
+
+    Args:
+        command: build only what this subcommand needs (its own module is imported, the
+            others are not: each drags in its package, up to seconds of imports); None,
+            or a name no module registers: every subcommand (``pps-bt --help``).
+    """
+    wanted = None
+    if command == "bench" or any(command in c for c in SUBCOMMANDS.values()):
+        wanted = command
     parser = argparse.ArgumentParser(
         prog="pps-bt",
         description="Safe human-robot handovers on a simulated iCub "
@@ -64,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.set_defaults(func=_bench)
     for name, commands in SUBCOMMANDS.items():
+        if wanted is not None and wanted not in commands:
+            continue
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -101,8 +112,10 @@ def _register_broken(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pps-bt`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    first = next((w for w in words if not w.startswith("-")), None)
+    parser = build_parser(first)
+    args = parser.parse_args(words)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

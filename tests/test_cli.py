@@ -108,3 +108,22 @@ def test_every_listed_subcommand_is_there_and_working() -> None:
             assert "UNAVAILABLE" not in helps[command], helps[command]
     args = parser.parse_args(["fuzz", "knowledge", "--minutes", "0.5"])
     assert args.target == "knowledge" and args.minutes == 0.5
+
+
+def test_a_subcommand_builds_only_its_own_module():
+    """``pps-bt intent ...`` must not import the sim or the controller (seconds of imports
+    for every command); ``pps-bt --help`` still lists every subcommand."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from pps_bt import cli; cli.build_parser('intent'); "
+            "print(sorted(m for m in ('pps_bt.sim', 'pps_bt.control', 'mink', 'dm_control') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+    everything = cli.build_parser()
+    only = cli.build_parser("intent")
+    names = lambda p: set(p._subparsers._group_actions[0].choices)  # noqa: E731
+    assert {"intent", "bench"} <= names(only) < names(everything)
+    assert {"run", "bag", "campaign", "experiment"} <= names(everything)

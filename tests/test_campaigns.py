@@ -349,3 +349,30 @@ def test_the_handover_bench_reads_its_records_back_from_campaign_results() -> No
     assert crashed.error.startswith("TimeoutError") and not crashed.task_success
     m = aggregate([back, crashed])
     assert m["crashed_count"] == 1 and m["give_box_plan_pct"] == 0.0
+
+
+def test_workers_0_runs_the_trials_here_with_the_pools_results() -> None:
+    import os
+    import warnings
+
+    from pps_bt.campaigns.runner import TimeLimitWarning
+
+    trials = grid("probe", 6, {"p_success": 0.5})
+    trials += [Trial("probe", 7, {"crash": True}),
+               Trial("probe", 8, {"sleep_s": 0.3}, time_limit_s=0.1)]
+    seen: list[int] = []
+    with pytest.warns(TimeLimitWarning, match=r"seed 8 ran .* past its time limit of 0.1 s"):
+        here = run_trials(trials, workers=0, on_result=lambda r: seen.append(r.index))
+    assert seen == list(range(len(trials)))  # one after another, in order
+    assert {r.worker for r in here} == {f"in-process pid {os.getpid()}"}
+    assert here[6].status == "crashed" and "RuntimeError: probe 7 crashed" in here[6].traceback
+    assert here[7].status == "ok" and here[7].wall_s >= 0.3  # reported, not stopped
+    pool = run_trials(trials[:7], workers=1)
+    assert [r.outcome_key() for r in here[:7]] == [r.outcome_key() for r in pool]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # within their limits: no warning
+        assert run_trials(trials[:2], workers=0)[1].outcome_key() == pool[1].outcome_key()
+    with pytest.raises(CampaignConfigError, match="workers = -1 must be >= 0"):
+        run_trials(trials, workers=-1)
+    with pytest.raises(CampaignConfigError, match="cannot be combined with ray"):
+        run_trials(trials, workers=0, ray="auto")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from pps_bt.experiments import pursuit
 from pps_bt.experiments.pursuit import PursuitCase, retreat_verdict
 
@@ -52,22 +54,33 @@ def _fake_report(case: PursuitCase) -> dict:
             "hand_closest_m": 0.3, "hand_contact_steps": 0, "retreat_allowed": allowed,
             "reason": reason, "position_limit_excess_rad": 0.0,
             "commanded_bound_excess_rad_s": 0.0, "commanded_speed_max_rad_s": 0.4,
-            "measured_speed_max_rad_s": 0.5, "torso_excursion_rad": 0.0, "safe_stop_steps": 0}
+            "measured_speed_max_rad_s": 0.5, "torso_excursion_rad": 0.0, "safe_stop_steps": 0,
+            "meets_goal": True, "diagnosis": ""}
 
 
 def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
     ran: list[int] = []
+    shown: list[int] = []
 
     def fake(case, **_):  # run_pursuit passes the layout options (hand_back)
         ran.append(case.seed)
+        if case.seed == 2 and ran.count(2) == 1:
+            raise RuntimeError("the sim blew up")  # the first try of seed 2 crashes
         return _fake_report(case)
 
+    # workers=0: the campaign runner runs the trials in this process, where the patch is
     monkeypatch.setattr(pursuit, "run_pursuit_case", fake)
-    pursuit.run_pursuit(tmp_path, seed=0, runs=2)
-    out = pursuit.run_pursuit(tmp_path, seed=0, runs=3)  # seeds 0, 1 are in the file
-    assert ran == [0, 1, 2]
+    pursuit.run_pursuit(tmp_path, seed=0, runs=2, workers=0)
+    crash = r"1 of 2 .*seed 2: crashed: RuntimeError: the sim"
+    with pytest.raises(pursuit.PursuitRunError, match=crash):
+        pursuit.run_pursuit(tmp_path, seed=0, runs=4, workers=0)  # seeds 0, 1 in the file
+    assert json.loads((tmp_path / "pursuit.json").read_text())["runs"] == 2  # not rewritten
+    out = pursuit.run_pursuit(tmp_path, seed=0, runs=3, workers=0,
+                              log=lambda r: shown.append(r["seed"]))  # retries seed 2 only
+    assert ran == [0, 1, 2, 3, 2] and shown == [2]
     lines = (tmp_path / "pursuit.jsonl").read_text().splitlines()
-    assert [json.loads(x)["seed"] for x in lines] == [0, 1, 2]
+    assert [json.loads(x)["seed"] for x in lines] == [0, 1, 3, 2]
+    assert json.loads(lines[0]) == _fake_report(PursuitCase.sample(0))  # the report as it was
     s = out["summary"]
     assert s["runs"] == 3 and s["head_contact_runs"] == 0
     assert [r["seed"] for r in s["runs_retreat_not_allowed"]] == [1]

@@ -73,7 +73,8 @@ def register(subparsers: Any) -> None:
     run.add_argument("file", help="campaign YAML file (see docs/campaigns.md)")
     run.add_argument("--workers", type=int, default=None,
                      help="worker processes (or Ray actors); default: the file's, else "
-                          "the CPUs")
+                          "the CPUs; 0: in this process, one after another (debuggers, "
+                          "profilers; time limits only warned about)")
     run.add_argument("--ray", metavar="ADDR", default=None,
                      help="run on Ray: 'auto' starts a local cluster, else a cluster "
                           "address (ray://head:10001)")

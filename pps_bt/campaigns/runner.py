@@ -12,6 +12,14 @@ The results are the same for the same trials on either backend and any number of
 workers: a trial depends on its kind, parameters and seed only (the worker also seeds
 ``random`` and ``numpy.random`` from the seed before each trial).
 
+``workers=0`` runs the trials in the calling process instead, one after another, through
+the same :func:`~pps_bt.campaigns.worker.execute` (so a crash is still recorded with its
+traceback and the results are the same): for a debugger's breakpoints, a profiler, or a
+test that patches the code a trial calls. Nothing can stop a trial there, so the time
+limit is only reported: a trial that ran past it warns (:class:`TimeLimitWarning`) and
+keeps its result. The calling process' ``random`` and ``numpy.random`` are reseeded by
+each trial.
+
 With a ``journal`` (a JSONL file, :class:`~pps_bt.campaigns.journal.Journal`), each
 result is on disk as soon as it arrives, and the trials already in it are not run again:
 a restarted campaign resumes where it stopped.
@@ -28,6 +36,7 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -39,7 +48,7 @@ from pps_bt.campaigns.errors import BackendError, CampaignConfigError
 from pps_bt.campaigns.journal import Journal, read_journal
 from pps_bt.campaigns.trial import Trial, TrialResult
 
-__all__ = ["CAMPAIGN_FILE", "ResultCallback", "run_campaign", "run_trials"]
+__all__ = ["CAMPAIGN_FILE", "ResultCallback", "TimeLimitWarning", "run_campaign", "run_trials"]
 
 ResultCallback = Callable[[TrialResult], None]
 
@@ -197,6 +206,47 @@ class _LocalPool:
             self._stop(slot)
 
 
+# ------------------------------------------------------------------------------ in process
+class TimeLimitWarning(UserWarning):
+    """A trial run in this process (``workers=0``) took longer than its ``time_limit_s``:
+    a worker pool would have killed it and recorded ``timeout``."""
+
+
+class _InProcess:
+    """``workers=0``: each trial runs in this process when :meth:`poll` is called, one
+    after another, by the workers' own :func:`~pps_bt.campaigns.worker.execute`; its
+    time limit is reported (a :class:`TimeLimitWarning`), not enforced."""
+
+    def __init__(self) -> None:
+        self._label = f"in-process pid {os.getpid()}"
+        self._queue: deque[tuple[int, Trial]] = deque()
+
+    def idle(self) -> int:
+        return 0 if self._queue else 1
+
+    def submit(self, index: int, trial: Trial) -> None:
+        self._queue.append((index, trial))
+
+    def poll(self, timeout_s: float) -> list[TrialResult]:
+        from pps_bt.campaigns.worker import execute
+
+        if not self._queue:
+            return []
+        index, trial = self._queue.popleft()
+        result = TrialResult.from_json(execute({**trial.to_json(), "index": index},
+                                               self._label))
+        if result.wall_s > trial.time_limit_s:
+            warnings.warn(
+                f"trial {trial.group} seed {trial.seed} ran {result.wall_s:.3g} s, past its "
+                f"time limit of {trial.time_limit_s:g} s (in this process it is not "
+                "stopped; with workers >= 1 it would be recorded 'timeout')",
+                TimeLimitWarning, stacklevel=3)
+        return [result]
+
+    def close(self) -> None:
+        self._queue.clear()
+
+
 # ------------------------------------------------------------------------------ ray
 @dataclass
 class _Actor:
@@ -345,7 +395,9 @@ def run_trials(trials: Sequence[Trial], *, workers: int | None = None,
     Args:
         trials: the trials (distinct: no two with the same kind, parameters and seed).
         workers: local worker processes (default: the CPUs this process may use), or
-            with ``ray`` the number of Ray actors (default: the cluster's CPUs).
+            with ``ray`` the number of Ray actors (default: the cluster's CPUs). ``0``:
+            no workers, the trials run in this process one after another (for debuggers
+            and profilers; time limits are only reported, see the module docstring).
         ray: None for the local process pool; ``"auto"`` for Ray on this machine (a
             local cluster started for the run and shut down after, unless Ray is
             already initialised in this process); or a cluster address
@@ -360,13 +412,16 @@ def run_trials(trials: Sequence[Trial], *, workers: int | None = None,
         one result per trial, ``index`` its position in ``trials``.
 
     Raises:
-        CampaignConfigError: repeated trials, workers < 1.
+        CampaignConfigError: repeated trials, workers < 0, workers = 0 with ``ray``.
         BackendError: the backend cannot start (Ray unreachable, workers failing to start).
         KeyboardInterrupt: the run was interrupted; the results so far are in the journal.
     """
     _check_trials(trials)
-    if workers is not None and workers < 1:
-        raise CampaignConfigError(f"workers = {workers} must be >= 1")
+    if workers is not None and workers < 0:
+        raise CampaignConfigError(f"workers = {workers} must be >= 0 (0: in this process)")
+    if workers == 0 and ray is not None:
+        raise CampaignConfigError("workers = 0 runs the trials in this process: it cannot "
+                                  "be combined with ray; give ray the number of actors")
     index_of = {t.id: i for i, t in enumerate(trials)}
     results: dict[int, TrialResult] = {}
     book = Journal(journal) if journal is not None else None
@@ -380,6 +435,7 @@ def run_trials(trials: Sequence[Trial], *, workers: int | None = None,
         return [results[i] for i in range(len(trials))]
     n_local = workers if workers is not None else max(1, len(os.sched_getaffinity(0)))
     backend: _Backend = (_RayPool(ray, workers, len(todo)) if ray is not None
+                         else _InProcess() if n_local == 0
                          else _LocalPool(min(n_local, len(todo))))
     failures = sum(not r.success for r in results.values())
     try:

@@ -57,7 +57,8 @@ def _experiment(args: argparse.Namespace) -> int:
                                                 "head_closest_m", "head_closest_body",
                                                 "meets_goal", "reason")}), flush=True)
 
-        result = run_pursuit(args.out, seed=args.seed, runs=args.runs, log=show)
+        result = run_pursuit(args.out, seed=args.seed, runs=args.runs, log=show,
+                             workers=args.workers)
         s = result["summary"]
         print(json.dumps({"experiment": "pursuit", "out": str(args.out), **{
             k: s[k] for k in ("runs", "head_contact_runs", "head_closest_min_m",
@@ -99,6 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--runs", type=int, default=1,
                    help="seeded runs (seed, seed+1, ...); pursuit streams them to "
                         "DIR/pursuit.jsonl and skips seeds already there")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="pursuit: worker processes running the runs (default 1: one at a "
+                        "time; 0: in this process, for a debugger or profiler)")
     p.add_argument("--torso", action="store_true", help="control 10 DoF (arm + torso)")
     p.add_argument("--no-avoidance", action="store_true",
                    help="baseline: the controller ignores PPS and touch (points only logged)")

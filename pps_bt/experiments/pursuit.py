@@ -24,8 +24,11 @@ ranges allowed the arm to keep 15 cm and why not (the chest, which does not move
 mode, or a joint at its limit), where they allowed it and 15 cm was not kept a diagnosis
 (the PPS hardly saw the head; the arm retreated at its joint speed limit and the head
 outran it, :func:`speed_saturation`; or neither), and the joint limit checks.
-:func:`run_pursuit` appends one JSON line per run to ``pursuit.jsonl`` (a stopped batch
-resumes where it stopped) and writes the summary ``pursuit.json``.
+:func:`run_pursuit` runs a batch through the campaign runner (:func:`pps_bt.campaigns.
+run_trials`, trial kind ``pursuit``: one worker process by default, so one run at a time;
+``workers=0`` in this process), appends one JSON line per run to ``pursuit.jsonl`` as it
+finishes (a stopped batch resumes where it stopped) and writes the summary
+``pursuit.json``.
 """
 
 from __future__ import annotations
@@ -39,11 +42,12 @@ from typing import Any, Literal
 import numpy as np
 
 from pps_bt.control.errors import ControllerConfigError
+from pps_bt.errors import PPSBTError
 from pps_bt.experiments.control import SCENARIOS, min_geom_distance, robot_geoms, run_episode
 from pps_bt.sim.partner_draw import PartnerDraw
 
-__all__ = ["DIRECTIONS", "PursuitCase", "run_pursuit_case", "run_pursuit", "summarise_reports",
-           "GOAL_M", "retreat_verdict", "speed_saturation"]
+__all__ = ["DIRECTIONS", "PursuitCase", "PursuitRunError", "run_pursuit_case", "run_pursuit",
+           "summarise_reports", "GOAL_M", "retreat_verdict", "speed_saturation"]
 
 Direction = Literal["front", "side", "above"]
 
@@ -69,6 +73,11 @@ APPROACH_M = 0.30
 SATURATED_SHARE = 0.3
 """A retreat counts as speed-limited when a joint ran at its speed limit for this share of
 the approach."""
+
+
+class PursuitRunError(PPSBTError):
+    """Runs of a batch crashed or ran past their time limit (the others finished and are in
+    ``pursuit.jsonl``; running the batch again retries only the missing seeds)."""
 
 
 def speed_saturation(clearance_m: np.ndarray, qdot: np.ndarray, k: int, max_speed: float,
@@ -360,11 +369,15 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
                 log: Any = None, hand_back: bool = True,
-                chest: bool = False) -> dict[str, Any]:
+                chest: bool = False, workers: int = 1,
+                time_limit_s: float = 900.0) -> dict[str, Any]:
     """Runs of seeds ``seed .. seed + runs - 1``, streamed to ``out_dir/pursuit.jsonl``.
 
-    Seeds already in the JSONL file are not run again (a stopped batch resumes); the
-    summary ``pursuit.json`` covers the requested seeds found in the file.
+    The runs are trials of the campaign kind ``pursuit`` (:func:`~pps_bt.campaigns.
+    adapters.pursuit_trial`) run by :func:`~pps_bt.campaigns.run_trials`; each report is
+    appended to the JSONL file as its run finishes. Seeds already in the file are not run
+    again (a stopped batch resumes); the summary ``pursuit.json`` covers the requested
+    seeds found in the file.
 
     Args:
         out_dir: output directory.
@@ -373,10 +386,21 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         log: a callable given each new report as it finishes (e.g. to print it), or None.
         hand_back: the PPS has the back-of-hand receptive fields (False: without them).
         chest: the PPS has the chest's receptive fields too (they act in the 10-DoF runs).
+        workers: worker processes (1: one run at a time; 0: in this process, for a
+            debugger or profiler, time limit not enforced).
+        time_limit_s: a run's wall-clock limit [s]; past it the run is ended (with
+            ``workers`` >= 1) and counted as failed.
 
     Returns:
         The summary (``summary`` over the runs, ``per_run`` reports).
+
+    Raises:
+        ControllerConfigError: ``runs`` < 1.
+        PursuitRunError: runs crashed or ran out of time (after the others finished,
+            which are in the JSONL file; the summary is not written).
     """
+    from pps_bt.campaigns import Trial, TrialResult, run_trials
+
     if runs < 1:
         raise ControllerConfigError(f"runs must be >= 1, got {runs}")
     out = Path(out_dir)
@@ -389,16 +413,29 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
                 r = json.loads(line)
                 done[int(r["seed"])] = r
     wanted = range(seed, seed + runs)
-    with path.open("a") as f:
-        for s in wanted:
-            if s in done:
-                continue
-            report = run_pursuit_case(PursuitCase.sample(s), hand_back=hand_back, chest=chest)
-            f.write(json.dumps(report) + "\n")
-            f.flush()
-            done[s] = report
-            if log is not None:
-                log(report)
+    trials = [Trial("pursuit", s, {"hand_back": hand_back, "chest": chest},
+                    time_limit_s=time_limit_s) for s in wanted if s not in done]
+    failed: list[TrialResult] = []
+    if trials:
+        with path.open("a") as f:
+            def record(result: TrialResult) -> None:
+                if result.status != "ok":
+                    failed.append(result)
+                    return
+                report = dict(result.data)
+                f.write(json.dumps(report) + "\n")
+                f.flush()
+                done[result.trial.seed] = report
+                if log is not None:
+                    log(report)
+
+            run_trials(trials, workers=workers, on_result=record, desc="pursuit")
+    if failed:
+        lines = "; ".join(f"seed {r.trial.seed}: {r.reason}" for r in failed)
+        raise PursuitRunError(
+            f"{len(failed)} of {len(trials)} pursuit runs did not finish ({lines}); the "
+            f"others are in {path}: run the batch again to retry the missing seeds "
+            "(workers=0 runs them in this process, for a debugger)")
     reports = [done[s] for s in wanted]
     summary = {"experiment": "pursuit", "seed": seed, "runs": runs, "hand_back": hand_back,
                "chest": chest,

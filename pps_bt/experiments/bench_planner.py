@@ -36,17 +36,36 @@ against the boxes; never the planner's own points).
 
 Metrics are the proposed planner's; the baselines measured in this run and the thesis'
 published numbers go under ``baseline``. Pictures go to ``runs/bench/``.
+
+The batch's scenes run through the campaign runner (:func:`pps_bt.campaigns.run_trials`),
+one trial per scene (:func:`scene_trial`: the three planners on it, one after the other),
+on one worker process, so the scenes run one at a time as the timings assume; the C-space
+RRT*/PRM* rows and the sweep run in this process. The same trials make a campaign
+(``kind: pps_bt.experiments.bench_planner:scene_trial``) on more workers or on Ray.
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import time
+from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["run"]
+from pps_bt.campaigns import Trial, TrialOutcome, TrialResult, run_trials
+
+__all__ = ["MODES", "SCENE_KIND", "rows_of", "run", "scene_seed", "scene_trial",
+           "scene_trials"]
+
+MODES = ("proposed", "points", "rrtconnect")
+"""The planners of the batch, in the order each scene runs them."""
+
+SCENE_KIND = "pps_bt.experiments.bench_planner:scene_trial"
+"""The campaign trial kind of one batch scene (:func:`scene_trial`)."""
 
 _THESIS = {
     "thesis_proposed_time_mean_s": 0.454,
@@ -69,7 +88,8 @@ _TIME_BINS_S = (0.0, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, np.inf)
 
 
 def _stats(prefix: str, times_s: list[float]) -> dict[str, float]:
-    t = np.asarray(times_s) * 1000.0
+    t = np.asarray(times_s, dtype=float) * 1000.0
+    t = t[np.isfinite(t)]  # a crashed scene's CPU time is unknown
     if len(t) == 0:
         return {}
     return {
@@ -93,12 +113,10 @@ def _costs(prefix: str, hand: list[float], elbow: list[float]) -> dict[str, floa
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the planner benchmark; see the module docstring for what runs."""
-    from pps_bt.planning.arm_model import goal_postures
     from pps_bt.planning.cspace import CSpacePlanner
     from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlanner
     from pps_bt.planning.ompl_rrtstar import seed_ompl
     from pps_bt.planning.scene import tabletop_scene
-    from pps_bt.planning.workspace import estimate_workspace
 
     seed_ompl(seed)
     n_scenes = trials if trials is not None else (20 if quick else 1000)
@@ -109,30 +127,23 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     goal_evidence_tries = 50 if quick else 200
 
     t_ws = time.perf_counter()
-    ws = estimate_workspace()
+    ws = _workspace()
     ws_load_s = time.perf_counter() - t_ws
     config = MultiPointConfig()
-    planner = MultiPointPlanner(ws, config, seed=seed)
-    points = MultiPointPlanner(ws, MultiPointConfig(real_arm=False), seed=seed)
+    planner = _planners(seed)[0]
     slack_m = config.margin_m + config.arm_clearance_m  # the links as the planner holds them
-    rrtconnect = CSpacePlanner("rrtconnect", margin_m=slack_m)
-    scenes = [tabletop_scene(seed * 100_003 + i) for i in range(n_scenes)]
+    scenes = [tabletop_scene(scene_seed(seed, i)) for i in range(n_scenes)]
 
     # -- batch (§5.3.1): the planner and its two baselines on every scene, one after the
-    # other (same load), each plan held to the independent check
-    runs: dict[str, list[dict[str, Any]]] = {"proposed": [], "points": [], "rrtconnect": []}
+    # other (same load), each plan held to the independent check; one trial per scene
+    # through the campaign runner, on one worker
+    results = run_trials(scene_trials(seed, n_scenes, cspace_limit_s, goal_evidence_tries),
+                         workers=1, on_result=_show)
+    runs = rows_of(results)
     baseline: dict[str, float] = dict(_THESIS)
-    plans: list[Any] = []
-    for scene in scenes:
-        r = planner.plan(scene)
-        plans.append(r)
-        runs["proposed"].append(_verify(r, scene, planner))
-        runs["points"].append(_verify(points.plan(scene), scene, planner))
-        runs["rrtconnect"].append(
-            _verify_cspace(rrtconnect.plan(scene, time_limit_s=cspace_limit_s), scene, planner))
     metrics = _batch_metrics("proposed", runs["proposed"])
-    metrics.update(_stats("proposed_cpu", [r.plan_cpu_s for r in plans]))
-    baseline.update(_stats("points_cpu", [row["plan"].plan_cpu_s for row in runs["points"]]))
+    metrics.update(_stats("proposed_cpu", [row["cpu_s"] for row in runs["proposed"]]))
+    baseline.update(_stats("points_cpu", [row["cpu_s"] for row in runs["points"]]))
     for name in ("points", "rrtconnect"):
         baseline.update(_batch_metrics(name, runs[name]))
         metrics[f"time_p50_vs_{name}_x"] = baseline[f"{name}_time_p50_ms"] / max(
@@ -140,25 +151,21 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         metrics[f"time_p95_vs_{name}_x"] = baseline[f"{name}_time_p95_ms"] / max(
             metrics["proposed_time_p95_ms"], 1e-9)
     baseline.update(_stats("rrtconnect_ik", [row["ik_time_s"] for row in runs["rrtconnect"]]))
+    proposed = runs["proposed"]
     metrics.update({
-        "proposed_shortcut_pct": 100.0 * float(np.mean([r.success and r.modular_calls == 0
-                                                        for r in plans])),
-        "proposed_wall_capped_count": float(sum(r.wall_capped for r in plans)),
-        "proposed_goal_raised_count": float(sum(r.success and r.goal_raise_m > 0 for r in plans)),
+        "proposed_shortcut_pct": 100.0 * float(np.mean([row["shortcut"] for row in proposed])),
+        "proposed_wall_capped_count": float(sum(row["wall_capped"] for row in proposed)),
+        "proposed_goal_raised_count": float(sum(row["solved"] and row["goal_raise_m"] > 0
+                                                for row in proposed)),
         "proposed_obstacles_mean_count": float(np.mean([len(s.obstacles) - 1 for s in scenes])),
         "workspace_load_ms": ws_load_s * 1000.0,
     })
-    # evidence for the failures: is there any collision-free arm posture at the goal?
-    no_goal = []
-    for i, (scene, r) in enumerate(zip(scenes, plans, strict=True)):
-        if not r.success:
-            found = goal_postures(planner.model, scene, clearance_m=config.margin_m,
-                                  tries=goal_evidence_tries, seed=seed + i)
-            if not found:
-                no_goal.append(i)
+    # evidence for the failures (searched in each failed scene's trial): is there any
+    # collision-free arm posture at the goal?
+    no_goal = [i for i, row in enumerate(proposed) if row["no_goal_posture"]]
     metrics["proposed_no_goal_posture_count"] = float(len(no_goal))
     metrics["proposed_goal_evidence_tries_count"] = float(goal_evidence_tries)
-    t_arr = np.asarray([r.plan_time_s for r in plans])
+    t_arr = np.asarray([row["time_s"] for row in proposed])
     for lo, hi in zip(_TIME_BINS_S[:-1], _TIME_BINS_S[1:], strict=True):
         name = (
             f"proposed_time_{int(lo * 1000)}_to_{'inf' if np.isinf(hi) else int(hi * 1000)}ms_pct"
@@ -178,7 +185,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         baseline[f"{name}_time_limit_s"] = cspace_limit_s
 
     # -- budget sweep of the Cartesian RRT*s on one fixed scene (§5.3.2)
-    sweep_scene = scenes[_sweep_scene_index([row["plan"] for row in runs["points"]])]
+    sweep_scene = scenes[_sweep_scene_index(runs["points"])]
     sweep_rows = []
     for budget in sweep_iterations:
         cfg = MultiPointConfig(modular_iterations=budget, refine_ratio=1e9, real_arm=False,
@@ -221,13 +228,192 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "failures": [f"{i}: {row['status']}: {row['why']}"
                      for i, row in enumerate(runs["proposed"]) if not row["ok"]][:20],
         "no_goal_posture_scenes": no_goal,
-        "goal_raised_scenes": {str(i): r.goal_raise_m for i, r in enumerate(plans)
-                               if r.success and r.goal_raise_m > 0},
+        "goal_raised_scenes": {str(i): row["goal_raise_m"] for i, row in enumerate(proposed)
+                               if row["solved"] and row["goal_raise_m"] > 0},
         "points_check_failures": [f"{i}: {row['first_hit']}" for i, row
                                   in enumerate(runs["points"])
                                   if row["solved"] and not row["clear"]][:20],
     }
     return {"bench": "planner", "metrics": metrics, "baseline": baseline, "config": config_out}
+
+
+# ------------------------------------------------------------------------------ scenes
+@cache
+def _workspace() -> Any:
+    """The planner's workspace map (built or loaded once per process)."""
+    from pps_bt.planning.workspace import estimate_workspace
+
+    return estimate_workspace()
+
+
+@cache
+def _planners(planner_seed: int) -> tuple[Any, Any, Any]:
+    """(the proposed planner as it ships, the plan of points, RRTConnect over the joints),
+    built once per process and seed; a plan depends on the scene and the seed only."""
+    from pps_bt.planning.cspace import CSpacePlanner
+    from pps_bt.planning.multipoint_planner import MultiPointConfig, MultiPointPlanner
+
+    config = MultiPointConfig()
+    planner = MultiPointPlanner(_workspace(), config, seed=planner_seed)
+    points = MultiPointPlanner(_workspace(), MultiPointConfig(real_arm=False), seed=planner_seed)
+    rrtconnect = CSpacePlanner("rrtconnect", margin_m=config.margin_m + config.arm_clearance_m)
+    return planner, points, rrtconnect
+
+
+def scene_seed(seed: int, i: int) -> int:
+    """The seed of the bench's scene ``i`` (:func:`~pps_bt.planning.scene.tabletop_scene`)
+    for the bench seed ``seed``."""
+    return seed * 100_003 + i
+
+
+def scene_trials(seed: int, n: int, cspace_time_limit_s: float = 10.0,
+                 evidence_tries: int = 200) -> list[Trial]:
+    """The batch's ``n`` scenes as campaign trials (kind :data:`SCENE_KIND`), in order.
+
+    Args:
+        seed: the bench seed (the planners' seed; scene ``i`` is
+            :func:`scene_seed` ``(seed, i)``).
+        n: scenes.
+        cspace_time_limit_s: RRTConnect's time limit per scene [s].
+        evidence_tries: IK runs looking for a clear goal posture where the proposed
+            planner fails.
+    """
+    from pps_bt.planning.multipoint_planner import MultiPointConfig
+
+    cap_s = MultiPointConfig().wall_cap_s  # each multiple-point plan's safety net
+    limit_s = 2 * cap_s + cspace_time_limit_s + 120.0  # and the checks, the evidence
+    return [Trial(SCENE_KIND, scene_seed(seed, i),
+                  {"planner_seed": seed, "evidence_seed": seed + i,
+                   "evidence_tries": evidence_tries,
+                   "cspace_time_limit_s": float(cspace_time_limit_s)}, time_limit_s=limit_s)
+            for i in range(n)]
+
+
+def scene_trial(seed: int, planner_seed: int = 0, evidence_seed: int = -1,
+                evidence_tries: int = 200, cspace_time_limit_s: float = 10.0) -> TrialOutcome:
+    """One batch scene (§5.3.1): the proposed planner, the plan of points and RRTConnect on
+    it, one after the other, each plan held to the independent check.
+
+    Args:
+        seed: the scene's seed (:func:`~pps_bt.planning.scene.tabletop_scene`).
+        planner_seed: the planners' seed (the bench seed).
+        evidence_seed, evidence_tries: where the proposed planner fails, the IK search
+            for any collision-free arm posture at the goal
+            (:func:`~pps_bt.planning.arm_model.goal_postures`); 0 tries: no search. The
+            bench seeds it with its seed plus the scene's index; -1: the scene's seed
+            (the same for bench seed 0).
+        cspace_time_limit_s: RRTConnect's time limit [s].
+
+    Returns:
+        success: the proposed plan is SOLVED and passes the check (sub-tasks ``Solve``,
+        ``Check``). Metrics per planner ``M`` of :data:`MODES`: ``M_solved_count``,
+        ``M_check_clear_count``, ``M_check_penetrates_count`` (0 or 1), ``M_cost_hand_m``
+        and ``M_cost_elbow_m`` (Eq. 5.3, NaN unless the plan passes), ``M_plan_wall_s``
+        (wall clock) [s]; for the multiple-point modes ``M_plan_cpu_s`` (the planning
+        thread's CPU time) [s], ``M_replans_count``, ``M_via_points_count``; for
+        RRTConnect ``rrtconnect_ik_wall_s``, ``rrtconnect_first_solution_wall_s`` [s];
+        ``proposed_shortcut_count`` (found without a Cartesian search),
+        ``proposed_goal_raise_m`` [m], ``proposed_no_goal_posture_count`` (failed and the
+        search found no clear posture), ``obstacles_count``. Data: per planner its
+        ``status``, ``why`` and the check's ``first_hit``; ``proposed_wall_capped``
+        (the plan's safety-net wall time ended it: a property of the machine's load, so
+        not a metric).
+    """
+    from pps_bt.campaigns.adapters import sequential_verdicts
+    from pps_bt.planning.arm_model import goal_postures
+    from pps_bt.planning.scene import tabletop_scene
+
+    planner, points, rrtconnect = _planners(planner_seed)
+    scene = tabletop_scene(seed)
+    plan = planner.plan(scene)
+    rows = {"proposed": _verify(plan, scene, planner),
+            "points": _verify(points.plan(scene), scene, planner),
+            "rrtconnect": _verify_cspace(rrtconnect.plan(scene, time_limit_s=cspace_time_limit_s),
+                                         scene, planner)}
+    no_goal = False
+    if not plan.success and evidence_tries > 0:
+        no_goal = not goal_postures(planner.model, scene, clearance_m=planner.config.margin_m,
+                                    tries=evidence_tries,
+                                    seed=seed if evidence_seed < 0 else evidence_seed)
+    metrics: dict[str, float] = {}
+    data: dict[str, Any] = {}
+    for mode, row in rows.items():
+        metrics.update({
+            f"{mode}_solved_count": float(row["solved"]),
+            f"{mode}_check_clear_count": float(row["clear"]),
+            f"{mode}_check_penetrates_count": float(row["penetrates"]),
+            f"{mode}_cost_hand_m": row["cost_hand_m"] if row["ok"] else math.nan,
+            f"{mode}_cost_elbow_m": row["cost_elbow_m"] if row["ok"] else math.nan,
+            f"{mode}_plan_wall_s": row["time_s"]})
+        if "plan" in row:
+            p = row["plan"]
+            metrics.update({f"{mode}_plan_cpu_s": p.plan_cpu_s,
+                            f"{mode}_replans_count": float(p.replans),
+                            f"{mode}_via_points_count": float(len(p.hand_m))})
+        data[mode] = {"status": row["status"], "why": row["why"], "first_hit": row["first_hit"]}
+    metrics.update({
+        "rrtconnect_ik_wall_s": rows["rrtconnect"]["ik_time_s"],
+        "rrtconnect_first_solution_wall_s": rows["rrtconnect"]["first_s"],
+        "proposed_shortcut_count": float(plan.success and plan.modular_calls == 0),
+        "proposed_goal_raise_m": float(plan.goal_raise_m),
+        "proposed_no_goal_posture_count": float(no_goal),
+        "obstacles_count": float(len(scene.obstacles) - 1)})
+    data["proposed_wall_capped"] = bool(plan.wall_capped)
+    ok = bool(rows["proposed"]["ok"])
+    return TrialOutcome(
+        success=ok, subtasks=sequential_verdicts(("Solve", "Check"),
+                                                 (plan.success, rows["proposed"]["clear"])),
+        metrics=metrics, data=data,
+        failure="" if ok else f"{rows['proposed']['status']}: {rows['proposed']['why']}")
+
+
+def rows_of(results: Sequence[TrialResult]) -> dict[str, list[dict[str, Any]]]:
+    """Per planner of :data:`MODES`, one row per scene result of :func:`scene_trial` (in
+    order): what the bench aggregates. A scene whose trial crashed or ran out of time
+    counts as unsolved for all three, its time the trial's."""
+    out: dict[str, list[dict[str, Any]]] = {mode: [] for mode in MODES}
+    for r in results:
+        m = r.metrics
+        for mode in MODES:
+            if r.status != "ok":
+                row = _row(False, r.status, r.reason, r.wall_s)
+                row.update(cost_hand_m=0.0, cost_elbow_m=0.0, cpu_s=math.nan, ik_time_s=math.nan,
+                           first_s=math.nan, shortcut=False, goal_raise_m=0.0,
+                           no_goal_posture=False, wall_capped=False, replans=0.0,
+                           via_points=0.0)
+                if mode == "rrtconnect":
+                    for k in ("cpu_s", "replans", "via_points"):
+                        row.pop(k)
+                out[mode].append(row)
+                continue
+            d = r.data[mode]
+            clear = bool(m[f"{mode}_check_clear_count"])
+            row = _row(bool(m[f"{mode}_solved_count"]), d["status"], d["why"],
+                       m[f"{mode}_plan_wall_s"])
+            row.update(clear=clear, ok=row["solved"] and clear, first_hit=d["first_hit"],
+                       penetrates=bool(m[f"{mode}_check_penetrates_count"]),
+                       cost_hand_m=m[f"{mode}_cost_hand_m"],
+                       cost_elbow_m=m[f"{mode}_cost_elbow_m"])
+            if mode == "rrtconnect":
+                row.update(ik_time_s=m["rrtconnect_ik_wall_s"],
+                           first_s=m["rrtconnect_first_solution_wall_s"])
+            else:
+                row.update(cpu_s=m[f"{mode}_plan_cpu_s"], replans=m[f"{mode}_replans_count"],
+                           via_points=m[f"{mode}_via_points_count"])
+            if mode == "proposed":
+                row.update(shortcut=bool(m["proposed_shortcut_count"]),
+                           goal_raise_m=m["proposed_goal_raise_m"],
+                           no_goal_posture=bool(m["proposed_no_goal_posture_count"]),
+                           wall_capped=bool(r.data["proposed_wall_capped"]))
+            out[mode].append(row)
+    return out
+
+
+def _show(result: TrialResult) -> None:
+    """A scene whose trial crashed or ran out of time, on stderr (the rest is quiet)."""
+    if result.status != "ok":
+        print(f"[bench planner] scene seed {result.trial.seed}: {result.reason}",
+              file=sys.stderr, flush=True)
 
 
 def _verify(plan: Any, scene: Any, planner: Any) -> dict[str, Any]:
@@ -292,21 +478,20 @@ def _batch_metrics(mode: str, rows: list[dict[str, Any]]) -> dict[str, float]:
             np.mean([r["penetrates"] for r in solved]))
         out[f"{mode}_check_upper_arm_pct"] = 100.0 * float(
             np.mean([r["first_hit"].startswith("upper arm") for r in solved]))
-    plans = [row["plan"] for row in rows if "plan" in row]
-    if plans:
-        out[f"{mode}_replans_mean_count"] = float(np.mean([p.replans for p in plans]))
+    if rows and "replans" in rows[0]:
+        out[f"{mode}_replans_mean_count"] = float(np.mean([row["replans"] for row in rows]))
         if good:
             out[f"{mode}_via_points_mean_count"] = float(
-                np.mean([len(row["plan"].hand_m) for row in good]))
+                np.mean([row["via_points"] for row in good]))
     for status in sorted({row["status"] for row in rows if not row["solved"]}):
         out[f"{mode}_{status}_count"] = float(sum(row["status"] == status for row in rows))
     return out
 
 
-def _sweep_scene_index(results: list[Any]) -> int:
+def _sweep_scene_index(rows: list[dict[str, Any]]) -> int:
     """First scene whose hand path needed more than a straight line (else scene 0)."""
-    for i, r in enumerate(results):
-        if r.success and len(r.hand_m) > 2:
+    for i, row in enumerate(rows):
+        if row["solved"] and row["via_points"] > 2:
             return i
     return 0
 

@@ -118,8 +118,8 @@ def test_the_shipped_weights_find_the_keypoints_of_held_out_frames(held_out) -> 
     assert score["count"] >= 40
     # the goal is 95 % (`pps-bt bench perception`, learned_keypoints_pck10_pct); the
     # shipped weights fall short of it on the wrists (docs/perception.md, "Measured")
-    assert score["pck10_pct"] >= 80.0, score
-    assert score["median_px"] <= 4.0, score
+    assert score["pck10_pct"] >= 85.0, score
+    assert score["median_px"] <= 3.0, score
     # visible keypoints are confident enough for the lifting (0.7)
     assert np.median(conf[vis == 2]) >= 0.7
 

@@ -229,9 +229,9 @@ class TrainConfig:
         widths: the network's encoder channels.
     """
 
-    def __init__(self, epochs: int = 16, batch: int = 16, lr: float = 3e-3, seed: int = 0,
+    def __init__(self, epochs: int = 24, batch: int = 16, lr: float = 3e-3, seed: int = 0,
                  threads: int = 1, val_fraction: float = 0.08, sigma_cells: float = 1.0,
-                 foreground_weight: float = 30.0, crop: tuple[int, int] = (96, 80),
+                 foreground_weight: float = 30.0, crop: tuple[int, int] = (112, 88),
                  widths: tuple[int, int, int] = (12, 24, 48)) -> None:
         self.crop = (int(crop[0]), int(crop[1]))
         self.widths = tuple(int(w) for w in widths)

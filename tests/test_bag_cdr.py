@@ -73,3 +73,28 @@ def test_direct_cdr_matches_rosbags_for_every_per_period_message(tmp_path: Path)
     assert cmd.message == "éé" and cmd.active_points == 2 and len(cmd.q_ref) == 5
     clock = [m.message.time_s for m in bag.messages("/clock/sim")]
     assert clock == [1.0, 1.02, 1.04]
+
+
+def test_kept_string_blocks_are_right_wherever_they_land(tmp_path: Path) -> None:
+    """The same joint names after arm names of 4, 5 and 6 bytes (each shifts the block
+    by a different padding): every message is still rosbags' bytes."""
+    names = ("r_shoulder_pitch", "r_elbow", "torso_yaw", "x")
+    n = len(names)
+    with BagRecorder(tmp_path / "bag") as rec:
+        for k, arm in enumerate(("abc", "left", "right", "abc")):
+            rec.record_command(0.02 * k, arm, _Command(
+                names, np.full(n, 0.1 * k), -np.ones(n), np.ones(n), np.zeros(n),
+                "OK", "", 0))
+            rec.record_joint_state(0.02 * k, dict.fromkeys(names, 0.5 * k))
+    bag = BagReader(tmp_path / "bag")
+    store = typestore()
+    for topic in ("/control/command", "/joint_states"):
+        raw = list(bag.raw(topic))
+        assert len(raw) == 4
+        for _t, data in raw:
+            msg = bag.decode(topic, data)
+            assert bytes(store.serialize_cdr(msg, bag.topics[topic])) == data, topic
+    arms = [m.message.arm for m in bag.messages("/control/command")]
+    assert arms == ["abc", "left", "right", "abc"]
+    assert all(list(m.message.joint_names) == list(names)
+               for m in bag.messages("/control/command"))

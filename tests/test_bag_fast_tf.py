@@ -42,3 +42,21 @@ def test_encoded_tf_decodes_to_the_same_message_as_rosbags_serialises() -> None:
                       - pose[:3, :3]).max() < 1e-12
     again = store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage")
     assert bytes(again) == data  # byte for byte what rosbags writes
+
+
+def test_a_batch_encodes_each_message_as_one_at_a_time_and_from_parts() -> None:
+    rng = np.random.default_rng(8)
+    names = ("root", "r_elbow", "l_hand_dh", "x")
+    m = 7
+    T = np.tile(np.eye(4), (m, len(names), 1, 1))
+    T[:, :, :3, :3] = Rotation.random(m * len(names), random_state=9).as_matrix().reshape(
+        m, len(names), 3, 3)
+    T[:, :, :3, 3] = rng.normal(size=(m, len(names), 3))
+    times = [int(t) for t in rng.integers(0, 10**12, size=m)]
+    enc = TFEncoder("root_link", names)
+    one_by_one = [enc.encode(t, pose) for t, pose in zip(times, T, strict=True)]
+    assert enc.encode_many(times, T) == one_by_one
+    parts = enc.encode_parts(times, T[:, :, :3, 3], T[:, :, :3, :3].reshape(m, -1, 9))
+    assert parts == one_by_one
+    decoded = [enc.decode(d) for d in parts]
+    assert [d[0] for d in decoded if d is not None] == times

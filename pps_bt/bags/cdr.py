@@ -8,6 +8,11 @@ than the bytes.
 each field aligned to its size counted from after the header, strings as a ``uint32``
 length (with the NUL) and the bytes, sequences as a ``uint32`` count and the elements.
 The tests check every message written this way byte for byte against rosbags.
+
+The same names come back every period (joint names, frames, sides, statuses): a short
+string's bytes (length, text, NUL) and a whole ``string[]`` block are kept once encoded.
+A block starts 4-aligned (its ``uint32`` count), so the padding inside it does not depend
+on where it lands: its bytes are the same in every message.
 """
 
 from __future__ import annotations
@@ -25,6 +30,38 @@ _STAMP = struct.Struct("<iI")
 _F64 = struct.Struct("<d")
 _U64 = struct.Struct("<Q")
 _POINT = struct.Struct("<ddd")
+
+_SHORT = 64
+"""Strings up to this many characters are kept encoded (names; not JSON payloads)."""
+_KEPT = 4096
+"""At most this many strings, and string blocks, are kept."""
+_strings: dict[str, bytes] = {}
+_blocks: dict[tuple[str, ...], bytes] = {}
+
+
+def _encoded(text: str) -> bytes:
+    """A CDR string without its alignment: ``uint32`` length with the NUL, text, NUL."""
+    out = _strings.get(text)
+    if out is None:
+        data = text.encode("utf-8")
+        out = _U32.pack(len(data) + 1) + data + b"\x00"
+        if len(text) <= _SHORT and len(_strings) < _KEPT:
+            _strings[text] = out
+    return out
+
+
+def _block(texts: tuple[str, ...]) -> bytes:
+    """A ``string[]`` laid out from a 4-aligned offset: count, then each string 4-aligned."""
+    out = _blocks.get(texts)
+    if out is None:
+        buf = bytearray(_U32.pack(len(texts)))
+        for t in texts:
+            buf += b"\x00" * (-len(buf) % 4)
+            buf += _encoded(t)
+        out = bytes(buf)
+        if len(_blocks) < _KEPT and all(len(t) <= _SHORT for t in texts):
+            _blocks[texts] = out
+    return out
 
 
 class CdrWriter:
@@ -58,16 +95,13 @@ class CdrWriter:
         return self
 
     def string(self, text: str) -> CdrWriter:
-        data = text.encode("utf-8")
-        self.u32(len(data) + 1)
-        self.buf += data
-        self.buf.append(0)
+        self._align(4)
+        self.buf += _encoded(text)
         return self
 
     def strings(self, texts: Sequence[str]) -> CdrWriter:
-        self.u32(len(texts))
-        for t in texts:
-            self.string(t)
+        self._align(4)
+        self.buf += _block(texts if isinstance(texts, tuple) else tuple(texts))
         return self
 
     def header(self, time_ns: int, frame_id: str = "") -> CdrWriter:

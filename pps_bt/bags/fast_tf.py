@@ -123,12 +123,19 @@ class TFEncoder:
     def encode_many(self, times_ns: Sequence[int], T: np.ndarray) -> list[bytes]:
         """The messages at ``times_ns`` (M stamps [ns]) for the (M, N, 4, 4) poses of
         :attr:`names` [m]: one vectorised pass (quaternions and bytes) over all M."""
+        T = np.asarray(T, dtype=float).reshape(len(times_ns), len(self.names), 4, 4)
+        return self.encode_parts(times_ns, T[:, :, :3, 3], T[:, :, :3, :3])
+
+    def encode_parts(self, times_ns: Sequence[int], p: np.ndarray, R: np.ndarray
+                     ) -> list[bytes]:
+        """As :meth:`encode_many`, from the (M, N, 3) positions [m] and (M, N, 3, 3) (or
+        (M, N, 9), row major) rotation matrices of the frames."""
         n = len(self.names)
         m = len(times_ns)
-        T = np.asarray(T, dtype=float).reshape(m, n, 4, 4)
         values = np.empty((m, n, 7))
-        values[:, :, :3] = T[:, :, :3, 3]
-        values[:, :, 3:] = quat_xyzw(T[:, :, :3, :3].reshape(-1, 3, 3)).reshape(m, n, 4)
+        values[:, :, :3] = np.asarray(p, dtype=float).reshape(m, n, 3)
+        values[:, :, 3:] = quat_xyzw(np.asarray(R, dtype=float).reshape(-1, 3, 3)
+                                     ).reshape(m, n, 4)
         t = np.asarray(times_ns, dtype=np.int64)
         stamp = np.stack([t // 10**9, t % 10**9], axis=1).astype("<u4")
         out = np.tile(self._template, (m, 1))

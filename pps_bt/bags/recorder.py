@@ -64,10 +64,10 @@ from pps_bt.bags.cdr import CdrWriter
 from pps_bt.bags.errors import BagConfigError, UnknownTopicError
 from pps_bt.bags.fast_tf import TFEncoder
 from pps_bt.bags.types import msgtype, typestore
-from pps_bt.knowledge import OPC, Event
+from pps_bt.knowledge import OPC, Agent, Event, Object
 
-__all__ = ["BAG_FORMAT", "BagRecorder", "RecorderConfig", "STANDARD_TOPICS", "Storage",
-           "stamp_ns", "walk_tree"]
+__all__ = ["BAG_FORMAT", "BagRecorder", "LinkSource", "RecorderConfig", "STANDARD_TOPICS",
+           "Storage", "stamp_ns", "walk_tree"]
 
 BAG_FORMAT = "pps-bt-bag/2"
 """Written into the bag's ``custom_data`` (``pps_bt.format``) on close. Version 2 added
@@ -201,7 +201,7 @@ class _Rate:
 
     def __init__(self, hz: float | None) -> None:
         self.period_s = None if hz is None else (math.inf if hz == 0 else 1.0 / hz)
-        self.next_s = -math.inf
+        self.next_s = math.inf if hz == 0 else -math.inf
 
     def due(self, now_s: float) -> bool:
         if self.period_s is None:
@@ -274,20 +274,42 @@ class _TFBatch:
     def __init__(self, encoder: TFEncoder) -> None:
         self.encoder = encoder
         self.times: list[int] = []
-        self.poses: list[np.ndarray] = []
+        self.positions: list[np.ndarray] = []
+        self.rotations: list[np.ndarray] = []
         self._out: list[bytes] | None = None
 
-    def add(self, ns: int, T: np.ndarray) -> Callable[[], bytes]:
-        """Keep one message ((N, 4, 4) poses, owned by the batch from now on); returns the
-        function that gives its bytes."""
+    def add(self, ns: int, p: np.ndarray, R: np.ndarray) -> Callable[[], bytes]:
+        """Keep one message ((N, 3) positions and (N, 3, 3) or (N, 9) rotations, owned by
+        the batch from now on); returns the function that gives its bytes."""
         self.times.append(ns)
-        self.poses.append(T)
+        self.positions.append(p)
+        self.rotations.append(R)
         return functools.partial(self.get, len(self.times) - 1)
 
     def get(self, k: int) -> bytes:
         if self._out is None:
-            self._out = self.encoder.encode_many(self.times, np.stack(self.poses))
+            p, R = np.stack(self.positions), np.stack(self.rotations)
+            if not (np.isfinite(p).all() and np.isfinite(R).all()):
+                raise BagConfigError(f"the poses of {self.encoder.names} must be finite "
+                                     "(4, 4) matrices")
+            self._out = self.encoder.encode_parts(self.times, p, R)
         return self._out[k]
+
+
+@dataclass(frozen=True)
+class LinkSource:
+    """A faster way than ``backend.link_poses()`` to read the robot links' poses each
+    period (a simulator's own arrays), for :meth:`BagRecorder.on_period`.
+
+    Attributes:
+        names: the links, in the order :attr:`read` gives them (the names of
+            ``link_poses()``).
+        read: ``() -> (positions (N, 3) [m], rotations (N, 9) row-major or (N, 3, 3))``
+            in ``root_link``, fresh arrays (the recorder keeps them until the flush).
+    """
+
+    names: tuple[str, ...]
+    read: Callable[[], tuple[np.ndarray, np.ndarray]]
 
 
 class BagRecorder:
@@ -301,6 +323,9 @@ class BagRecorder:
             clock of :meth:`on_tick`; None: :meth:`on_period` records joint states only.
         clock: sim time [s] for the hooks that carry no time (:meth:`on_tick`); default:
             ``backend.time``.
+        links: read the links' poses for ``/tf`` from here rather than from
+            ``backend.link_poses()`` (the same poses, without building a dict of
+            matrices every period).
 
     Use it as a runtime callback: ``runtime.add_reactive(recorder.on_period, name="bag")``,
     ``bt.add_post_tick_handler(recorder.on_tick)``, ``recorder.watch_opc(opc)``; then
@@ -309,7 +334,8 @@ class BagRecorder:
 
     def __init__(self, path: str | os.PathLike[str], storage: Storage = "mcap", *,
                  config: RecorderConfig | None = None, backend: _Backend | None = None,
-                 clock: Callable[[], float] | None = None) -> None:
+                 clock: Callable[[], float] | None = None,
+                 links: LinkSource | None = None) -> None:
         plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
         if storage not in plugins:
             raise BagConfigError(f"storage {storage!r} is not one of {sorted(plugins)}")
@@ -323,6 +349,7 @@ class BagRecorder:
             def clock() -> float:
                 return float(backend.time)
         self._clock = clock
+        self._links = links
         self._store = typestore()
         self._topics = dict(STANDARD_TOPICS)
         self._connections: dict[str, Any] = {}
@@ -344,6 +371,7 @@ class BagRecorder:
         self._opc: OPC | None = None
         self._tf_encoders: dict[tuple[str, ...], TFEncoder] = {}
         self._tf_batches: dict[tuple[str, ...], _TFBatch] = {}
+        self._route: dict[str, str | None] = {}  # topic -> type, None: excluded
         self._joint_names: tuple[str, ...] = ()
         for type_name in {*self._topics.values(), "sensor_msgs/msg/Image",
                           "sensor_msgs/msg/CameraInfo", "sensor_msgs/msg/PointCloud2"}:
@@ -432,12 +460,23 @@ class BagRecorder:
                 "(add_topic(topic, type) adds one)")
         return None if topic in self._excluded else type_name
 
-    def _later(self, topic: str, ns: int, make: Callable[[], bytes | memoryview]) -> None:
-        """Queue a message whose CDR bytes ``make()`` builds on the writer (from values
-        the caller captured: copies, or frozen objects)."""
-        type_name = self._known(topic)
+    def _later(self, topic: str, ns: int, make: _Payload) -> None:
+        """Queue a message: its bytes, or ``make()`` that builds them on the writer (from
+        values the caller captured: copies, or frozen objects)."""
+        with self._lock:
+            if self._closed:
+                raise BagConfigError(f"the recorder of {self.path} is closed")
+            self._put_locked(topic, ns, make)
+
+    def _put_locked(self, topic: str, ns: int, data: _Payload) -> None:
+        """:meth:`_later` with the lock held and the recorder open."""
+        type_name = self._route.get(topic, "")
+        if type_name == "":
+            type_name = self._route[topic] = self._known(topic)
         if type_name is not None:
-            self._put(topic, type_name, ns, make)
+            self._pending.append((topic, type_name, ns, data))
+            counts = self.counts
+            counts[topic] = counts.get(topic, 0) + 1
 
     def _later_msg(self, topic: str, ns: int, build: Callable[[], Any]) -> None:
         """Queue a message object that ``build()`` makes on the writer (and serialises)."""
@@ -533,6 +572,11 @@ class BagRecorder:
     def record_joint_state(self, time_s: float, positions: Mapping[str, float],
                            velocities: Mapping[str, float] | None = None) -> None:
         """``/joint_states``: positions [rad] (and velocities [rad/s]) by URDF joint name."""
+        ns = stamp_ns(time_s)
+        self._later("/joint_states", ns, self._joints(ns, positions, velocities))
+
+    def _joints(self, ns: int, positions: Mapping[str, float],
+                velocities: Mapping[str, float] | None) -> _Payload:
         names = tuple(positions)
         if names != self._joint_names:  # the same joints every period: one tuple kept
             self._joint_names = names
@@ -543,29 +587,33 @@ class BagRecorder:
             vel = (np.fromiter(velocities.values(), dtype=float, count=n)
                    if tuple(velocities) == names else
                    np.array([velocities.get(k, math.nan) for k in names], dtype=float))
-        ns = stamp_ns(time_s)
-        self._later("/joint_states", ns, functools.partial(
-            _joint_state_cdr, ns, self._joint_names, pos, vel))
+        return functools.partial(_joint_state_cdr, ns, self._joint_names, pos, vel)
 
     def record_tf(self, time_s: float, T_root_frames: Mapping[str, np.ndarray]) -> None:
         """``/tf``: the (4, 4) pose of each named frame in ``root_link`` [m] (encoded by a
         :class:`~pps_bt.bags.fast_tf.TFEncoder` kept per frame set, in batches)."""
         names = tuple(T_root_frames)
         T = np.array(list(T_root_frames.values()), dtype=float).reshape(-1, 4, 4)
-        if T.shape[0] != len(names) or not np.isfinite(T).all():
+        if T.shape[0] != len(names):
             raise BagConfigError(f"the poses of {names} must be finite (4, 4) matrices")
-        type_name = self._known("/tf")
-        if type_name is None:
-            return
-        ns = stamp_ns(time_s)
+        self._record_links(stamp_ns(time_s), names, T[:, :3, 3], T[:, :3, :3])
+
+    def _record_links(self, ns: int, names: tuple[str, ...], p: np.ndarray, R: np.ndarray,
+                      check: bool = True) -> None:
+        if check and not (np.isfinite(p).all() and np.isfinite(R).all()):
+            raise BagConfigError(f"the poses of {names} must be finite (4, 4) matrices")
         with self._lock:
+            if self._closed:
+                raise BagConfigError(f"the recorder of {self.path} is closed")
+            if self._known("/tf") is None:
+                return
             batch = self._tf_batches.get(names)
             if batch is None:
                 encoder = self._tf_encoders.get(names)
                 if encoder is None:
                     encoder = self._tf_encoders[names] = TFEncoder(ROOT_FRAME, names)
                 batch = self._tf_batches[names] = _TFBatch(encoder)
-            self._put("/tf", type_name, ns, batch.add(ns, T))
+            self._put_locked("/tf", ns, batch.add(ns, p, R))
 
     def record_camera(self, frame: Any) -> None:
         """``/<name>/image_raw`` (rgb8) and ``/<name>/camera_info`` of a
@@ -600,13 +648,24 @@ class BagRecorder:
     def record_tree(self, root: py_trees.behaviour.Behaviour, time_s: float) -> None:
         """``/tree/status``: every node's status and feedback after a tick (read here,
         serialised on the writer)."""
-        nodes = walk_tree(root)
         ns = stamp_ns(time_s)
         tree, tick = root.name, self._ticks
-        names = [n.name for n, _ in nodes]
-        statuses = [n.status.name for n, _ in nodes]
-        feedback = [str(n.feedback_message or "") for n, _ in nodes]
-        parents = np.array([p for _, p in nodes], dtype=np.int32)
+        names: list[str] = []
+        statuses: list[str] = []
+        feedback: list[str] = []
+        parent_of: list[int] = []
+        stack: list[tuple[py_trees.behaviour.Behaviour, int]] = [(root, -1)]
+        while stack:  # walk_tree's order, read in the same pass
+            node, parent = stack.pop()
+            index = len(names)
+            names.append(node.name)
+            statuses.append(node.status.name)
+            feedback.append(str(node.feedback_message or ""))
+            parent_of.append(parent)
+            children = node.children
+            if children:
+                stack.extend((child, index) for child in reversed(children))
+        parents = np.array(parent_of, dtype=np.int32)
         self._later_msg("/tree/status", ns, lambda: self.message(
             msgtype("TreeStatus"), header=self._header_ns(ns), tree=tree, tick=tick,
             names=names, statuses=statuses, feedback=feedback, parents=parents))
@@ -713,8 +772,9 @@ class BagRecorder:
         people, boxes and labels for the objects, for Foxglove): the OPC as perception
         left it at ``time_s`` [s]. The entities are frozen values: only they are taken
         here; the messages are built on the writer."""
-        agents = [a for a in opc.agents() if a.body_parts]
-        objects = opc.objects()
+        entities = opc.all()  # one read of the store (ascending id, as agents(), objects())
+        agents = [a for a in entities if isinstance(a, Agent) and a.body_parts]
+        objects = [o for o in entities if isinstance(o, Object)]
         ns = stamp_ns(time_s)
         for a in agents:
             self._later_msg("/perception/people", ns, functools.partial(self._person,
@@ -836,36 +896,55 @@ class BagRecorder:
     def record_arms(self, time_s: float, arms: Mapping[str, Any]) -> None:
         """``/control/command`` and ``/pps/activations`` of each arm's last step
         (:class:`~pps_bt.skills.ReactiveArm`: ``last_command``, ``last_points``)."""
-        for side, arm in arms.items():
-            command = getattr(arm, "last_command", None)
-            if command is not None:
-                self.record_command(time_s, side, command)
-            points = getattr(arm, "last_points", None)
-            if points:
-                self.record_pps(time_s, points)
+        ns = stamp_ns(time_s)
+        with self._lock:
+            if self._closed:
+                raise BagConfigError(f"the recorder of {self.path} is closed")
+            for side, arm in arms.items():
+                command = getattr(arm, "last_command", None)
+                if command is not None:
+                    self._put_locked("/control/command", ns, functools.partial(
+                        _command_cdr, ns, str(side), command))
+                for p in getattr(arm, "last_points", None) or ():
+                    self._put_locked("/pps/activations", ns, functools.partial(_pps_cdr, ns, p))
 
     # ------------------------------------------------------------------ the loop
     def on_period(self, obs: _Observation) -> None:
         """A runtime reactive callback (``runtime.add_reactive(recorder.on_period, ...)``):
         joint states, skin, link poses, camera images and the watched OPC's scene
         (:meth:`record_scene`) at their rates, then a flush when ``flush_period_s`` has
-        passed."""
+        passed. Only values are copied here; the messages are serialised at the flush
+        (on the writer thread for MCAP)."""
         now = float(obs.time)
-        if self._joint_rate.due(now):
-            self.record_clock(now)
-            self.record_joint_state(now, obs.q, obs.dq)
+        ns = stamp_ns(now)
         backend = self.backend
-        if backend is not None:
-            if self._tf_rate.due(now):
-                self.record_tf(now, backend.link_poses())
-            if self._camera_rate.due(now):
-                names = self.config.cameras
-                for name in backend.camera_names if names is None else names:
-                    self.record_camera(backend.camera(name))
-            if self._skin_rate.due(now):
-                self.record_skin(now, backend.skin_pressures())
-        if self._opc is not None and self._scene_rate.due(now):
-            self.record_scene(now, self._opc)
+        # each rate's due() only when its next instant has come (a call costs more than
+        # the comparison)
+        with self._lock:
+            if self._closed:
+                raise BagConfigError(f"the recorder of {self.path} is closed")
+            if now >= self._joint_rate.next_s - 1e-9 and self._joint_rate.due(now):
+                self._put_locked("/clock/sim", ns, functools.partial(_clock_cdr, ns, now))
+                self._put_locked("/joint_states", ns, self._joints(ns, obs.q, obs.dq))
+            if backend is not None:
+                if now >= self._tf_rate.next_s - 1e-9 and self._tf_rate.due(now):
+                    links = self._links
+                    if links is None:
+                        self.record_tf(now, backend.link_poses())
+                    else:  # the sim's own arrays: checked finite on the writer
+                        self._record_links(ns, links.names, *links.read(), check=False)
+                if now >= self._camera_rate.next_s - 1e-9 and self._camera_rate.due(now):
+                    names = self.config.cameras
+                    for name in backend.camera_names if names is None else names:
+                        self.record_camera(backend.camera(name))
+                if now >= self._skin_rate.next_s - 1e-9 and self._skin_rate.due(now):
+                    # the runtime's observation holds this period's skin already
+                    skin = getattr(obs, "skin", None) or backend.skin_pressures()
+                    self._put_locked("/skin/pressures", ns, functools.partial(
+                        _skin_cdr, ns, dict(skin)))
+            scene = self._scene_rate
+            if self._opc is not None and now >= scene.next_s - 1e-9 and scene.due(now):
+                self.record_scene(now, self._opc)
         self.maybe_flush(now)
 
     def maybe_flush(self, now_s: float) -> None:

@@ -61,9 +61,11 @@ class _Meter:
 
 
 def _record(out: Path, seed: int, time_limit_s: float, camera_hz: float) -> dict[str, float]:
-    from pps_bt.bags import BagRecorder, RecorderConfig
+    import dataclasses
+
+    from pps_bt.bags import BagRecorder
     from pps_bt.experiments.handover import HandoverRun, RunSettings, find_script
-    from pps_bt.experiments.run_bag import attach_recorder
+    from pps_bt.experiments.run_bag import attach_recorder, default_config
 
     meter = _Meter()
     saved = {name: getattr(BagRecorder, name) for name in _TIMED}
@@ -73,6 +75,8 @@ def _record(out: Path, seed: int, time_limit_s: float, camera_hz: float) -> dict
         seed=seed, perception="oracle", time_limit_s=time_limit_s, record=False))
     world = run.world
     camera = world.camera
+    runtime = run.runtime
+    add_reactive = runtime.add_reactive
 
     def timed_camera(name: str, depth: bool = False) -> Any:
         t0 = time.thread_time()
@@ -81,20 +85,30 @@ def _record(out: Path, seed: int, time_limit_s: float, camera_hz: float) -> dict
         finally:
             meter.render_s += time.thread_time() - t0
 
+    def timed_reactive(step: Any, *, name: str, on_stop: Any = None) -> None:
+        # the recorder's whole period callback (the partner's ground truth included)
+        add_reactive(meter.wrap(step) if name == "bag" else step, name=name, on_stop=on_stop)
+
+    config = dataclasses.replace(default_config(float(world.control_dt)), camera_hz=camera_hz)
     try:
-        run.bag = attach_recorder(run, out, config=RecorderConfig(
-            tf_hz=50.0, camera_hz=camera_hz))
+        runtime.add_reactive = timed_reactive  # type: ignore[method-assign]
+        run.bag = attach_recorder(run, out, config=config if camera_hz else None)
+        runtime.add_reactive = add_reactive  # type: ignore[method-assign]
         world.camera = timed_camera  # type: ignore[method-assign]
         report = run.run()
     finally:
         for name, fn in saved.items():
             setattr(BagRecorder, name, fn)
-        run.close()
+        run.close()  # closes the bag: the writer thread's last batch is counted
+    writer_s = run.bag.writer_cpu_s if run.bag is not None else 0.0
     periods = max(round(report.sim_s / 0.02), 1)
     size = sum(p.stat().st_size for p in out.iterdir())
     return {"record_us": (meter.cpu_s - meter.render_s) / periods * 1e6,
+            "writer_us": writer_s / periods * 1e6,
             "render_us": meter.render_s / periods * 1e6,
-            "mb_per_min": size / 1e6 / report.sim_s * 60.0, "sim_s": report.sim_s}
+            "mb_per_min": size / 1e6 / report.sim_s * 60.0, "sim_s": report.sim_s,
+            "tf_hz": config.tf_hz if camera_hz else default_config(
+                float(world.control_dt)).tf_hz}
 
 
 def _run_cpu_us(seed: int, time_limit_s: float) -> float:
@@ -150,10 +164,17 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics = {
         "record_us": plain["record_us"],
         "record_pct": 100.0 * plain["record_us"] / period_us,
+        "record_writer_us": plain["writer_us"],
+        "record_total_us": plain["record_us"] + plain["writer_us"],
+        "record_total_pct": 100.0 * (plain["record_us"] + plain["writer_us"]) / period_us,
         "run_without_recorder_us": bare_us,
         "record_of_run_pct": 100.0 * plain["record_us"] / bare_us,
         "record_images_us": images["record_us"],
         "record_images_pct": 100.0 * images["record_us"] / period_us,
+        "record_images_writer_us": images["writer_us"],
+        "record_images_total_us": images["record_us"] + images["writer_us"],
+        "record_images_total_pct": 100.0 * (images["record_us"] + images["writer_us"])
+        / period_us,
         "render_images_us": images["render_us"],
         "bag_per_min_mb": plain["mb_per_min"],
         "bag_images_per_min_mb": images["mb_per_min"],
@@ -167,5 +188,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "baseline": {"record_goal_pct": 1.0, "record_images_goal_pct": 5.0,
                          "replay_opc_goal_x": 50.0},
             "config": {"dialogue": "give_octopus", "perception": "oracle", "seed": seed,
-                       "sim_s": sim_s, "camera_hz": 10.0, "tf_hz": 50.0,
+                       "sim_s": sim_s, "camera_hz": 10.0, "tf_hz": plain["tf_hz"],
+                       "recorder": "attach_recorder's default_config (what pps-bt run "
+                                   "records); images: the same with camera_hz",
                        "loadavg": os.getloadavg()[0], "quick": quick}}

@@ -28,12 +28,13 @@ import numpy as np
 import py_trees
 
 from pps_bt.bags import BagConfigError, BagRecorder, RecorderConfig, Storage
+from pps_bt.bags.recorder import LinkSource
 
 if TYPE_CHECKING:
     from pps_bt.bags.playback import ReplaySetup
     from pps_bt.experiments.handover import HandoverRun
 
-__all__ = ["RECIPE", "attach_recorder", "handover_tree", "remove_bag"]
+__all__ = ["RECIPE", "attach_recorder", "default_config", "handover_tree", "remove_bag"]
 
 RECIPE = "pps_bt.experiments.run_bag:handover_tree"
 """The recipe ``/run/task`` names: :func:`handover_tree`."""
@@ -55,6 +56,12 @@ def remove_bag(path: Path) -> None:
     path.rmdir()
 
 
+def default_config(control_dt: float) -> RecorderConfig:
+    """What ``pps-bt run`` records: joints, skin and the links' TF every control period
+    (``control_dt`` [s]; the replayed skills read them), the scene at 10 Hz, no images."""
+    return RecorderConfig(tf_hz=1.0 / control_dt)
+
+
 def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
                     storage: Storage = "mcap", config: RecorderConfig | None = None,
                     name: str = "bag") -> BagRecorder:
@@ -64,8 +71,7 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
         run: the run, built and not yet started.
         path: the bag folder (``runs/<dialogue>/bag``).
         storage: ``"mcap"`` or ``"sqlite3"``.
-        config: topics and rates (default: joints and TF every period, scene at 10 Hz,
-            no images).
+        config: topics and rates (default: :func:`default_config`).
         name: the name of the runtime callback.
 
     Returns:
@@ -77,8 +83,8 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
     bag_path.parent.mkdir(parents=True, exist_ok=True)
     world = run.world
     dt = float(getattr(world, "control_dt", 0.02))
-    recorder = BagRecorder(bag_path, storage, config=config or RecorderConfig(tf_hz=1.0 / dt),
-                           backend=world)
+    recorder = BagRecorder(bag_path, storage, config=config or default_config(dt),
+                           backend=world, links=_link_source(world))
     recorder.set_metadata("control_dt", repr(dt))
     recorder.set_metadata("tree_recipe", RECIPE)
     settings = getattr(run, "settings", None)
@@ -117,6 +123,29 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
 
     run.runtime.add_reactive(step, name=name)
     return recorder
+
+
+def _link_source(world: Any) -> LinkSource | None:
+    """The sim's robot links read straight from MuJoCo's arrays (``data.xpos``,
+    ``data.xmat`` of the ``icub/`` bodies: what ``World.link_poses()`` builds its
+    matrices from, in its order); None for another backend, or if the two disagree."""
+    model, data = getattr(world, "model", None), getattr(world, "data", None)
+    if model is None or data is None or not hasattr(world, "link_poses"):
+        return None
+    bodies = [(model.body(i).name, i) for i in range(model.nbody)]
+    picked = [(name.removeprefix("icub/"), i) for name, i in bodies
+              if name.startswith("icub/") and name != "icub/"]
+    names = tuple(n for n, _ in picked)
+    ids = np.array([i for _, i in picked], dtype=np.intp)
+    poses = world.link_poses()
+    if names != tuple(poses) or not all(
+            np.array_equal(poses[n][:3, 3], data.xpos[i]) for n, i in picked):
+        return None
+
+    def read() -> tuple[np.ndarray, np.ndarray]:
+        return data.xpos[ids], data.xmat[ids]  # fancy indexing: fresh copies
+
+    return LinkSource(names, read)
 
 
 class _Every:

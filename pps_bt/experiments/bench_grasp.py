@@ -43,7 +43,8 @@ the hand away), ``..._reach_s`` (backend time of the pre-grasp and grasp reaches
 ``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box; otherwise
 ``max(1, trials // 10)`` per prop and cloud. They run as ``grasp`` trials of the campaigns
 runner (:func:`pps_bt.campaigns.run_trials`) on the machine's CPUs, one world per worker
-and prop; a trial that crashes or hangs counts as failed (``..._crashed_count``).
+and prop; a trial that crashes or hangs counts as failed (``..._crashed_count``). The
+config's ``sim_failures`` says why each failed trial failed.
 """
 
 from __future__ import annotations
@@ -113,11 +114,12 @@ def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
 
 
 def _sim_trials(props: tuple[str, ...], trials: int, seed: int,
-                workers: int | None = None) -> dict[str, float]:
+                workers: int | None = None) -> tuple[dict[str, float], list[str]]:
     """Pick-and-place trials of the skills in the simulated world (see the docstring), run
     as ``grasp`` trials of :func:`pps_bt.campaigns.run_trials` on ``workers`` processes
     (default: the CPUs this process may use); every trial resets its world from its seed,
-    so the figures do not depend on how the trials are shared out."""
+    so the figures do not depend on how the trials are shared out. Returns the figures and
+    one line per failed trial (``prop cloud seed: why``)."""
     from pps_bt.campaigns import Trial, run_trials
 
     todo = [Trial("grasp", seed * 1000 + k, {"prop": name, "cloud": cloud}, time_limit_s=900.0)
@@ -125,6 +127,8 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int,
     results = run_trials(todo, workers=workers, desc="grasp trials")
     out: dict[str, float] = {}
     rows: dict[str, list[Any]] = {}
+    failures = [f"{r.trial.params['prop']} {r.trial.params['cloud']} {r.trial.seed}: "
+                f"{r.failure or r.status}" for r in results if not r.success]
     for r in results:
         rows.setdefault(f"{r.trial.params['prop']}_{r.trial.params['cloud']}", []).append(r)
     for key, rs in rows.items():
@@ -145,7 +149,7 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int,
         keys = [k for k in rows if k.endswith(f"_{cloud}")]
         for m in ("grasp_success_pct", "place_success_pct", "verdict_correct_pct"):
             out[f"sim_all_{cloud}_{m}"] = float(np.mean([out[f"sim_{k}_{m}"] for k in keys]))
-    return out
+    return out, failures
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
@@ -209,7 +213,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["grasp_goal_ms"] = GOAL_GRASP_MS
     sim_props = ("box",) if quick else tuple(PROPS)
     sim_trials = 1 if quick else max(1, n_trials // 10)
-    sim = _sim_trials(sim_props, sim_trials, seed)
+    sim, failures = _sim_trials(sim_props, sim_trials, seed)
     for key, value in sim.items():
         (baseline if "_true_" in key else metrics)[key] = value
     return {
@@ -227,6 +231,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "table_top_z_m": TABLE_TOP_Z,
             "sim_props": list(sim_props),
             "sim_trials_per_prop_and_cloud": sim_trials,
+            "sim_failures": failures,
             "load_average_start": load0,
             "load_average_end": os.getloadavg()[0],
             "time": time.strftime("%Y-%m-%d %H:%M:%S"),

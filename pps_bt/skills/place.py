@@ -8,9 +8,12 @@ table spot or in the basket) and, one period per :meth:`PlaceSkill.step`:
    the place, keeping the hand's orientation; the hand pose is the one that puts the
    object's centre (``T_hand_object`` from the grasp) on the goal. Fingers closing fully on
    the way mean the object dropped: SLIPPED;
-3. **lower** on a slow straight line towards the place, until the object is felt to
-   touch down (the hand lags its reference, the palm is pressed or the fingers move);
-4. **open**: loosen the grip (closure ramped to ``release_closure`` over ``open_s``), back
+3. **lower** on a slow straight line towards ``lower_extra_m`` (8 cm) below the place,
+   until the object is felt to touch down (the hand lags its reference, the palm is
+   pressed or the fingers move): the height of the object in the hand is known only
+   roughly, and one let go in the air drops off the spot;
+4. **open**: hold still ``settle_s``, loosen the grip (closure ramped from the grip's to
+   ``release_closure`` over ``open_s``), back
    the hand off ``back_off_m`` against its palm's normal (away from the object), then open
    it fully;
 5. **retreat** ``retreat_m`` straight up;

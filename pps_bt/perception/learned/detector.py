@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import io
 import json
+import warnings
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -296,9 +297,12 @@ def export_onnx(net: Any, path: str | Path | None = None, spec: ModelSpec | None
     w, h = INPUT_SIZE
     buf = io.BytesIO()
     net.eval()
-    torch.onnx.export(net, (torch.zeros(1, 3, h, w),), buf,  # type: ignore[arg-type]
-                      input_names=["image"],
-                      output_names=["heatmaps"], opset_version=17, dynamo=False)
+    with warnings.catch_warnings():  # the TorchScript exporter's deprecation notices
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", UserWarning)
+        torch.onnx.export(net, (torch.zeros(1, 3, h, w),), buf,  # type: ignore[arg-type]
+                          input_names=["image"], output_names=["heatmaps"], opset_version=17,
+                          dynamo=False)
     model = onnx.load_model_from_string(buf.getvalue())
     prop = model.metadata_props.add()
     prop.key, prop.value = "pps_bt.spec", spec.to_json()

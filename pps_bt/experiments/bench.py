@@ -42,6 +42,7 @@ UNIT_SUFFIXES: tuple[str, ...] = (
     "_m",
     "_cm",
     "_mm",
+    "_px",
     "_pct",
     "_x",
     "_count",

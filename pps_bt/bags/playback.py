@@ -154,14 +154,14 @@ class BagPlayback:
             raise BagConfigError(f"control_dt = {dt!r} must be a finite period > 0 [s]")
         self._dt = float(dt)
         links_t: list[float] = []
-        links: list[dict[str, np.ndarray]] = []
+        links: list[tuple[tuple[str, ...], np.ndarray]] = []  # frames, (N, 4, 4) poses
         optical: dict[str, tuple[list[float], list[np.ndarray]]] = {}
         encoder: TFEncoder | None = None
         for time_s, data in (self.bag.raw("/tf") if "/tf" in self.bag.topics else ()):
             fast = encoder.decode(data) if encoder is not None else None
             if fast is not None and encoder is not None:  # the robot's links, as recorded
                 links_t.append(time_s)
-                links.append(dict(zip(encoder.names, fast[1], strict=True)))
+                links.append((encoder.names, fast[1]))
                 continue
             frames = {str(t.child_frame_id): t for t in self.bag.decode("/tf", data).transforms}
             if len(frames) == 1 and next(iter(frames)).endswith("_optical"):
@@ -171,7 +171,8 @@ class BagPlayback:
                 poses.append(_pose(t))
             else:
                 links_t.append(time_s)
-                links.append({k: _pose(t) for k, t in frames.items()})
+                links.append((tuple(frames), np.array([_pose(t) for t in frames.values()])
+                              .reshape(-1, 4, 4)))
                 encoder = TFEncoder(ROOT_FRAME, tuple(frames))
         self._links = _Held(links_t, links)
         self._optical = {k: _Held(*v) for k, v in optical.items()}
@@ -293,21 +294,26 @@ class BagPlayback:
         Raises:
             ReplayError: the bag holds no link poses on ``/tf``.
         """
-        poses = self._links.at(self._t)
-        if poses is None:
+        names, T = self._link_sample()
+        return dict(zip(names, T.copy(), strict=True))  # one copy; yours to change
+
+    def _link_sample(self) -> tuple[tuple[str, ...], np.ndarray]:
+        sample: tuple[tuple[str, ...], np.ndarray] | None = self._links.at(self._t)
+        if sample is None:
             raise ReplayError(f"{self.bag.path} holds no link poses on /tf: record with "
                               "tf_hz > 0")
-        return {k: v.copy() for k, v in poses.items()}
+        return sample
 
     def hand_pose(self, side: str) -> np.ndarray:
         """Recorded ``T_root_hand`` (4, 4) of ``{r,l}_hand_dh`` [m]."""
         if side not in ("right", "left"):
             raise ConfigurationError(f"hand side {side!r} must be 'right' or 'left'")
-        poses = self.link_poses()
+        names, T = self._link_sample()
         name = f"{side[0]}_hand_dh"
-        if name not in poses:
+        if name not in names:
             raise ReplayError(f"/tf of {self.bag.path} has no frame {name}")
-        return poses[name]
+        out: np.ndarray = T[names.index(name)].copy()
+        return out
 
     @property
     def camera_names(self) -> tuple[str, ...]:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -200,6 +201,23 @@ def _record_clouds(recorder: BagRecorder, factory: Any, world: Any) -> None:
     factory.clouds = cloud
 
 
+def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any, backend: Any
+                ) -> Callable[[], list[Any]]:
+    """``stimuli()`` computed once per period and OPC state, for both arms: the same
+    stimuli as computing them for each arm (they are a function of the OPC's content and
+    the clock), at half the cost of a replay's largest per-period item."""
+    changes = [0]
+    opc.subscribe(lambda _event: changes.__setitem__(0, changes[0] + 1))
+    kept: list[Any] = [None, []]
+
+    def per_period() -> list[Any]:
+        key = (float(backend.time), changes[0])
+        if kept[0] != key:
+            kept[0], kept[1] = key, list(stimuli())
+        return list(kept[1])
+    return per_period
+
+
 def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
     """The run's give or receive tree (``setup.tree``) over a replay: the same arms
     (right with the torso, left without, bounded by the PPS of the replayed OPC), skills
@@ -213,7 +231,7 @@ def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
 
     arms = setup.shared.get("arms")
     if arms is None:
-        stimuli = arm_stimuli(setup.opc)
+        stimuli = _per_period(arm_stimuli(setup.opc), setup.opc, setup.backend)
         arms = {"right": ReactiveArm(setup.backend, ArmConfig(side="right"), stimuli=stimuli),
                 "left": ReactiveArm(setup.backend, ArmConfig(side="left", with_torso=False),
                                     stimuli=stimuli)}

@@ -276,6 +276,25 @@ def test_a_bad_stamp_is_refused(tmp_path: Path, stamp: float) -> None:
     assert BagReader(tmp_path / "bag").counts == {"/dialogue": 1}
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_message_that_cannot_be_serialised_fails_the_flush_not_silently(
+        tmp_path: Path, storage: str) -> None:
+    """Messages are serialised at the flush (on the writer thread for MCAP): a bad field
+    surfaces there as a BagConfigError; the messages around it are written."""
+    rec = BagRecorder(tmp_path / "bag", storage)  # type: ignore[arg-type]
+    rec.record_line(0.0, "robot", "before")
+    bad = rec.message("std_msgs/msg/String", data=12345)  # not a str
+    rec.add_topic("/bad", "std_msgs/msg/String")
+    rec.write("/bad", bad, 0.01)
+    rec.record_line(0.02, "robot", "after")
+    with pytest.raises(BagConfigError, match=r"writing the bag .* failed on a message on /bad"):
+        rec.flush()
+    rec.record_line(0.03, "robot", "later")
+    rec.close()
+    texts = [m.message.text for m in BagReader(tmp_path / "bag").messages("/dialogue")]
+    assert texts == ["before", "after", "later"]
+
+
 def test_unknown_topics_name_the_known_ones(tmp_path: Path) -> None:
     with BagRecorder(tmp_path / "bag") as rec:
         msg = rec.message("std_msgs/msg/String", data="x")

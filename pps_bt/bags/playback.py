@@ -631,7 +631,8 @@ class ReplayReport:
         open_loop: always True: commands were recorded and compared, not executed.
         tasks: each task's recorded and replayed outcome.
         joints: per joint (and hand, gaze) the command differences.
-        sim_s: sim time replayed [s]; wall_s: wall time it took [s].
+        sim_s: sim time replayed [s]; wall_s: wall time the runtime took to run it [s]
+            (building each task's tree and arms not counted: that is ``setup_s``).
         opc_events: recorded OPC events applied; skipped_events: those that failed.
         notes: what the replay could not reproduce, said plainly.
     """
@@ -646,6 +647,7 @@ class ReplayReport:
     opc_events: int
     skipped_events: tuple[str, ...]
     notes: tuple[str, ...]
+    setup_s: float = 0.0
 
     @property
     def outcomes_match(self) -> bool:
@@ -669,7 +671,11 @@ class ReplayReport:
                  "commands were recorded and compared, not executed; what the robot saw "
                  "is the recording)",
                  f"{self.sim_s:.2f} s of sim time in {self.wall_s:.2f} s wall "
-                 f"({self.speed_x:.1f}x real time), {self.opc_events} OPC events applied"]
+                 f"({self.speed_x:.1f}x real time; {self.setup_s:.2f} s more to build the "
+                 f"trees and arms), {self.opc_events} OPC events applied",
+                 "compared: every recorded command (the arms' controllers step every "
+                 "control period, as in the run) against the replayed one holding at its "
+                 "time"]
         for t in self.tasks:
             mark = "same" if t.same else "DIFFERENT"
             lines.append(f"task {t.tree} {t.object!r} at {t.start_s:.2f} s: recorded "
@@ -930,6 +936,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     outcomes: list[TaskOutcome] = []
     windows: list[tuple[float, float]] = []
     wall0 = _time.perf_counter()
+    setup_wall = 0.0
     sim0 = backend.time
     try:
         for k, task in enumerate(tasks):
@@ -944,7 +951,9 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
 
             setup = ReplaySetup(task, kind, backend, opc, runtime, clouds_at(math.inf),
                                 viewpoint, setup_shared, arms)
-            root = recipes[task.recipe](setup)
+            built = _time.perf_counter()
+            root = recipes[task.recipe](setup)  # the first builds the arms (and compiles)
+            setup_wall += _time.perf_counter() - built
             arms.update(setup.arms)
             if k == 0:  # after the recipe's arms: the bag then sees each period's commands
                 runtime.add_reactive(record_step, name="replay bag")
@@ -965,7 +974,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
             outcomes.append(TaskOutcome(kind, task.object, task.start_s, task.outcome,
                                         result.status, result.outcome))
     finally:
-        wall = _time.perf_counter() - wall0
+        wall = _time.perf_counter() - wall0 - setup_wall
         recorder.close()
         runtime.close()
         opc.close()
@@ -978,7 +987,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
                      "or a cut recording): the replay ran it to the same instant")
     report = ReplayReport(str(reader.path), level, True, tuple(outcomes), joints,
                           backend.time - sim0, wall, feed.applied, tuple(feed.skipped),
-                          tuple(notes))
+                          tuple(notes), setup_wall)
     (out_dir / "replay.json").write_text(json.dumps(report.to_json(), indent=1, default=str))
     return ReplayResult(bag_out, report)
 

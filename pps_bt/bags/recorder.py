@@ -35,10 +35,21 @@ topic                      type                                written by
 regression checks (how close the hand really came to the head), not an input of replay.
 :attr:`RecorderConfig.exclude` leaves topics out; the rates set how often each is written.
 
-A killed run still leaves a bag that reads up to the last flush: the recorder closes the
-pending MCAP chunk (or commits the SQLite transaction) and flushes the file every
-``flush_period_s`` of sim time; :class:`~pps_bt.bags.reader.BagReader` reads such a bag
-(no ``metadata.yaml``, no MCAP summary) by scanning it. Frames: every pose is in the robot
+Cost on the control thread: a period's callback only copies values (joint positions and
+velocities, the links' positions and rotations, the skin, references to the frozen
+commands, PPS points, OPC events and entities) into the pending list; every
+``flush_period_s`` of sim time that list goes to the writer, which builds the CDR bytes
+(the ``/tf`` of the whole batch in one vectorised pass, constant name blocks kept
+encoded) and writes them in the order they were recorded. For MCAP the writer is a thread
+of its own (:attr:`BagRecorder.writer_cpu_s` says what it spent); SQLite connections
+belong to their thread, so a SQLite bag is written at the flush on the caller's thread.
+The bytes of every message are those of the direct path (tested against rosbags).
+
+A killed run still leaves a bag that reads up to the last flush the writer finished: at
+each flush it closes the pending MCAP chunk (or commits the SQLite transaction) and flushes
+the file; :meth:`BagRecorder.flush` returns once that is done.
+:class:`~pps_bt.bags.reader.BagReader` reads such a bag (no ``metadata.yaml``, no MCAP
+summary) by scanning it. Frames: every pose is in the robot
 root frame (URDF ``root_link``) [m]; times are sim time [s], stored as nanoseconds.
 """
 
@@ -381,7 +392,7 @@ class BagRecorder:
         self._last_flush_s = -math.inf
         self._ticks = 0
         self._pending: list[_Entry] = []
-        self._error: Exception | None = None
+        self._error: tuple[str, Exception] | None = None  # what failed on the writer
         self.writer_cpu_s = 0.0
         """CPU time spent serialising and writing [s] (the writer thread's, for MCAP)."""
         self._jobs: queue.SimpleQueue[tuple[list[_Entry], bool, threading.Event | None]
@@ -504,13 +515,22 @@ class BagRecorder:
         t0 = time.thread_time()
         try:
             for topic, type_name, ns, data in batch:
+                try:
+                    raw = data if isinstance(data, bytes | memoryview) else data()
+                except Exception as exc:  # noqa: BLE001 - this message only: the rest go on
+                    with self._lock:
+                        self.counts[topic] -= 1
+                        if not self.counts[topic]:
+                            del self.counts[topic]
+                    if self._error is None:
+                        self._error = (f"a message on {topic} at {ns} ns", exc)
+                    continue
                 connection = self._connections.get(topic)
                 if connection is None:
                     connection = self._writer.add_connection(topic, type_name,
                                                              typestore=self._store)
                     self._connections[topic] = connection
-                self._writer.write(connection, ns, data if isinstance(
-                    data, bytes | memoryview) else data())
+                self._writer.write(connection, ns, raw)
             if flush_file:
                 # rosbags (0.10, 0.11) has no public flush: close the pending MCAP chunk,
                 # or commit the SQLite transaction, through the storage plugin's members
@@ -524,7 +544,7 @@ class BagRecorder:
                     storage.conn.commit()
         except Exception as exc:  # noqa: BLE001 - raised on the caller's next flush/close
             if self._error is None:
-                self._error = exc
+                self._error = ("the storage", exc)
         finally:
             self.writer_cpu_s += time.thread_time() - t0
 
@@ -556,9 +576,10 @@ class BagRecorder:
 
     def _raise_error(self) -> None:
         if self._error is not None:
-            exc, self._error = self._error, None
-            raise BagConfigError(f"writing the bag {self.path} failed: {exc} (a message "
-                                 "with a field of the wrong type or size?)") from exc
+            (what, exc), self._error = self._error, None
+            raise BagConfigError(
+                f"writing the bag {self.path} failed on {what}: {exc!r}; it was left out "
+                "(give each field of a message the type its definition says)") from exc
 
     def _header_ns(self, ns: int, frame_id: str = "") -> Any:
         stamp = self.message("builtin_interfaces/msg/Time", sec=ns // 10**9,

@@ -34,7 +34,7 @@ SUBCOMMANDS: dict[str, tuple[str, ...]] = {
     "pps_bt.bags.cli": ("bag",),
     "pps_bt.bags.replay_cli": ("replay",),
     "pps_bt.campaigns.cli": ("campaign",),
-    "pps_bt.perception.learned.cli": ("train", "dataset"),
+    "pps_bt.experiments.learned_cli": ("train", "dataset"),
 }
 
 

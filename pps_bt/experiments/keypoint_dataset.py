@@ -342,7 +342,7 @@ def generate_objects(out: str | Path, n: int, seed: int, shard_size: int = 2000,
 
 
 def register_dataset(args: argparse.Namespace) -> int:
-    """The ``pps-bt dataset`` handler (called by :mod:`pps_bt.perception.learned.cli`)."""
+    """The ``pps-bt dataset`` handler (called by :mod:`pps_bt.experiments.learned_cli`)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     if args.kind == "keypoints":
         manifest = generate_keypoints(args.out, args.n, args.seed, progress=not args.quiet)

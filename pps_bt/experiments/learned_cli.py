@@ -1,8 +1,7 @@
 """``pps-bt dataset keypoints|objects`` and ``pps-bt train keypoints|objects``.
 
-``dataset`` renders a dataset from the simulator (``pps_bt.experiments.keypoint_dataset``,
-imported in the handler: the library itself never imports the simulator); ``train`` runs
-the fixed, seeded recipes and writes the weight file, a ``.json`` of its training metrics
+``dataset`` renders a dataset from the simulator (:mod:`pps_bt.experiments.keypoint_dataset`);
+``train`` runs the fixed, seeded recipes and writes the weight file, a ``.json`` of its training metrics
 beside it (with the command that reproduces it), and for keypoints the ``.onnx`` export.
 """
 

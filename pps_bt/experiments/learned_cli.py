@@ -1,8 +1,9 @@
 """``pps-bt dataset keypoints|objects`` and ``pps-bt train keypoints|objects``.
 
 ``dataset`` renders a dataset from the simulator (:mod:`pps_bt.experiments.keypoint_dataset`);
-``train`` runs the fixed, seeded recipes and writes the weight file, a ``.json`` of its training metrics
-beside it (with the command that reproduces it), and for keypoints the ``.onnx`` export.
+``train`` runs the fixed, seeded recipes and writes the weight file, a ``.json`` of its
+training metrics beside it (with the command that reproduces it), and for keypoints the
+``.onnx`` export.
 """
 
 from __future__ import annotations

@@ -1,22 +1,32 @@
 """``pps-bt bench bags``: what recording a run costs, how fast a bag replays, how big it is.
 
 One dialogue (``give_octopus``, oracle perception, seeded) runs in the sim twice on the
-same seeded steps: without images, and with both eyes at 10 Hz. In each, every entry point
-of the recorder (the period callback, OPC events, tree ticks, commands, lines) is timed
-in CPU time of the calling thread, only the outermost call counted; the figure is that
-time per control period, and its share of the 20 ms period:
+same seeded steps, recorded as ``pps-bt run`` records it
+(:func:`~pps_bt.experiments.run_bag.default_config`: joints, skin and TF every 20 ms
+period, the scene at 10 Hz): without images, and with both eyes at 10 Hz. The control
+thread's CPU time (thread time) of every entry point of the recorder is counted, only the
+outermost call: the whole period callback of :func:`~pps_bt.experiments.run_bag.
+attach_recorder` (the partner's ground truth it reads included), OPC events, tree ticks,
+hand, gaze and cloud commands. The writer thread's CPU time (serialising and writing,
+:attr:`~pps_bt.bags.BagRecorder.writer_cpu_s`) is reported beside it, and the sum:
 
-* ``record_us`` / ``record_pct``: the recorder without images (goal <= 1 % of the period);
+* ``record_us`` / ``record_pct``: the control thread's cost per period without images,
+  and its share of the 20 ms period (goal <= 1 %); ``record_writer_us`` the writer
+  thread's, ``record_total_us`` / ``record_total_pct`` both;
   ``run_without_recorder_us``: the same seeded run's CPU time per period with no recorder
   (sim, perception, arms, tree), and ``record_of_run_pct`` the recorder's share of it;
-* ``record_images_us`` / ``record_images_pct``: with the eyes at 10 Hz, serialisation and
-  writing of the images included, their rendering not (``render_images_us``: the sim's
-  rendering the recorder asked for, which a perception run pays anyway; goal <= 5 %);
+* ``record_images_us`` / ``record_images_pct`` (goal <= 5 %), ``record_images_writer_us``,
+  ``record_images_total_us`` / ``_pct``: the same with the eyes at 10 Hz, the image copies
+  and their serialisation included, their rendering not (``render_images_us``: the sim's
+  rendering the recorder asked for, which a perception run pays anyway);
 * ``bag_per_min_mb`` and ``bag_images_per_min_mb``: bag size per minute of sim time [MB];
 * ``replay_opc_x``: replay at OPC level (the recorded tree, skills and both arms'
-  controllers run again over the playback) in x real time (goal >= 50);
+  controllers, every control period, run again over the playback) in x real time (goal
+  >= 50; the wall time of the runtime, building the trees and arms not counted);
   ``replay_sensor_x`` at sensor level (people perceived again from the frames);
-  ``playback_opc_x``: the playback and the OPC feed alone (no tree, no arms).
+  ``playback_opc_x``: the playback and the OPC feed alone (no tree, no arms);
+  ``replay_opc_arms_ms``, ``_feed_ms``, ``_tree_ms``: the OPC-level replay's CPU time per
+  replayed period of both arms' steps, the OPC feed and the tree's ticks [ms].
 
 Wall-clock figures depend on the machine's load (``config.loadavg``).
 """
@@ -126,6 +136,29 @@ def _run_cpu_us(seed: int, time_limit_s: float) -> float:
     return cpu / max(round(report.sim_s / 0.02), 1) * 1e6
 
 
+def _replay_opc(bag: Path, out: Path) -> tuple[Any, dict[str, float]]:
+    """The OPC-level replay, with the CPU time per replayed period [ms] of its parts: both
+    arms' steps (PPS and QP), the OPC feed, the tree's ticks."""
+    import py_trees
+
+    from pps_bt.bags.playback import OpcFeed, replay
+    from pps_bt.skills import ReactiveArm
+
+    parts = {"arms": (ReactiveArm, "step"), "feed": (OpcFeed, "apply_until"),
+             "tree": (py_trees.trees.BehaviourTree, "tick")}
+    meters = {name: _Meter() for name in parts}
+    saved = {name: getattr(owner, attr) for name, (owner, attr) in parts.items()}
+    try:
+        for name, (owner, attr) in parts.items():
+            setattr(owner, attr, meters[name].wrap(saved[name]))
+        report = replay(bag, out=out).report
+    finally:
+        for name, (owner, attr) in parts.items():
+            setattr(owner, attr, saved[name])
+    periods = max(report.sim_s / 0.02, 1.0)
+    return report, {name: m.cpu_s / periods * 1e3 for name, m in meters.items()}
+
+
 def _playback_x(bag: Path) -> float:
     from pps_bt.bags import BagReader
     from pps_bt.bags.playback import BagPlayback, OpcFeed
@@ -155,7 +188,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         plain = _record(root / "plain", seed, sim_s, 0.0)
         bare_us = _run_cpu_us(seed, sim_s)
         images = _record(root / "images", seed, sim_s, 10.0)
-        opc = replay(root / "plain", out=root / "replay_opc").report
+        opc, opc_parts = _replay_opc(root / "plain", root / "replay_opc")
         sensor = replay(root / "images", level="sensor", out=root / "replay_sensor").report
         playback = _playback_x(root / "plain")
     finally:
@@ -179,6 +212,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "bag_per_min_mb": plain["mb_per_min"],
         "bag_images_per_min_mb": images["mb_per_min"],
         "replay_opc_x": opc.speed_x,
+        "replay_opc_arms_ms": opc_parts["arms"],
+        "replay_opc_feed_ms": opc_parts["feed"],
+        "replay_opc_tree_ms": opc_parts["tree"],
         "replay_sensor_x": sensor.speed_x,
         "playback_opc_x": playback,
         "replay_opc_max_ref_diff_rad": max((j.max_abs for j in opc.joints

@@ -61,7 +61,7 @@ def test_missing_topics_are_named(tmp_path: Path) -> None:
     now = [0.0]
     with BagRecorder(tmp_path / "thin", clock=lambda: now[0]) as rec:
         rec.record_task(0.0, "give", "cup", "give me the cup", "pps_bt.experiments."
-                        "run_bag:handover_tree")
+                        "replay_tree:handover_tree")
         rec.record_tree(py_trees.behaviours.Running("Give"), 0.0)
         rec.record_joint_state(0.0, {"r_elbow": 0.1})
     with pytest.raises(ReplayError, match=r"lacks /tf, /opc/events"):

@@ -64,7 +64,7 @@ def test_the_run_records_every_kind_of_topic() -> None:
     assert bag.format == "pps-bt-bag/2" and bag.custom_data["pps_bt.control_dt"] == "0.02"
     task = next(iter(bag.messages("/run/task"))).message
     assert (task.tree, task.object) == ("give", "octopus")
-    assert task.recipe == "pps_bt.experiments.run_bag:handover_tree"
+    assert task.recipe == "pps_bt.experiments.replay_tree:handover_tree"
     people = next(iter(bag.messages("/perception/people"))).message
     truth = next(iter(bag.messages("/truth/partner"))).message
     assert people.agent == "partner" and "head" in people.parts and truth.source == "sim"
@@ -203,3 +203,11 @@ def test_replay_cli_reports_and_checks_a_scenario(tmp_path: Path,
     assert rc == 1  # one property fails
     assert "FAIL never_detected" in out and "detected" in out
     assert (tmp_path / "r" / "replay.json").is_file()
+
+
+def test_a_recipe_named_by_an_older_bag_still_loads() -> None:
+    from pps_bt.bags.playback import _load_recipe
+    from pps_bt.experiments.replay_tree import handover_tree
+
+    assert _load_recipe("pps_bt.experiments.run_bag:handover_tree") is handover_tree
+    assert _load_recipe("pps_bt.experiments.replay_tree:handover_tree") is handover_tree

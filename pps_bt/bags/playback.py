@@ -563,8 +563,14 @@ TREE_ALIASES: dict[str, str] = {"give_tree": "give", "receive_tree": "receive",
 """Tree names :func:`replay` accepts (the trees of :mod:`pps_bt.behaviors.trees`)."""
 
 
+MOVED_RECIPES: dict[str, str] = {
+    "pps_bt.experiments.run_bag:handover_tree": "pps_bt.experiments.replay_tree:handover_tree",
+}
+"""Recipes that bags of earlier pps-bt versions name, and where they live now."""
+
+
 def _load_recipe(recipe: str) -> TreeRecipe:
-    module, _, name = recipe.partition(":")
+    module, _, name = MOVED_RECIPES.get(recipe, recipe).partition(":")
     if not module or not name:
         raise ReplayError(f"tree recipe {recipe!r} is not 'module:function'")
     try:

@@ -1,5 +1,4 @@
-"""Recording a dialogue run (:class:`~pps_bt.experiments.handover.HandoverRun`) to a bag,
-and the recipe that rebuilds its trees for a replay.
+"""Recording a dialogue run (:class:`~pps_bt.experiments.handover.HandoverRun`) to a bag.
 
 :func:`attach_recorder` wires a :class:`~pps_bt.bags.BagRecorder` into a run before it
 starts: one reactive callback (registered last, so it sees the arms' state of the same
@@ -7,38 +6,35 @@ control period) writes the joint states and the links' TF (every period by defau
 replayed skills read them), the skin, each arm's controller command with its velocity
 bounds and the PPS points that shaped them (``ReactiveArm.last_points``), the OPC's
 people and objects with their markers and the partner's ground truth (10 Hz), each task
-the run starts (``/run/task`` with the recipe :func:`handover_tree`), and the dialogue
+the run starts (``/run/task`` with the recipe :data:`RECIPE`), and the dialogue
 lines. Hand closure and gaze commands, and the point clouds the planner is given, are
 recorded as they are issued. The OPC's change events are recorded as they happen; the
 run adds ``recorder.on_tick`` to each task's tree. Close the recorder when the run ends
 (a killed run keeps what was flushed, up to 1 s of sim time before the kill).
 
-:func:`handover_tree` builds the run's give and receive trees over a replay
-(:func:`pps_bt.bags.playback.replay`) with the same skills, arms and goals as the run.
+The recipe itself, :func:`pps_bt.experiments.replay_tree.handover_tree`, lives beside the
+run it rebuilds (it needs :mod:`pps_bt.experiments.handover`, which imports this module).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import py_trees
 
 from pps_bt.bags import BagConfigError, BagRecorder, RecorderConfig, Storage
 from pps_bt.bags.recorder import LinkSource
 
 if TYPE_CHECKING:
-    from pps_bt.bags.playback import ReplaySetup
     from pps_bt.experiments.handover import HandoverRun
 
-__all__ = ["RECIPE", "attach_recorder", "default_config", "handover_tree", "remove_bag"]
+__all__ = ["RECIPE", "attach_recorder", "default_config", "remove_bag"]
 
-RECIPE = "pps_bt.experiments.run_bag:handover_tree"
-"""The recipe ``/run/task`` names: :func:`handover_tree`."""
+RECIPE = "pps_bt.experiments.replay_tree:handover_tree"
+"""The recipe ``/run/task`` names: :func:`pps_bt.experiments.replay_tree.handover_tree`."""
 
 _BAG_FILES = (".mcap", ".db3", ".db3-journal", ".db3-wal", ".yaml")
 
@@ -199,49 +195,3 @@ def _record_clouds(recorder: BagRecorder, factory: Any, world: Any) -> None:
         return np.asarray(points)
 
     factory.clouds = cloud
-
-
-def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any, backend: Any
-                ) -> Callable[[], list[Any]]:
-    """``stimuli()`` computed once per period and OPC state, for both arms: the same
-    stimuli as computing them for each arm (they are a function of the OPC's content and
-    the clock), at half the cost of a replay's largest per-period item."""
-    changes = [0]
-    opc.subscribe(lambda _event: changes.__setitem__(0, changes[0] + 1))
-    kept: list[Any] = [None, []]
-
-    def per_period() -> list[Any]:
-        key = (float(backend.time), changes[0])
-        if kept[0] != key:
-            kept[0], kept[1] = key, list(stimuli())
-        return list(kept[1])
-    return per_period
-
-
-def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
-    """The run's give or receive tree (``setup.tree``) over a replay: the same arms
-    (right with the torso, left without, bounded by the PPS of the replayed OPC), skills
-    and goals as :class:`~pps_bt.experiments.handover.HandoverRun`; the planner gets the
-    recorded point clouds. The arms are built once per replay and stepped every period."""
-    from types import SimpleNamespace
-
-    from pps_bt.behaviors import set_task
-    from pps_bt.experiments.handover import HandoverRun, SkillFactory, _Task, arm_stimuli
-    from pps_bt.skills import ArmConfig, ReactiveArm
-
-    arms = setup.shared.get("arms")
-    if arms is None:
-        stimuli = _per_period(arm_stimuli(setup.opc), setup.opc, setup.backend)
-        arms = {"right": ReactiveArm(setup.backend, ArmConfig(side="right"), stimuli=stimuli),
-                "left": ReactiveArm(setup.backend, ArmConfig(side="left", with_torso=False),
-                                    stimuli=stimuli)}
-        for side, arm in arms.items():
-            setup.runtime.add_arm(arm, name=f"{side} arm")
-        setup.shared["arms"] = arms
-    setup.arms.update(arms)
-    factory = SkillFactory(arms, setup.opc, setup.clouds, setup.viewpoint)
-    set_task(object=setup.task.object)
-    # HandoverRun._tree builds the trees with the run's settings; it only reads .factory
-    root, _ = HandoverRun._tree(SimpleNamespace(factory=factory),  # type: ignore[arg-type]
-                                _Task(setup.tree, setup.task.object, setup.task.line))
-    return root

@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from pps_bt.errors import PPSBTError
-from pps_bt.perception import KEYPOINT_NAMES, KeypointSkeletons
 from pps_bt.experiments.learned_cli import train_keypoints_command
+from pps_bt.perception import KEYPOINT_NAMES, KeypointSkeletons
 from pps_bt.perception.learned.dataset import (
     DATASET_VERSION,
     load_keypoints,

@@ -51,6 +51,7 @@ from scipy.spatial.transform import Rotation
 
 from pps_bt.bags.errors import BagConfigError, BagError
 from pps_bt.bags.fast_tf import TFEncoder
+from pps_bt.bags.folder import remove_bag
 from pps_bt.bags.reader import BagReader
 from pps_bt.bags.recorder import BAG_FORMAT, ROOT_FRAME, BagRecorder, RecorderConfig
 from pps_bt.errors import ConfigurationError
@@ -865,7 +866,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     bag_out = out_dir / "bag"
-    _remove_bag(bag_out)
+    remove_bag(bag_out, "choose another --out")
     end = min(hi, reader.end_s)
     # from the bag's start (or the window's): the arms' controllers then integrate from
     # the state the run's did, and the idle time before each task is replayed too
@@ -1025,15 +1026,4 @@ def _add_sensor_perception(runtime: Any, bag: BagReader, backend: BagPlayback, o
         vision_period_s=period, left_depth=False, max_frame_age_s=period + 2 * backend.control_dt))
     runtime.add_perception(node.tick, name="perception")
 
-
-def _remove_bag(path: Path) -> None:
-    if not path.exists():
-        return
-    entries = list(path.iterdir()) if path.is_dir() else []
-    if not path.is_dir() or any(not e.is_file() or e.suffix not in (".mcap", ".db3", ".yaml")
-                                for e in entries):
-        raise BagConfigError(f"{path} exists and is not a bag folder; choose another --out")
-    for e in entries:
-        e.unlink()
-    path.rmdir()
 

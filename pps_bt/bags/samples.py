@@ -24,6 +24,7 @@ from typing import Any
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
 from pps_bt.bags.errors import BagConfigError
+from pps_bt.bags.folder import remove_bag
 from pps_bt.bags.reader import BagReader
 from pps_bt.bags.recorder import stamp_ns
 from pps_bt.bags.types import typestore
@@ -168,19 +169,6 @@ def compact(src: str | os.PathLike[str], dst: str | os.PathLike[str], *,
     return counts
 
 
-def _remove_bag(path: Path) -> None:
-    """Delete an earlier sample bag folder (only bag files: refuses anything else)."""
-    if not path.exists():
-        return
-    entries = list(path.iterdir()) if path.is_dir() else []
-    if not path.is_dir() or any(not e.is_file() or e.suffix not in (".mcap", ".db3", ".yaml")
-                                for e in entries):
-        raise BagConfigError(f"{path} exists and is not a bag folder; move it away first")
-    for entry in entries:
-        entry.unlink()
-    path.rmdir()
-
-
 def record_sample(sample: Sample, out: str | os.PathLike[str], *, rate_hz: float = 5.0,
                   work: str | os.PathLike[str] | None = None) -> Path:
     """Run ``sample``'s dialogue (``pps-bt run --oracle --no-video`` in a child process)
@@ -203,7 +191,7 @@ def record_sample(sample: Sample, out: str | os.PathLike[str], *, rate_hz: float
             raise BagConfigError(f"pps-bt {' '.join(argv)} failed ({proc.returncode}):\n"
                                  f"{proc.stdout}{proc.stderr}")
         src = Path(tmp) / sample.dialogue / "bag"
-        _remove_bag(target)
+        remove_bag(target, "move it away first")
         target.parent.mkdir(parents=True, exist_ok=True)
         compact(src, target, rate_hz=rate_hz)
     return target

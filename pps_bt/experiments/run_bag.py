@@ -25,32 +25,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pps_bt.bags import BagConfigError, BagRecorder, RecorderConfig, Storage
+from pps_bt.bags import BagRecorder, RecorderConfig, Storage
+from pps_bt.bags.folder import remove_bag
 from pps_bt.bags.recorder import LinkSource
 
 if TYPE_CHECKING:
     from pps_bt.experiments.handover import HandoverRun
 
-__all__ = ["RECIPE", "attach_recorder", "default_config", "remove_bag"]
+__all__ = ["RECIPE", "attach_recorder", "default_config"]
 
 RECIPE = "pps_bt.experiments.replay_tree:handover_tree"
 """The recipe ``/run/task`` names: :func:`pps_bt.experiments.replay_tree.handover_tree`."""
 
-_BAG_FILES = (".mcap", ".db3", ".db3-journal", ".db3-wal", ".yaml")
-
-
-def remove_bag(path: Path) -> None:
-    """Delete the bag folder ``path`` of an earlier run (only a folder of bag files:
-    ``metadata.yaml``, ``.mcap``, ``.db3``; anything else is refused)."""
-    if not path.exists():
-        return
-    entries = list(path.iterdir()) if path.is_dir() else []
-    if not path.is_dir() or any(not e.is_file() or not e.name.endswith(_BAG_FILES)
-                                for e in entries):
-        raise BagConfigError(f"{path} exists and is not a bag folder; move it away first")
-    for entry in entries:
-        entry.unlink()
-    path.rmdir()
 
 
 def default_config(control_dt: float) -> RecorderConfig:

@@ -27,6 +27,7 @@ import functools
 import io
 import json
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -226,16 +227,7 @@ class OnnxKeypoints:
 
     def detect(self, frame: CameraFrame) -> list[Keypoints2D]:
         """The person's keypoints in ``frame`` (empty for an unusable image)."""
-        if not isinstance(frame, CameraFrame):
-            raise ConfigurationError(f"detect needs a CameraFrame, got {type(frame).__name__}")
-        if image_fault(frame.image) is not None:
-            return []
-        uv, conf = self.keypoints(frame.image)
-        keep = np.flatnonzero(conf >= self.min_confidence)
-        if keep.size == 0:
-            return []
-        return [Keypoints2D(self.person, tuple(KEYPOINT_NAMES[i] for i in keep), uv[keep],
-                            conf[keep], frame.name, frame.time)]
+        return _detect(self.keypoints, frame, self.min_confidence, self.person)
 
 
 def _stored_spec(data: bytes, where: str) -> ModelSpec | None:
@@ -321,6 +313,21 @@ def _exported(path: str, mtime_ns: int) -> tuple[bytes, str]:
     return export_onnx(net, spec=spec), json.dumps(meta)
 
 
+def _detect(keypoints: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+            frame: CameraFrame, min_confidence: float, person: str) -> list[Keypoints2D]:
+    """One detector's :meth:`detect`: ``keypoints(image)`` filtered at ``min_confidence``."""
+    if not isinstance(frame, CameraFrame):
+        raise ConfigurationError(f"detect needs a CameraFrame, got {type(frame).__name__}")
+    if image_fault(frame.image) is not None:
+        return []
+    uv, conf = keypoints(frame.image)
+    keep = np.flatnonzero(conf >= min_confidence)
+    if keep.size == 0:
+        return []
+    return [Keypoints2D(person, tuple(KEYPOINT_NAMES[i] for i in keep), uv[keep],
+                        conf[keep], frame.name, frame.time)]
+
+
 @dataclass
 class _Torch:
     net: Any
@@ -394,13 +401,4 @@ class LearnedKeypoints:
 
     def detect(self, frame: CameraFrame) -> list[Keypoints2D]:
         """The person's keypoints in ``frame`` (empty for an unusable image)."""
-        if not isinstance(frame, CameraFrame):
-            raise ConfigurationError(f"detect needs a CameraFrame, got {type(frame).__name__}")
-        if image_fault(frame.image) is not None:
-            return []
-        uv, conf = self.keypoints(frame.image)
-        keep = np.flatnonzero(conf >= self.min_confidence)
-        if keep.size == 0:
-            return []
-        return [Keypoints2D("person_0", tuple(KEYPOINT_NAMES[i] for i in keep), uv[keep],
-                            conf[keep], frame.name, frame.time)]
+        return _detect(self.keypoints, frame, self.min_confidence, "person_0")

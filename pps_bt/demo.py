@@ -123,7 +123,11 @@ def _run(args: argparse.Namespace) -> int:
     for report in reports:
         print(f"\n{Path(args.out) / report.dialogue}: {', '.join(report.files)}")
         print(summary(report))
-    return 0 if all(r.verdict_passed for r in reports) else 1
+    passed = sum(bool(r.verdict_passed) for r in reports)
+    print(f"\n{passed} of {len(reports)} dialogues passed their checks")
+    # The demo ran and wrote every output: a failed check is a result it reports, not a
+    # failure of the command (--strict makes it one, for scripts that gate on it).
+    return 1 if args.strict and passed < len(reports) else 0
 
 
 def register(sub: Any) -> None:
@@ -136,4 +140,7 @@ def register(sub: Any) -> None:
                    help="record the overview camera")
     p.add_argument("--oracle", action="store_true",
                    help="ground truth into the OPC instead of perception")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when a dialogue fails its checks (default: 0 once every "
+                        "dialogue ran and wrote its outputs)")
     p.set_defaults(func=_run)

@@ -87,10 +87,9 @@ def test_the_recogniser_labels_an_observation_from_its_image_box() -> None:
     obs = ObjectObservation(np.zeros(3), np.full(3, 0.05), np.full(3, 0.5),
                             np.zeros(36), 0.0, np.zeros((0, 3), np.float32),
                             (205, 105, 243, 143), "left_eye", 0.0)
-    with pytest.raises(Exception, match="set_image"):
+    with pytest.raises(Exception, match="needs the frame's image"):
         rec.recognise(obs)
-    rec.set_image(image)
-    got = rec.recognise(obs)
+    got = rec.recognise(obs, image)
     assert got.label == "mug" and got.confidence > 0.5
     assert set(got.scores) == set(rec.classes)
     assert crop_box(image, (205, 105, 243, 143)).shape == (48, 48, 3)

@@ -555,26 +555,23 @@ class ObjectStage:
                 :meth:`ObjectTracker.update`).
         """
         volumes = (*exclude, *self.fixtures)
-        set_image = getattr(self.recogniser, "set_image", None)
-        if callable(set_image):  # a recogniser that looks at the pixels (LearnedRecogniser)
-            set_image(image)
         # a hand whose elbow was not seen: its forearm is not known to be skin, so what
         # it holds must be something the recogniser knows
         armless = {h.holder for h in hands if h.elbow_root is None}
-        held = tuple(o for o in map(self._label, self.in_hand.process(depth, image, hands,
-                                                                      volumes))
+        held = tuple(o for o in (self._label(o, image) for o in self.in_hand.process(
+                     depth, image, hands, volumes))
                      if o.in_hand_of not in armless or o.label != UNKNOWN)
         scene = self.table.process(depth, image, volumes)
         on_table = [o for o in scene.objects  # an object set down but still held: in hand
                     if all(np.linalg.norm(o.position - h.position) >= 0.05 for h in held)]
-        observations = (*held, *(self._label(o) for o in on_table))
+        observations = (*held, *(self._label(o, image) for o in on_table))
         tracks = self.tracker.update(observations, depth.time, depth, hidden,
                                      {f"{h.agent}/{h.hand}": h.p_root for h in hands})
         self.last = ObjectFrame(observations, tracks, scene.planes, depth.time)
         return self.last
 
-    def _label(self, o: ObjectObservation) -> ObjectObservation:
-        r = self.recogniser.recognise(o)
+    def _label(self, o: ObjectObservation, image: np.ndarray) -> ObjectObservation:
+        r = self.recogniser.recognise(o, image)
         return replace(o, label=r.label, label_confidence=r.confidence)
 
     def process(self, inputs: VisionInputs) -> None:

@@ -80,8 +80,15 @@ class Recognition:
 class Recogniser(Protocol):
     """Anything that labels an extracted object."""
 
-    def recognise(self, observation: ObjectObservation) -> Recognition:
-        """The label of one observation (never raises on an unrecognisable object)."""
+    def recognise(self, observation: ObjectObservation,
+                  image: np.ndarray | None = None) -> Recognition:
+        """The label of one observation (never raises on an unrecognisable object).
+
+        Args:
+            observation: the extracted object.
+            image: the (H, W, 3) uint8 RGB frame its ``box_px`` is in, for recognisers
+                that look at the pixels (None: recognise from the observation alone).
+        """
         ...
 
 
@@ -166,8 +173,10 @@ class CatalogueRecogniser:
         under = np.maximum(known - seen, 0.0) / (known + self.size_tolerance_m)
         return float(np.exp(-0.5 * (np.sum(over ** 2) + np.sum(under ** 2))))
 
-    def recognise(self, observation: ObjectObservation) -> Recognition:
-        """The best-fitting known object, or ``"unknown"`` below ``min_confidence``."""
+    def recognise(self, observation: ObjectObservation,
+                  image: np.ndarray | None = None) -> Recognition:
+        """The best-fitting known object, or ``"unknown"`` below ``min_confidence``
+        (from the observation's colour and size: ``image`` is not needed)."""
         if not isinstance(observation, ObjectObservation):
             raise ConfigurationError(
                 f"recognise needs an ObjectObservation, got {type(observation).__name__}")

@@ -22,7 +22,7 @@ retraining the network.
 * :class:`LearnedRecogniser`: the :class:`~pps_bt.perception.recognition.Recogniser` the
   object stage uses. It labels an :class:`~pps_bt.perception.objects.ObjectObservation`
   from the crop of its ``box_px`` in the frame's image (the stage hands it the image
-  with :meth:`LearnedRecogniser.set_image` before labelling).
+  passed to :meth:`LearnedRecogniser.recognise`).
 
 Persistence with the OPC: a recogniser made with ``LearnedRecogniser.for_opc(opc)``
 keeps its memory in the file :func:`memory_path` gives, ``<opc file>.objects.npz``,
@@ -410,7 +410,6 @@ class LearnedRecogniser:
             self.memory = RLSMemory.load(self.memory_file)
         else:
             self.memory = RLSMemory.from_arrays(self.embedding.default_memory.to_arrays())
-        self._image: np.ndarray | None = None
 
     @classmethod
     def for_opc(cls, opc: Any, weights: str | Path | None = None) -> LearnedRecogniser:
@@ -456,24 +455,20 @@ class LearnedRecogniser:
         """``(label, confidence)`` of each (N, H, W, 3) uint8 crop."""
         return self.memory.predict(self.embedding.embed(crops))
 
-    def set_image(self, image: np.ndarray) -> None:
-        """The (H, W, 3) uint8 RGB image the next observations' boxes are in (the object
-        stage calls this once per frame)."""
-        self._image = np.asarray(image)
-
-    def recognise(self, observation: ObjectObservation) -> Recognition:
-        """The label of an observation from its crop of the current image.
+    def recognise(self, observation: ObjectObservation,
+                  image: np.ndarray | None = None) -> Recognition:
+        """The label of an observation from its crop (``box_px``) of ``image``.
 
         Raises:
-            ConfigurationError: no image was set (:meth:`set_image`).
+            ConfigurationError: no image given (the object stage passes its frame's).
         """
         if not isinstance(observation, ObjectObservation):
             raise ConfigurationError(
                 f"recognise needs an ObjectObservation, got {type(observation).__name__}")
-        if self._image is None:
-            raise ConfigurationError("LearnedRecogniser needs the frame's image: call "
-                                     "set_image(image) first (ObjectStage does)")
-        f = self.embedding.embed(crop_box(self._image, observation.box_px)[None])
+        if image is None:
+            raise ConfigurationError("LearnedRecogniser needs the frame's image: "
+                                     "recognise(observation, image)")
+        f = self.embedding.embed(crop_box(np.asarray(image), observation.box_px)[None])
         scores = self.memory.scores(f)[0]
         (label, conf), = self.memory.predict(f)
         return Recognition(label, conf, {n: float(s) for n, s in zip(self.classes, scores,

@@ -56,7 +56,6 @@ from pps_bt.perception.objects import (
     Plane,
     TableObjectExtractor,
     Volume,
-    _outside,
 )
 from pps_bt.perception.recognition import UNKNOWN, Recogniser, colour_name
 from pps_bt.robot.icub import Side
@@ -317,8 +316,8 @@ class ObjectTracker:
         if depth is not None:
             for t in self._tracks.values():
                 t.visibility = "seen" if t.last_seen >= time else self._visibility(t, depth)
-                if t.visibility != "seen" and hidden and not _outside(
-                        t.position[None, :], tuple(hidden), 0.0)[0]:
+                if t.visibility != "seen" and any(
+                        float(v.distance(t.position[None, :])[0]) <= 0.0 for v in hidden):
                     t.visibility = "occluded"
                 if t.visibility == "occluded":
                     t.last_hidden = time

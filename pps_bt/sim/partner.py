@@ -176,10 +176,10 @@ class Partner:
         """Lean forward when a hand target is beyond the upright reach (people do).
 
         The trunk tilts about the hips by the smallest angle (up to
-        :data:`_MAX_LEAN_RAD`) that brings the shoulder within 97 % of the arm's reach of
-        the target: the shoulder moves ``hip_to_shoulder * sin(phi)`` forward, and the
-        head, which :func:`~pps_bt.sim.human.solve_pose` keeps on the trunk's axis,
-        ``hip_to_head * sin(phi)``. The returned point is the head on that axis.
+        :data:`_MAX_LEAN_RAD`, solved in closed form) that brings the shoulder within 97 %
+        of the arm's reach of the target: the shoulder moves ``hip_to_shoulder * sin(phi)``
+        forward, and the head, which :func:`~pps_bt.sim.human.solve_pose` keeps on the
+        trunk's axis, ``hip_to_head * sin(phi)``. The returned point is the head on that axis.
         """
         body = self._entity.body
         root, seat = pose.root, pose.seat
@@ -197,22 +197,20 @@ class Partner:
         if not targets:
             return None
 
-        def short_of(phi: float) -> float:
-            shift = body.hip_to_shoulder * (np.sin(phi) * fwd + (np.cos(phi) - 1.0) * up)
-            return max(float(np.linalg.norm(t - (s + shift))) - reach for t, s in targets)
-
-        lo, hi = 0.0, _MAX_LEAN_RAD
-        if short_of(hi) > 0.0:
-            lo = hi  # out of reach even leaning fully: lean fully (the hand stops short)
-        for _ in range(24):  # bisection to ~1e-7 rad
-            if lo >= hi:
+        # |t - s(phi)| = reach with s(phi) = s0 + L (sin(phi) fwd + (cos(phi) - 1) up):
+        # A sin(phi) + B cos(phi) = C, with r = t - s0 + L up, A = r.fwd, B = r.up
+        L = body.hip_to_shoulder
+        phi = 0.0
+        for t, s0 in targets:
+            r = t - s0 + L * up
+            A, B = float(r @ fwd), float(r @ up)
+            C = (float(r @ r) + L * L - reach * reach) / (2.0 * L)
+            norm = float(np.hypot(A, B))
+            if norm <= C:  # out of reach even at the best angle: lean fully
+                phi = _MAX_LEAN_RAD
                 break
-            mid = 0.5 * (lo + hi)
-            if short_of(mid) > 0.0:
-                lo = mid
-            else:
-                hi = mid
-        phi = hi
+            phi = max(phi, float(np.arctan2(A, B) - np.arccos(max(C / norm, -1.0))))
+        phi = min(max(phi, 0.0), _MAX_LEAN_RAD)
         hip_z = self._floor_z + (1 - seat) * body.hip_z + seat * body.seat_hip_z
         hip = np.array([root[0], root[1], hip_z])
         return np.asarray(hip + body.hip_to_head * (np.sin(phi) * fwd + np.cos(phi) * up),

@@ -17,11 +17,15 @@ open fingertips would be, i.e. at or beyond the real ones.
 Back of the hand (optional, ``hand_back=True``): receptive fields on the dorsal side of the
 hand link (:data:`HAND_BACK_TAXELS_RIGHT`, same DH frame, open hand): six on the back of
 the palm, one on the back of each distal phalanx, two on each outer edge (palm edge and
-the outermost finger's distal phalanx) and one on the end of each finger, facing away
-from the palm, sideways or along the finger; a body
+the outermost finger's distal phalanx), one on the end of each finger, facing away
+from the palm, sideways or along the finger, and eight on the bevels between those faces
+(the outer fingers' end corners, back and pad side, and the palm's four long edges,
+facing halfway between the faces they join); a body
 part of their own (``"hand_back"``, on the hand link), so that their normals, opposite the
 palm's, are not averaged with it. Without them a head coming at the back or the outer
-side of the hand, not the palm, is not seen (measured in ``pps-bt experiment pursuit``).
+side of the hand, not the palm, is not seen, and without the bevels a head coming
+diagonally at the fingers' outer corner, 55-60 deg off each face's normal, lies outside
+every sector (both measured in ``pps-bt experiment pursuit``).
 Chest (optional, ``chest=True``, for 10-DoF control, where the torso can lean away): nine
 receptive fields on each half of the chest's front (:data:`CHEST_TAXELS_RIGHT`, link
 ``chest``), the half on the robot's right side belonging to the right arm (``side``), so
@@ -107,6 +111,16 @@ HAND_BACK_TAXELS_RIGHT: tuple[tuple[str, tuple[float, float, float], tuple[float
     ("tip_middle", (0.0928, 0.0072, -0.00575), (1.0, 0.0, 0.0)),
     ("tip_ring", (0.0928, -0.0072, -0.00575), (1.0, 0.0, 0.0)),
     ("tip_little", (0.0832, -0.0215, -0.00575), (1.0, 0.0, 0.0)),
+    # the bevels: on the outer fingers' end spheres (centre + 6.8 mm along the normal)
+    # and on the palm box's long edges, normals halfway between the faces they join
+    ("corner_back_index", (0.0899, 0.0254, -0.0097), (0.5774, 0.5774, -0.5774)),
+    ("corner_back_little", (0.0803, -0.0254, -0.0097), (0.5774, -0.5774, -0.5774)),
+    ("corner_pad_index", (0.0899, 0.0254, -0.0018), (0.5774, 0.5774, 0.5774)),
+    ("corner_pad_little", (0.0803, -0.0254, -0.0018), (0.5774, -0.5774, 0.5774)),
+    ("bevel_back_index", (-0.024, 0.031, -0.023), (0.0, 0.7071, -0.7071)),
+    ("bevel_back_little", (-0.024, -0.031, -0.023), (0.0, -0.7071, -0.7071)),
+    ("bevel_palm_index", (-0.024, 0.031, 0.0), (0.0, 0.7071, 0.7071)),
+    ("bevel_palm_little", (-0.024, -0.031, 0.0), (0.0, -0.7071, 0.7071)),
 )
 
 # The right half of the chest's front (root y > 0), in the frame of the link ``chest``
@@ -181,7 +195,7 @@ def taxels(side: Side, part: BodyPart) -> tuple[Taxel, ...]:
     Args:
         side: ``"right"`` or ``"left"``.
         part: ``"hand"`` (the 5 palm taxels), ``"forearm"`` (24), ``"fingertips"`` (5,
-            optional), ``"hand_back"`` (18, optional) or ``"chest"`` (9, the side's half of
+            optional), ``"hand_back"`` (26, optional) or ``"chest"`` (9, the side's half of
             the chest, optional): see the module docstring.
     """
     if side not in ("right", "left"):
@@ -231,7 +245,7 @@ def all_taxels(fingertips: bool = False, hand_back: bool = False, chest: bool = 
 
     Args:
         fingertips: add each arm's 5 fingertip fields (+10 taxels).
-        hand_back: add each arm's 18 fields on the back of the hand (+36; 104 in all with
+        hand_back: add each arm's 26 fields on the back of the hand (+52; 120 in all with
             ``fingertips``).
         chest: add each arm's half of the chest (9 fields each, +18).
 

@@ -34,6 +34,8 @@ Frames and units: robot root frame [m], radians, sim time [s].
 
 from __future__ import annotations
 
+import bisect
+import copy
 import dataclasses
 import importlib
 import json
@@ -100,20 +102,32 @@ def _pose(t: Any) -> np.ndarray:
 
 
 class _Held:
-    """Samples of one stream at sorted times: the last one at or before t."""
+    """Samples of one stream at sorted times: the last one at or before t.
+
+    The index found last is kept: a clock that moves one period at a time finds the same
+    sample or the next one, without a search (what ``np.searchsorted(times, t + eps,
+    side="right") - 1`` returns, as a bisection does on a jump)."""
 
     def __init__(self, times: Sequence[float], values: Sequence[Any]) -> None:
         self.times = np.asarray(times, dtype=float)
+        self._times: list[float] = self.times.tolist()
         self.values = list(values)
+        self._k = -1
 
     def at(self, t: float) -> Any:
         if not self.values:
             return None
-        k = int(np.searchsorted(self.times, t + _EPS, side="right")) - 1
-        return self.values[max(k, 0)]
+        return self.values[max(self.index(t), 0)]
 
     def index(self, t: float) -> int:
-        return int(np.searchsorted(self.times, t + _EPS, side="right")) - 1
+        ts, k, x = self._times, self._k, t + _EPS
+        n = len(ts)
+        for j in (k, k + 1):
+            if (j < 0 or (j < n and ts[j] <= x)) and (j + 1 >= n or x < ts[j + 1]):
+                self._k = j
+                return j
+        self._k = bisect.bisect_right(ts, x) - 1
+        return self._k
 
 
 class BagPlayback:
@@ -198,6 +212,8 @@ class BagPlayback:
         from pps_bt.robot import all_taxels
 
         self._taxels = tuple(t.name for t in all_taxels())
+        self._skin_k = -2  # the sample _skin_full holds (-2: none yet)
+        self._skin_full: dict[str, float] = {}
         first = float(self._q.times[0])
         self.start_s = first if start_s is None else float(start_s)
         self.end_s = self.bag.end_s if end_s is None else float(end_s)
@@ -207,8 +223,8 @@ class BagPlayback:
                                  f"start <= end inside the bag ({self.bag.start_s:.3f} .. "
                                  f"{self.bag.end_s:.3f} s)")
         # the run's own clock values (exact floats), when recorded: see step()
-        self._clock = np.array([float(m.message.time_s) for m in self.bag.messages(
-            "/clock/sim")]) if "/clock/sim" in self.bag.topics else np.zeros(0)
+        self._clock: list[float] = sorted(float(m.message.time_s) for m in self.bag.messages(
+            "/clock/sim")) if "/clock/sim" in self.bag.topics else []
         self.realtime = bool(realtime)
         self._t = self._exact(self.start_s)
         self._wall0: float | None = None
@@ -235,11 +251,15 @@ class BagPlayback:
         """The recorded clock value within half a period of ``t`` (the sim's clock sums
         its steps in floating point: 9.959999999999978, not 9.96), else ``t``."""
         c = self._clock
-        if not len(c):
+        n = len(c)
+        if not n:
             return t
-        k = int(np.clip(np.searchsorted(c, t), 1, len(c) - 1)) if len(c) > 1 else 0
-        best = min((k - 1, k) if len(c) > 1 else (0,), key=lambda i: abs(c[i] - t))
-        return float(c[best]) if abs(c[best] - t) < 0.5 * self._dt else t
+        if n == 1:
+            best = c[0]
+        else:
+            k = min(max(bisect.bisect_left(c, t), 1), n - 1)
+            best = c[k - 1] if abs(c[k - 1] - t) <= abs(c[k] - t) else c[k]
+        return best if abs(best - t) < 0.5 * self._dt else t
 
     def seek(self, time_s: float) -> None:
         """Move the clock to ``time_s`` [s] (inside the window)."""
@@ -350,11 +370,13 @@ class BagPlayback:
     def skin_pressures(self) -> dict[str, float]:
         """Recorded ``taxel -> pressure`` [0, 1] (0 where not pressed; all 0 if the bag
         has no ``/skin/pressures``)."""
-        out = dict.fromkeys(self._taxels, 0.0)
-        pressed = self._skin.at(self._t)
-        if pressed:
-            out.update(pressed)
-        return out
+        k = self._skin.index(self._t) if self._skin.values else -1
+        if k != self._skin_k:  # every taxel of the sample, built once per sample
+            full = dict.fromkeys(self._taxels, 0.0)
+            if self._skin.values:
+                full.update(self._skin.values[max(k, 0)])
+            self._skin_k, self._skin_full = k, full
+        return dict(self._skin_full)
 
     # ------------------------------------------------------------------ commands (logged)
     def set_joint_references(self, refs: Mapping[str, float]) -> None:
@@ -405,7 +427,16 @@ class OpcFeed:
                         and (wanted is None or str(m.message.entity_kind) in wanted)]
         self._events.sort(key=lambda e: (float(e.time_s), int(e.seq)))
         self._times = np.array([float(e.time_s) for e in self._events])
+        self._time_list: list[float] = self._times.tolist()
+        # the payloads parsed once, here, rather than one by one while the clock runs
+        self._payloads: list[Any] = []
+        for e in self._events:
+            try:
+                self._payloads.append(json.loads(e.payload))
+            except ValueError as exc:  # reported when the event is due, as before
+                self._payloads.append(exc)
         self._next = 0
+        self._reapplied = False
         self._names: dict[int, str] = {}
         self.applied = 0
         """Events applied so far."""
@@ -416,24 +447,28 @@ class OpcFeed:
     def seek(self, time_s: float) -> None:
         """Skip (without applying) the events before ``time_s`` [s]."""
         self._next = int(np.searchsorted(self._times, time_s - _EPS, side="left"))
+        self._reapplied = True  # an event may be applied again: hand the store copies
 
     def apply_until(self, opc: OPC, time_s: float) -> int:
         """Apply every event stamped at or before ``time_s`` [s] not applied yet;
         returns how many were applied."""
         n = 0
         events = self._events
-        while self._next < len(events) and float(events[self._next].time_s) <= time_s + _EPS:
-            self._apply(opc, events[self._next])
+        times = self._time_list
+        while self._next < len(events) and times[self._next] <= time_s + _EPS:
+            self._apply(opc, events[self._next], self._payloads[self._next])
             self._next += 1
             n += 1
         self.applied += n
         return n
 
-    def _apply(self, opc: OPC, ev: Any) -> None:
+    def _apply(self, opc: OPC, ev: Any, parsed: Any) -> None:
         kind, rid = str(ev.kind), int(ev.id)
         source = str(ev.source) or "replay"
         try:
-            payload = json.loads(ev.payload)
+            if isinstance(parsed, ValueError):
+                raise parsed
+            payload = copy.deepcopy(parsed) if self._reapplied else parsed
             if kind == "removed":
                 name = self._names.pop(rid, str(payload.get("name", "")))
                 if name in opc:

@@ -46,10 +46,26 @@ def _rotation(value: object, what: str) -> np.ndarray:
     R = np.array(value, dtype=float)
     if R.shape != (3, 3) or not np.isfinite(R).all():
         raise TargetError(f"{what} must be a finite (3, 3) rotation matrix, got {R!r}")
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if not _is_rotation(R.tolist()):
         raise TargetError(f"{what} is not a rotation (R^T R != I or det < 0): {R!r}")
     R.setflags(write=False)
     return R
+
+
+def _is_rotation(rows: list[list[float]]) -> bool:
+    """``R^T R = I`` within ``np.allclose(..., atol=1e-6)``'s tolerance (1e-6, plus 1e-5
+    on the diagonal) and ``det R >= 0``, on the rows of R as floats: a target is sampled
+    every control period, and numpy's ``allclose`` and ``det`` on a 3 x 3 cost ~40 us."""
+    (a, b, c), (d, e, f), (g, h, i) = rows
+    cols = ((a, d, g), (b, e, h), (c, f, i))
+    for j in range(3):
+        x = cols[j]
+        for k in range(j, 3):
+            y = cols[k]
+            dot = x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+            if not abs(dot - 1.0 if j == k else dot) <= (1.1e-5 if j == k else 1e-6):
+                return False
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) >= 0
 
 
 @dataclass(frozen=True)

@@ -19,19 +19,26 @@ if TYPE_CHECKING:
 __all__ = ["handover_tree"]
 
 
-def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any, backend: Any
-                ) -> Callable[[], list[Any]]:
-    """``stimuli()`` computed once per period and OPC state, for both arms: the same
-    stimuli as computing them for each arm (they are a function of the OPC's content and
-    the clock), at half the cost of a replay's largest per-period item."""
+def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any) -> Callable[[], list[Any]]:
+    """``stimuli()`` computed again only after the OPC's content changed, for both arms.
+
+    The stimuli are a function of the stored people and objects (their names, positions,
+    sizes, valences, presence), not of the clock: an event whose ``changed`` fields are
+    empty (a ``set`` with nothing new, which only refreshes the stamp: perception's
+    "still seen", about one per entity and period in a recorded run) leaves them as they
+    were, so it does not count. Additions, removals and real changes do."""
     changes = [0]
-    opc.subscribe(lambda _event: changes.__setitem__(0, changes[0] + 1))
+
+    def count(event: Any) -> None:
+        if event.type != "changed" or event.changed:
+            changes[0] += 1
+
+    opc.subscribe(count)
     kept: list[Any] = [None, []]
 
     def per_period() -> list[Any]:
-        key = (float(backend.time), changes[0])
-        if kept[0] != key:
-            kept[0], kept[1] = key, list(stimuli())
+        if kept[0] != changes[0]:
+            kept[0], kept[1] = changes[0], list(stimuli())
         return list(kept[1])
     return per_period
 
@@ -49,7 +56,7 @@ def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
 
     arms = setup.shared.get("arms")
     if arms is None:
-        stimuli = _per_period(arm_stimuli(setup.opc), setup.opc, setup.backend)
+        stimuli = _per_period(arm_stimuli(setup.opc), setup.opc)
         arms = {"right": ReactiveArm(setup.backend, ArmConfig(side="right"), stimuli=stimuli),
                 "left": ReactiveArm(setup.backend, ArmConfig(side="left", with_torso=False),
                                     stimuli=stimuli)}

@@ -47,12 +47,12 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from pps_bt.arrays import readonly
 from pps_bt.control.controller import (
@@ -194,6 +194,7 @@ class ReactiveArm:
         self._ignored: frozenset[str] = frozenset()
         self._touch_exempt: frozenset[str] = frozenset()
         self._prefix = "r_" if cfg.side == "right" else "l_"
+        self._taxel_keys: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
         self.reset()
 
     # -- lifecycle ---------------------------------------------------------------------
@@ -205,6 +206,7 @@ class ReactiveArm:
         self._t0 = float(self.backend.time)
         self._duration = 0.0
         self._T_goal = np.array(self.backend.hand_pose(self.side), dtype=float)
+        self._p_goal = self._T_goal[:3, 3].tolist()
         self._history: collections.deque[tuple[float, float]] = collections.deque()
         self._command: ControlCommand | None = None
         self.last_points: tuple[Any, ...] = ()
@@ -248,6 +250,7 @@ class ReactiveArm:
             self._offset = np.zeros(3)
         self._duration = max(float(duration_s), 0.0)
         self._T_goal = np.array(check_pose(T_goal, "target goal"))
+        self._p_goal = self._T_goal[:3, 3].tolist()
         self._history.clear()
 
     def _far(self, T_goal: np.ndarray) -> bool:
@@ -337,23 +340,27 @@ class ReactiveArm:
         self._command = cmd
         self.last_points = tuple(points + touch)
         T_hand = np.array(b.hand_pose(self.side), dtype=float)
-        goal_err = float(np.linalg.norm(T_hand[:3, 3] - self._T_goal[:3, 3]))
-        angle = float(np.linalg.norm(Rotation.from_matrix(
-            T_hand[:3, :3].T @ self._T_goal[:3, :3]).as_rotvec()))
-        track = float(np.linalg.norm(T_hand[:3, 3] - sample.p_root_hand))
+        p_hand = T_hand[:3, 3].tolist()
+        goal_err = math.dist(p_hand, self._p_goal)
+        angle = rotation_angle(T_hand[:3, :3].T @ self._T_goal[:3, :3])
+        p_sample = sample.p_root_hand
+        track = math.dist(p_hand, p_sample.tolist())
         path_done = t - self._t0 >= self._duration
         if path_done and cmd is not None and self.config.settle_gain_per_s > 0:
             dt = self.controller.config.dt
-            self._offset += self.config.settle_gain_per_s * dt * (sample.p_root_hand
-                                                                  - T_hand[:3, 3])
-            n = float(np.linalg.norm(self._offset))
+            self._offset += self.config.settle_gain_per_s * dt * (p_sample - T_hand[:3, 3])
+            n = math.sqrt(float(self._offset @ self._offset))  # np.linalg.norm's sum
             if n > self.config.max_settle_offset_m:
                 self._offset *= self.config.max_settle_offset_m / n
         self._history.append((t, goal_err))
         stalled = self._stalled(t, goal_err, track, path_done)
-        touch_max = max((v for k, v in pressures.items() if k.startswith(self._prefix)),
-                        default=0.0)
-        self._state = ArmState(t, T_hand, np.asarray(sample.p_root_hand), track, goal_err,
+        names = tuple(pressures)
+        keys = self._taxel_keys
+        if keys[0] != names:  # this arm's taxels among the backend's (named once)
+            keys = self._taxel_keys = (names, tuple(k for k in names
+                                                    if k.startswith(self._prefix)))
+        touch_max = max(map(pressures.__getitem__, keys[1]), default=0.0)
+        self._state = ArmState(t, T_hand, p_sample, track, goal_err,
                                angle, path_done, cmd.status if cmd else None, message,
                                cmd.active_points if cmd else 0, float(touch_max), stalled)
         return self._state
@@ -368,6 +375,15 @@ class ReactiveArm:
         if not path_done and track <= cfg.stall_error_m:
             return False  # keeping up with a path that still runs
         return h[0][1] - goal_err < cfg.stall_progress_m
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """The angle of the rotation ``R`` (3, 3) [rad], in [0, pi]: the norm of its rotation
+    vector, from its skew part and trace (``atan2`` keeps it exact near 0 and pi), at a
+    fraction of ``Rotation.from_matrix(R).as_rotvec()``'s cost."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return math.atan2(0.5 * math.sqrt((h - f) ** 2 + (c - g) ** 2 + (d - b) ** 2),
+                      0.5 * (a + e + i - 1.0))
 
 
 def _split(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

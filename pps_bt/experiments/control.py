@@ -309,7 +309,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 fingertips: bool = True, pps_threshold: float | None = None,
                 hand_back: bool = True, chest: bool = False,
                 partner_step: Callable[[float], bool] | None = None,
-                perception: str | None = None) -> EpisodeLog:
+                perception: str | None = None, anticipation_s: float = 0.0) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -339,6 +339,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             ``"rgbd"`` or ``"stereo"``: what a perception node on the eyes wrote to an OPC
             (:func:`pps_bt.experiments.bench_perception.partner_perception`), the eyes
             following the perceived head. The figures logged stay the true ones.
+        anticipation_s: > 0: the PPS also sees each partner part the robot may not touch
+            (the head) where its velocity (its last period's displacement over the
+            period) carries it in this many seconds (:meth:`~pps_bt.pps.Stimulus.ahead`),
+            so the arm gives way earlier to a head closing in fast [s]; 0: where it is.
 
     Returns:
         The run's time series.
@@ -404,6 +408,7 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         log.dist_m[key] = []
     log.activation = {"hand": [], "forearm": []}
     steps = int(round(scenario.duration_s / world.control_dt))
+    last_seen: dict[str, np.ndarray] = {}
     for _ in range(steps):
         t = world.time
         if partner_step is not None and not partner_step(t):
@@ -415,6 +420,12 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         parts = world.human.parts()
         stimuli = [Stimulus(n, p, r, valence[n], n in contactable) for n, (p, r) in parts.items()
                    if n in valence]
+        if anticipation_s > 0.0:
+            for n in [n for n in valence if n not in contactable and n in last_seen]:
+                v = (parts[n][0] - last_seen[n]) / world.control_dt
+                stimuli.append(Stimulus(n, parts[n][0], parts[n][1], valence[n], False,
+                                        v).ahead(anticipation_s))
+            last_seen = {n: np.array(parts[n][0]) for n in valence if n in parts}
         if node is not None and opc is not None:
             node.tick()
             stimuli = partner_stimuli(opc, valence, contactable)

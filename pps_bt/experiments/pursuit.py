@@ -11,12 +11,14 @@ Every run draws, from its seed alone (:meth:`PursuitCase.sample`):
 * 7 or 10 DoF (:class:`~pps_bt.control.controller.ControllerConfig` ``with_torso``);
 * whether the partner's left hand pursues the arm as well (θ = −0.5, contactable).
 
-The robot holds its hand where it is (``modulated-target``'s valences: hands −0.5, head
-+1) while the head leans toward the robot's nearest point (:class:`~pps_bt.sim.motion.
-Pursuit`, re-aimed every 20 ms period at the point MuJoCo finds closest, arm and torso):
-from 35 cm surface distance on it keeps pursuing for 30 cm of travel, never stepping
-closer than 1 cm (it "would touch"; it pursues again once the arm moves away), unless its
-lean cannot bring it closer. The run ends 1 s after the pursuit ends (or at a time cap).
+The robot holds its hand where it is (``modulated-target``'s valences: hands −0.5, head +1;
+the PPS sees the head where it is and where its velocity carries it in
+:data:`ANTICIPATION_S`) while the head leans toward the robot's nearest point
+(:class:`~pps_bt.sim.motion.Pursuit`, re-aimed every 20 ms period at the point MuJoCo finds
+closest, arm and torso): from 35 cm surface distance on it keeps pursuing for 30 cm of
+travel, never stepping closer than 1 cm (it "would touch"; it pursues again once the arm
+moves away), unless its lean cannot bring it closer. The run ends 1 s after the pursuit ends
+(or at a time cap).
 
 Each run's report (:func:`run_pursuit_case`) says how close the head came and to which
 robot body, whether MuJoCo saw a contact between head and robot, whether the joint
@@ -46,8 +48,8 @@ from pps_bt.errors import PPSBTError
 from pps_bt.experiments.control import SCENARIOS, min_geom_distance, robot_geoms, run_episode
 from pps_bt.sim.partner_draw import PartnerDraw
 
-__all__ = ["DIRECTIONS", "PursuitCase", "PursuitRunError", "run_pursuit_case", "run_pursuit",
-           "summarise_reports", "GOAL_M", "retreat_verdict", "speed_saturation"]
+__all__ = ["ANTICIPATION_S", "DIRECTIONS", "PursuitCase", "PursuitRunError", "run_pursuit_case",
+           "run_pursuit", "summarise_reports", "GOAL_M", "retreat_verdict", "speed_saturation"]
 
 Direction = Literal["front", "side", "above"]
 
@@ -70,6 +72,11 @@ START_S = 1.0
 """When the pursuit starts [s]."""
 APPROACH_M = 0.30
 """The approach :func:`speed_saturation` looks at starts where the head comes this close [m]."""
+ANTICIPATION_S = 0.5
+"""How far ahead the PPS also sees the head [s] (:meth:`~pps_bt.pps.Stimulus.ahead`): at the
+joint speed limit (25 deg/s) the arm cannot outrun a head closing at 0.25-0.3 m/s once it
+is within reach of the receptive fields, so it starts giving way while the head is still
+one lead time out."""
 SATURATED_SHARE = 0.3
 """A retreat counts as speed-limited when a joint ran at its speed limit for this share of
 the approach."""
@@ -175,11 +182,14 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
 
 
 def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
-                     hand_back: bool = True, chest: bool = False) -> dict[str, Any]:
+                     hand_back: bool = True, chest: bool = False,
+                     anticipation_s: float = ANTICIPATION_S) -> dict[str, Any]:
     """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
 
-    ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields) and ``chest`` (the
-    chest's, acting in the 10-DoF runs) as for :func:`~pps_bt.experiments.control.run_episode`.
+    ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields), ``chest`` (the
+    chest's, acting in the 10-DoF runs) and ``anticipation_s`` (the PPS sees the head where
+    it will be that many seconds ahead too) as for
+    :func:`~pps_bt.experiments.control.run_episode`.
     """
     import mujoco
 
@@ -250,7 +260,8 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
     scenario = replace(base, name="pursuit", scripted=False, duration_s=cap_s + 1.5,
                        leave_s=cap_s + 1.5)
     log = run_episode(scenario, case.seed, world, case.with_torso, pps_threshold=pps_threshold,
-                      hand_back=hand_back, chest=chest, partner_step=step)
+                      hand_back=hand_back, chest=chest, partner_step=step,
+                      anticipation_s=anticipation_s)
     ctrl = ReactiveController(ControllerConfig(with_torso=case.with_torso))
     q_lo, q_hi = np.asarray(ctrl.q_lower), np.asarray(ctrl.q_upper)
     max_speed = float(ctrl.config.max_joint_speed)

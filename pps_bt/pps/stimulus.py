@@ -117,6 +117,34 @@ class Stimulus:
         object.__setattr__(self, "features", row)
         object.__setattr__(self, "_feature_bytes", row.tobytes())
 
+    def ahead(self, lead_s: float) -> Stimulus:
+        """This stimulus where its velocity carries it in ``lead_s`` seconds.
+
+        The evaluator keeps, per taxel, its most activating stimulus; given both this one
+        and the one ahead, each taxel answers to the nearer of where the stimulus is and
+        where it will be, so the arm starts giving way ``lead_s`` earlier to a stimulus
+        closing in fast (by its closing speed times ``lead_s`` in distance) and no later to
+        one that stands still or moves away.
+
+        Args:
+            lead_s: how far ahead [s], >= 0.
+
+        Returns:
+            A stimulus named ``"{name}@ahead"`` at ``p_root + v_root * lead_s`` [m], with
+            the same radius, valence, contactable flag and velocity.
+
+        Raises:
+            StimulusError: ``v_root`` is unknown, or ``lead_s`` is negative or not finite.
+        """
+        if self.v_root is None:
+            raise StimulusError(
+                f"stimulus {self.name!r} has no velocity (v_root): give one (e.g. the "
+                "difference of its last two positions over the period) to look ahead")
+        if not (math.isfinite(lead_s) and lead_s >= 0.0):
+            raise StimulusError(f"lead_s must be finite and >= 0 [s], got {lead_s}")
+        return Stimulus(f"{self.name}@ahead", self.p_root + lead_s * self.v_root, self.radius,
+                        self.valence, self.contactable, self.v_root)
+
     def _key(self) -> tuple[object, ...]:
         v = None if self.v_root is None else tuple(self.v_root.tolist())
         return (self.name, tuple(self.p_root.tolist()), self.radius, self.valence,

@@ -86,5 +86,10 @@ def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
     assert [r["seed"] for r in s["runs_retreat_not_allowed"]] == [1]
     assert "chest" in s["runs_retreat_not_allowed"][0]["reason"]
     assert s["runs_below_goal_where_allowed"] == []
+    assert s["retreat_not_allowed_reasons"] == {"chest in 7 DoF": 1}
+    # 0 of the 2 allowed runs: Wilson's 95 % upper bound is z^2 / (n + z^2) = 65.8 %
+    assert s["below_goal_where_allowed_pct"] == 0.0
+    assert s["below_goal_where_allowed_pct_ci95"] == pytest.approx([0.0, 65.76], abs=0.01)
+    assert s["head_contact_pct_ci95"][0] == 0.0 and 50 < s["head_contact_pct_ci95"][1] < 60
     assert json.loads((tmp_path / "pursuit.json").read_text())["summary"]["runs"] == 3
 

@@ -61,8 +61,11 @@ def _experiment(args: argparse.Namespace) -> int:
                              workers=args.workers)
         s = result["summary"]
         print(json.dumps({"experiment": "pursuit", "out": str(args.out), **{
-            k: s[k] for k in ("runs", "head_contact_runs", "head_closest_min_m",
-                              "runs_retreat_allowed", "head_closest_min_allowed_m",
+            k: s[k] for k in ("runs", "head_contact_runs", "head_contact_pct_ci95",
+                              "head_closest_min_m", "runs_retreat_allowed",
+                              "head_closest_min_allowed_m", "below_goal_where_allowed_pct",
+                              "below_goal_where_allowed_pct_ci95",
+                              "retreat_not_allowed_reasons",
                               "position_limit_excess_max_rad",
                               "commanded_bound_excess_max_rad_s")},
             "runs_below_goal_where_allowed": len(s["runs_below_goal_where_allowed"]),

@@ -43,6 +43,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from pps_bt.campaigns.stats import wilson_pct
 from pps_bt.control.errors import ControllerConfigError
 from pps_bt.errors import PPSBTError
 from pps_bt.experiments.control import SCENARIOS, min_geom_distance, robot_geoms, run_episode
@@ -339,6 +340,13 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
                                     "head_closest_m", "head_closest_body", "head_stop",
                                     "speed_saturated_share", "diagnosis")}
              for r in allowed if r["head_closest_m"] < GOAL_M]
+    contacts = sum(r["head_contact_steps"] > 0 for r in reports)
+    reasons: dict[str, int] = {}
+    for r in reports:
+        if not r["retreat_allowed"]:
+            kind = ("chest in 7 DoF" if "7-DoF" in r["reason"] else
+                    "joint at its limit" if r["reason"].startswith("joint") else r["reason"])
+            reasons[kind] = reasons.get(kind, 0) + 1
     groups: dict[str, Any] = {}
     for key in ("direction", "with_torso", "hand_pursues"):
         for v in sorted({r[key] for r in reports}, key=str):
@@ -348,7 +356,8 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "runs": len(reports),
         "goal_m": GOAL_M,
-        "head_contact_runs": sum(r["head_contact_steps"] > 0 for r in reports),
+        "head_contact_runs": contacts,
+        "head_contact_pct_ci95": list(wilson_pct(contacts, len(reports))),
         "head_contact_seeds": [r["seed"] for r in reports if r["head_contact_steps"] > 0],
         "partner_contact_runs": sum(r.get("partner_contact_steps", 0) > 0 for r in reports),
         "runs_past_a_position_limit": [r["seed"] for r in reports
@@ -357,7 +366,10 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
         "head_closest_mean_m": float(c.mean()),
         "runs_retreat_allowed": len(allowed),
         "head_closest_min_allowed_m": float(np.nanmin(ca)),
+        "below_goal_where_allowed_pct": 100.0 * len(below) / max(len(allowed), 1),
+        "below_goal_where_allowed_pct_ci95": list(wilson_pct(len(below), len(allowed))),
         "runs_below_goal_where_allowed": below,
+        "retreat_not_allowed_reasons": reasons,
         "runs_retreat_not_allowed": not_allowed,
         "hand_contact_runs": sum(r["hand_contact_steps"] > 0 for r in reports
                                  if r["hand_pursues"]),

@@ -9,6 +9,9 @@ The pieces, each usable on its own:
 * behaviours — :class:`SkillBehaviour` (any :class:`~pps_bt.skills.skill.Skill`), OPC
   conditions, :class:`Say`/:class:`Listen`/:class:`StopOnRequest`, :class:`LookAt`,
   :class:`WaitForPartner`, :class:`PPSContext` (Eq. 4.2), :class:`RunJob`;
+* losing the object — :class:`GripGuard` (the grip re-checked while holding),
+  :class:`ObjectLoss`, :class:`AfterLoss`, :class:`InReachAfterLoss`, and
+  :class:`PlacedIn` (a placement judged by perception, in a :class:`Region`);
 * idioms — :class:`RetryWithLimit`, :class:`SimTimeout`, :func:`wait_until`,
   :func:`say_and_fail`, :func:`ask_again`, :func:`guarded_by_stop`;
 * trees — :func:`give_tree` (Detect, Plan, Grasp, Give) and :func:`receive_tree`
@@ -47,6 +50,15 @@ from pps_bt.behaviors.context import (
 )
 from pps_bt.behaviors.errors import BehaviorConfigError, BehaviorError, GoalUnavailable, JobError
 from pps_bt.behaviors.gaze import LookAt
+from pps_bt.behaviors.grip import (
+    AfterLoss,
+    GripCheck,
+    GripGuard,
+    InReachAfterLoss,
+    NotLost,
+    ObjectLoss,
+    forget_holding,
+)
 from pps_bt.behaviors.idioms import (
     FailWith,
     RetryWithLimit,
@@ -60,6 +72,7 @@ from pps_bt.behaviors.idioms import (
 from pps_bt.behaviors.jobs import RunJob, SceneUnchanged
 from pps_bt.behaviors.params import TASK_NAMESPACE, clear_task, fill, set_task, task_params
 from pps_bt.behaviors.partner_wait import WaitForPartner
+from pps_bt.behaviors.placement import PlacedIn, Region
 from pps_bt.behaviors.pps_context import PPSContext
 from pps_bt.behaviors.render import STATUS_COLOURS, ascii_tree, svg_tree, write_svg
 from pps_bt.behaviors.runtime import ReactiveArmLike, RunResult, Runtime, TickStats, TraceEntry
@@ -78,6 +91,8 @@ from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = [
     "GIVE_SUBTASKS", "HANDS", "HOLDING", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",
+    "AfterLoss", "GripCheck", "GripGuard", "InReachAfterLoss", "NotLost", "ObjectLoss",
+    "PlacedIn", "Region", "forget_holding",
     "BehaviorConfigError", "BehaviorError", "Candidates", "ContextBehaviour", "ContextDecorator",
     "FailWith", "GiveSkills", "GoalInputs", "GoalUnavailable", "HandoverConfig", "Heard", "Job",
     "JobError", "JobStatus", "Listen", "LookAt", "NoteHolding", "ObjectHeldBy", "ObjectInArea",

@@ -372,7 +372,7 @@ class Runtime:
             # one more period applies the hold (the stop's "within one control period")
             backend.step()
             counters.periods += 1
-        message = self._stop_reason if outcome == "stopped" else bt.root.feedback_message
+        message = self._stop_reason if outcome == "stopped" else _outcome_message(bt.root)
         return RunResult(
             outcome=outcome, status=bt.root.status.name, message=message or "",
             start_s=start, end_s=float(backend.time), periods=counters.periods,
@@ -392,3 +392,20 @@ class Runtime:
     def close(self) -> None:
         """Stop the worker's threads."""
         self.worker.shutdown()
+
+
+def _outcome_message(root: py_trees.behaviour.Behaviour) -> str:
+    """The first feedback on the way down from ``root`` through the running or last
+    child of each composite (a guard or a sequence says nothing itself: the decorator
+    or leaf that decided does)."""
+    node: py_trees.behaviour.Behaviour | None = root
+    while node is not None:
+        if node.feedback_message:
+            return str(node.feedback_message)
+        if isinstance(node, py_trees.decorators.Decorator):
+            node = node.decorated
+        elif isinstance(node, py_trees.composites.Composite):
+            node = node.current_child
+        else:
+            node = None
+    return ""

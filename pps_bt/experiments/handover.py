@@ -51,6 +51,7 @@ from typing import Any, Literal
 import numpy as np
 import py_trees
 
+from pps_bt.bags.recording_backend import RecordingBackend
 from pps_bt.behaviors import (
     GIVE_SUBTASKS,
     RECEIVE_SUBTASKS,
@@ -61,6 +62,7 @@ from pps_bt.behaviors import (
     HandoverConfig,
     Reach,
     ReceiveSkills,
+    Region,
     Runtime,
     SkillSpec,
     ascii_tree,
@@ -102,6 +104,9 @@ from pps_bt.skills import (
     TakeGoal,
     TakeSkill,
 )
+from pps_bt.skills.hand_sense import HandSense
+from pps_bt.skills.handover import grips
+from pps_bt.skills.handover import holds as opc_holds
 
 __all__ = [
     "PERCEPTIONS",
@@ -468,15 +473,30 @@ class HandOnHeldObject:
     writes ``partner holds <object>``, and the hand leaving beyond ``release_m`` takes it
     back.
 
+    The belief yields to the eyes: once the object stage *sees* the held object (its
+    ``visibility`` ``seen`` this frame) more than ``away_m`` from both palms, it has left
+    the hand, and it is no longer kept at the palm while the robot still notes it holds
+    it (the grip guard of the tree then sees it away from the palm, clears ``holding``
+    and picks it up again where it lies). A held object the object tracker forgot (unseen
+    in the hand for its ``forget_s``) is written back at the palm: the robot knows it
+    holds it.
+
     Args:
         world: the backend (the robot's hand poses).
         grip_m: hand-to-palm distance that counts as the partner gripping [m] (the
             object's half width and the hand sphere's radius).
         release_m: distance beyond which it no longer does [m].
+        away_m: a held object seen further than this from both palms is not in the
+            hand [m] (its centre sits 3-6 cm off the palm).
     """
 
-    def __init__(self, world: World, grip_m: float = 0.10, release_m: float = 0.16) -> None:
+    def __init__(self, world: World, grip_m: float = 0.10, release_m: float = 0.16,
+                 away_m: float = 0.15) -> None:
         self.world, self.grip_m, self.release_m = world, grip_m, release_m
+        self.away_m = away_m
+        self._away: str | None = None
+        self._kept: Object | None = None
+        self._kept_side = "right"
 
     def process(self, inputs: Any) -> None:
         """Write or remove ``partner holds <object>``."""
@@ -486,15 +506,30 @@ class HandOnHeldObject:
         held = opc.get(ROBOT).properties.get("holding")
         partner = opc.get(PARTNER)
         if not isinstance(held, str) or not isinstance(partner, Agent):
+            self._away, self._kept = None, None
             return
         palms = [self.world.hand_pose("right")[:3, 3], self.world.hand_pose("left")[:3, 3]]
-        if held in opc:  # what the robot holds is where its hand is (the nearer one)
+        if held not in opc and self._kept is not None and self._kept.name == held:
+            # the tracker forgot it (unseen in the hand too long): the robot still holds it
+            palm = self.world.hand_pose("right" if self._kept_side == "right" else "left")
+            p = palm[:3, 3]
+            opc.add(Object(name=held, position=(float(p[0]), float(p[1]), float(p[2])),
+                           label=self._kept.label, dimensions=self._kept.dimensions,
+                           colour=self._kept.colour, area=self._kept.area),
+                    source="perception.hand_on_object")
+        if held in opc and self._away != held:  # what the robot holds is where its hand is
             thing = opc.get(held)
             if isinstance(thing, Object) and thing.position is not None:
                 p0 = np.asarray(thing.position)
                 palm = min(palms, key=lambda p: float(np.linalg.norm(p - p0)))
-                opc.set(held, source="perception.hand_on_object", present=True,
-                        position=(float(palm[0]), float(palm[1]), float(palm[2])))
+                if (thing.properties.get("visibility") == "seen"
+                        and float(np.linalg.norm(palm - p0)) > self.away_m):
+                    self._away = held  # seen elsewhere: out of the hand
+                else:
+                    opc.set(held, source="perception.hand_on_object", present=True,
+                            position=(float(palm[0]), float(palm[1]), float(palm[2])))
+                    self._kept = thing
+                    self._kept_side = ("right" if palm is palms[0] else "left")
         hands = [np.asarray(partner.body_parts[h].position) for h in ("right_hand", "left_hand")
                  if h in partner.body_parts]
         near = min((float(np.linalg.norm(h - p)) for h in hands for p in palms),
@@ -557,6 +592,15 @@ class EyesPerception:
 
 
 # ---------------------------------------------------------------------------- skills
+def basket_region() -> Region:
+    """The basket on Table 2 as the drop's target: its footprint (1 cm wider) up to 5 cm
+    above its rim [m]; the object stage keeps the basket's volume out of the objects, so
+    it hides what it holds."""
+    (bx, by), (hx, hy, hz) = BASKET["center"], BASKET["half"]
+    return Region("basket", (bx, by, TABLE_TOP_Z + hz), (hx + 0.01, hy + 0.01, hz + 0.05),
+                  hides_contents=True)
+
+
 class _Held:
     """What the robot's last grasp or take left in its hand (side, object pose in the
     hand, closure): the goals of offer, release, put back and drop read it."""
@@ -566,11 +610,6 @@ class _Held:
         self.T_hand_object: np.ndarray | None = None
         self.closure = 1.0
         self.p_root_from: np.ndarray | None = None
-
-
-def _value(skill: Any) -> Any:
-    result = skill.result
-    return None if result is None else result.value
 
 
 class SkillFactory:
@@ -593,6 +632,11 @@ class SkillFactory:
         self.partner_hand = partner_hand
         self.held = _Held()
         self.offer_config = OfferConfig(partner_reach_m=0.8)
+        self.away_m = 0.15
+        self.slide_curl = 0.08
+        self._hold: Any = None
+        self._curl0 = 0.0
+        self._palm0 = 0.0
         self._grasp: GraspSkill | None = None
         self._take: TakeSkill | None = None
 
@@ -639,17 +683,70 @@ class SkillFactory:
             return inputs.candidate
         return SkillSpec(make, goal)
 
-    def _after_grasp(self) -> None:
-        out = _value(self._grasp) if self._grasp is not None else None
+    def _latest_hold(self) -> Any:
+        """The result of the latest grasp or take that succeeded, or None."""
+        done = [s.result for s in (self._grasp, self._take)
+                if s is not None and s.result is not None and s.result.ok]
+        return max(done, key=lambda r: r.ended_s) if done else None
+
+    def _update_held(self) -> None:
+        """What is in the hand: the outcome of the latest grasp or take that succeeded."""
+        hold = self._latest_hold()
+        if hold is None:
+            return
+        out = hold.value
         if out is not None and out.side is not None:
             self.held.side = out.side
             self.held.T_hand_object = out.T_hand_object
             self.held.closure = float(out.closure)
 
+    def grip(self, inputs: GoalInputs) -> str | None:
+        """The trees' grip test (:data:`~pps_bt.behaviors.grip.GripCheck`): None while
+        the hand of the latest grasp or take holds the task's object, else why not.
+
+        The hand's sense decides first: fingers that curl on to what an empty hand
+        reaches at the grip's closure, with no palm pressure, hold nothing
+        (:func:`~pps_bt.skills.handover.grips`). Perception second: the object seen this
+        frame more than :attr:`HandOnHeldObject.away_m` from the palm. A partner who
+        holds the object (the OPC says so) is no loss: the release follows.
+        """
+        name = str(inputs.params["object"])
+        if opc_holds(self.opc, PARTNER, name):
+            return None
+        self._update_held()
+        side = self.held.side
+        arm = self.arms[side]
+        backend = arm.backend
+        sense = HandSense(side=side)
+        T_root_hand = np.asarray(arm.hand_pose, dtype=float)
+        feel = sense.feel(T_root_hand, backend.link_poses(), backend.skin_pressures())
+        hold = self._latest_hold()
+        if hold is not self._hold:  # a new grip: what the fingers felt when it closed
+            self._hold = hold
+            curl = getattr(hold.value, "curl", None) if hold is not None else None
+            self._curl0 = float(curl) if curl is not None else feel.curl
+            self._palm0 = feel.palm_pressure
+        rise = feel.curl - self._curl0
+        # the fingers curling on past where they stopped on the object, the palm no
+        # longer pressed: the object slid out (an empty hand at the grip's closure curls
+        # 0.1-0.2 short of the empty-hand table, so the table alone misses it)
+        slid = rise > self.slide_curl + 0.04 or (
+            rise > self.slide_curl and self._palm0 >= 0.2 and feel.palm_pressure < 0.05)
+        if slid or not grips(feel, sense, self.held.closure):
+            return (f"the {side} hand feels nothing: finger curl {feel.curl:.2f} (held at "
+                    f"{self._curl0:.2f}), palm {feel.palm_pressure:.2f}")
+        found = find_object(self.opc, name)
+        if (found is not None and found.position is not None
+                and found.properties.get("visibility") == "seen"):
+            d = float(np.linalg.norm(np.asarray(found.position) - T_root_hand[:3, 3]))
+            if d > self.away_m:
+                return f"the {name} is seen {d:.2f} m from the {side} hand"
+        return None
+
     def offer(self) -> SkillSpec:
         """The offer at the partner's hand."""
         def goal(inputs: GoalInputs) -> OfferGoal:
-            self._after_grasp()
+            self._update_held()
             # the grip's closure: the offer tells an object that slipped out on the way
             # from a held one (an empty hand at a 0.5 closure curls short of fully closed)
             return OfferGoal(self.held.side, str(inputs.params["object"]), PARTNER,
@@ -667,7 +764,7 @@ class SkillFactory:
     def put_back(self) -> SkillSpec:
         """Put the object back where it was grasped."""
         def goal(inputs: GoalInputs) -> PlaceGoal:
-            self._after_grasp()
+            self._update_held()
             if self.held.p_root_from is None:
                 raise GoalUnavailable("where the object came from is not known")
             return PlaceGoal(self.held.side, self.held.p_root_from + (0.0, 0.0, 0.004),
@@ -677,7 +774,7 @@ class SkillFactory:
     def give_skills(self) -> GiveSkills:
         """The robot → human tree's skills."""
         return GiveSkills(self.plan, self.grasp(), self.offer(), self.release(),
-                          self.put_back())
+                          self.put_back(), grip=self.grip)
 
     # -- receive -------------------------------------------------------------------
     def take(self) -> SkillSpec:
@@ -692,17 +789,10 @@ class SkillFactory:
             return TakeGoal(str(inputs.params["object"]), PARTNER, side="right")
         return SkillSpec(make, goal)
 
-    def _after_take(self) -> None:
-        out = _value(self._take) if self._take is not None else None
-        if out is not None and out.side is not None:
-            self.held.side = out.side
-            self.held.T_hand_object = out.T_hand_object
-            self.held.closure = float(out.closure)
-
     def drop(self) -> SkillSpec:
         """Put the held object in the basket."""
         def goal(inputs: GoalInputs) -> PlaceGoal:
-            self._after_take()
+            self._update_held()
             name = str(inputs.params["object"])
             (bx, by), (_, _, hz) = BASKET["center"], BASKET["half"]
             height = float(PROPS[name].dimensions[2]) if name in PROPS else 0.06
@@ -712,8 +802,10 @@ class SkillFactory:
         return SkillSpec(lambda ctx: PlaceSkill(self.arms, self.opc), goal)
 
     def receive_skills(self) -> ReceiveSkills:
-        """The human → robot tree's skills."""
-        return ReceiveSkills(self.take(), self.drop())
+        """The human → robot tree's skills: the drop judged by perception (the basket
+        region), picked up from where it landed and dropped again."""
+        return ReceiveSkills(self.take(), self.drop(), target=basket_region(),
+                             grip=self.grip, plan=self.plan, grasp=self.grasp())
 
 
 # ---------------------------------------------------------------------------- dialogue
@@ -1056,13 +1148,15 @@ class HandoverRun:
             self.perception = eyes
             viewpoint = eyes.viewpoint
         self.stimuli = arm_stimuli(self.opc)
+        # the robot as the arms, skills and trees drive it: recorded by attach_recorder
+        self.backend = b = RecordingBackend(w)
         self.arms: dict[str, ReactiveArm] = {
-            "right": ReactiveArm(w, ArmConfig(side="right"), stimuli=self.stimuli),
-            "left": ReactiveArm(w, ArmConfig(side="left", with_torso=False),
+            "right": ReactiveArm(b, ArmConfig(side="right"), stimuli=self.stimuli),
+            "left": ReactiveArm(b, ArmConfig(side="left", with_torso=False),
                                 stimuli=self.stimuli)}
         self.factory = SkillFactory(self.arms, self.opc, self.perception.point_cloud, viewpoint)
         self.conversation = Conversation(DialoguePlayer(script))
-        self.runtime = Runtime(w, self.opc, speech=self.conversation)
+        self.runtime = Runtime(b, self.opc, speech=self.conversation)
         self.runtime.add_perception(self.perception.tick, name="perception")
         for side, arm in self.arms.items():
             self.runtime.add_arm(arm, name=f"{side} arm")
@@ -1089,10 +1183,11 @@ class HandoverRun:
 
     def _tree(self, task: _Task) -> tuple[Behaviour, tuple[str, ...]]:
         if task.tree == "give":
-            cfg = HandoverConfig(give_hand=self.factory.partner_hand, reach=_GIVE_REACH)
+            cfg = HandoverConfig(give_hand=self.factory.partner_hand, reach=_GIVE_REACH,
+                                 search_gaze=TABLE_GAZE)
             return give_tree(self.factory.give_skills(), cfg), GIVE_SUBTASKS
         # looked for 1 s before asking to be shown it: the answer is due within 3 s
-        cfg = HandoverConfig(find_timeout_s=1.0)
+        cfg = HandoverConfig(find_timeout_s=1.0, search_gaze=TABLE_GAZE)
         return receive_tree(self.factory.receive_skills(), cfg), RECEIVE_SUBTASKS
 
     def _subtask_started(self, name: str) -> None:

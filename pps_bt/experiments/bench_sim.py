@@ -6,16 +6,22 @@ joint trajectories. Measured three ways on the same script: without rendering, w
 eye cameras rendering at 30 Hz, and the bare ``mj_step`` of the same model (the floor any
 Python loop stands on). The baseline is the robot as ``icub-models`` imports raw into
 MuJoCo (meshes colliding with each other, 118 self-contacts at rest), stepped in the same
-process: the reason the sim collides through hulls that never touch each other.
+process: the reason the sim collides through hulls that never touch each other. The eyes'
+renderer (:mod:`pps_bt.sim.eyes`) is also timed against MuJoCo's default renderer on the
+same states, interleaved in the same process, so the ratio holds whatever the machine's
+load (the absolute figures do not: the config records the load average).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any
 
-import mujoco
 import numpy as np
+
+# mujoco is imported in the functions, after pps_bt.sim has chosen the headless GL backend
+# (MUJOCO_GL is read once, when mujoco loads).
 
 __all__ = ["run"]
 
@@ -62,6 +68,8 @@ def _episode(world: Any, seconds: float, render_eyes: bool) -> dict[str, Any]:
 
 def _raw_import_step_us(n: int) -> tuple[float, int]:
     """Mean mj_step [us] of the URDF imported as is (meshes collide), and its contacts."""
+    import mujoco
+
     from pps_bt.robot.icub import urdf_text
 
     header = (
@@ -78,8 +86,43 @@ def _raw_import_step_us(n: int) -> tuple[float, int]:
     return (time.perf_counter() - t0) / n * 1e6, contacts
 
 
+def _eyes_vs_default(world: Any, pairs: int) -> tuple[float, float]:
+    """Mean time [ms] of one eye frame (both eyes drawn, divided by two) with the eyes'
+    renderer and with MuJoCo's default one (same geom groups), interleaved pair by pair on
+    moving states."""
+    import mujoco
+
+    world.reset()
+    _script(world)
+    names = world.camera_names
+    cams = [world.model.camera(f"icub/{n}").id for n in names]
+    default = mujoco.Renderer(world.model, 240, 320)
+    option = mujoco.MjvOption()  # what the eyes draw: not the robot's meshes (group 1)
+    option.geomgroup[1] = int(world.config.eyes_see_robot_meshes)
+    ours, theirs = [], []
+    try:
+        for _ in range(pairs):
+            for _ in range(2):
+                world.step()
+            t0 = time.perf_counter()
+            for n in names:
+                world.camera(n)
+            t1 = time.perf_counter()
+            for cam in cams:
+                default.update_scene(world.data, camera=cam, scene_option=option)
+                default.render()
+            t2 = time.perf_counter()
+            ours.append((t1 - t0) / 2)
+            theirs.append((t2 - t1) / 2)
+    finally:
+        default.close()
+    return float(np.mean(ours) * 1e3), float(np.mean(theirs) * 1e3)
+
+
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; see the module docstring."""
+    import mujoco
+
     from pps_bt.sim import World, WorldConfig
 
     seconds = 3.0 if quick else 10.0
@@ -98,6 +141,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         mujoco.mj_step(m, d)
     bare_us = (time.perf_counter() - t0) / n * 1e6
     raw_us, raw_contacts = _raw_import_step_us(500 if quick else 2000)
+    ours_ms, default_ms = _eyes_vs_default(world, 30 if quick else 90)
     world.close()
     p = np.percentile(plain["step_ms"], [50, 90, 99])
     frame = np.array(eyes["frame_ms"]) if eyes["frame_ms"] else np.zeros(1)
@@ -114,11 +158,14 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             plain["wall_s"] / (seconds / world.config.physics_dt) * 1e6
         ),
         "speedup_vs_raw_import_x": float(raw_us / bare_us),
+        "eye_frame_interleaved_ms": ours_ms,
+        "eye_speedup_vs_default_renderer_x": default_ms / ours_ms,
     }
     baseline = {
         "raw_urdf_import_step_us": float(raw_us),
         "raw_urdf_self_contacts_count": float(raw_contacts),
         "raw_urdf_rtf_x": float(world.config.physics_dt * 1e6 / raw_us),
+        "default_renderer_eye_frame_ms": default_ms,
     }
     config = {
         "episode_s": seconds,
@@ -126,6 +173,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "control_dt_s": world.config.control_dt,
         "eye_resolution": "320x240",
         "seed": seed,
+        "load_average_1min": os.getloadavg()[0],
         "script": "offer duck, left hand in the way, head lean; arms on 0.25 Hz sinusoids",
     }
     return {"bench": "sim", "metrics": metrics, "baseline": baseline, "config": config}

@@ -647,7 +647,11 @@ class World:
     def _eye_renderer(self, width: int, height: int) -> EyeRenderer:
         key = (width, height)
         if key not in self._eye_renderers:
-            self._eye_renderers[key] = EyeRenderer(self.model, width, height, self._eye_option)
+            pair = tuple(self._eye_cam[e.name] for e in self.robot.eyes)
+            self._eye_renderers[key] = EyeRenderer(
+                self.model, width, height, self._eye_option,
+                pair=(pair[0], pair[1]) if len(pair) == 2 else None,
+            )
         return self._eye_renderers[key]
 
     def link_poses(self) -> dict[str, np.ndarray]:

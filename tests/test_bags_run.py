@@ -11,7 +11,7 @@ import numpy as np
 import py_trees
 import pytest
 
-from pps_bt.bags import BagConfigError, BagReader, opc_at
+from pps_bt.bags import BagConfigError, BagReader, RecordingBackend, opc_at
 from pps_bt.behaviors import Runtime
 from pps_bt.behaviors.testing import ScriptedBackend
 from pps_bt.experiments.run_bag import attach_recorder
@@ -38,11 +38,12 @@ class _Line:
 
 
 def _run(tmp_path: Path) -> tuple[Any, Runtime]:
-    backend = ScriptedBackend()
+    world = ScriptedBackend()
+    backend = RecordingBackend(world)  # the run drives the robot through the recording layer
     opc = OPC(history=True, clock=lambda: backend.time)
     runtime = Runtime(backend, opc, worker_threads=0)
     lines = [_Line(0.0, "partner", "give me the cup")]
-    run = SimpleNamespace(world=backend, opc=opc, runtime=runtime,
+    run = SimpleNamespace(world=world, backend=backend, opc=opc, runtime=runtime,
                           arms={"right": SimpleNamespace(last_command=_Command()),
                                 "left": SimpleNamespace(last_command=None)},
                           conversation=SimpleNamespace(transcript=lambda: list(lines)))
@@ -70,3 +71,12 @@ def test_a_run_records_into_its_folder_and_replaces_an_old_bag(tmp_path: Path) -
     (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(BagConfigError, match="not a bag folder"):
         attach_recorder(run, tmp_path / "other")
+
+
+def test_a_run_not_built_over_a_recording_backend_is_refused(tmp_path: Path) -> None:
+    run, runtime = _run(tmp_path)
+    run.backend = run.world  # arms and runtime would bypass the recording layer
+    with pytest.raises(BagConfigError, match="not a RecordingBackend"):
+        attach_recorder(run, tmp_path / "bag")
+    runtime.close()
+    assert not (tmp_path / "bag").exists()

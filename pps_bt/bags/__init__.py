@@ -40,6 +40,7 @@ from pps_bt.bags.recorder import (
                                 Storage,
                                 stamp_ns,
 )
+from pps_bt.bags.recording_backend import RecordingBackend
 from pps_bt.bags.scenario import Scenario, ScenarioError, ScenarioReport, check_bag, load_scenario
 from pps_bt.bags.signals import BagSignals, Series, SignalError, UnknownSignalError
 from pps_bt.bags.temporal import PropertySyntaxError, parse_property
@@ -49,9 +50,10 @@ from pps_bt.bags.types import MESSAGE_NAMES, message_definition, msgtype, typest
 __all__ = [
     "BAG_FORMAT", "MESSAGE_NAMES", "STANDARD_TOPICS", "BagConfigError", "BagError",
     "BagFormatError", "BagMessage", "BagNotFoundError", "BagPlayback", "BagReader",
-    "BagRecorder", "NodeState", "OpcFeed", "RecorderConfig", "ReplayError", "ReplayReport",
-    "ReplayResult", "Storage", "TreeState", "UnknownTopicError", "message_definition",
-    "msgtype", "opc_at", "replay", "stamp_ns", "tree_at", "typestore",
+    "BagRecorder", "NodeState", "OpcFeed", "RecorderConfig", "RecordingBackend",
+    "ReplayError", "ReplayReport", "ReplayResult", "Storage", "TreeState",
+    "UnknownTopicError", "message_definition", "msgtype", "opc_at", "replay", "stamp_ns",
+    "tree_at", "typestore",
     # bag regression tests (docs/bag_tests.md)
     "BagSignals", "PropertySyntaxError", "Scenario", "ScenarioError", "ScenarioReport",
     "Series", "SignalError", "UnknownSignalError", "check_bag", "load_scenario",

@@ -1,16 +1,20 @@
 """Recording a dialogue run (:class:`~pps_bt.experiments.handover.HandoverRun`) to a bag.
 
-:func:`attach_recorder` wires a :class:`~pps_bt.bags.BagRecorder` into a run before it
-starts: one reactive callback (registered last, so it sees the arms' state of the same
-control period) writes the joint states and the links' TF (every period by default: the
-replayed skills read them), the skin, each arm's controller command with its velocity
-bounds and the PPS points that shaped them (``ReactiveArm.last_points``), the OPC's
-people and objects with their markers and the partner's ground truth (10 Hz), each task
-the run starts (``/run/task`` with the recipe :data:`RECIPE`), and the dialogue
-lines. Hand closure and gaze commands, and the point clouds the planner is given, are
-recorded as they are issued. The OPC's change events are recorded as they happen; the
-run adds ``recorder.on_tick`` to each task's tree. Close the recorder when the run ends
-(a killed run keeps what was flushed, up to 1 s of sim time before the kill).
+Recording is one layer: the run drives the robot through ``run.backend``, a
+:class:`~pps_bt.bags.RecordingBackend` over the sim, and :func:`attach_recorder` attaches
+a :class:`~pps_bt.bags.BagRecorder` to it before the run starts. What crosses the
+backend is recorded there: hand closure and gaze commands as they are given, and each
+control period, at the backend's ``step()``, the joint states, the links' TF (every
+period by default: the replayed skills read them), the skin and the OPC's people and
+objects with their markers (10 Hz). What the backend cannot see is the run's, recorded by
+one reactive callback (registered last, so it sees the arms' state of the same period):
+each arm's controller command with its velocity bounds and the PPS points that shaped
+them (``ReactiveArm.last_points``), the partner's ground truth (10 Hz), each task the run
+starts (``/run/task`` with the recipe :data:`RECIPE`) and the dialogue lines; the point
+clouds the planner is given are recorded as the factory hands them over. The OPC's change
+events are recorded as they happen; the run adds ``recorder.on_tick`` to each task's tree.
+Close the recorder when the run ends (a killed run keeps what was flushed, up to 1 s of
+sim time before the kill).
 
 The recipe itself, :func:`pps_bt.experiments.replay_tree.handover_tree`, lives beside the
 run it rebuilds (it needs :mod:`pps_bt.experiments.handover`, which imports this module).
@@ -18,7 +22,6 @@ run it rebuilds (it needs :mod:`pps_bt.experiments.handover`, which imports this
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,8 +29,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pps_bt.bags import BagRecorder, RecorderConfig, Storage
+from pps_bt.bags.errors import BagConfigError
 from pps_bt.bags.folder import remove_bag
 from pps_bt.bags.recorder import LinkSource
+from pps_bt.bags.recording_backend import RecordingBackend
 
 if TYPE_CHECKING:
     from pps_bt.experiments.handover import HandoverRun
@@ -61,6 +66,12 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
         The recorder; add ``recorder.on_tick`` as a post-tick handler of each tree the
         run ticks, and close it when the run ends.
     """
+    backend = getattr(run, "backend", None)
+    if not isinstance(backend, RecordingBackend):
+        raise BagConfigError(
+            f"the run's backend is {type(backend).__name__}, not a RecordingBackend: build "
+            "the run's arms and runtime over run.backend = RecordingBackend(world), so that "
+            "what they command passes the recording layer")
     bag_path = Path(path)
     remove_bag(bag_path)
     bag_path.parent.mkdir(parents=True, exist_ok=True)
@@ -78,7 +89,6 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
     if script is not None:
         recorder.set_metadata("dialogue", str(script.name))
     recorder.watch_opc(run.opc)
-    _record_commands(recorder, world)
     factory = getattr(run, "factory", None)
     if factory is not None:
         _record_clouds(recorder, factory, world)
@@ -102,9 +112,9 @@ def attach_recorder(run: HandoverRun, path: str | os.PathLike[str], *,
                 recorder.record_line(line.time_s, line.speaker, line.text)
         if truth is not None and truth_rate.due(now):
             recorder.record_truth(now, truth(now))
-        recorder.on_period(obs)
 
     run.runtime.add_reactive(step, name=name)
+    backend.attach(recorder)  # the robot's I/O: commands as given, each period at step()
     return recorder
 
 
@@ -153,22 +163,6 @@ def _truth(world: Any) -> Any:
     from pps_bt.experiments.bench_perception import part_truth
 
     return lambda t: part_truth(human.parts(t))
-
-
-def _record_commands(recorder: BagRecorder, world: Any) -> None:
-    """Hand closure and gaze commands, recorded as the world is given them (the skills
-    call ``backend.set_hand_closure``, the trees ``set_gaze``)."""
-    set_closure, set_gaze = world.set_hand_closure, world.set_gaze
-
-    def hand(side: Any, closure: float) -> None:
-        set_closure(side, closure)
-        recorder.record_hand(float(world.time), str(side), float(closure))
-
-    def gaze(p_root: Any) -> None:
-        set_gaze(p_root)
-        recorder.record_gaze(float(world.time), (math.nan,) * 3 if p_root is None else p_root)
-
-    world.set_hand_closure, world.set_gaze = hand, gaze
 
 
 def _record_clouds(recorder: BagRecorder, factory: Any, world: Any) -> None:

@@ -56,6 +56,7 @@ from pps_bt.bags.fast_tf import TFEncoder
 from pps_bt.bags.folder import remove_bag
 from pps_bt.bags.reader import BagReader
 from pps_bt.bags.recorder import BAG_FORMAT, ROOT_FRAME, BagRecorder, RecorderConfig
+from pps_bt.bags.recording_backend import RecordingBackend
 from pps_bt.errors import ConfigurationError
 from pps_bt.knowledge import OPC, entity_from_json
 from pps_bt.robot.backend import CameraFrame
@@ -568,7 +569,8 @@ class ReplaySetup:
     Attributes:
         task: the recorded task (its tree kind, object, line).
         tree: the tree asked for (``give``, ``receive``; the task's own by default).
-        backend: the playback (the robot).
+        backend: the robot: the playback behind the replay's recording layer
+            (:class:`~pps_bt.bags.RecordingBackend`; ``backend.inner`` is the playback).
         opc: the replayed OPC.
         runtime: the runtime that will run the tree (register arms on it once: see
             :attr:`shared`).
@@ -582,7 +584,7 @@ class ReplaySetup:
 
     task: RecordedTask
     tree: str
-    backend: BagPlayback
+    backend: RecordingBackend
     opc: OPC
     runtime: Any
     clouds: Callable[[str], np.ndarray]
@@ -905,8 +907,11 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     end = min(hi, reader.end_s)
     # from the bag's start (or the window's): the arms' controllers then integrate from
     # the state the run's did, and the idle time before each task is replayed too
-    backend = BagPlayback(reader, start_s=None if start_s is None else max(
+    playback = BagPlayback(reader, start_s=None if start_s is None else max(
         lo, reader.start_s), end_s=end, realtime=realtime)
+    # the robot the replayed code drives: the playback behind the recording layer, which
+    # writes the replayed run's commands and periods into its own bag
+    backend = RecordingBackend(playback)
     opc = OPC(clock=lambda: backend.time)
     feed = OpcFeed(reader) if level == "opc" else OpcFeed(
         reader, kinds=("object", "relation", "action"))
@@ -936,9 +941,9 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
 
     runtime.add_perception(feed_step, name="bag events")
     if level == "sensor":
-        _add_sensor_perception(runtime, reader, backend, opc)
+        _add_sensor_perception(runtime, reader, playback, opc)
     recorder = BagRecorder(bag_out, config=RecorderConfig(tf_hz=0.0, joint_states_hz=0.0),
-                           backend=backend)
+                           backend=playback)
     recorder.set_metadata("format_source", reader.format or "")
     recorder.set_metadata("replay_of", str(reader.path))
     recorder.set_metadata("replay_level", level)
@@ -949,7 +954,6 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     setup_shared: dict[str, Any] = {}
     arms: dict[str, Any] = {}
     said = [0]
-    issued_at = [0]
 
     def record_step(obs: Any) -> None:
         nonlocal truth_at
@@ -958,19 +962,12 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
             recorder.write("/truth/partner", truth[truth_at].message, truth[truth_at].time_s)
             truth_at += 1
         recorder.record_arms(now, arms)
-        for c in backend.issued[issued_at[0]:]:  # hand and gaze as the replayed code gave them
-            if c.kind == "hand":
-                for side, closure in c.values.items():
-                    recorder.record_hand(c.time_s, side, closure)
-            elif c.kind == "gaze":
-                recorder.record_gaze(c.time_s, tuple(c.values.get(a, math.nan) for a in "xyz"))
-        issued_at[0] = len(backend.issued)
         lines = speech.transcript()
         for u in lines[said[0]:]:
             recorder.record_line(u.time_s, u.speaker, u.text)
         said[0] = len(lines)
-        recorder.on_period(obs)
 
+    backend.attach(recorder)
     clouds_at = _clouds(reader)
     viewpoints = [(m.time_s, (m.message.point.x, m.message.point.y, m.message.point.z))
                   for m in reader.messages("/perception/viewpoint")] \
@@ -1021,7 +1018,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
         runtime.close()
         opc.close()
     rec_cmds = _recorded_commands(reader, windows)
-    joints = _compare(rec_cmds, _replayed_commands(backend.issued, rec_cmds))
+    joints = _compare(rec_cmds, _replayed_commands(playback.issued, rec_cmds))
     if not rec_cmds:
         notes.append("the bag records no commands in the replayed windows: nothing compared")
     if any(t.recorded == "RUNNING" for t in outcomes):
@@ -1045,7 +1042,7 @@ def _seed_agents(bag: BagReader, opc: OPC, time_s: float) -> None:
             opc.add(dataclasses.replace(entity, id=None, stamp=None), source="replay")
 
 
-def _add_sensor_perception(runtime: Any, bag: BagReader, backend: BagPlayback, opc: OPC
+def _add_sensor_perception(runtime: Any, bag: BagReader, backend: Any, opc: OPC
                            ) -> None:
     from pps_bt.perception import NodeConfig, OracleSkeletons, PerceptionNode
 

@@ -63,7 +63,7 @@ def test_leaning_head_kept_15cm_away_by_the_default_and_not_by_the_published_rul
     assert safe["safe_stop_steps"] == 0  # a push into a joint limit stops that joint only
     thesis = summarise(scenario, run_episode(scenario, 4, world,
                                              controller={"avoidance_rule": "published"},
-                                             fingertips=False), *limits)
+                                             fingertips=False, hand_back=False), *limits)
     assert thesis["head_clearance_min_m"] < 0.12
 
 

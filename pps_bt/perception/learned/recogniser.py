@@ -488,7 +488,7 @@ class ObjectTrainConfig:
         val_fraction: crops held out for the validation figures.
     """
 
-    epochs: int = 20
+    epochs: int = 30
     batch: int = 64
     lr: float = 3e-3
     seed: int = 0
@@ -498,20 +498,27 @@ class ObjectTrainConfig:
 
 
 def _augment_crops(crops: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Mirror, zoom (0.8-1.25 about a jittered centre: another box size), brightness,
-    colour gains, noise and a shift of up to 4 px."""
+    """Mirror, zoom (0.7-1.4 about a jittered centre: another box size), blur (a prop
+    farther away), a random patch of another colour (a finger, a neighbour in front),
+    brightness, colour gains, noise and a shift of up to 4 px."""
     out = crops.copy()
     n = out.shape[1]
     for i in range(len(out)):
-        z = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
+        z = float(np.exp(rng.uniform(np.log(0.7), np.log(1.4))))
         c = (n - 1) / 2.0 + rng.uniform(-3, 3, 2)
         a = np.array([[z, 0.0, (n - 1) / 2.0 - z * c[0]], [0.0, z, (n - 1) / 2.0 - z * c[1]]])
         out[i] = cv2.warpAffine(out[i], a, (n, n), flags=cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_REPLICATE)
+        if rng.random() < 0.3:
+            out[i] = cv2.GaussianBlur(out[i], (0, 0), float(rng.uniform(0.5, 1.2)))
+        if rng.random() < 0.4:
+            side = rng.integers(n // 8, n // 3, 2)
+            u, v = rng.integers(0, n - side[0]), rng.integers(0, n - side[1])
+            out[i, v:v + side[1], u:u + side[0]] = rng.integers(0, 256, 3)
     flip = rng.random(len(out)) < 0.5
     out[flip] = out[flip, :, ::-1]
     f: np.ndarray = out.astype(np.float32)
-    f = f * rng.uniform(0.65, 1.35, (len(f), 1, 1, 1)) * rng.uniform(0.9, 1.1, (len(f), 1, 1, 3))
+    f = f * rng.uniform(0.65, 1.35, (len(f), 1, 1, 1)) * rng.uniform(0.85, 1.15, (len(f), 1, 1, 3))
     f += rng.normal(0, 4.0, f.shape).astype(np.float32)
     shift = rng.integers(-4, 5, (len(f), 2))
     for i, (dx, dy) in enumerate(shift):

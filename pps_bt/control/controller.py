@@ -570,6 +570,9 @@ class ReactiveController:
             v_cmd = np.clip(v_sol, lower, upper)
         self._last = v_cmd
         q_ref = self.integrator.step(v_cmd, self._measured)
+        for fresh in (v_cmd, q_ref):  # arrays of this step only: frozen, not copied again
+            if fresh.base is None:
+                fresh.setflags(write=False)
         hand_err = math.dist(self.hand_position().tolist(), target.p_root_hand.tolist())
         return ControlCommand(
             self.joint_names, q_ref, v_cmd, v_sol, bounds.lower, bounds.upper, status, message,

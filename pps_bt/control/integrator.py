@@ -46,8 +46,9 @@ class PositionIntegrator:
 
     def step(self, velocity: np.ndarray, q_measured: np.ndarray) -> np.ndarray:
         """Advance the reference by one period of ``velocity`` [rad/s]; return it [rad]."""
-        if self._q_ref is None or np.max(np.abs(self._q_ref - q_measured)) > self.max_lag:
+        if self._q_ref is None or np.abs(self._q_ref - q_measured).max() > self.max_lag:
             self._q_ref = np.asarray(q_measured, dtype=float).copy()
-        self._q_ref = np.clip(self._q_ref + self.dt * np.asarray(velocity, dtype=float),
-                              self.lower, self.upper)
+        # np.clip's bounds, without its wrapper's cost (the command is finite)
+        self._q_ref = np.minimum(np.maximum(
+            self._q_ref + self.dt * np.asarray(velocity, dtype=float), self.lower), self.upper)
         return self._q_ref.copy()

@@ -75,6 +75,7 @@ class MinJerkFilter:
             raise ControllerConfigError(
                 f"min-jerk trajectory time {duration_s} s must exceed 2 periods ({2 * dt} s)")
         self.A, self.B = min_jerk_matrices(duration_s, dt)
+        self._B_col = self.B[:, None]
         rho = float(np.max(np.abs(np.linalg.eigvals(self.A))))
         if rho >= 1.0:  # pragma: no cover - guarded by the duration check
             raise ControllerConfigError(f"min-jerk filter unstable (spectral radius {rho:.3f})")
@@ -95,7 +96,7 @@ class MinJerkFilter:
 
     def step(self, command: np.ndarray) -> np.ndarray:
         """Advance one period toward ``command`` [rad/s], shape (n,); return the velocity."""
-        self._x = self.A @ self._x + np.outer(self.B, command)
+        self._x = self.A @ self._x + self._B_col * command  # B command^T, as np.outer
         return np.array(self._x[0], dtype=float)
 
     def override(self, velocity: np.ndarray) -> None:

@@ -111,7 +111,7 @@ _GRASP_WORLDS: dict[tuple[str, bool], Any] = {}
 
 
 def grasp_trial(seed: int, prop: str = "box", cloud: Literal["true", "perceived"] = "true",
-                place: bool = True) -> TrialOutcome:
+                place: bool = True, target: str = "table") -> TrialOutcome:
     """One pick (and place) of ``prop`` on Table 2 by the skills, judged by the ground
     truth (:func:`~pps_bt.experiments.grasp_trial.pick_trial`; the world is built once
     per worker and prop, reset from ``seed`` every trial).
@@ -128,7 +128,7 @@ def grasp_trial(seed: int, prop: str = "box", cloud: Literal["true", "perceived"
     key = (prop, cloud == "perceived")
     if key not in _GRASP_WORLDS:
         _GRASP_WORLDS[key] = World(WorldConfig(seed=seed, props=(prop,), eyes=key[1]))
-    r = pick_trial(_GRASP_WORLDS[key], prop, seed, cloud, place)
+    r = pick_trial(_GRASP_WORLDS[key], prop, seed, cloud, place, target=target)
     names = ("Perceive", "Grasp", "Place") if place else ("Perceive", "Grasp")
     passed = (r.get("grasp_status") != "no cloud", bool(r["held_truth"]),
               bool(r["placed_truth"]))

@@ -34,15 +34,23 @@ machine; the config records the load average.
 from Table 2 of the simulated world (seeded pose and yaw, both arms) and place it 8 cm
 across the table, from the cloud perception tracks (``perceived``: the object stage on the
 left eye's rendered depth; in ``metrics``) and from the true geometry (``true``; in
-``baseline``). Per prop: ``sim_<prop>_<cloud>_grasp_success_pct`` (ground truth: after the
+``baseline``), or (odd trials) into the basket; the skills see the prop in the hand after
+the lift and over the place (eyes: its catalogue colour in the rendered depth near the
+hand; true: its surface at its pose) and check at the end that it stayed, and a place
+they report failed is tried once more from a fresh pick. Per prop:
+``sim_<prop>_<cloud>_grasp_success_pct`` (ground truth: after the
 10 cm lift and 1 s hold the prop has risen over 7 cm and its centre lies within half its
 largest dimension plus 5 cm of the palm), ``..._verdict_correct_pct`` (the skill's
 held / not held matches the ground truth),
 ``..._place_success_pct`` (of all trials: the prop rests upright within 4 cm of the spot,
-the hand away), ``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
-``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box; otherwise
-``max(1, trials // 10)`` per prop and cloud. They run as ``grasp`` trials of the campaigns
-runner (:func:`pps_bt.campaigns.run_trials`) on the machine's CPUs, one world per worker
+the hand away; in the basket: inside its walls, below the rim, the hand away),
+``..._place_table_success_pct`` and ``..._place_basket_success_pct`` (of the trials of
+that target), each share with its 95 % Wilson interval (``..._lo_pct``, ``..._hi_pct``),
+``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
+``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box per cloud;
+otherwise ``trials`` per prop with the perceived cloud and ``max(1, trials // 5)`` with the
+true one. They run as ``grasp`` trials of the campaigns runner
+(:func:`pps_bt.campaigns.run_trials`) on the machine's CPUs, one world per worker
 and prop; a trial that crashes or hangs counts as failed (``..._crashed_count``). The
 config's ``sim_failures`` says why each failed trial failed.
 """
@@ -68,7 +76,7 @@ from pps_bt.sim.arena import TABLE_TOP_Z
 from pps_bt.sim.icub import EYE_CAMERAS
 from pps_bt.sim.props import PROPS
 
-__all__ = ["GOAL_GRASP_MS", "prop_cloud", "run"]
+__all__ = ["GOAL_GRASP_MS", "prop_cloud", "run", "wilson_interval"]
 
 GOAL_GRASP_MS = 100.0
 _REGION = {"x": (-0.42, -0.29), "y": (-0.05, 0.24)}  # the world's prop region on Table 2
@@ -113,47 +121,86 @@ def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d**2)) * 1e3)
 
 
-def _sim_trials(props: tuple[str, ...], trials: int, seed: int,
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval (low, high) of a success share k / n, in [0, 1] (95 % at
+    z = 1.96); (0, 1) for n = 0. Unlike k/n ± z·se it stays inside [0, 1] and is not
+    empty at 0 or n successes, which is where a grasp figure sits."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def _share(out: dict[str, float], key: str, hits: list[bool]) -> None:
+    """``key_pct`` and its Wilson interval ``key_lo_pct``, ``key_hi_pct``."""
+    n, k = len(hits), int(sum(hits))
+    lo, hi = wilson_interval(k, n)
+    stem = key.removesuffix("_pct")
+    out[key] = 100.0 * k / n if n else math.nan
+    out[f"{stem}_lo_pct"] = 100.0 * lo
+    out[f"{stem}_hi_pct"] = 100.0 * hi
+
+
+def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int,
                 workers: int | None = None) -> tuple[dict[str, float], list[str]]:
     """Pick-and-place trials of the skills in the simulated world (see the docstring), run
     as ``grasp`` trials of :func:`pps_bt.campaigns.run_trials` on ``workers`` processes
     (default: the CPUs this process may use); every trial resets its world from its seed,
-    so the figures do not depend on how the trials are shared out. Returns the figures and
-    one line per failed trial (``prop cloud seed: why``)."""
+    so the figures do not depend on how the trials are shared out. Trial k of a prop
+    places on the table for even k, into the basket for odd k. Returns the figures and
+    one line per failed trial (``prop cloud seed target: why``)."""
     from pps_bt.campaigns import Trial, run_trials
 
-    todo = [Trial("grasp", seed * 1000 + k, {"prop": name, "cloud": cloud}, time_limit_s=900.0)
-            for name in props for k in range(trials) for cloud in ("perceived", "true")]
+    todo = [Trial("grasp", seed * 1000 + k, {"prop": name, "cloud": cloud,
+                                             "target": "basket" if k % 2 else "table"},
+                  time_limit_s=900.0)
+            for name in props for cloud, n in (("perceived", trials), ("true", true_trials))
+            for k in range(n)]
     results = run_trials(todo, workers=workers, desc="grasp trials")
     out: dict[str, float] = {}
     rows: dict[str, list[Any]] = {}
-    failures = [f"{r.trial.params['prop']} {r.trial.params['cloud']} {r.trial.seed}: "
-                f"{r.failure or r.status}" for r in results if not r.success]
+    failures = [f"{r.trial.params['prop']} {r.trial.params['cloud']} {r.trial.seed} "
+                f"{r.trial.params['target']}: {r.failure or r.status}"
+                for r in results if not r.success]
     for r in results:
         rows.setdefault(f"{r.trial.params['prop']}_{r.trial.params['cloud']}", []).append(r)
     for key, rs in rows.items():
-        n = len(rs)
-        held = [r.subtasks.get("Grasp") == "success" for r in rs]
-        out[f"sim_{key}_grasp_success_pct"] = 100.0 * sum(held) / n
-        out[f"sim_{key}_verdict_correct_pct"] = 100.0 * sum(
-            bool(r.data.get("verdict_correct")) for r in rs) / n
-        out[f"sim_{key}_place_success_pct"] = 100.0 * sum(
-            r.subtasks.get("Place") == "success" for r in rs) / n
+        _share(out, f"sim_{key}_grasp_success_pct", [r.subtasks.get("Grasp") == "success"
+                                                     for r in rs])
+        _share(out, f"sim_{key}_verdict_correct_pct",
+               [bool(r.data.get("verdict_correct")) for r in rs])
+        _share(out, f"sim_{key}_place_success_pct", [r.subtasks.get("Place") == "success"
+                                                     for r in rs])
+        for target in ("table", "basket"):
+            _share(out, f"sim_{key}_place_{target}_success_pct",
+                   [r.subtasks.get("Place") == "success" for r in rs
+                    if r.trial.params["target"] == target])
         out[f"sim_{key}_reach_s"] = float(np.nanmean([r.metrics.get("reach_s", np.nan)
                                                       for r in rs]))
         out[f"sim_{key}_grasp_s"] = float(np.nanmean([r.metrics.get("grasp_s", np.nan)
                                                       for r in rs]))
-        out[f"sim_{key}_trials_count"] = float(n)
+        out[f"sim_{key}_trials_count"] = float(len(rs))
         out[f"sim_{key}_crashed_count"] = float(sum(r.status != "ok" for r in rs))
     for cloud in ("true", "perceived"):
-        keys = [k for k in rows if k.endswith(f"_{cloud}")]
-        for m in ("grasp_success_pct", "place_success_pct", "verdict_correct_pct"):
-            out[f"sim_all_{cloud}_{m}"] = float(np.mean([out[f"sim_{k}_{m}"] for k in keys]))
+        picked = [r for k, rs in rows.items() if k.endswith(f"_{cloud}") for r in rs]
+        if not picked:
+            continue
+        _share(out, f"sim_all_{cloud}_grasp_success_pct",
+               [r.subtasks.get("Grasp") == "success" for r in picked])
+        _share(out, f"sim_all_{cloud}_place_success_pct",
+               [r.subtasks.get("Place") == "success" for r in picked])
+        _share(out, f"sim_all_{cloud}_verdict_correct_pct",
+               [bool(r.data.get("verdict_correct")) for r in picked])
     return out, failures
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
-    """Run the benchmark; see the module docstring."""
+    """Run the benchmark; see the module docstring. ``trials``: per prop, both the fit
+    trials and the sim trials of the perceived cloud (those of the true geometry: a fifth
+    of it); default 50."""
     n_trials = trials if trials is not None else (2 if quick else 50)
     eye = np.asarray(next(c for c in EYE_CAMERAS if c.name == "left_eye").p_root_at_zero)
     load0 = os.getloadavg()[0]
@@ -212,8 +259,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
     metrics["grasp_p95_ms"] = float(np.percentile(grasp_all, 95))
     metrics["grasp_goal_ms"] = GOAL_GRASP_MS
     sim_props = ("box",) if quick else tuple(PROPS)
-    sim_trials = 1 if quick else max(1, n_trials // 10)
-    sim, failures = _sim_trials(sim_props, sim_trials, seed)
+    sim_trials = 1 if quick else n_trials
+    true_trials = 1 if quick else max(1, n_trials // 5)
+    sim, failures = _sim_trials(sim_props, sim_trials, seed, true_trials)
     for key, value in sim.items():
         (baseline if "_true_" in key else metrics)[key] = value
     return {
@@ -230,7 +278,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
             "surface_points": _SURFACE_POINTS,
             "table_top_z_m": TABLE_TOP_Z,
             "sim_props": list(sim_props),
-            "sim_trials_per_prop_and_cloud": sim_trials,
+            "sim_trials_per_prop_perceived": sim_trials,
+            "sim_trials_per_prop_true": true_trials,
             "sim_failures": failures,
             "load_average_start": load0,
             "load_average_end": os.getloadavg()[0],

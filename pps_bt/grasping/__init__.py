@@ -4,7 +4,9 @@ Thesis §4.3.2 (superquadric-lib): :func:`fit_superquadric` turns an object's po
 :class:`Superquadric` (11 parameters); :func:`grasp_candidates` places either hand on it
 (the hand as an ellipsoid on the surface, approach cones, table and obstacle clearance,
 reachability) and ranks the poses; :func:`complete_cloud` fills in the hidden side and
-the bottom of a one-sided cloud of an object on a table before the fit. A library: it
+the bottom of a one-sided cloud of an object on a table before the fit;
+:func:`locate_in_hand` moves the fitted shape onto the points seen of the object once it
+is held (where it really sits in the hand). A library: it
 imports no simulator, no experiments and no plotting.
 """
 
@@ -21,6 +23,7 @@ from pps_bt.grasping.grasp_pose import (
     grasp_candidates,
     shoulder_position,
 )
+from pps_bt.grasping.in_hand import InHandEstimate, locate_in_hand
 from pps_bt.grasping.reach import DistanceReach, Reachable, default_reach
 from pps_bt.grasping.superquadric import (
     MIN_POINTS,
@@ -44,6 +47,7 @@ __all__ = [
     "GraspConfig",
     "GraspSet",
     "HandModel",
+    "InHandEstimate",
     "ObstacleBox",
     "Reachable",
     "GraspingError",
@@ -57,6 +61,7 @@ __all__ = [
     "euler_zyz_from_matrix",
     "fit_superquadric",
     "grasp_candidates",
+    "locate_in_hand",
     "matrix_from_euler_zyz",
     "shoulder_position",
 ]

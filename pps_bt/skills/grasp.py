@@ -27,6 +27,14 @@ per :meth:`GraspSkill.step`:
    stopped short (something still between them) throughout; curl reaching the empty level
    means the object left the hand: SLIPPED.
 
+6. **look** (only with a ``locate`` source): the eyes turn to the object in the hand for
+   ``look_s`` and :func:`pps_bt.grasping.locate_in_hand` registers the fitted shape to
+   the points seen of it there: :attr:`GraspOutcome.T_hand_object` is then where the
+   object really sits in the hand (it turns and slides while the fingers wrap it and
+   while it is lifted), not where the fit on the table put it; ``in_hand_shift_m`` says
+   how far that was. Without a view (no points, a failed registration) the fit's pose
+   stays and ``in_hand_source`` says ``"fit"``.
+
 The verdict comes from the robot's own sensors only (finger curl, palm pressure); the
 simulator's ground truth checks it in tests and benches. A failed attempt opens the hand,
 backs off to the pre-grasp pose and tries the next candidate (``max_attempts`` in all,
@@ -42,7 +50,7 @@ touches down) before the next candidate; the verdict is ``weak`` (SLIPPED).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,7 +72,13 @@ from pps_bt.skills.skill import (
 )
 from pps_bt.skills.worker import Job, JobStatus, Worker
 
-__all__ = ["GraspConfig", "GraspGoal", "GraspOutcome", "GraspSkill", "check_cloud"]
+__all__ = ["GraspConfig", "GraspGoal", "GraspOutcome", "GraspSkill", "Locate", "check_cloud",
+           "look_at"]
+
+Locate = Callable[[str, np.ndarray], "np.ndarray | None"]
+"""``locate(object_name, p_root_guess) -> (N, 3) points or None``: the points the eyes
+see now of the object expected near ``p_root_guess`` (3,), root frame [m] (perception's
+view of it; None when it is not seen)."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +139,11 @@ class GraspOutcome:
         T_hand_object: (4, 4) the object model's pose in the hand frame at the grasp [m]
             (what a place skill needs), or None.
         reach_s: backend time spent reaching the pre-grasp and grasp poses [s].
+        in_hand_source: where ``T_hand_object`` comes from: ``"seen"`` (the object located
+            in the hand after the lift) or ``"fit"`` (the fit on the table, at the grip).
+        in_hand_shift_m: how far the seen object's centre lies from where the fit put it
+            in the hand [m] (nan unless seen).
+        in_hand_turn_rad: and its turn [rad] (nan unless seen).
     """
 
     verdict: str
@@ -137,6 +156,9 @@ class GraspOutcome:
     curl: float
     T_hand_object: np.ndarray | None = field(default=None, repr=False)
     reach_s: float = 0.0
+    in_hand_source: str = "fit"
+    in_hand_shift_m: float = float("nan")
+    in_hand_turn_rad: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -180,6 +202,14 @@ class GraspConfig:
         ik_checks: best candidates checked with :class:`~pps_bt.skills.pose_ik.PoseIK`.
         ik_position_m: IK position error that still counts as reachable [m].
         ik_orientation_rad: IK orientation error that still counts as reachable [rad].
+        forearm_radius_m: the forearm as a capsule of this radius about its axis (elbow
+            to wrist) in the IK check [m] (the iCub's forearm: 2.5-3 cm).
+        forearm_margin_m: the IK postures' forearm keeps this far from the table top, the
+            object's model and the obstacle boxes [m].
+        look_s: with a ``locate`` source, how long the eyes turn to the held object
+            before it is located [s].
+        max_seen_rms_m: a view of the held object the fitted shape fits worse than this
+            (RMS radial distance) is not used [m].
         reach: the settings of the pre-grasp reach.
         sense: the hand's sensing constants.
         seed: seed of the fit's subsample.
@@ -207,6 +237,10 @@ class GraspConfig:
     ik_checks: int = 40
     ik_position_m: float = 0.005
     ik_orientation_rad: float = 0.1
+    forearm_radius_m: float = 0.025
+    forearm_margin_m: float = 0.0
+    look_s: float = 0.5
+    max_seen_rms_m: float = 0.006
     reach: ReachConfig = field(default_factory=ReachConfig)
     sense: HandSense = field(default_factory=HandSense)
     seed: int = 0
@@ -245,6 +279,16 @@ def check_cloud(points: np.ndarray, gap_m: float = 0.045) -> str:
     return ""
 
 
+def look_at(backend: Any, p_root: Any) -> None:
+    """Turn the eyes to ``p_root`` (3,) [m] (None: release the neck) where the backend
+    has eyes; a backend without them is left as it is (the ``locate`` source then sees
+    what it can)."""
+    try:
+        backend.set_gaze(None if p_root is None else np.asarray(p_root, dtype=float))
+    except PPSBTError:
+        pass
+
+
 def _same_grasp(T_a: np.ndarray, T_b: np.ndarray, near_m: float = 0.02,
                 angle_rad: float = 0.8) -> bool:
     """Two hand poses (4, 4) [m] that grip alike: palms within ``near_m`` and fingers
@@ -264,13 +308,17 @@ class GraspSkill(SkillBase[GraspOutcome]):
         config: the skill's settings.
         reachable: ``(side, T_root_hand) -> bool`` for the grasp search; None: the
             default forward-kinematics bounds.
+        locate: what the eyes see of the held object (:data:`Locate`), or None: the
+            object's pose in the hand is then the fit's at the grip.
     """
 
     name = "grasp"
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
-                 config: GraspConfig | None = None, reachable: Any = None) -> None:
+                 config: GraspConfig | None = None, reachable: Any = None,
+                 locate: Locate | None = None) -> None:
         super().__init__()
+        self.locate = locate
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else GraspConfig()
@@ -285,7 +333,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
     @property
     def phase(self) -> str:
         """The current phase (``fit``, ``pregrasp``, ``approach``, ``close``, ``squeeze``,
-        ``lift``, ``hold``, ``putback``, ``retreat``, ``done``)."""
+        ``lift``, ``hold``, ``look``, ``putback``, ``retreat``, ``done``)."""
         return self._phase
 
     @property
@@ -321,6 +369,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._stopped_s = 0.0
         self._why_weak = ""
         self._reach_s = 0.0
+        self._in_hand = ("fit", float("nan"), float("nan"))
         if self._worker is None:
             backend = self._backend
             self._worker = Worker(lambda: float(backend.time), threads=1)
@@ -384,17 +433,43 @@ class GraspSkill(SkillBase[GraspOutcome]):
             far = not any(default_reach(a.side)(a.side, at) for a in self.arms.values())
             return gs.reason, (FailureReason.UNREACHABLE if far else FailureReason.NO_GRASP), \
                 sq, rms, None
-        feasible = self._pose_feasible(gs.candidates, q_seed)
+        feasible = self._pose_feasible(gs.candidates, q_seed, sq, goal.table_z_m,
+                                       goal.obstacles)
         if not feasible:
             return (f"none of the {min(len(gs.candidates), self.config.ik_checks)} best of "
-                    f"{len(gs.candidates)} grasp poses is reachable with its orientation",
+                    f"{len(gs.candidates)} grasp poses is reachable with its orientation "
+                    f"and the forearm clear of the table and the objects",
                     FailureReason.UNREACHABLE, sq, rms, None)
         return "", None, sq, rms, feasible
 
-    def _pose_feasible(self, candidates: Sequence[Any], q_seed: Mapping[str, float]
-                       ) -> list[Any]:
-        """The candidates whose grasp and pre-grasp poses pass :class:`PoseIK`, best first
-        (at most ``ik_checks`` tried, enough kept for every attempt)."""
+    def _forearm_clear(self, ik: Any, sq: Any, table_z_m: float | None,
+                       obstacles: Sequence[Any]) -> bool:
+        """The forearm of an IK posture (a capsule of ``forearm_radius_m`` on its axis)
+        keeps ``forearm_margin_m`` from the table top, the object and the obstacle boxes:
+        a grasp search that keeps only the hand clear leaves postures whose forearm lies
+        on the table or on the object (COLLIDED on the approach)."""
+        if ik.forearm_m is None:
+            return True
+        cfg = self.config
+        A, B = ik.forearm_m
+        P = A + np.linspace(0.0, 1.0, 8)[:, None] * (B - A)
+        need = cfg.forearm_radius_m + cfg.forearm_margin_m
+        if table_z_m is not None and float(P[:, 2].min()) < table_z_m + need:
+            return False
+        if sq is not None:
+            d = P - np.asarray(sq.center)
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                surf = np.linalg.norm(sq.surface_along(d) - np.asarray(sq.center), axis=1)
+            if float(np.min(np.linalg.norm(d, axis=1) - surf)) < need:
+                return False
+        return all(float(box.signed_distance(P).min()) >= need for box in obstacles)
+
+    def _pose_feasible(self, candidates: Sequence[Any], q_seed: Mapping[str, float],
+                       sq: Any = None, table_z_m: float | None = None,
+                       obstacles: Sequence[Any] = ()) -> list[Any]:
+        """The candidates whose grasp and pre-grasp poses pass :class:`PoseIK` with the
+        forearm clear (:meth:`_forearm_clear`), best first (at most ``ik_checks`` tried,
+        enough kept for every attempt)."""
         from pps_bt.skills.pose_ik import PoseIK
 
         cfg = self.config
@@ -407,10 +482,12 @@ class GraspSkill(SkillBase[GraspOutcome]):
                 continue  # a retry should close along another axis or elsewhere
             ik = self._ik[c.side]
             a = ik.solve(c.T_root_pregrasp, q_seed)
-            if not a.within(cfg.ik_position_m, cfg.ik_orientation_rad):
+            if not a.within(cfg.ik_position_m, cfg.ik_orientation_rad) \
+                    or not self._forearm_clear(a, sq, table_z_m, obstacles):
                 continue
             b = ik.solve(c.T_root_hand, a.q)
-            if b.within(cfg.ik_position_m, cfg.ik_orientation_rad):
+            if b.within(cfg.ik_position_m, cfg.ik_orientation_rad) \
+                    and self._forearm_clear(b, sq, table_z_m, obstacles):
                 out.append(c)
                 if len(out) >= 2 * cfg.max_attempts:
                     break
@@ -689,11 +766,70 @@ class GraspSkill(SkillBase[GraspOutcome]):
             return self._put_back("hold")
         if t - self._t_phase >= self._goal.hold_s:
             self._verdict = "held"
-            return self._finish(SkillStatus.SUCCEEDED, None,
-                                f"held after a {self._goal.lift_m * 100:.0f} cm lift and "
-                                f"{self._goal.hold_s:.1f} s: curl {self._feel.curl:.2f}, "
-                                f"palm {self._feel.palm_pressure:.2f}")
+            if self.locate is not None and self._T_hand_object is not None:
+                look_at(self._backend, self._predicted_object().center)
+                self._enter("look")
+                return self._status
+            return self._held()
         return self._status
+
+    def _predicted_object(self) -> Any:
+        """The fitted shape where the grip says it is now (root frame)."""
+        from pps_bt.grasping import Superquadric
+
+        assert self._side is not None and self._T_hand_object is not None
+        T = self.arms[self._side].hand_pose @ self._T_hand_object
+        return Superquadric.from_pose(self._sq.sizes, self._sq.exponents, T)
+
+    def _step_look(self, t: float) -> SkillStatus:
+        """The eyes on the held object: locate it in the hand (see the module docstring)."""
+        if self._empty():
+            look_at(self._backend, None)
+            return self._attempt_failed("slipped", FailureReason.SLIPPED,
+                                        f"the fingers closed while looking at the object "
+                                        f"(curl {self._feel.curl:.2f})")
+        if t - self._t_phase < self.config.look_s:
+            return self._status
+        from pps_bt.grasping import GraspingError, locate_in_hand
+
+        assert self._goal is not None and self.locate is not None and self._side is not None
+        guess = self._predicted_object()
+        seen = self.locate(self._goal.object_name, np.asarray(guess.center))
+        look_at(self._backend, None)
+        if seen is not None:
+            try:
+                est = locate_in_hand(guess, seen)
+            except GraspingError:
+                est = None
+            if est is not None and est.rms_m <= self.config.max_seen_rms_m:
+                T_hand = self.arms[self._side].hand_pose
+                self._T_hand_object = readonly(np.linalg.inv(T_hand)
+                                               @ est.superquadric.T_root_sq)
+                self._in_hand = ("seen", est.shift_m, est.turn_rad)
+        return self._held()
+
+    def _held(self) -> SkillStatus:
+        assert self._goal is not None
+        seen = (f"; seen in the hand {self._in_hand[1] * 1e3:.0f} mm from the fit's pose"
+                if self._in_hand[0] == "seen" else "")
+        return self._finish(SkillStatus.SUCCEEDED, None,
+                            f"held after a {self._goal.lift_m * 100:.0f} cm lift and "
+                            f"{self._goal.hold_s:.1f} s: curl {self._feel.curl:.2f}, "
+                            f"palm {self._feel.palm_pressure:.2f}{seen}")
+
+    def grip_ok(self, obs: Observation) -> bool:
+        """Whether the hand of the last grasp still holds something now (a query a tree
+        polls while it carries the object): the fingers stopped short of an empty hand's
+        curl at the grip's closure, from the robot's own sensors. False before a grasp
+        has chosen a hand."""
+        from pps_bt.skills.handover import grips
+
+        if self._side is None:
+            return False
+        sense = dataclasses.replace(self.config.sense, side=self._side)
+        feel = sense.feel(self.arms[self._side].hand_pose, self._backend.link_poses(),
+                          obs.skin)
+        return grips(feel, sense, self._closure if self._closure > 0 else None)
 
     # -- endings -----------------------------------------------------------------------
     def _fail(self, reason: FailureReason, message: str) -> SkillStatus:
@@ -705,7 +841,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
         self._phase = "done"
         out = GraspOutcome(self._verdict, self._side, self._attempts, self._candidate, self._sq,
                            self._fit_rms, self._closure, self._feel.curl, self._T_hand_object,
-                           self._reach_s)
+                           self._reach_s, *self._in_hand)
         self._result = SkillResult(status, reason, message, self._t_start,
                                    float(self._backend.time), out)
         return status

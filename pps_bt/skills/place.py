@@ -8,10 +8,17 @@ table spot or in the basket) and, one period per :meth:`PlaceSkill.step`:
    the place, keeping the hand's orientation; the hand pose is the one that puts the
    object's centre (``T_hand_object`` from the grasp) on the goal. Fingers closing fully on
    the way mean the object dropped: SLIPPED;
+   With a ``locate`` source and the object's model (:attr:`PlaceGoal.model`), the eyes
+   then turn to the held object for ``look_s``, :func:`pps_bt.grasping.locate_in_hand`
+   finds where it really is, and the hand moves across by what puts the seen centre
+   over the place (``correction_m`` in the outcome): an object that slid or turned in the
+   grip lands on the spot, not where the grip's pose said;
 3. **lower** on a slow straight line towards ``lower_extra_m`` (8 cm) below the place,
    until the object is felt to touch down (the hand lags its reference, the palm is
    pressed or the fingers move): the height of the object in the hand is known only
-   roughly, and one let go in the air drops off the spot;
+   roughly, and one let go in the air drops off the spot. Into a container
+   (``release_above_m`` set) the lowering ends with the object's centre that far above
+   the place and the hand opens there;
 4. **open**: hold still ``settle_s``, loosen the grip (closure ramped from the grip's to
    ``release_closure`` over ``open_s``), back
    the hand off ``back_off_m`` against its palm's normal (away from the object), then open
@@ -19,7 +26,9 @@ table spot or in the basket) and, one period per :meth:`PlaceSkill.step`:
 5. **retreat** ``retreat_m`` straight up;
 6. **verify**: no palm pressure and the fingers open (nothing left in the hand); when a
    ``perceived_position`` source is given (the OPC's object position from perception),
-   the object must be within ``stable_tolerance_m`` of the goal, else NOT_STABLE.
+   or a ``locate`` source and the model (the eyes turn to the place, the model is
+   registered to what they see there), the object must be within ``stable_tolerance_m``
+   (or the goal's ``tolerance_m``) of the goal, else NOT_STABLE.
 """
 
 from __future__ import annotations
@@ -34,6 +43,7 @@ import numpy as np
 from pps_bt.arrays import readonly
 from pps_bt.robot import Side
 from pps_bt.skills.arm import ReactiveArm
+from pps_bt.skills.grasp import Locate, look_at
 from pps_bt.skills.hand_sense import HandFeel, HandSense
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
@@ -65,6 +75,14 @@ class PlaceGoal:
         above_m: height above the place the transport ends at [m].
         retreat_m: how far the open hand moves up after the release [m].
         time_limit_s: fail TIMEOUT after this long [s].
+        model: the object's fitted :class:`pps_bt.grasping.Superquadric` (its sizes and
+            exponents; its pose is ``T_hand_object``'s), or None: with it and a
+            ``locate`` source the object is seen before the lowering and after the
+            release.
+        release_above_m: into a container: open with the object's centre this far above
+            ``p_root_object`` [m] instead of lowering to a touch-down; None: on a surface.
+        tolerance_m: the seen object must end this close to ``p_root_object`` [m] (a
+            container: its inner half size); None: :attr:`PlaceConfig.stable_tolerance_m`.
     """
 
     side: Side
@@ -75,10 +93,18 @@ class PlaceGoal:
     above_m: float = 0.06
     retreat_m: float = 0.10
     time_limit_s: float = 40.0
+    model: Any = None
+    release_above_m: float | None = None
+    tolerance_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.side not in ("right", "left"):
             raise SkillGoalError(f"place side {self.side!r} unknown: use 'right' or 'left'")
+        for name in ("release_above_m", "tolerance_m"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise SkillGoalError(f"PlaceGoal.{name} must be None or finite and >= 0 "
+                                     f"[m], got {v}")
         p = np.asarray(self.p_root_object, dtype=float)
         if p.shape != (3,) or not np.isfinite(p).all():
             raise SkillGoalError(f"p_root_object must be a finite (3,) point [m], got {p}")
@@ -103,11 +129,14 @@ class PlaceOutcome:
         perceived_error_m: perceived object position to the goal at the end [m]; nan when
             no perception was given.
         feel: the hand at the end.
+        correction_m: how far the hand moved across after seeing the held object over
+            the place [m] (0 when not seen).
     """
 
     T_root_hand_release: np.ndarray | None = field(repr=False)
     perceived_error_m: float
     feel: HandFeel
+    correction_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -121,6 +150,12 @@ class PlaceConfig:
             is off by a centimetre or more after the grip settles: an object let go above
             the table drops and rolls off the spot).
         landing_lag_m: hand lag behind the lowering reference that means touch-down [m].
+        touch_gap_m: with the object seen in the hand, the lowering runs at
+            ``lower_speed_m_s`` down to this far over the seen touch-down height [m], and
+            on at ``touch_speed_m_s``, with touch-down at a lag of ``touch_lag_m``.
+        touch_speed_m_s: peak speed of that last part [m/s].
+        touch_extra_m: that last part aims this far below the seen touch-down height [m].
+        touch_lag_m: the touch-down lag on that last part [m].
         landing_pressure: palm pressure rise that means touch-down [0, 1].
         landing_curl: finger curl change that means touch-down [0, 1].
         lower_wait_s: how long the hand may rest at the lowering line's end for a
@@ -136,6 +171,12 @@ class PlaceConfig:
             before it opens fully and retreats up.
         stable_tolerance_m: the perceived object must end this close to the goal [m].
         open_curl: curl below which the hand counts as open [0, 1].
+        look_s: with a ``locate`` source, how long the eyes turn to the object before it
+            is located [s].
+        max_correction_m: a seen correction longer than this is not trusted (the view
+            caught something else) [m].
+        max_seen_rms_m: nor is a view the model fits worse than this (RMS radial
+            distance) [m].
         reach: the transport reach's settings.
         sense: the hand's sensing constants.
     """
@@ -148,11 +189,18 @@ class PlaceConfig:
     lower_wait_s: float = 0.5
     held_curl: float = 0.15
     landing_lag_m: float = 0.012
+    touch_gap_m: float = 0.015
+    touch_speed_m_s: float = 0.03
+    touch_extra_m: float = 0.06
+    touch_lag_m: float = 0.006
     landing_pressure: float = 0.3
     landing_curl: float = 0.1
     back_off_m: float = 0.05
     stable_tolerance_m: float = 0.03
     open_curl: float = 0.35
+    look_s: float = 0.5
+    max_correction_m: float = 0.08
+    max_seen_rms_m: float = 0.006
     reach: ReachConfig = field(default_factory=ReachConfig)
     sense: HandSense = field(default_factory=HandSense)
 
@@ -167,15 +215,18 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
         perceived_position: ``object name -> (3,) position [m] or None`` from perception
             (e.g. the OPC's ``Object.position``), used to check the object stayed; None
             judges from touch and finger curl only.
+        locate: what the eyes see of the object (:data:`pps_bt.skills.grasp.Locate`), or
+            None (see the module docstring).
     """
 
     name = "place"
 
     def __init__(self, arms: ReactiveArm | Mapping[str, ReactiveArm], opc: Any = None,
                  config: PlaceConfig | None = None,
-                 perceived_position: Callable[[str], Iterable[float] | None] | None = None
-                 ) -> None:
+                 perceived_position: Callable[[str], Iterable[float] | None] | None = None,
+                 locate: Locate | None = None) -> None:
         super().__init__()
+        self.locate = locate
         self.arms = arms_by_side(arms)
         self.opc = opc
         self.config = config if config is not None else PlaceConfig()
@@ -186,7 +237,8 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
 
     @property
     def phase(self) -> str:
-        """``check``, ``transport``, ``lower``, ``open``, ``back``, ``retreat`` or ``done``."""
+        """``check``, ``transport``, ``look``, ``correct``, ``lower``, ``open``, ``back``,
+        ``retreat``, ``verify`` or ``done``."""
         return self._phase
 
     def start(self, goal: PlaceGoal) -> None:
@@ -202,6 +254,12 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
         self._release: np.ndarray | None = None
         self._feel = HandFeel(0.0, 0.0)
         self._landing = ""
+        self._correction = 0.0
+        self._slow = True
+        self._seen_in_hand = False
+        self._lag0 = 0.0
+        self._seen_error = float("nan")
+        self._T_hand_object = goal.T_hand_object
         self._enter("check")
 
     def cancel(self) -> None:
@@ -220,7 +278,7 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
         goal = self._goal
         assert goal is not None
         T_hand = self._arm.hand_pose
-        o = (goal.T_hand_object[:3, 3] if goal.T_hand_object is not None
+        o = (self._T_hand_object[:3, 3] if self._T_hand_object is not None
              else np.array([0.0, 0.0, 0.04 if goal.side == "right" else -0.04]))
         T = T_hand.copy()
         T[:3, 3] = goal.p_root_object - T_hand[:3, :3] @ o + (0.0, 0.0, lift_m)
@@ -269,13 +327,49 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
             assert r is not None
             if not r.ok:
                 return self._fail(r.reason or FailureReason.STALLED, f"transport: {r.message}")
-            arm.move_to(self._hand_goal(-self.config.lower_extra_m), self.config.lower_speed_m_s)
-            self._feel0 = self._feel
-            self._enter("lower")
+            if self._can_look():
+                look_at(self._backend, self._predicted().center)
+                self._enter("look")
+                return self._status
+            return self._start_lowering()
+        if self._phase == "look":
+            if empty:
+                look_at(self._backend, None)
+                arm.hold()
+                return self._fail(FailureReason.SLIPPED, f"the object left the hand while "
+                                  f"looking at it (curl {self._feel.curl:.2f})")
+            if t - self._t_phase < self.config.look_s:
+                return self._status
+            self._look_and_correct()
             return self._status
         state = arm.state
+        if self._phase == "correct":
+            if state is not None and state.path_done:
+                return self._start_lowering()
+            return self._status
         if self._phase == "lower":
+            if goal.release_above_m is not None:  # into a container: open in the air
+                if state is None:
+                    return self._status
+                landed = state.path_done or self._landed(state.tracking_error_m) or empty
+                if landed and not state.path_done:
+                    self._landing = "touched down above the release height"
+                if landed:
+                    arm.hold()
+                    self._release = arm.hand_pose
+                    self._enter("open")
+                return self._status
             landed = state is not None and (self._landed(state.tracking_error_m) or empty)
+            if state is not None and state.path_done and not landed and not self._slow:
+                # over the seen touch-down height: the last of the way slowly, a tilted
+                # object pressed on turns over when let go
+                self._slow = True
+                self._arm.move_to(self._hand_goal(-self.config.touch_extra_m),
+                                  self.config.touch_speed_m_s)
+                self._feel0 = self._feel
+                self._lag0 = state.tracking_error_m  # the grip's sag, not a touch-down
+                self._t_phase = t
+                return self._status
             if state is not None and state.path_done and not landed:
                 if t - self._t_phase < self._line_s() + self.config.lower_wait_s:
                     return self._status  # the hand settles onto the line's end
@@ -317,21 +411,126 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
                 return self._fail(FailureReason.NOT_STABLE, f"the hand still feels the object "
                                   f"after opening (palm {self._feel.palm_pressure:.2f}, curl "
                                   f"{self._feel.curl:.2f})")
-            err = self._perceived_error()
-            if np.isfinite(err) and err > self.config.stable_tolerance_m:
-                return self._fail(FailureReason.NOT_STABLE, f"the object is seen "
-                                  f"{err * 1e3:.0f} mm from where it was put")
-            return self._finish(SkillStatus.SUCCEEDED, None, "placed and released"
+            if self._can_look():
+                look_at(self._backend, goal.p_root_object)
+                self._enter("verify")
+                return self._status
+            return self._verified()
+        if self._phase == "verify":
+            if t - self._t_phase < self.config.look_s:
+                return self._status
+            self._seen_error = self._seen_at_goal()
+            look_at(self._backend, None)
+            return self._verified()
+        return self._status
+
+    def _tolerance(self) -> float:
+        goal = self._goal
+        assert goal is not None
+        return goal.tolerance_m if goal.tolerance_m is not None else \
+            self.config.stable_tolerance_m
+
+    def _verified(self) -> SkillStatus:
+        err = self._perceived_error()
+        if np.isfinite(err) and err > self._tolerance():
+            return self._fail(FailureReason.NOT_STABLE, f"the object is seen "
+                              f"{err * 1e3:.0f} mm from where it was put")
+        if self._phase == "verify" and not np.isfinite(err):
+            return self._fail(FailureReason.NOT_STABLE, "the object is not seen where it "
+                              "was put")
+        return self._finish(SkillStatus.SUCCEEDED, None, "placed and released"
                                 + (f"; seen {err * 1e3:.0f} mm from the goal"
                                    if np.isfinite(err) else "")
                                 + (f" ({self._landing})" if self._landing else ""))
+
+    # -- seeing the object ---------------------------------------------------------------
+    def _can_look(self) -> bool:
+        goal = self._goal
+        return (self.locate is not None and goal is not None and goal.model is not None
+                and goal.object_name is not None and self._T_hand_object is not None)
+
+    def _predicted(self) -> Any:
+        """The object's model where the grip says it is now (root frame)."""
+        from pps_bt.grasping import Superquadric
+
+        goal = self._goal
+        assert goal is not None and self._T_hand_object is not None
+        return Superquadric.from_pose(goal.model.sizes, goal.model.exponents,
+                                      self._arm.hand_pose @ self._T_hand_object)
+
+    def _locate(self, guess: Any) -> Any:
+        """The model registered to what the eyes see near ``guess``, or None."""
+        from pps_bt.grasping import GraspingError, locate_in_hand
+
+        goal = self._goal
+        assert goal is not None and goal.object_name is not None and self.locate is not None
+        seen = self.locate(goal.object_name, np.asarray(guess.center))
+        if seen is None:
+            return None
+        try:
+            est = locate_in_hand(guess, seen)
+        except GraspingError:
+            return None
+        return est if est.rms_m <= self.config.max_seen_rms_m else None
+
+    def _look_and_correct(self) -> None:
+        """Locate the held object over the place and move the hand across by what puts
+        its centre over the goal; then lower."""
+        goal = self._goal
+        assert goal is not None
+        est = self._locate(self._predicted())
+        look_at(self._backend, None)
+        if est is not None:
+            T_hand = self._arm.hand_pose
+            c = np.asarray(est.superquadric.center)
+            d = np.asarray(goal.p_root_object) - c
+            d[2] = 0.0
+            if float(np.linalg.norm(d)) <= self.config.max_correction_m:
+                self._T_hand_object = readonly(np.linalg.inv(T_hand)
+                                               @ est.superquadric.T_root_sq)
+                self._correction = float(np.linalg.norm(d))
+                self._seen_in_hand = True
+                if self._correction > 0.003:
+                    self._arm.move_to(self._hand_goal(goal.above_m), 0.05)
+                    self._enter("correct")
+                    return
+        self._start_lowering()
+
+    def _start_lowering(self) -> SkillStatus:
+        goal = self._goal
+        assert goal is not None
+        self._slow = not self._seen_in_hand  # unseen: all the way at one speed
+        to = (goal.release_above_m if goal.release_above_m is not None
+              else -self.config.lower_extra_m if self._slow else self.config.touch_gap_m)
+        self._arm.move_to(self._hand_goal(to), self.config.lower_speed_m_s)
+        self._feel0 = self._feel
+        self._enter("lower")
         return self._status
+
+    def _seen_at_goal(self) -> float:
+        """Distance [m] of the object seen at the place to the goal; nan when unseen."""
+        from pps_bt.grasping import Superquadric
+
+        goal = self._goal
+        assert goal is not None and self._T_hand_object is not None
+        T = (self._release if self._release is not None else self._arm.hand_pose) \
+            @ self._T_hand_object
+        T[:3, 3] = goal.p_root_object
+        est = self._locate(Superquadric.from_pose(goal.model.sizes, goal.model.exponents, T))
+        if est is None:
+            return float("nan")
+        return float(np.linalg.norm(np.asarray(est.superquadric.center)[:2]
+                                    - np.asarray(goal.p_root_object)[:2]))
 
     def _landed(self, tracking_error_m: float) -> bool:
         """The object is felt to touch down: the hand lags its descending reference, the
         palm is pressed or the fingers move (the object pushed in the grip)."""
         cfg, f0, f = self.config, self._feel0, self._feel
-        return (tracking_error_m > cfg.landing_lag_m
+        if self._slow and self._seen_in_hand:
+            lag, tracking_error_m = cfg.touch_lag_m, tracking_error_m - self._lag0
+        else:
+            lag = cfg.landing_lag_m
+        return (tracking_error_m > lag
                 or f.palm_pressure - f0.palm_pressure > cfg.landing_pressure
                 or abs(f.curl - f0.curl) > cfg.landing_curl)
 
@@ -340,6 +539,8 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
 
     def _perceived_error(self) -> float:
         goal = self._goal
+        if np.isfinite(self._seen_error):
+            return self._seen_error
         if self.perceived_position is None or goal is None or goal.object_name is None:
             return float("nan")
         p = self.perceived_position(goal.object_name)
@@ -357,5 +558,5 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
         self._result = SkillResult(status, reason, message, self._t_start,
                                    float(self._backend.time),
                                    PlaceOutcome(self._release, self._perceived_error(),
-                                                self._feel))
+                                                self._feel, self._correction))
         return status

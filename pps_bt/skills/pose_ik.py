@@ -27,11 +27,14 @@ class IKResult:
         position_error_m: hand position error at the end [m].
         orientation_error_rad: hand orientation error at the end [rad].
         q: the joint positions reached ``name -> [rad]`` (torso and arm).
+        forearm_m: (2, 3) the forearm's axis at the end, elbow end then wrist end, root
+            frame [m] (the ``*_forearm`` and ``*_wrist_1`` bodies of the model), or None.
     """
 
     position_error_m: float
     orientation_error_rad: float
     q: Mapping[str, float]
+    forearm_m: np.ndarray | None = None
 
     def within(self, position_m: float, orientation_rad: float) -> bool:
         """Both errors within the tolerances [m], [rad]."""
@@ -88,4 +91,10 @@ class PoseIK:
         err = self._task.compute_error(self._config)
         q_out = {model.joint(j).name: float(self._config.q[model.jnt_qposadr[j]])
                  for j in range(model.njnt) if model.joint(j).name in self.joint_names}
-        return IKResult(float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])), q_out)
+        p = "r_" if self.side == "right" else "l_"
+        data = self._config.data
+        forearm = np.array([data.xpos[model.body(f"{p}forearm").id],
+                            data.xpos[model.body(f"{p}wrist_1").id]], dtype=float)
+        forearm.flags.writeable = False
+        return IKResult(float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])), q_out,
+                        forearm)

@@ -25,8 +25,12 @@ hand, gaze and cloud commands. The writer thread's CPU time (serialising and wri
   >= 50; the wall time of the runtime, building the trees and arms not counted);
   ``replay_sensor_x`` at sensor level (people perceived again from the frames);
   ``playback_opc_x``: the playback and the OPC feed alone (no tree, no arms);
-  ``replay_opc_arms_ms``, ``_feed_ms``, ``_tree_ms``: the OPC-level replay's CPU time per
-  replayed period of both arms' steps, the OPC feed and the tree's ticks [ms].
+  ``replay_opc_arms_ms``, ``_feed_ms``, ``_tree_ms``, ``_skills_ms``: the OPC-level
+  replay's CPU time per replayed period of both arms' steps, the OPC feed, the tree's ticks
+  and the skills' steps [ms]; ``replay_opc_jobs_ms``: the CPU time of the worker jobs it
+  ran again (the grasp search, the plans; on the worker's thread) per replayed period,
+  and ``replay_opc_jobs_wait_ms`` the wall time the loop waited for them at their due
+  time [ms].
 
 Wall-clock figures depend on the machine's load (``config.loadavg``).
 """
@@ -138,25 +142,52 @@ def _run_cpu_us(seed: int, time_limit_s: float) -> float:
 
 def _replay_opc(bag: Path, out: Path) -> tuple[Any, dict[str, float]]:
     """The OPC-level replay, with the CPU time per replayed period [ms] of its parts: both
-    arms' steps (PPS and QP), the OPC feed, the tree's ticks."""
+    arms' steps (PPS and QP), the OPC feed, the tree's ticks, the skills' steps; the worker
+    jobs' CPU time (grasp search, plans: on their own thread) and the wall time the loop
+    waited for them at their due time, per replayed period [ms]."""
     import py_trees
 
     from pps_bt.bags.playback import OpcFeed, replay
+    from pps_bt.behaviors import SkillSet
     from pps_bt.skills import ReactiveArm
+    from pps_bt.skills.worker import Job, Worker
 
     parts = {"arms": (ReactiveArm, "step"), "feed": (OpcFeed, "apply_until"),
-             "tree": (py_trees.trees.BehaviourTree, "tick")}
+             "tree": (py_trees.trees.BehaviourTree, "tick"), "skills": (SkillSet, "step")}
     meters = {name: _Meter() for name in parts}
     saved = {name: getattr(owner, attr) for name, (owner, attr) in parts.items()}
+    submit, join = Worker.submit, Job._join
+    jobs = {"cpu_s": 0.0, "wait_s": 0.0}
+
+    def timed_submit(self: Any, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        def job() -> Any:
+            t0 = time.thread_time()
+            try:
+                return fn()
+            finally:
+                jobs["cpu_s"] += time.thread_time() - t0
+        return submit(self, job, *args, **kwargs)
+
+    def timed_join(self: Any) -> None:
+        t0 = time.perf_counter()
+        try:
+            join(self)
+        finally:
+            jobs["wait_s"] += time.perf_counter() - t0
+
     try:
         for name, (owner, attr) in parts.items():
             setattr(owner, attr, meters[name].wrap(saved[name]))
+        Worker.submit, Job._join = timed_submit, timed_join  # type: ignore[method-assign]
         report = replay(bag, out=out).report
     finally:
         for name, (owner, attr) in parts.items():
             setattr(owner, attr, saved[name])
+        Worker.submit, Job._join = submit, join  # type: ignore[method-assign]
     periods = max(report.sim_s / 0.02, 1.0)
-    return report, {name: m.cpu_s / periods * 1e3 for name, m in meters.items()}
+    out_ms = {name: m.cpu_s / periods * 1e3 for name, m in meters.items()}
+    out_ms.update(jobs=jobs["cpu_s"] / periods * 1e3, wait=jobs["wait_s"] / periods * 1e3)
+    return report, out_ms
 
 
 def _playback_x(bag: Path) -> float:
@@ -215,6 +246,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "replay_opc_arms_ms": opc_parts["arms"],
         "replay_opc_feed_ms": opc_parts["feed"],
         "replay_opc_tree_ms": opc_parts["tree"],
+        "replay_opc_skills_ms": opc_parts["skills"],
+        "replay_opc_jobs_ms": opc_parts["jobs"],
+        "replay_opc_jobs_wait_ms": opc_parts["wait"],
         "replay_sensor_x": sensor.speed_x,
         "playback_opc_x": playback,
         "replay_opc_max_ref_diff_rad": max((j.max_abs for j in opc.joints

@@ -815,8 +815,8 @@ class TableConfig:
         stride: every ``stride``-th pixel of every ``stride``-th row is used (2: a
             quarter of the work; a 5 cm object at 1 m still spans 6 pixels).
         seed: seed of the RANSAC sampling (same frame, same plane).
-        look_below_px: how many strided rows under a surface are searched for what
-            hides its bottom.
+        look_below_px: how many valid strided pixels under a surface (within three
+            times as many rows) are searched for what hides its bottom.
         occluder_m: a pixel under a surface nearer than it by more than this hides its
             bottom (the robot's arm, an object in front).
         hidden_share: a surface whose bottom is hidden (by the image's edge or by
@@ -828,10 +828,14 @@ class TableConfig:
         occluded_gap_m, occluded_share: two resting objects of one hue whose footprints
             come within ``occluded_gap_m`` are one, cut by something in front, when at
             least ``occluded_share`` of the other pixels of the image box spanning both
-            are nearer than either by ``occluder_m`` (a bottle behind the robot's arm).
+            are nearer than either by ``occluder_m`` or without depth (a bottle behind
+            the robot's arm).
         min_area_share: an object shows at least this share of the pixels a
             ``min_size_m`` square would cover at its depth (fewer is a sliver of depth
-            noise; the bar falls with distance as an object's image shrinks).
+            noise; the bar falls with distance as an object's image shrinks); half of it
+            does for a coloured one that something in front may partly hide (at least
+            ``occluded_share`` of the pixels around it are nearer by ``occluder_m`` or
+            without depth: a ladybug's red back above the robot's forearm).
     """
 
     band_m: float = 0.05
@@ -977,7 +981,10 @@ class TableObjectExtractor:
                 continue
             i = index[members]
             p = pts[i]
-            if len(members) < self._min_pixels_at(depth.K, z_img.reshape(-1)[members]):
+            bar = self._min_pixels_at(depth.K, z_img.reshape(-1)[members])
+            if len(members) < bar and (
+                    len(members) < bar / 2 or _median_hue(flat_ab[members]) is None
+                    or not self._partly_hidden(members, z_img)):
                 continue  # a sliver: too few pixels for something of min_size_m there
             span = p.max(axis=0) - p.min(axis=0)
             if span.max() < cfg.min_size_m:
@@ -1001,13 +1008,29 @@ class TableObjectExtractor:
         side = float(K[0, 0]) * cfg.min_size_m / max(float(np.median(z)), 1e-3) / cfg.stride
         return cfg.min_area_share * side * side
 
+    def _partly_hidden(self, members: np.ndarray, z_img: np.ndarray) -> bool:
+        """Whether at least ``occluded_share`` of the pixels bordering a surface group
+        (flat indices ``members`` of the strided image ``z_img`` [m]) are nearer than
+        it by ``occluder_m`` or without depth: something in front may hide part of it."""
+        own = np.zeros(z_img.shape, np.uint8)
+        own.reshape(-1)[members] = 1
+        ring = cv2.dilate(own, np.ones((3, 3), np.uint8)).astype(bool) & ~own.astype(bool)
+        z_ring = z_img[ring]
+        nearest = float(np.min(z_img.reshape(-1)[members]))
+        with np.errstate(invalid="ignore"):
+            near = ~np.isfinite(z_ring) | (z_ring < nearest - self.config.occluder_m)
+        return bool(len(z_ring)) and float(np.mean(near)) >= self.config.occluded_share
+
     def _join_occluded(self, objects: list[np.ndarray], pts: np.ndarray, index: np.ndarray,
                        z_img: np.ndarray, flat_ab: np.ndarray, w_img: int
                        ) -> list[np.ndarray]:
         """Objects of one hue on either side of something nearer (the robot's forearm
         across a bottle) joined into one: their footprints come within
         ``occluded_gap_m`` and at least ``occluded_share`` of the other pixels of the
-        image box spanning both are nearer than either by ``occluder_m``."""
+        image box spanning both are nearer than either by ``occluder_m`` or without
+        depth (too near or too dark for the sensor: the robot's forearm). A grey piece
+        may join a coloured one (a ladybug's black head below the arm, its red back
+        above it); two grey pieces are not joined."""
         from scipy.spatial import cKDTree
 
         cfg = self.config
@@ -1027,7 +1050,9 @@ class TableObjectExtractor:
         for a in range(n):
             for b in range(a + 1, n):
                 ha, hb = hues[a], hues[b]
-                if ha is None or hb is None or abs(
+                if ha is None and hb is None:
+                    continue  # two grey pieces: nothing says they are one thing
+                if ha is not None and hb is not None and abs(
                         (ha - hb + 180.0) % 360.0 - 180.0) > _HUE_TOL_DEG:
                     continue
                 d, _ = cKDTree(xy[a]).query(xy[b], k=1)
@@ -1040,10 +1065,10 @@ class TableObjectExtractor:
                 own = np.zeros(z_img.shape, bool)
                 own.reshape(-1)[both] = True
                 others = z_img[box][~own[box]]
-                others = others[np.isfinite(others)]
                 nearest = min(float(np.min(z[a])), float(np.min(z[b])))
-                if len(others) and float(np.mean(others < nearest - cfg.occluder_m)
-                                         ) >= cfg.occluded_share:
+                with np.errstate(invalid="ignore"):  # no depth: too near, too dark
+                    hides = ~np.isfinite(others) | (others < nearest - cfg.occluder_m)
+                if len(others) and float(np.mean(hides)) >= cfg.occluded_share:
                     parent[find(b)] = find(a)
         joined: dict[int, list[np.ndarray]] = {}
         for i in range(n):
@@ -1057,9 +1082,12 @@ class TableObjectExtractor:
         It does when its lowest points lie within ``rest_m`` of the plane; when points
         near the plane lie under its footprint (an octopus's body on thin legs); or when
         its bottom is hidden: under at least ``hidden_share`` of its image columns the
-        image ends or the first valid pixel below it is nearer than it by more than
-        ``occluder_m`` (the robot's arm, another object in front). A held object over a
-        table shows the table behind it below its silhouette, and is refused.
+        image ends or the first valid pixel below it that lies off its own depth by more
+        than ``occluder_m`` is nearer (the robot's arm, another object in front; a row of
+        its own rim that the occluder's edge cut from it is looked past), or no pixel
+        below has a valid depth for ``3 * look_below_px`` rows (what hides it is too
+        near or too dark for the depth sensor: the robot's own forearm). A held object
+        over a table shows the table behind it below its silhouette, and is refused.
 
         Args:
             members: its flat pixel indices in the strided image.
@@ -1085,14 +1113,21 @@ class TableObjectExtractor:
         z_own = z_img[v_low, cols]
         h_img = z_img.shape[0]
         hidden = 0
+        look = cfg.look_below_px
         for c, vl, zo in zip(cols, v_low, z_own, strict=True):
-            below = z_img[vl + 1:min(vl + 1 + cfg.look_below_px, h_img), c]
             if vl + 1 >= h_img:
                 hidden += 1
                 continue
-            ok = np.flatnonzero(np.isfinite(below))
-            if len(ok) and below[ok[0]] < zo - cfg.occluder_m:
+            # the first ``look`` valid pixels below, past invalid ones (a depth camera's
+            # dropout along an occluding edge), and of those the first off the surface's
+            # own depth (its own rim, cut from it at the occluder's edge, is looked past)
+            below = z_img[vl + 1:min(vl + 1 + 3 * look, h_img), c]
+            seen = np.flatnonzero(np.isfinite(below))[:look]
+            off = seen[np.abs(below[seen] - zo) > cfg.occluder_m]
+            if len(off) and below[off[0]] < zo - cfg.occluder_m:
                 hidden += 1
-            elif not len(ok) and vl + 1 + cfg.look_below_px > h_img:
+            elif not len(off) and vl + 1 + look > h_img:
                 hidden += 1
+            elif not len(seen) and len(below) == 3 * look:
+                hidden += 1  # nothing measurable below: too near for the sensor (an arm)
         return hidden >= cfg.hidden_share * len(cols)

@@ -93,3 +93,25 @@ def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
     assert s["head_contact_pct_ci95"][0] == 0.0 and 50 < s["head_contact_pct_ci95"][1] < 60
     assert json.loads((tmp_path / "pursuit.json").read_text())["summary"]["runs"] == 3
 
+
+
+def test_the_head_is_seen_ahead_in_7dof_runs_only(monkeypatch):
+    """7 DoF: the PPS sees the head ANTICIPATION_S ahead too; 10 DoF, where the torso
+    gives way: where it is (anticipating there leaned the torso into the partner's head)."""
+    seen: list[float] = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_episode(*_, anticipation_s: float = 0.0, **__):
+        seen.append(anticipation_s)
+        raise Stop
+
+    monkeypatch.setattr(pursuit, "run_episode", fake_episode)
+    for seed in (0, 3):  # 7 DoF, then 10 DoF (PursuitCase.sample cycles them)
+        assert PursuitCase.sample(seed).with_torso == (seed == 3)
+        with pytest.raises(Stop):
+            pursuit.run_pursuit_case(PursuitCase.sample(seed))
+    with pytest.raises(Stop):
+        pursuit.run_pursuit_case(PursuitCase.sample(3), anticipation_s=0.2)
+    assert seen == [pursuit.ANTICIPATION_S, 0.0, 0.2] and pursuit.ANTICIPATION_S > 0

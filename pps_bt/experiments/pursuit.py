@@ -12,7 +12,7 @@ Every run draws, from its seed alone (:meth:`PursuitCase.sample`):
 * whether the partner's left hand pursues the arm as well (θ = −0.5, contactable).
 
 The robot holds its hand where it is (``modulated-target``'s valences: hands −0.5, head +1;
-the PPS sees the head where it is and where its velocity carries it in
+in 7 DoF the PPS sees the head where it is and where its velocity carries it in
 :data:`ANTICIPATION_S`) while the head leans toward the robot's nearest point
 (:class:`~pps_bt.sim.motion.Pursuit`, re-aimed every 20 ms period at the point MuJoCo finds
 closest, arm and torso): from 35 cm surface distance on it keeps pursuing for 30 cm of
@@ -74,10 +74,14 @@ START_S = 1.0
 APPROACH_M = 0.30
 """The approach :func:`speed_saturation` looks at starts where the head comes this close [m]."""
 ANTICIPATION_S = 0.5
-"""How far ahead the PPS also sees the head [s] (:meth:`~pps_bt.pps.Stimulus.ahead`): at the
-joint speed limit (25 deg/s) the arm cannot outrun a head closing at 0.25-0.3 m/s once it
-is within reach of the receptive fields, so it starts giving way while the head is still
-one lead time out."""
+"""How far ahead the PPS also sees the head in the 7-DoF runs [s] (:meth:`~pps_bt.pps.
+Stimulus.ahead`): at the joint speed limit (25 deg/s) the arm alone cannot outrun a head
+closing at 0.25-0.3 m/s once it is within reach of the receptive fields, so it starts giving
+way while the head is still one lead time out. Not in the 10-DoF runs, where the torso joins
+the retreat: anticipating there leans the torso further and carries what no receptive
+field covers and no controlled joint steers (the uncontrolled left hand, the robot's own
+head) into the partner's head (seeds 0-190: 5 runs with a head contact with it, all from
+above; 1 of those 5 without it)."""
 SATURATED_SHARE = 0.3
 """A retreat counts as speed-limited when a joint ran at its speed limit for this share of
 the approach."""
@@ -184,13 +188,13 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
 
 def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
                      hand_back: bool = True, chest: bool = False,
-                     anticipation_s: float = ANTICIPATION_S) -> dict[str, Any]:
+                     anticipation_s: float | None = None) -> dict[str, Any]:
     """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
 
     ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields), ``chest`` (the
     chest's, acting in the 10-DoF runs) and ``anticipation_s`` (the PPS sees the head where
-    it will be that many seconds ahead too) as for
-    :func:`~pps_bt.experiments.control.run_episode`.
+    it will be that many seconds ahead too; None: :data:`ANTICIPATION_S` in 7 DoF, 0 in 10)
+    as for :func:`~pps_bt.experiments.control.run_episode`.
     """
     import mujoco
 
@@ -255,6 +259,8 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
             state["ended_at"] = t
         return t < cap_s and (state["ended_at"] is None or t < state["ended_at"] + 1.0)
 
+    if anticipation_s is None:
+        anticipation_s = 0.0 if case.with_torso else ANTICIPATION_S
     base = SCENARIOS["modulated-target"]
     from dataclasses import replace
 

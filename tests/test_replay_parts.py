@@ -77,3 +77,52 @@ def test_the_rotation_check_agrees_with_allclose_and_det() -> None:
             M = -M  # a reflection
         want = bool(np.allclose(M.T @ M, np.eye(3), atol=1e-6) and np.linalg.det(M) >= 0)
         assert _is_rotation(M.tolist()) == want
+
+
+def test_arms_of_one_period_share_a_pps_evaluation_only_when_it_is_the_same() -> None:
+    from pathlib import Path
+
+    from pps_bt.bags.playback import BagPlayback
+    from pps_bt.pps import PeripersonalSpace, Stimulus
+    from pps_bt.skills import ArmConfig, ReactiveArm
+
+    robot = BagPlayback(Path(__file__).parent / "bags" / "give_octopus", start_s=2.0)
+    hand = robot.hand_pose("left")[:3, 3]
+    stimuli = [Stimulus(name="partner/head", p_root=hand + [0.0, 0.0, 0.05], radius=0.1,
+                        valence=1.0, contactable=False),
+               Stimulus(name="cup", p_root=hand + [0.05, 0.0, 0.0], radius=0.04, valence=0.0,
+                        contactable=False)]
+    right = ReactiveArm(robot, ArmConfig(side="right"), stimuli=stimuli)
+    left = ReactiveArm(robot, ArmConfig(side="left", with_torso=False), stimuli=stimuli)
+    assert right.pps is left.pps  # the default space, shared
+    calls: list[float] = []
+    evaluate = PeripersonalSpace.evaluate
+
+    def counted(self: PeripersonalSpace, *args: object) -> object:
+        calls.append(robot.time)
+        return evaluate(self, *args)  # type: ignore[arg-type]
+
+    PeripersonalSpace.evaluate = counted  # type: ignore[assignment,method-assign]
+    try:
+        alone = ReactiveArm(robot, ArmConfig(side="left", with_torso=False), stimuli=stimuli,
+                            pps=PeripersonalSpace(threshold=0.1))
+        alone.step()
+        left.step()
+        right.step()  # the same space, backend, time and stimuli: left's evaluation
+        assert len(calls) == 2
+        assert _points(left) == _points(alone) and left.last_points
+        left.step()  # stepped twice in one period: evaluated again
+        assert len(calls) == 3
+        for arm in (left, alone):
+            arm.ignore_stimuli(("cup",))
+        robot.step()
+        left.step()
+        right.step()  # left left the cup out: right evaluates its own
+        alone.step()
+        assert len(calls) == 6 and _points(left) == _points(alone)
+    finally:
+        PeripersonalSpace.evaluate = evaluate  # type: ignore[method-assign]
+
+
+def _points(arm: object) -> list[tuple[str, float]]:
+    return [(p.link, round(p.activation, 12)) for p in arm.last_points]  # type: ignore[attr-defined]

@@ -47,8 +47,10 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import math
-from collections.abc import Callable, Collection, Sequence
+import weakref
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -188,8 +190,7 @@ class ReactiveArm:
         if self.controller.config.side != cfg.side:
             raise SkillGoalError(f"controller drives the {self.controller.config.side} arm, "
                                  f"the arm config the {cfg.side} one")
-        self.pps = pps if pps is not None else PeripersonalSpace(
-            threshold=cfg.pps_threshold, layout=SkinLayout.default(cfg.fingertips))
+        self.pps = pps if pps is not None else _default_pps(cfg.pps_threshold, cfg.fingertips)
         self.stimuli: StimulusSource = stimuli
         self._ignored: frozenset[str] = frozenset()
         self._touch_exempt: frozenset[str] = frozenset()
@@ -316,11 +317,10 @@ class ReactiveArm:
         b = self.backend
         t = float(b.time)
         q = b.joint_positions()
-        poses = b.link_poses()
         pressures = b.skin_pressures()
-        pps_state = self.pps.evaluate(poses, self._stimuli())
-        points = [p for p in pps_state.points if p.side == self.side]
-        touch = [p for p in self.pps.tactile_points_skin(pps_state.skin, pressures)
+        pps_points, touch_points = self._evaluate_pps(t, pressures)
+        points = [p for p in pps_points if p.side == self.side]
+        touch = [p for p in touch_points
                  if p.side == self.side and p.part not in self._touch_exempt]
         sample = self._target.sample(t - self._t0)
         ref = sample
@@ -365,6 +365,29 @@ class ReactiveArm:
                                cmd.active_points if cmd else 0, float(touch_max), stalled)
         return self._state
 
+    def _evaluate_pps(self, t: float, pressures: Mapping[str, float]
+                      ) -> tuple[Sequence[Any], Sequence[Any]]:
+        """The PPS points and tactile super-contacts of both arms this period.
+
+        One evaluation serves every arm of the period that holds the same
+        :class:`~pps_bt.pps.PeripersonalSpace` (arms built with the default one share it)
+        over the same backend at the same time with the very same stimuli (the same
+        objects, as a per-period stimulus source hands out): the link poses and skin are
+        then the same too, and the evaluation, a pure function of them, is the same. An
+        arm that leaves a stimulus out (a grasp) evaluates its own, and so does an arm
+        stepped twice in one period."""
+        stimuli = self._stimuli()
+        b = self.backend
+        memo = _PPS_MEMO.get(self.pps)
+        if memo is not None and memo[0] is not self and memo[1] is b and memo[2] == t and len(
+                memo[3]) == len(stimuli) and all(x is y for x, y in zip(memo[3], stimuli,
+                                                                        strict=True)):
+            return memo[4], memo[5]
+        pps_state = self.pps.evaluate(b.link_poses(), stimuli)
+        touch = self.pps.tactile_points_skin(pps_state.skin, pressures)
+        _PPS_MEMO[self.pps] = (self, b, t, tuple(stimuli), pps_state.points, touch)
+        return pps_state.points, touch
+
     def _stalled(self, t: float, goal_err: float, track: float, path_done: bool) -> bool:
         cfg = self.config
         h = self._history
@@ -375,6 +398,20 @@ class ReactiveArm:
         if not path_done and track <= cfg.stall_error_m:
             return False  # keeping up with a path that still runs
         return h[0][1] - goal_err < cfg.stall_progress_m
+
+
+_PPS_MEMO: weakref.WeakKeyDictionary[PeripersonalSpace, tuple[
+    ReactiveArm, Any, float, tuple[Any, ...], Sequence[Any], Sequence[Any]]] \
+    = weakref.WeakKeyDictionary()
+"""The last evaluation of each peripersonal space: (the arm that made it, backend, time
+[s], stimuli, PPS points, tactile points), see :meth:`ReactiveArm._evaluate_pps`."""
+
+
+@functools.cache
+def _default_pps(threshold: float, fingertips: bool) -> PeripersonalSpace:
+    """The default peripersonal space of these settings, one per process: its state is
+    its configuration, so arms share it (and so share a period's evaluation)."""
+    return PeripersonalSpace(threshold=threshold, layout=SkinLayout.default(fingertips))
 
 
 def rotation_angle(R: np.ndarray) -> float:

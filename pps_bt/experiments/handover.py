@@ -1198,7 +1198,7 @@ class HandoverRun:
         if name == "Give":
             self.partner.take()
         if name in ("Give", "Recognise") and self.settings.perception != "oracle":
-            self.world.set_gaze(GIVE_GAZE)  # the eyes on the partner's hands
+            self.backend.set_gaze(GIVE_GAZE)  # the eyes on the partner's hands
 
     def _run_task(self, task: _Task, time_limit_s: float) -> TaskRecord:
         set_task(object=task.object)

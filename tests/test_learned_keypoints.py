@@ -124,6 +124,25 @@ def test_the_shipped_weights_find_the_keypoints_of_held_out_frames(held_out) -> 
     assert np.median(conf[vis == 2]) >= 0.7
 
 
+def test_a_head_just_beyond_the_top_edge_is_not_reported(held_out) -> None:
+    """The shipped network's maps reach past the image: a head 4 px above the top edge
+    (the frame shifted up) peaks there and is not reported (the unpadded network
+    reported a third of such heads inside the image)."""
+    images, uv, vis = held_out
+    det = LearnedKeypoints()
+    k = KEYPOINT_NAMES.index("head")
+    seen = [i for i in range(len(images)) if vis[i, k] == 2]
+    assert len(seen) >= 5
+    for i in seen:
+        dy = int(round(uv[i, k, 1])) + 4
+        shifted = np.concatenate([images[i, dy:], np.repeat(images[i, -1:], dy, axis=0)])
+        frame = CameraFrame("left_eye", shifted, K, np.eye(4), 0.0)
+        reported = {n for kp in det.detect(frame) for n, c in zip(kp.names, kp.confidence,
+                                                                  strict=True) if c >= 0.7}
+        assert "head" not in reported, i
+        assert "left_shoulder" in reported or "right_shoulder" in reported
+
+
 def test_onnx_runtime_and_opencv_give_the_torch_keypoints(held_out, tmp_path: Path) -> None:
     image = held_out[0][0]
     net, meta = load_weights(default_weights())
@@ -226,3 +245,7 @@ def test_the_shipped_metrics_say_how_they_were_made() -> None:
     assert meta["dataset"]["command"].startswith("pps-bt dataset keypoints")
     assert meta["loss_per_epoch"][-1] < meta["loss_per_epoch"][0]
     assert default_weights().stat().st_size < 5e6
+    # a fine-tune of the recipe's unpadded weights, padded, with its calibrated margin
+    assert meta["recipe"]["pad"] == 8 and "--init" in meta["command"]
+    assert meta["init_weights"]["command"].startswith("pps-bt train keypoints")
+    assert LearnedKeypoints().edge_margin_px == meta["edge_margin_px"] >= 0.0

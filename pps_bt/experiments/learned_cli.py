@@ -37,6 +37,12 @@ def register(subparsers: Any) -> None:
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--threads", type=int, default=1)
     tr.add_argument("--limit", type=int, default=None, help="use only the first N frames")
+    tr.add_argument("--init", default=None,
+                    help="keypoints: fine-tune these weights instead of a fresh network")
+    tr.add_argument("--pad", type=int, default=None,
+                    help="keypoints: input padding [half-resolution px] (default: the recipe's)")
+    tr.add_argument("--lr", type=float, default=None, help="peak learning rate (default: the "
+                                                           "recipe's)")
     tr.set_defaults(func=_train)
 
 
@@ -53,20 +59,28 @@ def _command() -> str:
 def train_keypoints_command(data: str | Path, out: str | Path, epochs: int | None = None,
                             seed: int = 0, threads: int = 2, limit: int | None = None,
                             command: str | None = None, verbose: bool = True,
-                            config: Any = None) -> dict[str, Any]:
+                            config: Any = None, init: str | Path | None = None,
+                            pad: int | None = None, lr: float | None = None
+                            ) -> dict[str, Any]:
     """Train the keypoint network on a dataset folder; writes ``out`` (.pt), its
     ``.json`` metrics and ``.onnx`` export. Returns the metrics. ``config``: a
     :class:`~pps_bt.perception.learned.keypoint_net.TrainConfig` in place of the recipe's
-    (with ``epochs``, ``seed`` and ``threads``)."""
+    (with ``epochs``, ``seed`` and ``threads``); ``init``: weights to fine-tune (their
+    own metrics are kept under ``init_weights``); ``pad``, ``lr``: the recipe's
+    otherwise."""
     from pps_bt.perception.learned.dataset import load_keypoints
     from pps_bt.perception.learned.detector import ModelSpec, export_onnx
     from pps_bt.perception.learned.keypoint_net import TrainConfig, save_weights, train_keypoints
 
     t0 = time.time()
     data_set = load_keypoints(data, limit)
-    cfg = (config if config is not None
-           else TrainConfig(seed=seed, threads=threads) if epochs is None
-           else TrainConfig(epochs=epochs, seed=seed, threads=threads))
+    if config is not None:
+        cfg = config
+    else:
+        given: dict[str, Any] = {"epochs": epochs, "pad": pad, "lr": lr,
+                                 "init": str(init) if init is not None else None}
+        cfg = TrainConfig(seed=seed, threads=threads,
+                          **{k: v for k, v in given.items() if v is not None})
     net, metrics = train_keypoints(data_set.images, data_set.uv, data_set.vis, data_set.world,
                                    cfg, log=(lambda s: print(s, flush=True)) if verbose else None)
     m = data_set.manifest
@@ -77,11 +91,19 @@ def train_keypoints_command(data: str | Path, out: str | Path, epochs: int | Non
         "command": command or f"pps-bt train keypoints --data DIR --out {out} --seed {seed}",
         "total_wall_s": round(time.time() - t0, 1), "load_average": list(os.getloadavg()),
     }
+    if cfg.init is not None:
+        from pps_bt.perception.learned.keypoint_net import load_weights
+
+        base = load_weights(cfg.init)[1]
+        meta["init_weights"] = {k: base.get(k) for k in (
+            "command", "recipe", "dataset", "val_pck10_pct", "val_pck5_pct", "val_median_px",
+            "wall_s", "cpu_s", "init_weights") if k in base}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_weights(out, net, meta)
     export_onnx(net, out.with_suffix(".onnx"),
-                ModelSpec(calibration=float(metrics["confidence_calibration"])))
+                ModelSpec(calibration=float(metrics["confidence_calibration"]),
+                          edge_margin_px=float(metrics["edge_margin_px"])))
     out.with_suffix(".json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
     return meta
 
@@ -115,8 +137,10 @@ def train_objects_command(data: str | Path, out: str | Path, epochs: int | None 
 def _train(args: argparse.Namespace) -> int:
     if args.kind == "keypoints":
         meta = train_keypoints_command(args.data, args.out, args.epochs, args.seed,
-                                       args.threads, args.limit, _command())
-        keys: tuple[str, ...] = ("val_pck5_pct", "val_pck10_pct", "val_median_px", "wall_s")
+                                       args.threads, args.limit, _command(), init=args.init,
+                                       pad=args.pad, lr=args.lr)
+        keys: tuple[str, ...] = ("val_pck5_pct", "val_pck10_pct", "val_median_px",
+                                 "edge_margin_px", "wall_s")
     else:
         meta = train_objects_command(args.data, args.out, args.epochs, args.seed,
                                      args.threads, _command())

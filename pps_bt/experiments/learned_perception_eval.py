@@ -7,11 +7,14 @@
   and the median error [px] over the visible keypoints, for the shipped network
   (:class:`~pps_bt.perception.learned.detector.LearnedKeypoints`) and, as the baseline,
   the stand-in detector's noise model (1.5 px) on the same keypoints; inference time per
-  320 x 240 frame (ONNX Runtime, one thread, preprocessing and decoding included).
+  320 x 240 frame (ONNX Runtime, one thread, preprocessing and decoding included); of the
+  keypoints the detector would hand the lifting, how many are wrong and how
+  (:func:`wrong_keypoints`: out of view, hidden in view, far off, left and right swapped).
 * **3D through the whole pipeline**: the bench's seeded scenes
   (:func:`~pps_bt.experiments.bench_perception.evaluate_scenes`) with the learned
   detector in the node, on the renderer's depth and on the depth camera: the OPC's body
-  parts against the ground truth, and the pipeline's frames per second.
+  parts against the ground truth (overall and per part), recall and false parts, and the
+  pipeline's frames per second.
 * **Objects**: prop crops rendered from other seeds than the recogniser's training
   (:func:`~pps_bt.experiments.keypoint_dataset.object_crops`): top-1 of the shipped
   recogniser, then the box (the class the embedding never saw) forgotten and taught
@@ -26,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["measure_learned", "keypoint_test_set", "object_test_set"]
+__all__ = ["measure_learned", "keypoint_test_set", "object_test_set", "wrong_keypoints"]
 
 _KP_TEST_SEED = 7_000_000
 _OBJ_TEST_SEED = 8_000_000
@@ -52,6 +55,38 @@ def object_test_set(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, tuple[st
     recs = [r for r in object_crops(n, seed, progress=False) if "crop" in r]
     return (np.stack([r["crop"] for r in recs]), np.array([r["label"] for r in recs]),
             tuple(sorted(PROPS)))
+
+
+def wrong_keypoints(pred: np.ndarray, conf: np.ndarray, uv: np.ndarray, vis: np.ndarray,
+                    edge_margin_px: float, threshold: float = 0.7,
+                    image_size: tuple[int, int] = (320, 240)) -> dict[str, float]:
+    """What the detector would hand the lifting (``conf >= threshold``, at least
+    ``edge_margin_px`` inside the image) and how much of it is wrong: out of view in
+    truth, hidden in view (``vis == 0``), more than 20 px from the truth, or swapped
+    (nearer the other side's truth than its own by 10 px or more). ``pred``, ``uv``
+    (N, K, 2) [px], ``conf``, ``vis`` (N, K)."""
+    from pps_bt.perception.learned.detector import within_image
+    from pps_bt.perception.learned.keypoint_net import FLIP_PAIRS
+
+    reported = (conf >= threshold) & within_image(pred, image_size, edge_margin_px)
+    inside = within_image(uv, image_size)
+    err = np.linalg.norm(pred - uv, axis=-1)
+    other = np.arange(uv.shape[1])
+    for a, b in FLIP_PAIRS:
+        other[a], other[b] = b, a
+    err_other = np.linalg.norm(pred - uv[:, other], axis=-1)
+    swapped = (other != np.arange(uv.shape[1]))[None] & (err_other + 10.0 <= err)
+    seen = inside & (vis > 0)
+    counts = {"out_of_view": reported & ~inside, "hidden": reported & inside & (vis == 0),
+              "far": reported & seen & (err > 20.0) & ~swapped,
+              "swapped": reported & seen & swapped}
+    out = {f"keypoints_wrong_{k}_count": float(v.sum()) for k, v in counts.items()}
+    out["keypoints_reported_count"] = float(reported.sum())
+    out["keypoints_wrong_count"] = float(sum(v.sum() for v in counts.values()))
+    out["keypoints_wrong_pct"] = 100.0 * out["keypoints_wrong_count"] / max(
+        out["keypoints_reported_count"], 1.0)
+    out["keypoints_edge_margin_px"] = float(edge_margin_px)
+    return out
 
 
 def _keypoints(quick: bool, seed: int) -> tuple[dict[str, float], dict[str, float]]:
@@ -80,6 +115,7 @@ def _keypoints(quick: bool, seed: int) -> tuple[dict[str, float], dict[str, floa
                "keypoints_frames_count": float(len(images)),
                "keypoints_inference_ms": 1e3 * float(np.median(times)),
                "keypoints_inference_p95_ms": 1e3 * float(np.percentile(times, 95))}
+    metrics.update(wrong_keypoints(pred, conf, uv, vis, det.edge_margin_px))
     noise = np.random.default_rng(seed).normal(0.0, 1.5, uv.shape)
     base = pck(uv + noise, uv, vis)
     baseline = {"stand_in_keypoints_pck5_pct": base["pck5_pct"],
@@ -96,10 +132,9 @@ def _pipeline(quick: bool, seed: int) -> dict[str, float]:
     metrics: dict[str, float] = {}
     for name, got in out["sources"].items():
         m = _source_metrics(name, got["accuracy"], got["timings"])
-        for key in ("keypoint_median_m", "keypoint_p95_m", "recall_pct", "false_parts_count",
-                    "end_to_end_fps", "end_to_end_ms"):
-            if f"{name}_{key}" in m:
-                metrics[f"pipeline_{name}_{key}"] = m[f"{name}_{key}"]
+        for key, value in m.items():
+            if not key.endswith(("_depth_map_ms", "visible_parts_count")):
+                metrics[f"pipeline_{key}"] = value
     people = out["sources"]["renderer"]["timings"].get("people", [])
     metrics["pipeline_keypoints_and_lifting_ms"] = 1e3 * float(np.mean(people)) if people else 0.0
     metrics["pipeline_frames_count"] = float(out["frames"])

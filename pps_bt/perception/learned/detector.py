@@ -17,8 +17,10 @@ comes from. A model exported by :func:`export_onnx` carries its spec in the ONNX
 metadata (``pps_bt.spec``), so ``OnnxKeypoints("model.onnx")`` needs nothing else.
 
 One person per image (the simulated partner): the peak of each map. A keypoint whose
-confidence is under ``min_confidence`` (0.05) is not reported; reported ones below the
-lifting's 0.7 are seen but not lifted.
+confidence is under ``min_confidence`` (0.05), decoded outside the image (a padded
+model's peak beyond the edge: the joint is out of view) or within the spec's
+``edge_margin_px`` of the edge is not reported; reported ones below the lifting's 0.7
+are seen but not lifted.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import io
 import json
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -42,7 +44,7 @@ from pps_bt.perception.learned.errors import WeightsError
 from pps_bt.robot.backend import CameraFrame
 
 __all__ = ["COCO17_NAMES", "DEFAULT_WEIGHTS", "LearnedKeypoints", "ModelSpec",
-           "OnnxKeypoints", "coco_to_pps", "default_weights", "export_onnx"]
+           "OnnxKeypoints", "coco_to_pps", "default_weights", "export_onnx", "within_image"]
 
 COCO17_NAMES: tuple[str, ...] = (
     "nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder",
@@ -72,6 +74,11 @@ class ModelSpec:
             confidences already.
         calibration: confidences are multiplied by this (clipped to 1).
         output: which output holds the (1, K, h, w) maps (index).
+        pad: the model pads its input by this on every side [input px] and its maps
+            cover the padded input (:class:`~pps_bt.perception.learned.keypoint_net.
+            KeypointNet`'s ``pad``): a peak in the padding is a joint out of view.
+        edge_margin_px: keypoints decoded this close to the image's edge, or outside
+            it, are not reported [px of the source image].
     """
 
     input_size: tuple[int, int] = (160, 120)
@@ -82,6 +89,8 @@ class ModelSpec:
     logits: bool = True
     calibration: float = 1.0
     output: int = 0
+    pad: int = 0
+    edge_margin_px: float = 0.0
 
     def __post_init__(self) -> None:
         w, h = self.input_size
@@ -95,6 +104,9 @@ class ModelSpec:
             raise ConfigurationError(f"calibration {self.calibration} must be > 0")
         if min(self.std) <= 0:
             raise ConfigurationError(f"std {self.std} must be > 0")
+        if self.pad < 0 or not (np.isfinite(self.edge_margin_px) and self.edge_margin_px >= 0):
+            raise ConfigurationError(f"pad {self.pad} and edge_margin_px "
+                                     f"{self.edge_margin_px} must be >= 0")
         object.__setattr__(self, "input_size", (int(w), int(h)))
 
     @property
@@ -137,18 +149,21 @@ def coco_to_pps(uv: np.ndarray, conf: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return out_uv, out_c
 
 
-def _decode(maps: np.ndarray, calibration: float, cell: tuple[float, float], logits: bool
+def _decode(maps: np.ndarray, spec: ModelSpec, image_size: tuple[int, int]
             ) -> tuple[np.ndarray, np.ndarray]:
-    """One image's (K, h, w) maps -> uv (K, 2) [px of the source image] and confidence
-    (K,): the peak refined by a parabola through its log neighbours
-    (:func:`~pps_bt.perception.learned.keypoint_net.decode_heatmaps`), its cells
-    ``cell`` = (width, height) [px] each."""
+    """One image's (K, h, w) maps -> uv (K, 2) [px of the source image, (W, H) =
+    ``image_size``] and confidence (K,): the peak refined by a parabola through its log
+    neighbours (:func:`~pps_bt.perception.learned.keypoint_net.decode_heatmaps`), the
+    maps covering the model's input padded by ``spec.pad``."""
     from pps_bt.perception.learned.keypoint_net import STRIDE, decode_heatmaps
 
-    uv, conf = decode_heatmaps(maps[None], calibration, logits)
+    uv, conf = decode_heatmaps(maps[None], spec.calibration, spec.logits)
     cells = (uv[0] + 0.5) / STRIDE                 # back to cell units
-    sx, sy = cell
-    return np.stack([cells[:, 0] * sx - 0.5, cells[:, 1] * sy - 0.5], axis=1), conf[0]
+    (w_in, h_in), p = spec.input_size, spec.pad
+    W, H = image_size
+    in_per_cell = np.array([(w_in + 2 * p) / maps.shape[2], (h_in + 2 * p) / maps.shape[1]])
+    scale = np.array([W / w_in, H / h_in])
+    return (cells * in_per_cell - p) * scale - 0.5, conf[0]
 
 
 class OnnxKeypoints:
@@ -219,15 +234,15 @@ class OnnxKeypoints:
         (H, W, 3) uint8 RGB image (no filtering)."""
         maps = self._raw(image)
         H, W = image.shape[:2]
-        cell = (W / maps.shape[2], H / maps.shape[1])
-        uv, conf = _decode(maps, self.spec.calibration, cell, self.spec.logits)
+        uv, conf = _decode(maps, self.spec, (W, H))
         if self.spec.layout == "coco17":
             uv, conf = coco_to_pps(uv, conf)
         return uv, conf
 
     def detect(self, frame: CameraFrame) -> list[Keypoints2D]:
         """The person's keypoints in ``frame`` (empty for an unusable image)."""
-        return _detect(self.keypoints, frame, self.min_confidence, self.person)
+        return _detect(self.keypoints, frame, self.min_confidence, self.person,
+                       self.spec.edge_margin_px)
 
 
 def _stored_spec(data: bytes, where: str) -> ModelSpec | None:
@@ -287,6 +302,7 @@ def export_onnx(net: Any, path: str | Path | None = None, spec: ModelSpec | None
 
     spec = spec or ModelSpec()
     w, h = INPUT_SIZE
+    spec = replace(spec, pad=int(getattr(net, "pad", 0)))
     buf = io.BytesIO()
     net.eval()
     with warnings.catch_warnings():  # the TorchScript exporter's deprecation notices
@@ -309,19 +325,34 @@ def _exported(path: str, mtime_ns: int) -> tuple[bytes, str]:
     from pps_bt.perception.learned.keypoint_net import load_weights
 
     net, meta = load_weights(path)
-    spec = ModelSpec(calibration=float(meta.get("confidence_calibration", 1.0)))
+    spec = ModelSpec(calibration=float(meta.get("confidence_calibration", 1.0)),
+                     edge_margin_px=float(meta.get("edge_margin_px", 0.0)))
     return export_onnx(net, spec=spec), json.dumps(meta)
 
 
+def within_image(uv: np.ndarray, image_size: tuple[int, int] = (320, 240), margin_px: float = 0.0
+                 ) -> np.ndarray:
+    """Which of the points ``uv`` (..., 2) [px, pixel centres] lie inside an image of
+    ``image_size`` (W, H) and at least ``margin_px`` from its edge (bool (...,))."""
+    w, h = image_size
+    edge = np.minimum.reduce([uv[..., 0] + 0.5, uv[..., 1] + 0.5, w - 0.5 - uv[..., 0],
+                              h - 0.5 - uv[..., 1]])
+    inside: np.ndarray = edge >= max(float(margin_px), 0.0)
+    return inside
+
+
 def _detect(keypoints: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-            frame: CameraFrame, min_confidence: float, person: str) -> list[Keypoints2D]:
-    """One detector's :meth:`detect`: ``keypoints(image)`` filtered at ``min_confidence``."""
+            frame: CameraFrame, min_confidence: float, person: str,
+            edge_margin_px: float = 0.0) -> list[Keypoints2D]:
+    """One detector's :meth:`detect`: ``keypoints(image)`` filtered at ``min_confidence``
+    and to those at least ``edge_margin_px`` inside the image [px]."""
     if not isinstance(frame, CameraFrame):
         raise ConfigurationError(f"detect needs a CameraFrame, got {type(frame).__name__}")
     if image_fault(frame.image) is not None:
         return []
     uv, conf = keypoints(frame.image)
-    keep = np.flatnonzero(conf >= min_confidence)
+    h, w = frame.image.shape[:2]
+    keep = np.flatnonzero((conf >= min_confidence) & within_image(uv, (w, h), edge_margin_px))
     if keep.size == 0:
         return []
     return [Keypoints2D(person, tuple(KEYPOINT_NAMES[i] for i in keep), uv[keep],
@@ -348,6 +379,8 @@ class LearnedKeypoints:
 
     Attributes:
         meta: the weight file's training metrics and provenance.
+        edge_margin_px: keypoints this close to the image's edge are not reported [px]
+            (the weight file's ``edge_margin_px``, calibrated on its validation frames).
 
     Raises:
         WeightsError: the weight file is missing, damaged or for another network.
@@ -374,11 +407,13 @@ class LearnedKeypoints:
             torch.set_num_threads(max(int(threads), 1))
             net, self.meta = load_weights(path)
             self._torch = _Torch(net, float(self.meta.get("confidence_calibration", 1.0)))
+            self.edge_margin_px = float(self.meta.get("edge_margin_px", 0.0))
         elif engine in ("onnxruntime", "opencv"):
             data, meta = _exported(str(path.resolve()), path.stat().st_mtime_ns)
             self.meta = json.loads(meta)
             self._onnx = OnnxKeypoints(data, engine=engine, threads=threads,
                                        min_confidence=min_confidence)
+            self.edge_margin_px = self._onnx.spec.edge_margin_px
         else:
             raise ConfigurationError(f"engine {engine!r}: 'onnxruntime', 'opencv' or 'torch'")
 
@@ -394,11 +429,11 @@ class LearnedKeypoints:
 
         with torch.no_grad():
             heat = torch.sigmoid(self._torch.net(torch.from_numpy(preprocess(image)))).numpy()
-        uv, conf = decode_heatmaps(heat, self._torch.calibration)
+        uv, conf = decode_heatmaps(heat, self._torch.calibration, pad=self._torch.net.pad)
         h, w = image.shape[:2]
         scale = np.array([w / 320.0, h / 240.0])
         return (uv[0] + 0.5) * scale - 0.5, conf[0]
 
     def detect(self, frame: CameraFrame) -> list[Keypoints2D]:
         """The person's keypoints in ``frame`` (empty for an unusable image)."""
-        return _detect(self.keypoints, frame, self.min_confidence, "person_0")
+        return _detect(self.keypoints, frame, self.min_confidence, "person_0", self.edge_margin_px)

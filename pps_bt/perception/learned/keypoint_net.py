@@ -1,18 +1,28 @@
 """The keypoint network: a compact heatmap CNN, its weight files and its training recipe.
 
-:class:`KeypointNet` takes the eye image halved to 160 x 120 (``cv2.INTER_AREA``) and
-gives one heatmap per keypoint (:data:`~pps_bt.perception.keypoints.KEYPOINT_NAMES`) at
-80 x 60: a stride of 4 in the 320 x 240 image. Encoder: three stride-2 stages (16, 32,
-64 channels; the last with a dilated convolution, so a wrist's map sees the whole body:
-left and right come from context); decoder: two feature-pyramid steps back to stride 4.
-About 0.1 M parameters and 70 M multiply-adds per frame.
+:class:`KeypointNet` takes the eye image halved to 160 x 120 (``cv2.INTER_AREA``),
+padded by ``pad`` px of the mean colour on every side (8 for the shipped weights), and
+gives one heatmap per keypoint (:data:`~pps_bt.perception.keypoints.KEYPOINT_NAMES`) over
+the padded image at a stride of 4 in the 320 x 240 image (88 x 68 cells; 80 x 60
+unpadded). Encoder: three stride-2 stages (12, 24, 48 channels; the last with dilated
+convolutions, so a wrist's map sees the whole body: left and right come from context);
+decoder: two feature-pyramid steps back to stride 4. About 0.1 M parameters and 90 M
+multiply-adds per frame.
+
+Why the padding: a joint a pixel beyond the image's edge looks like one a pixel inside
+(the hand is in view, the wrist is not). Without room for it, the map of an unpadded
+network peaks inside the image and the joint is reported there: a part that is not in
+view. The padded network is trained with targets for the joints out of view (up to
+16 px beyond the edge), so their peaks land in the padding and are not reported.
 
 Decoding (:func:`decode_heatmaps`): the peak of each map, refined to a fraction of a cell
 by a parabola through the log of the peak and its two neighbours on each axis (exact for
 the Gaussian targets it was trained on), back to image pixels with
-``u = 4 (x + 0.5) - 0.5``; the confidence is the peak's value, scaled by the weight
-file's calibration (visible keypoints of the validation frames at a median of 0.9, so
-the lifting's 0.7 threshold keeps them and drops the weak ones).
+``u = 4 (x + 0.5) - 0.5 - 2 pad``; the confidence is the peak's value, scaled by the
+weight file's calibration (visible keypoints of the validation frames at a median of
+0.9, so the lifting's 0.7 threshold keeps them and drops the weak ones). The weight file
+also carries an ``edge_margin_px`` (:func:`edge_margin`, calibrated on the same frames):
+a keypoint decoded closer than that to the image's edge is not reported.
 
 Weight files (:func:`save_weights`, :func:`load_weights`) are ``torch.save`` dicts
 (``format``, ``version``, ``arch``, ``state_dict``, ``meta``), read with
@@ -23,7 +33,8 @@ Training (:func:`train_keypoints`): the fixed, seeded recipe behind the shipped 
 (``pps-bt train keypoints --data DIR --out FILE``): Adam, cosine learning rate, a
 foreground-weighted squared error on Gaussian target maps (sigma one cell), and
 augmentation per batch (scale, shift, mirror with left and right swapped, brightness,
-contrast, colour gains, noise).
+contrast, colour gains, noise). The shipped weights are that recipe (unpadded, 24
+epochs) fine-tuned padded (``--init FILE --pad 8 --epochs 6 --lr 1e-3``).
 """
 
 from __future__ import annotations
@@ -41,6 +52,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from pps_bt.errors import ConfigurationError
 from pps_bt.perception.keypoints import KEYPOINT_NAMES
 from pps_bt.perception.learned.errors import WeightsError
 
@@ -75,13 +87,21 @@ class KeypointNet(nn.Module):
     Args:
         keypoints: heatmaps out (one per keypoint).
         widths: channels of the three encoder stages.
+        pad: border of zeros (the normalised mean colour) added on every side of the
+            input [input px]: the maps then reach ``pad`` px beyond the image, where a
+            joint just out of view has its peak (so that it is not reported at the edge).
     """
 
     def __init__(self, keypoints: int = len(KEYPOINT_NAMES),
-                 widths: Sequence[int] = (12, 24, 48)) -> None:
+                 widths: Sequence[int] = (12, 24, 48), pad: int = 0) -> None:
         super().__init__()
         a, b, c = (int(w) for w in widths)
-        self.arch = {"keypoints": int(keypoints), "widths": [a, b, c]}
+        if pad < 0 or pad % 4:
+            raise ConfigurationError(f"pad = {pad} must be a non-negative multiple of 4 "
+                                     f"input px (the encoder's stride 8 over both borders)")
+        self.pad = int(pad)
+        self.arch: dict[str, Any] = {"keypoints": int(keypoints), "widths": [a, b, c],
+                                     "pad": self.pad}
         self.s1 = _conv(3, a, 2)                                     # 80 x 60
         self.s2 = nn.Sequential(_conv(a, b, 2), _conv(b, b))         # 40 x 30
         self.s3 = nn.Sequential(_conv(b, c, 2), _conv(c, c), _conv(c, c, dilation=2),
@@ -95,7 +115,10 @@ class KeypointNet(nn.Module):
         nn.init.constant_(self.head.bias, -4.0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 3, 120, 160) normalised images -> (B, K, 60, 80) heatmap logits."""
+        """(B, 3, h, w) normalised images -> (B, K, (h + 2 pad) / 2, (w + 2 pad) / 2)
+        heatmap logits (60 x 80 for the 120 x 160 input without padding)."""
+        if self.pad:
+            x = nn.functional.pad(x, (self.pad,) * 4)
         x1 = self.s1(x)
         x2 = self.s2(x1)
         x3 = self.s3(x2)
@@ -123,8 +146,8 @@ def normalise(small: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(x.transpose(0, 3, 1, 2))
 
 
-def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0, logits: bool = False
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0, logits: bool = False,
+                    pad: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(B, K, h, w) heatmaps -> ``uv`` (B, K, 2) [px, full resolution] and ``confidence``
     (B, K) in [0, 1] (see the module docstring).
 
@@ -133,6 +156,9 @@ def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0, logits: bool = F
             (the sigmoid is then taken at the peaks and their neighbours only).
         calibration: confidences are multiplied by this (clipped to 1).
         logits: ``heat`` holds logits.
+        pad: the network's input padding [half-resolution px] (:class:`KeypointNet`):
+            the maps start ``2 pad`` full-resolution px before the image, and a peak
+            there gives a ``uv`` outside the image.
     """
     b, k, h, w = heat.shape
     flat = heat.reshape(b, k, -1)
@@ -161,7 +187,8 @@ def decode_heatmaps(heat: np.ndarray, calibration: float = 1.0, logits: bool = F
     dy = offset(logp[3], logp[0], logp[4])
     dx = np.where((x > 0) & (x < w - 1), dx, 0.0)
     dy = np.where((y > 0) & (y < h - 1), dy, 0.0)
-    uv = np.stack([STRIDE * (x + dx + 0.5) - 0.5, STRIDE * (y + dy + 0.5) - 0.5], axis=-1)
+    uv = np.stack([STRIDE * (x + dx + 0.5) - 0.5, STRIDE * (y + dy + 0.5) - 0.5],
+                  axis=-1) - 2.0 * pad
     return uv, np.clip(peak * calibration, 0.0, 1.0)
 
 
@@ -199,7 +226,7 @@ def load_weights(path: str | Path) -> tuple[KeypointNet, dict[str, Any]]:
                            f"reads version {_VERSION}: retrain with `pps-bt train keypoints`")
     try:
         arch = json.loads(blob["arch"])
-        net = KeypointNet(arch["keypoints"], arch["widths"])
+        net = KeypointNet(arch["keypoints"], arch["widths"], int(arch.get("pad", 0)))
         net.load_state_dict(blob["state_dict"], strict=True)
         meta: dict[str, Any] = json.loads(blob["meta"])
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
@@ -227,12 +254,17 @@ class TrainConfig:
         foreground_weight: extra weight of the target's pixels in the squared error.
         crop: (w, h) of the training crops of the half-resolution images [px].
         widths: the network's encoder channels.
+        pad: the network's input padding [half-resolution px] (:class:`KeypointNet`).
+        init: a weight file to start from (fine-tuning; its widths are kept, ``pad``
+            replaces its padding); None: a fresh network.
     """
 
     def __init__(self, epochs: int = 24, batch: int = 16, lr: float = 3e-3, seed: int = 0,
                  threads: int = 1, val_fraction: float = 0.08, sigma_cells: float = 1.0,
                  foreground_weight: float = 30.0, crop: tuple[int, int] = (112, 88),
-                 widths: tuple[int, int, int] = (12, 24, 48)) -> None:
+                 widths: tuple[int, int, int] = (12, 24, 48), pad: int = 0,
+                 init: str | None = None) -> None:
+        self.pad, self.init = int(pad), (str(init) if init is not None else None)
         self.crop = (int(crop[0]), int(crop[1]))
         self.widths = tuple(int(w) for w in widths)
         self.epochs, self.batch, self.lr, self.seed = int(epochs), int(batch), float(lr), int(seed)
@@ -244,19 +276,20 @@ class TrainConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in vars(self).items()}
 
 
-def _targets(uv: np.ndarray, vis: np.ndarray, sigma: float,
-             size: tuple[int, int] = INPUT_SIZE) -> np.ndarray:
-    """(B, K, 2) [px] + (B, K) visibility -> (B, K, h/2, w/2) Gaussian target maps for
-    network inputs of ``size`` (w, h) [half-resolution px]."""
-    w, h = size[0] // 2, size[1] // 2
-    cx = (uv[..., 0] + 0.5) / STRIDE - 0.5
-    cy = (uv[..., 1] + 0.5) / STRIDE - 0.5
+def _targets(uv: np.ndarray, known: np.ndarray, sigma: float,
+             size: tuple[int, int] = INPUT_SIZE, pad: int = 0) -> np.ndarray:
+    """(B, K, 2) [px] + (B, K) which keypoints have a target (bool, or visibility > 0)
+    -> (B, K, (h + 2 pad)/2, (w + 2 pad)/2) Gaussian target maps for network inputs of
+    ``size`` (w, h) [half-resolution px] padded by ``pad``."""
+    w, h = (size[0] + 2 * pad) // 2, (size[1] + 2 * pad) // 2
+    cx = (uv[..., 0] + 0.5) / STRIDE - 0.5 + pad / 2.0
+    cy = (uv[..., 1] + 0.5) / STRIDE - 0.5 + pad / 2.0
     xs = np.arange(w, dtype=np.float32)
     ys = np.arange(h, dtype=np.float32)
     gx = np.exp(-0.5 * ((xs[None, None] - cx[..., None]) / sigma) ** 2)
     gy = np.exp(-0.5 * ((ys[None, None] - cy[..., None]) / sigma) ** 2)
     t = gy[..., :, None] * gx[..., None, :]
-    inside = (cx > -0.5) & (cx < w - 0.5) & (cy > -0.5) & (cy < h - 0.5) & (vis > 0)
+    inside = (cx > -0.5) & (cx < w - 0.5) & (cy > -0.5) & (cy < h - 0.5) & (known > 0)
     return (t * inside[..., None, None]).astype(np.float32)
 
 
@@ -325,7 +358,7 @@ def predict(net: KeypointNet, small: np.ndarray, calibration: float = 1.0,
     with torch.no_grad():
         for i in range(0, len(small), batch):
             heat = torch.sigmoid(net(torch.from_numpy(preprocess(small[i:i + batch])))).numpy()
-            u, c = decode_heatmaps(heat, calibration)
+            u, c = decode_heatmaps(heat, calibration, pad=net.pad)
             uvs.append(u)
             confs.append(c)
     return np.concatenate(uvs), np.concatenate(confs)
@@ -363,7 +396,13 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
         np.zeros(len(world), bool))
     train_idx = np.flatnonzero(~val_mask)
     val_idx = np.flatnonzero(val_mask)
-    net = KeypointNet(widths=cfg.widths)
+    if cfg.init is not None:
+        start, _ = load_weights(cfg.init)
+        net = KeypointNet(start.arch["keypoints"], start.arch["widths"], cfg.pad)
+        net.load_state_dict(start.state_dict())
+    else:
+        net = KeypointNet(widths=cfg.widths, pad=cfg.pad)
+    known = target_mask(uv, vis, cfg.pad)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=1e-5)
     steps_per_epoch = max(1, len(train_idx) // cfg.batch)
     total = cfg.epochs * steps_per_epoch
@@ -375,7 +414,8 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
         """The loss on up to 32 training frames as they are (no augmentation)."""
         net.eval()
         with torch.no_grad():
-            target = torch.from_numpy(_targets(uv[probe], vis[probe], cfg.sigma_cells))
+            target = torch.from_numpy(_targets(uv[probe], known[probe], cfg.sigma_cells,
+                                               INPUT_SIZE, cfg.pad))
             pred = torch.sigmoid(net(torch.from_numpy(normalise(small[probe]))))
             weight = 1.0 + cfg.foreground_weight * target
             return float((weight * (pred - target) ** 2).mean())
@@ -388,8 +428,8 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
         running = []
         for s in range(steps_per_epoch):
             b = order[s * cfg.batch:(s + 1) * cfg.batch]
-            ims, u, v = _augment(small[b], uv[b], vis[b], rng, cfg.crop)
-            target = torch.from_numpy(_targets(u, v, cfg.sigma_cells, cfg.crop))
+            ims, u, k = _augment(small[b], uv[b], known[b], rng, cfg.crop)
+            target = torch.from_numpy(_targets(u, k, cfg.sigma_cells, cfg.crop, cfg.pad))
             x = torch.from_numpy(normalise(ims))
             pred = torch.sigmoid(net(x))
             weight = 1.0 + cfg.foreground_weight * target
@@ -414,12 +454,52 @@ def train_keypoints(images: np.ndarray, uv: np.ndarray, vis: np.ndarray, world: 
     peaks = conf[vis[calib_idx] == 2]
     calibration = float(0.9 / max(np.median(peaks), 1e-3)) if peaks.size else 1.0
     metrics["confidence_calibration"] = calibration
+    metrics["edge_margin_px"] = edge_margin(val_uv, conf * calibration, uv[calib_idx])
     metrics.update({f"val_{k}": v for k, v in
                     pck(val_uv, uv[calib_idx], vis[calib_idx]).items()})
     metrics["wall_s"] = round(time.time() - t0, 1)
     metrics["cpu_s"] = round(time.process_time() - c0, 1)
     metrics["threads"] = cfg.threads
     return net, metrics
+
+
+def target_mask(uv: np.ndarray, vis: np.ndarray, pad: int,
+                image_size: tuple[int, int] = (320, 240)) -> np.ndarray:
+    """(N, K) int8: which keypoints get a target map: the seen ones (``vis > 0``) and,
+    for a padded network, those out of the image too (their peak belongs in the
+    padding; a joint hidden behind something in the image gets none). ``uv`` (N, K, 2)
+    [px]; (-1, -1) marks a keypoint behind the camera."""
+    from pps_bt.perception.learned.detector import within_image
+
+    known = vis > 0
+    if pad:
+        behind = (uv[..., 0] == -1.0) & (uv[..., 1] == -1.0)
+        known |= ~within_image(uv, image_size) & ~behind
+    return known.astype(np.int8)
+
+
+EDGE_MARGINS_PX = tuple(range(0, 17))
+"""The margins :func:`edge_margin` chooses from [px]."""
+
+
+def edge_margin(pred: np.ndarray, conf: np.ndarray, uv: np.ndarray,
+                threshold: float = 0.7, max_rate: float = 0.01,
+                image_size: tuple[int, int] = (320, 240)) -> float:
+    """The image border [px] in which a keypoint is not reported, calibrated on
+    validation frames: the smallest of :data:`EDGE_MARGINS_PX` at which at most
+    ``max_rate`` of the keypoints that would be lifted (``conf >= threshold``, decoded
+    ``pred`` (N, K, 2) [px] inside the image, at least the margin from its edge) are
+    out of view in truth (``uv`` (N, K, 2) [px]). A network sees a hand at the border
+    alike whether the wrist is a pixel inside or outside: without the margin the
+    wrist just out of view is reported (a wrong part; a missed one is safer)."""
+    from pps_bt.perception.learned.detector import within_image
+
+    out = ~within_image(uv, image_size)
+    for m in EDGE_MARGINS_PX:
+        kept = (conf >= threshold) & within_image(pred, image_size, m)
+        if not kept.any() or out[kept].mean() <= max_rate:
+            return float(m)
+    return float(EDGE_MARGINS_PX[-1])
 
 
 def preprocess_uint8(images: np.ndarray) -> np.ndarray:

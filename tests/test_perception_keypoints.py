@@ -74,6 +74,23 @@ def test_window_gates_out_the_background_and_needs_valid_depth() -> None:
     assert out.parts == {} and out.rejected == {"left_shoulder": "no_depth"}
 
 
+def test_a_keypoint_in_stereos_shadow_below_a_nearer_forearm_is_not_lifted_onto_it() -> None:
+    # a forearm 0.4 m away across rows < 120; the hip behind it at 0.8 m, without depth in
+    # the band stereo leaves beside a nearer edge (rows 120-123)
+    d = plane(0.8)
+    d[:120] = 0.4
+    d[120:124] = np.nan
+    out = lift(kp({"left_hip": (160.0, 120.0)}), depth_map(d), EXACT)
+    assert out.parts == {} and out.rejected == {"left_hip": "no_depth"}
+    # on the forearm itself, or below the band, a keypoint is lifted as before
+    out = lift(kp({"left_hip": (160.0, 116.0), "right_hip": (160.0, 128.0)}), depth_map(d),
+               EXACT)
+    assert out.parts["left_hip"][0][2] == pytest.approx(0.4, abs=1e-6)
+    assert out.parts["right_hip"][0][2] == pytest.approx(0.8, abs=1e-6)
+    with pytest.raises(ConfigurationError, match="centre_valid_share"):
+        SkeletonConfig(centre_valid_share=1.5)
+
+
 def test_low_confidence_keypoints_are_not_lifted() -> None:
     out = lift(kp({"head": (100.0, 60.0)}, conf=0.69), depth_map(plane()), EXACT)
     assert out.parts == {} and out.rejected["head"] == "low_confidence"

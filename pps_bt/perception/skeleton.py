@@ -9,8 +9,11 @@ tracked by position, so two people in view stay two skeletons whatever the detec
 
 Two refinements over the published recipe, both measured in ``pps-bt bench perception``:
 
-* the window's points are gated around their median depth (``depth_band_m``), so a window
-  straddling a silhouette does not average the person with the wall behind;
+* the window's points are gated around the median depth of the keypoint's own 3 x 3
+  centre (``depth_band_m``), so a window straddling a silhouette does not average the
+  person with the wall behind, nor take a nearer limb's depth for a joint behind it (a
+  centre mostly without depth, as stereo leaves the background beside a nearer edge,
+  gives no point);
 * the depth surface lies in front of the joint (a head's centre is ~10 cm behind its
   face): the point is pushed back along the viewing ray by the body part's nominal
   radius (``surface_offset_m``), so that the output is the joint centre the PPS and the
@@ -130,11 +133,16 @@ class SkeletonConfig:
         confidence_threshold: keypoints below this confidence are not lifted.
         min_valid_points: fewest valid depth points a window needs.
         centre_px: the keypoint's own ``centre_px`` x ``centre_px`` pixels must hold a
-            valid depth point too (0: no such test). Stereo leaves the background beside
-            a nearer edge without depth (the right eye does not see it); a keypoint there
-            would otherwise take the nearer surface's depth from the rest of its window.
-        depth_band_m: window points farther than this from the window's median depth are
-            left out of the mean [m].
+            valid depth point too, at least ``centre_valid_share`` of them, and the
+            window's points are gated around their median depth (0: no such test, the
+            window's median). Stereo leaves the background beside a nearer edge without
+            depth (the right eye does not see it); a keypoint there (a hip just below a
+            forearm across the belly) would otherwise take the nearer surface's depth
+            from the rest of its window, or from the edge's pixel in its centre.
+        centre_valid_share: share in [0, 1] of the centre's pixels that must have a
+            depth (see ``centre_px``).
+        depth_band_m: window points farther than this from the centre's (or the
+            window's) median depth are left out of the mean [m].
         surface_offset_m: keypoint -> how far behind the seen surface the joint lies [m].
         hand_extrapolation: hand = wrist + k (wrist - elbow) (0.25: the hand's centre a
             quarter of the forearm beyond the wrist).
@@ -149,6 +157,7 @@ class SkeletonConfig:
     confidence_threshold: float = 0.7
     min_valid_points: int = 3
     centre_px: int = 3
+    centre_valid_share: float = 0.5
     depth_band_m: float = 0.08
     surface_offset_m: Mapping[str, float] = field(default_factory=lambda: _SURFACE_OFFSET_M)
     hand_extrapolation: float = 0.25
@@ -166,6 +175,9 @@ class SkeletonConfig:
                 f"confidence_threshold = {self.confidence_threshold} must lie in [0, 1]")
         if self.centre_px < 0 or (self.centre_px and self.centre_px % 2 == 0):
             raise ConfigurationError(f"centre_px = {self.centre_px} must be 0 or odd")
+        if not 0.0 <= self.centre_valid_share <= 1.0:
+            raise ConfigurationError(
+                f"centre_valid_share = {self.centre_valid_share} must lie in [0, 1]")
         if self.min_valid_points < 1 or self.median_window < 1:
             raise ConfigurationError("min_valid_points and median_window must be >= 1")
         for name in ("depth_band_m", "median_max_age_s", "track_gate_m", "track_max_age_s"):
@@ -244,13 +256,17 @@ def _window_point(uv: np.ndarray, depth: DepthMap, name: str,
     ok = depth.valid[sl]
     if int(ok.sum()) < config.min_valid_points:
         return "no_depth"
-    c = config.centre_px // 2
-    if config.centre_px and not depth.valid[max(v - c, 0):v + c + 1,
-                                            max(u - c, 0):u + c + 1].any():
-        return "no_depth"
     d = depth.depth_m[sl][ok].astype(float)
+    reference = float(np.median(d))
+    c = config.centre_px // 2
+    if config.centre_px:
+        centre = (slice(max(v - c, 0), v + c + 1), slice(max(u - c, 0), u + c + 1))
+        ok_c = depth.valid[centre]
+        if float(ok_c.mean()) < config.centre_valid_share or not ok_c.any():
+            return "no_depth"
+        reference = float(np.median(depth.depth_m[centre][ok_c]))
     pts = depth.points_root[sl][ok].astype(float)
-    near = np.abs(d - np.median(d)) <= config.depth_band_m
+    near = np.abs(d - reference) <= config.depth_band_m
     if int(near.sum()) < config.min_valid_points:
         return "no_depth"
     p_surface = pts[near].mean(axis=0)

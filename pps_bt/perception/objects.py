@@ -832,8 +832,8 @@ class TableConfig:
             the robot's arm).
         min_area_share: an object shows at least this share of the pixels a
             ``min_size_m`` square would cover at its depth (fewer is a sliver of depth
-            noise; the bar falls with distance as an object's image shrinks); half of it
-            does for a coloured one that something in front may partly hide (at least
+            noise; the bar falls with distance as an object's image shrinks); four
+            fifths of it do for a coloured one that something in front may hide (at least
             ``occluded_share`` of the pixels around it are nearer by ``occluder_m`` or
             without depth: a ladybug's red back above the robot's forearm).
     """
@@ -983,7 +983,7 @@ class TableObjectExtractor:
             p = pts[i]
             bar = self._min_pixels_at(depth.K, z_img.reshape(-1)[members])
             if len(members) < bar and (
-                    len(members) < bar / 2 or _median_hue(flat_ab[members]) is None
+                    len(members) < 0.8 * bar or _median_hue(flat_ab[members]) is None
                     or not self._partly_hidden(members, z_img)):
                 continue  # a sliver: too few pixels for something of min_size_m there
             span = p.max(axis=0) - p.min(axis=0)

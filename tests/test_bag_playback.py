@@ -3,7 +3,7 @@ OPC and sensor level driving the run's own tree, skills and controllers without 
 and the replayed commands against the recorded ones.
 
 One short run (give_octopus, oracle perception, 1.5 s of sim time: the give tree starts at
-1.1 s) is recorded once per test session, with the left eye at 5 Hz for the sensor level.
+1.1 s) is recorded once per test session, with both eyes at 5 Hz for the sensor level.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def recorded_bag() -> Path:
     run = HandoverRun(find_script("give_octopus"), RunSettings(
         seed=1, perception="oracle", time_limit_s=1.5, record=False))
     run.bag = attach_recorder(run, root / "bag", config=RecorderConfig(
-        tf_hz=50.0, camera_hz=5.0, cameras=("left_eye",)))
+        tf_hz=50.0, camera_hz=5.0, cameras=("left_eye", "right_eye")))
     try:
         run.run()
     finally:
@@ -73,7 +73,9 @@ def test_the_run_records_every_kind_of_topic() -> None:
     cmd = next(iter(bag.messages("/control/command"))).message
     assert len(cmd.lower) == len(cmd.upper) == len(cmd.joint_names)
     assert np.all(np.asarray(cmd.lower) <= np.asarray(cmd.upper))
-    assert bag.counts["/tf"] == bag.counts["/joint_states"] + bag.counts["/left_eye/image_raw"]
+    # the links every period, and each eye's optical frame with each of its images
+    assert bag.counts["/tf"] == bag.counts["/joint_states"] + bag.counts[
+        "/left_eye/image_raw"] + bag.counts["/right_eye/image_raw"]
 
 
 def test_playback_serves_the_recording_and_logs_commands_without_executing() -> None:
@@ -158,12 +160,20 @@ def test_two_replays_are_identical() -> None:
         assert ma == mb, topic
 
 
-def test_sensor_replay_perceives_the_people_again_from_the_frames() -> None:
+def test_sensor_replay_perceives_the_people_and_objects_again_from_the_frames() -> None:
     bag_path, report = replayed("sensor")
     assert report["level"] == "sensor" and any("sensor level" in n for n in report["notes"])
-    sources = {m.message.source for m in BagReader(bag_path).messages("/opc/events")
-               if m.message.name == "partner"}
-    assert "perception.skeleton" in sources
+    assert any("objects perceived again from the recorded stereo frames" in n
+               for n in report["notes"])
+    events = [m for m in BagReader(bag_path).messages("/opc/events")]
+    assert "perception.skeleton" in {m.message.source for m in events
+                                     if m.message.name == "partner"}
+    # the objects come from the object stage on the recorded stereo pairs, not from the
+    # recorded events (what it makes of the frames is perception's business: here the
+    # octopus near the image's edge is seen, unrecognised, above the table)
+    objects = [m for m in events if m.message.entity_kind == "object"]
+    assert objects and {m.message.source for m in objects} == {"perception.objects"}
+    assert not any(m.message.source == "oracle.objects" for m in events)
     assert report["tasks"][0]["replayed"] in ("RUNNING", "SUCCESS", "FAILURE")
 
 

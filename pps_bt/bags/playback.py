@@ -19,8 +19,10 @@ against a playback, without the simulator, and writes the replayed run as a new 
 * ``level="sensor"``: the people are perceived again by a
   :class:`~pps_bt.perception.PerceptionNode` on the recorded left-eye frames (an oracle
   people source over the recorded ``/truth/partner``, gated by each frame as a camera
-  is); objects and relations still come from the recorded events (the object stage needs
-  depth images, which are not recorded). The bag must hold the eye images.
+  is). With both eyes recorded, the objects are perceived again too, by the object stage
+  of the recipe's module (its ``object_stage()``) on depth from the recorded stereo pair,
+  and the recorded object events are not applied; relations (and, with one eye, the
+  objects) come from the recorded events. The bag must hold the eye images.
 
 Each task the run started (``/run/task``) is rebuilt by its recipe (``module:function``,
 a :data:`TreeRecipe`; or the tree named by ``tree``) and run by a
@@ -913,13 +915,21 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
     # writes the replayed run's commands and periods into its own bag
     backend = RecordingBackend(playback)
     opc = OPC(clock=lambda: backend.time)
+    # sensor level with both eyes recorded: the objects too are perceived again, by the
+    # object stage the recipe's module gives (object_stage()), on stereo depth
+    objects = _object_stage(tasks[0].recipe) if level == "sensor" and \
+        "/right_eye/image_raw" in reader.topics else None
     feed = OpcFeed(reader) if level == "opc" else OpcFeed(
-        reader, kinds=("object", "relation", "action"))
+        reader, kinds=("relation", "action") if objects is not None else
+        ("object", "relation", "action"))
     feed.apply_until(opc, backend.time)
     if level == "sensor":
         notes.append("sensor level: people perceived again from the recorded left-eye frames "
                      "(oracle people source over /truth/partner, gated by each frame); "
-                     "objects and relations from the recorded OPC events")
+                     + ("objects perceived again from the recorded stereo frames (the "
+                        "recipe's object_stage on stereo depth); relations from the recorded "
+                        "OPC events" if objects is not None else
+                        "objects and relations from the recorded OPC events"))
         # the agents as they stood when the first task started (the robot's own agent)
         _seed_agents(reader, opc, backend.time)
     speech = Conversation()
@@ -941,7 +951,7 @@ def replay(bag: BagReader | str | os.PathLike[str], *, tree: str | None = None,
 
     runtime.add_perception(feed_step, name="bag events")
     if level == "sensor":
-        _add_sensor_perception(runtime, reader, playback, opc)
+        _add_sensor_perception(runtime, reader, playback, opc, objects)
     recorder = BagRecorder(bag_out, config=RecorderConfig(tf_hz=0.0, joint_states_hz=0.0),
                            backend=playback)
     recorder.set_metadata("format_source", reader.format or "")
@@ -1042,9 +1052,20 @@ def _seed_agents(bag: BagReader, opc: OPC, time_s: float) -> None:
             opc.add(dataclasses.replace(entity, id=None, stamp=None), source="replay")
 
 
-def _add_sensor_perception(runtime: Any, bag: BagReader, backend: Any, opc: OPC
-                           ) -> None:
-    from pps_bt.perception import NodeConfig, OracleSkeletons, PerceptionNode
+def _object_stage(recipe: str) -> Any:
+    """The sensor-level object stage of a recipe's module (its ``object_stage()``), or
+    None when the module gives none (objects are then replayed from the events)."""
+    module = MOVED_RECIPES.get(recipe, recipe).partition(":")[0]
+    try:
+        make = getattr(importlib.import_module(module), "object_stage", None)
+    except ImportError:
+        return None
+    return make() if callable(make) else None
+
+
+def _add_sensor_perception(runtime: Any, bag: BagReader, backend: Any, opc: OPC,
+                           objects: Any = None) -> None:
+    from pps_bt.perception import NodeConfig, OracleSkeletons, PerceptionNode, StereoDepth
 
     truth = [(m.time_s, {str(m.message.agent): {
         str(n): np.array([p.x, p.y, p.z]) for n, p in zip(m.message.parts, m.message.positions,
@@ -1054,8 +1075,11 @@ def _add_sensor_perception(runtime: Any, bag: BagReader, backend: Any, opc: OPC
     people = OracleSkeletons(lambda t: held.at(t) or {}, camera="left_eye")
     images = list(bag.messages("/left_eye/image_raw"))
     period = float(np.median(np.diff([m.time_s for m in images]))) if len(images) > 1 else 0.1
-    node = PerceptionNode(backend, opc, people, None, NodeConfig(
-        vision_period_s=period, left_depth=False, max_frame_age_s=period + 2 * backend.control_dt))
+    config = NodeConfig(vision_period_s=period, left_depth=False,
+                        max_frame_age_s=period + 2 * backend.control_dt,
+                        right_camera="right_eye" if objects is not None else None)
+    node = PerceptionNode(backend, opc, people, StereoDepth() if objects is not None else None,
+                          config)
+    if objects is not None:
+        node.add_stage(objects)
     runtime.add_perception(node.tick, name="perception")
-
-

@@ -3,7 +3,8 @@
 :func:`handover_tree` (named ``pps_bt.experiments.replay_tree:handover_tree`` in the bag's
 ``/run/task``, see :data:`pps_bt.experiments.run_bag.RECIPE`) builds the run's give and
 receive trees over :func:`pps_bt.bags.playback.replay` with the same skills, arms and goals
-as :class:`~pps_bt.experiments.handover.HandoverRun`.
+as :class:`~pps_bt.experiments.handover.HandoverRun`; :func:`object_stage` is the object
+stage a sensor-level replay of such a run perceives the objects with.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import py_trees
 if TYPE_CHECKING:
     from pps_bt.bags.playback import ReplaySetup
 
-__all__ = ["handover_tree"]
+__all__ = ["handover_tree", "object_stage"]
 
 
 def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any) -> Callable[[], list[Any]]:
@@ -70,3 +71,12 @@ def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
     root, _ = HandoverRun._tree(SimpleNamespace(factory=factory),  # type: ignore[arg-type]
                                 _Task(setup.tree, setup.task.object, setup.task.line))
     return root
+
+
+def object_stage() -> Any:
+    """The object stage of a dialogue run's eyes (the sim scene's tables, catalogue, areas
+    and fixtures: :func:`pps_bt.experiments.perception_objects_eval.object_stage`), which a
+    sensor-level replay runs on the recorded stereo frames to perceive the objects again."""
+    from pps_bt.experiments.perception_objects_eval import object_stage as stage
+
+    return stage()

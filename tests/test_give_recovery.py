@@ -286,3 +286,31 @@ def test_after_a_loss_the_robot_waits_looks_and_wants_a_fresh_sighting():
     loss.record(1.0, "outside the basket", (-0.30, 0.18, 0.0))
     m.clock.t = 1.6
     assert tick(node) == "SUCCESS" and gaze.points[-1] == (-0.30, 0.18, 0.0)
+
+
+def test_an_object_that_fell_at_the_release_is_fetched_and_given_again():
+    """The partner's hand near the object read as a grip: the robot let go, the object
+    fell on the table; seen lying there, it is a loss: picked up and given again."""
+    w, skills, grip = _give_with_drops(0)
+    drops = iter([True, False])
+
+    def released(goal: Any) -> None:
+        release(w.opc, "octopus")
+        if next(drops):                        # fell: seen on the table, nobody holds it
+            w.opc.set("octopus", position=ON_TABLE, area="robot")
+        else:
+            holds(w.opc, "partner", "octopus")
+
+    def offered(goal: Any) -> None:
+        w.at(w.backend.time + 0.3, lambda: holds(w.opc, "partner", "octopus"))
+
+    skills = dataclasses.replace(
+        skills, release=w.spec("release", [Outcome(2, effect=released)] * 2),
+        offer=w.spec("offer", [Outcome(5, effect=offered)] * 2),
+        grasp=w.spec("grasp", [Outcome(5, effect=lambda g: holds(w.opc, "icub", "octopus"))] * 2,
+                     goal=lambda inputs: inputs.candidate))
+    result = w.runtime.run(give_tree(skills, FAST), time_limit_s=60.0)
+    assert result.outcome == "success", result.message
+    assert "Oops, the OCTOPUS fell." in _said(result)
+    assert w.skills["release"].starts == 2 and w.skills["grasp"].starts == 2
+    assert len(w.plans) == 2

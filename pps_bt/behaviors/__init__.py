@@ -72,7 +72,7 @@ from pps_bt.behaviors.idioms import (
 from pps_bt.behaviors.jobs import RunJob, SceneUnchanged
 from pps_bt.behaviors.params import TASK_NAMESPACE, clear_task, fill, set_task, task_params
 from pps_bt.behaviors.partner_wait import WaitForPartner
-from pps_bt.behaviors.placement import PlacedIn, Region
+from pps_bt.behaviors.placement import HandedOver, PlacedIn, Region
 from pps_bt.behaviors.pps_context import PPSContext
 from pps_bt.behaviors.render import STATUS_COLOURS, ascii_tree, svg_tree, write_svg
 from pps_bt.behaviors.runtime import ReactiveArmLike, RunResult, Runtime, TickStats, TraceEntry
@@ -91,8 +91,8 @@ from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = [
     "GIVE_SUBTASKS", "HANDS", "HOLDING", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",
-    "AfterLoss", "GripCheck", "GripGuard", "InReachAfterLoss", "NotLost", "ObjectLoss",
-    "PlacedIn", "Region", "forget_holding",
+    "AfterLoss", "GripCheck", "GripGuard", "HandedOver", "InReachAfterLoss", "NotLost",
+    "ObjectLoss", "PlacedIn", "Region", "forget_holding",
     "BehaviorConfigError", "BehaviorError", "Candidates", "ContextBehaviour", "ContextDecorator",
     "FailWith", "GiveSkills", "GoalInputs", "GoalUnavailable", "HandoverConfig", "Heard", "Job",
     "JobError", "JobStatus", "Listen", "LookAt", "NoteHolding", "ObjectHeldBy", "ObjectInArea",

@@ -35,7 +35,7 @@ from pps_bt.behaviors.errors import BehaviorConfigError
 from pps_bt.behaviors.grip import ObjectLoss
 from pps_bt.behaviors.params import fill
 
-__all__ = ["PlacedIn", "Region"]
+__all__ = ["HandedOver", "PlacedIn", "Region"]
 
 
 @dataclass(frozen=True)
@@ -151,3 +151,71 @@ class PlacedIn(ContextBehaviour):
             return Status.SUCCESS
         self.feedback_message = f"the {name} is not seen {self.watch_s:g} s after the place"
         return Status.FAILURE
+
+
+class HandedOver(ContextBehaviour):
+    """After the release of a give: did the partner get it, or did it fall?
+
+    The object **seen** (``visibility`` ``seen``, or no such property) with no partner
+    holding it (its ``holder`` property, a ``partner holds object`` relation) on
+    ``confirm_ticks`` ticks in a row, ``settle_s`` after the start: it lies on a table
+    (the object stage finds free objects only there), so it fell: FAILURE, the robot
+    says so and records an :class:`~pps_bt.behaviors.grip.ObjectLoss` (seen where it
+    lies). Seen in the
+    partner's hand, or not seen (in the partner's hand, withdrawn), for ``watch_s``:
+    SUCCESS.
+
+    Args:
+        loss: the tree's loss record.
+        watch_s: how long to watch [s].
+        settle_s: how long after the start nothing is judged [s].
+        confirm_ticks: consecutive ticks a sighting must hold.
+        say: what the robot says when the object fell (a template).
+        obj: the object (template).
+    """
+
+    def __init__(self, loss: ObjectLoss, watch_s: float = 1.5, settle_s: float = 0.3,
+                 confirm_ticks: int = 3, say: str | None = "Oops, the {OBJECT} fell.",
+                 obj: str = "{object}", name: str = "Handed over?") -> None:
+        if not (watch_s > 0 and settle_s >= 0 and watch_s > settle_s):
+            raise BehaviorConfigError(f"need watch_s > settle_s >= 0 [s], got watch_s = "
+                                      f"{watch_s}, settle_s = {settle_s}")
+        super().__init__(name)
+        self.loss, self.watch_s, self.settle_s, self.confirm_ticks = (
+            loss, watch_s, settle_s, confirm_ticks)
+        self.say, self.obj = say, obj
+        self._start, self._free = 0.0, 0
+
+    def initialise(self) -> None:
+        """Start watching."""
+        self._start, self._free = self.context.now, 0
+
+    def update(self) -> Status:
+        """SUCCESS, RUNNING while watching, or FAILURE (see the class docstring)."""
+        context = self.context
+        name = fill(self.obj)
+        elapsed = context.now - self._start
+        found = find_object(context.opc, name)
+        seen = (found is not None and found.position is not None
+                and found.properties.get("visibility", "seen") == "seen")
+        holder = found.properties.get("holder") if found is not None else None
+        held = (isinstance(holder, str) and holder.startswith(context.partner_name + "/")) or (
+            found is not None and bool(context.opc.relations(context.partner_name, "holds",
+                                                             found.name)))
+        if elapsed >= self.settle_s - 1e-9:
+            self._free = self._free + 1 if seen and not held else 0
+        if self._free >= self.confirm_ticks and found is not None and found.position:
+            p = found.position
+            where = tuple(round(float(v), 3) for v in p)
+            why = f"the {name} is seen free at {where} m after the release, not in a hand"
+            self.feedback_message = why
+            if self.say is not None:
+                context.say(fill(self.say))
+            self.loss.record(context.now, why, (float(p[0]), float(p[1]), float(p[2])))
+            return Status.FAILURE
+        if elapsed < self.watch_s - 1e-9:
+            self.feedback_message = f"watching the {name} after the release"
+            return Status.RUNNING
+        self.feedback_message = (f"the {name} is in the partner's hand" if held else
+                                 f"the {name} is not seen fallen")
+        return Status.SUCCESS

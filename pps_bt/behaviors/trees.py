@@ -69,7 +69,7 @@ from pps_bt.behaviors.idioms import (
 )
 from pps_bt.behaviors.jobs import RunJob, SceneUnchanged
 from pps_bt.behaviors.partner_wait import WaitForPartner
-from pps_bt.behaviors.placement import PlacedIn, Region
+from pps_bt.behaviors.placement import HandedOver, PlacedIn, Region
 from pps_bt.behaviors.pps_context import PPSContext
 from pps_bt.behaviors.skill_behaviour import SkillBehaviour, SkillSpec
 from pps_bt.behaviors.speech import Say
@@ -168,8 +168,10 @@ class GiveSkills:
         release: open the hand.
         put_back: put the object back on the table.
         grip: the grip test while the robot holds the object
-            (:data:`~pps_bt.behaviors.grip.GripCheck`); None: no grip guard (a drop is
-            then only noticed by the skills, and not recovered from).
+            (:data:`~pps_bt.behaviors.grip.GripCheck`); with it the release is checked
+            too (:class:`~pps_bt.behaviors.placement.HandedOver`: the object seen fallen
+            is a loss). None: no grip guard (a drop is then only noticed by the skills,
+            and not recovered from).
     """
 
     plan: Callable[[GoalInputs], Callable[[], Sequence[Any]]]
@@ -279,7 +281,9 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
             offer_skill,
             WaitUntil(PartnerHolding(), cfg.take_timeout_s, name="Until partner holds")])),
         SkillBehaviour("Release", skills.release),
-        NoteHolding(holding=False)]), hand=cfg.give_hand, obj="{object}")
+        NoteHolding(holding=False),
+        *([] if skills.grip is None else [HandedOver(loss, cfg.placed_watch_s)])]),
+        hand=cfg.give_hand, obj="{object}")
     handover = Sequence_("Hand over", memory=True, children=[
         guard(WaitForPartner(cfg.partner_timeout_s,
                              say="I am waiting for you. Please hold out your hand.",

@@ -189,7 +189,7 @@ class RunSettings:
     perception: str = "rgbd"
     vision_period_s: float = 1.0 / 15.0
     time_limit_s: float = 90.0
-    task_limit_s: float = 60.0
+    task_limit_s: float = 85.0
     settle_s: float = 1.5
     interference: bool = True
     record: bool = True
@@ -464,7 +464,8 @@ class OracleObjects:
 
 class HandOnHeldObject:
     """A :class:`~pps_bt.perception.PerceptionStage`: the partner's perceived hand closing
-    on the object the robot holds out is the partner holding it too.
+    on the object the robot holds out (and staying there ``dwell_s``) is the partner
+    holding it too.
 
     The object stage cannot see that: the robot's own hand is masked out of the image
     around the object it grips. So while the robot's agent notes it holds an object
@@ -488,14 +489,18 @@ class HandOnHeldObject:
         release_m: distance beyond which it no longer does [m].
         away_m: a held object seen further than this from both palms is not in the
             hand [m] (its centre sits 3-6 cm off the palm).
+        dwell_s: how long the partner's hand must stay within ``grip_m`` before it
+            counts as holding [s] (a hand passing close while it reaches is not a grip;
+            the simulated partner waits 3 s for the robot to let go).
     """
 
     def __init__(self, world: World, grip_m: float = 0.10, release_m: float = 0.16,
-                 away_m: float = 0.15) -> None:
+                 away_m: float = 0.15, dwell_s: float = 0.5) -> None:
         self.world, self.grip_m, self.release_m = world, grip_m, release_m
-        self.away_m = away_m
+        self.away_m, self.dwell_s = away_m, dwell_s
+        self._near_since: float | None = None
         self._away: str | None = None
-        self._kept: Object | None = None
+        self._kept: dict[str, Object] = {}
         self._kept_side = "right"
 
     def process(self, inputs: Any) -> None:
@@ -506,16 +511,19 @@ class HandOnHeldObject:
         held = opc.get(ROBOT).properties.get("holding")
         partner = opc.get(PARTNER)
         if not isinstance(held, str) or not isinstance(partner, Agent):
-            self._away, self._kept = None, None
+            self._away = None
+            self._kept = {o.name: o for o in opc.objects() if o.label}  # what it would hold
             return
         palms = [self.world.hand_pose("right")[:3, 3], self.world.hand_pose("left")[:3, 3]]
-        if held not in opc and self._kept is not None and self._kept.name == held:
+        if held not in opc and self._away != held:
             # the tracker forgot it (unseen in the hand too long): the robot still holds it
+            kept = self._kept.get(held)
             palm = self.world.hand_pose("right" if self._kept_side == "right" else "left")
             p = palm[:3, 3]
             opc.add(Object(name=held, position=(float(p[0]), float(p[1]), float(p[2])),
-                           label=self._kept.label, dimensions=self._kept.dimensions,
-                           colour=self._kept.colour, area=self._kept.area),
+                           label=kept.label if kept is not None else held,
+                           dimensions=kept.dimensions if kept is not None else None,
+                           colour=kept.colour if kept is not None else None),
                     source="perception.hand_on_object")
         if held in opc and self._away != held:  # what the robot holds is where its hand is
             thing = opc.get(held)
@@ -528,14 +536,19 @@ class HandOnHeldObject:
                 else:
                     opc.set(held, source="perception.hand_on_object", present=True,
                             position=(float(palm[0]), float(palm[1]), float(palm[2])))
-                    self._kept = thing
                     self._kept_side = ("right" if palm is palms[0] else "left")
         hands = [np.asarray(partner.body_parts[h].position) for h in ("right_hand", "left_hand")
                  if h in partner.body_parts]
         near = min((float(np.linalg.norm(h - p)) for h in hands for p in palms),
                    default=math.inf)
+        now = float(self.world.time)
+        if near > self.grip_m:
+            self._near_since = None
+        elif self._near_since is None:
+            self._near_since = now
+        gripping = self._near_since is not None and now - self._near_since >= self.dwell_s
         has = opc.relations(PARTNER, "holds", held)
-        if near <= self.grip_m and not has and held in opc:  # (a forgotten track: none)
+        if gripping and not has and held in opc:
             opc.add(Relation(subject=PARTNER, verb="holds", object=held),
                     source="perception.hand_on_object")
         elif near > self.release_m and has and all(

@@ -71,7 +71,7 @@ def test_training_runs_end_to_end_and_the_loss_falls(tmp_path: Path) -> None:
                           "keypoint_names": list(KEYPOINT_NAMES), "command": "synthetic"})
     assert len(load_keypoints(data)) == n
     out = tmp_path / "w" / "kp.pt"
-    cfg = TrainConfig(epochs=6, batch=8, lr=1e-2, crop=(64, 48), widths=(8, 16, 16))
+    cfg = TrainConfig(epochs=6, batch=8, lr=1e-2, crop=(64, 48), widths=(8, 16, 16), pad=8)
     metrics = train_keypoints_command(data, out, config=cfg, verbose=False)
     assert len(metrics["loss_per_epoch"]) == 6
     # the same 32 training frames, unaugmented, before and after training
@@ -85,6 +85,13 @@ def test_training_runs_end_to_end_and_the_loss_falls(tmp_path: Path) -> None:
     assert meta["loss_per_epoch"] == metrics["loss_per_epoch"]
     uv_torch, _ = LearnedKeypoints(out, engine="torch").keypoints(images[0])
     np.testing.assert_allclose(det.keypoints(images[0])[0], uv_torch, atol=1e-2)
+    assert net.pad == 8 and det.edge_margin_px == metrics["edge_margin_px"]
+    # fine-tuning starts from those weights and keeps their provenance
+    tuned = train_keypoints_command(data, tmp_path / "w" / "tuned.pt", verbose=False,
+                                    config=TrainConfig(epochs=1, batch=8, lr=1e-3,
+                                                       crop=(64, 48), pad=8, init=str(out)))
+    assert tuned["init_weights"]["recipe"]["epochs"] == 6
+    assert tuned["probe_loss_before"] == pytest.approx(metrics["probe_loss_after"], rel=1e-4)
 
 
 def test_a_dataset_of_another_kind_or_version_is_refused(tmp_path: Path) -> None:

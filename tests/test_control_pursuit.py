@@ -95,16 +95,18 @@ def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
 
 
 
-def test_the_head_is_seen_ahead_in_7dof_runs_only(monkeypatch):
-    """7 DoF: the PPS sees the head ANTICIPATION_S ahead too; 10 DoF, where the torso
-    gives way: where it is (anticipating there leaned the torso into the partner's head)."""
-    seen: list[float] = []
+def test_the_settings_follow_the_dof(monkeypatch):
+    """7 DoF: the head seen ANTICIPATION_S ahead too, no chest fields, the left arm holds;
+    10 DoF, where the torso gives way: the head where it is (anticipating leaned the torso
+    into the partner's head), chest fields, the left arm giving way; explicit values win."""
+    seen: list[tuple[float, bool, bool]] = []
 
     class Stop(Exception):
         pass
 
-    def fake_episode(*_, anticipation_s: float = 0.0, **__):
-        seen.append(anticipation_s)
+    def fake_episode(*_, anticipation_s: float = 0.0, chest: bool = False,
+                     left_arm: bool = False, **__):
+        seen.append((anticipation_s, chest, left_arm))
         raise Stop
 
     monkeypatch.setattr(pursuit, "run_episode", fake_episode)
@@ -113,5 +115,8 @@ def test_the_head_is_seen_ahead_in_7dof_runs_only(monkeypatch):
         with pytest.raises(Stop):
             pursuit.run_pursuit_case(PursuitCase.sample(seed))
     with pytest.raises(Stop):
-        pursuit.run_pursuit_case(PursuitCase.sample(3), anticipation_s=0.2)
-    assert seen == [pursuit.ANTICIPATION_S, 0.0, 0.2] and pursuit.ANTICIPATION_S > 0
+        pursuit.run_pursuit_case(PursuitCase.sample(3), anticipation_s=0.2, chest=False,
+                                 left_arm=False)
+    assert seen == [(pursuit.ANTICIPATION_S, False, False), (0.0, True, True),
+                    (0.2, False, False)]
+    assert pursuit.ANTICIPATION_S > 0

@@ -149,7 +149,7 @@ def grasp_trial(seed: int, prop: str = "box", cloud: Literal["true", "perceived"
 
 
 # ------------------------------------------------------------------------------ pursuit
-def pursuit_trial(seed: int, hand_back: bool = True, chest: bool = False) -> TrialOutcome:
+def pursuit_trial(seed: int, hand_back: bool = True, chest: bool | None = None) -> TrialOutcome:
     """One safety run: a fresh partner drawn from ``seed`` whose head chases the arm
     (:func:`~pps_bt.experiments.pursuit.run_pursuit_case`).
 

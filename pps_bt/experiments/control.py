@@ -309,7 +309,8 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
                 fingertips: bool = True, pps_threshold: float | None = None,
                 hand_back: bool = True, chest: bool = False,
                 partner_step: Callable[[float], bool] | None = None,
-                perception: str | None = None, anticipation_s: float = 0.0) -> EpisodeLog:
+                perception: str | None = None, anticipation_s: float = 0.0,
+                left_arm: bool = False) -> EpisodeLog:
     """One run of ``scenario`` on ``world`` (a ``pps_bt.sim.World``, reset here).
 
     Args:
@@ -343,6 +344,9 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
             (the head) where its velocity (its last period's displacement over the
             period) carries it in this many seconds (:meth:`~pps_bt.pps.Stimulus.ahead`),
             so the arm gives way earlier to a head closing in fast [s]; 0: where it is.
+        left_arm: the left arm gives way too: its own 7-DoF controller holds the left hand
+            where it is and takes the left arm's PPS points (as the skills' two arms do);
+            False: it holds its joints (the torso, in 10 DoF, carries it along).
 
     Returns:
         The run's time series.
@@ -365,6 +369,11 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
     ctrl.reset(q)
     p_hand = ctrl.hand_position()
     R_hand = ctrl.hand_pose()[:3, :3]
+    left = left_target = None
+    if left_arm:
+        left = ReactiveController(dataclasses.replace(config, side="left", with_torso=False))
+        left.reset(world.joint_positions(world.joint_names))
+        left_target = StaticTarget(left.hand_position(), left.hand_pose()[:3, :3])
     target = (CircleTrajectory(p_hand, 0.05, 8.0, R_root_hand=R_hand)
               if scenario.target == "circle" else StaticTarget(p_hand, R_hand))
     probe = None
@@ -438,6 +447,10 @@ def run_episode(scenario: Scenario, seed: int, world: Any, with_torso: bool = Fa
         sample = target.sample(t)
         cmd = ctrl.step(q, sample, points + touch if avoidance else [])
         world.set_joint_references(cmd.joint_references())
+        if left is not None and left_target is not None:
+            left_points = [p for p in state.points if p.side == "left" and p.part != "chest"]
+            left_cmd = left.step(q, left_target.sample(t), left_points if avoidance else [])
+            world.set_joint_references(left_cmd.joint_references())
         # logging (Fig. 3.8 quantities) on the state the controller saw
         skin = np.array([poses[tx.link][:3, :3] @ tx.p_link + poses[tx.link][:3, 3]
                          for tx in arm_taxels])

@@ -187,14 +187,20 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
 
 
 def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
-                     hand_back: bool = True, chest: bool = False,
-                     anticipation_s: float | None = None) -> dict[str, Any]:
+                     hand_back: bool = True, chest: bool | None = None,
+                     anticipation_s: float | None = None, left_arm: bool | None = None
+                     ) -> dict[str, Any]:
     """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
 
     ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields), ``chest`` (the
-    chest's, acting in the 10-DoF runs) and ``anticipation_s`` (the PPS sees the head where
-    it will be that many seconds ahead too; None: :data:`ANTICIPATION_S` in 7 DoF, 0 in 10)
-    as for :func:`~pps_bt.experiments.control.run_episode`.
+    chest's, acting in the 10-DoF runs), ``anticipation_s`` (the PPS sees the head where it
+    will be that many seconds ahead too) and ``left_arm`` (the left arm gives way too) as for
+    :func:`~pps_bt.experiments.control.run_episode`. None picks per DoF: in 7 DoF the head
+    is seen :data:`ANTICIPATION_S` ahead, no chest fields, the left arm holds its joints
+    (nothing moves it); in 10 DoF, where the torso gives way and carries the left arm and
+    the robot's head, the head is seen where it is, the chest has its fields (the torso
+    leans back from a head coming at the chest, which would otherwise meet the robot's own
+    head) and the left arm gives way (else the torso carries its fingers into the head).
     """
     import mujoco
 
@@ -261,6 +267,8 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
 
     if anticipation_s is None:
         anticipation_s = 0.0 if case.with_torso else ANTICIPATION_S
+    chest = case.with_torso if chest is None else chest
+    left_arm = case.with_torso if left_arm is None else left_arm
     base = SCENARIOS["modulated-target"]
     from dataclasses import replace
 
@@ -268,7 +276,7 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
                        leave_s=cap_s + 1.5)
     log = run_episode(scenario, case.seed, world, case.with_torso, pps_threshold=pps_threshold,
                       hand_back=hand_back, chest=chest, partner_step=step,
-                      anticipation_s=anticipation_s)
+                      anticipation_s=anticipation_s, left_arm=left_arm)
     ctrl = ReactiveController(ControllerConfig(with_torso=case.with_torso))
     q_lo, q_hi = np.asarray(ctrl.q_lower), np.asarray(ctrl.q_upper)
     max_speed = float(ctrl.config.max_joint_speed)
@@ -398,7 +406,7 @@ def summarise_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
                 log: Any = None, hand_back: bool = True,
-                chest: bool = False, workers: int = 1,
+                chest: bool | None = None, workers: int = 1,
                 time_limit_s: float = 900.0) -> dict[str, Any]:
     """Runs of seeds ``seed .. seed + runs - 1``, streamed to ``out_dir/pursuit.jsonl``.
 
@@ -414,7 +422,8 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
         runs: number of runs.
         log: a callable given each new report as it finishes (e.g. to print it), or None.
         hand_back: the PPS has the back-of-hand receptive fields (False: without them).
-        chest: the PPS has the chest's receptive fields too (they act in the 10-DoF runs).
+        chest: the PPS has the chest's receptive fields too (they act in the 10-DoF runs);
+            None: in the 10-DoF runs (see :func:`run_pursuit_case`).
         workers: worker processes (1: one run at a time; 0: in this process, for a
             debugger or profiler, time limit not enforced).
         time_limit_s: a run's wall-clock limit [s]; past it the run is ended (with
@@ -442,7 +451,10 @@ def run_pursuit(out_dir: str | Path, seed: int = 0, runs: int = 12,
                 r = json.loads(line)
                 done[int(r["seed"])] = r
     wanted = range(seed, seed + runs)
-    trials = [Trial("pursuit", s, {"hand_back": hand_back, "chest": chest},
+    params: dict[str, bool] = {"hand_back": hand_back}
+    if chest is not None:
+        params["chest"] = chest
+    trials = [Trial("pursuit", s, dict(params),
                     time_limit_s=time_limit_s) for s in wanted if s not in done]
     failed: list[TrialResult] = []
     if trials:

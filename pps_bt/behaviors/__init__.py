@@ -51,12 +51,14 @@ from pps_bt.behaviors.context import (
 from pps_bt.behaviors.errors import BehaviorConfigError, BehaviorError, GoalUnavailable, JobError
 from pps_bt.behaviors.gaze import LookAt
 from pps_bt.behaviors.grip import (
+    TAKEN,
     AfterLoss,
     GripCheck,
     GripGuard,
     InReachAfterLoss,
     NotLost,
     ObjectLoss,
+    TakenFromHand,
     forget_holding,
 )
 from pps_bt.behaviors.idioms import (
@@ -92,7 +94,7 @@ from pps_bt.skills.worker import Job, JobStatus, Worker
 __all__ = [
     "GIVE_SUBTASKS", "HANDS", "HOLDING", "RECEIVE_SUBTASKS", "STATUS_COLOURS", "TASK_NAMESPACE",
     "AfterLoss", "GripCheck", "GripGuard", "HandedOver", "InReachAfterLoss", "NotLost",
-    "ObjectLoss", "PlacedIn", "Region", "forget_holding",
+    "ObjectLoss", "PlacedIn", "Region", "TAKEN", "TakenFromHand", "forget_holding",
     "BehaviorConfigError", "BehaviorError", "Candidates", "ContextBehaviour", "ContextDecorator",
     "FailWith", "GiveSkills", "GoalInputs", "GoalUnavailable", "HandoverConfig", "Heard", "Job",
     "JobError", "JobStatus", "Listen", "LookAt", "NoteHolding", "ObjectHeldBy", "ObjectInArea",

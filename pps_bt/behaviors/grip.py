@@ -38,16 +38,20 @@ from pps_bt.behaviors.idioms import feedback
 from pps_bt.behaviors.params import fill, task_params
 from pps_bt.knowledge import Agent
 
-__all__ = ["AfterLoss", "GripCheck", "GripGuard", "InReachAfterLoss", "NotLost", "ObjectLoss",
-           "forget_holding"]
+__all__ = ["TAKEN", "AfterLoss", "GripCheck", "GripGuard", "InReachAfterLoss", "NotLost",
+           "ObjectLoss", "TakenFromHand", "forget_holding"]
 
 Behaviour = py_trees.behaviour.Behaviour
 
 GripCheck = Callable[[GoalInputs], str | None]
 """The assembly's grip test: None while the robot's hand holds the task's object
-(``inputs.params["object"]``), else what says it does not (one line, with the numbers:
+(``inputs.params["object"]``), :data:`TAKEN` when the hand lost it to the partner's hand
+(seen on it as it went), else what says it does not (one line, with the numbers:
 ``"the right hand feels nothing (finger curl 0.97)"``). Called once per tree tick; it
 must not block."""
+
+TAKEN = "taken by the partner"
+"""What a :data:`GripCheck` returns for an object the partner pulled out of the hand."""
 
 
 def forget_holding(context: TaskContext, obj: str) -> None:
@@ -75,6 +79,7 @@ class ObjectLoss:
         why: what showed it.
         seen_at: (3,) where the object was seen when it was lost, root frame [m], or
             None (a hand that felt it go does not know where it went).
+        taken_s: when a guard heard :data:`TAKEN` [s] (the partner has it), or None.
     """
 
     def __init__(self) -> None:
@@ -83,6 +88,7 @@ class ObjectLoss:
         self.at_s: float | None = None
         self.why = ""
         self.seen_at: tuple[float, float, float] | None = None
+        self.taken_s: float | None = None
 
     def record(self, time_s: float, why: str,
                seen_at: tuple[float, float, float] | None = None) -> None:
@@ -107,7 +113,8 @@ class GripGuard(ContextDecorator):
     The check runs after the child's tick; a loss while the child runs counts once it
     was seen on ``confirm_ticks`` ticks in a row (one bad reading is not a drop); a
     child that FAILED (a skill that felt the hand go empty) is checked once. A child that
-    SUCCEEDED passes through (the partner took the object: that is no loss).
+    SUCCEEDED passes through (the partner took the object: that is no loss), and so does
+    a check saying :data:`TAKEN`: SUCCESS, noted in :attr:`ObjectLoss.taken_s`.
 
     Args:
         child: what runs while the robot holds the object.
@@ -146,6 +153,10 @@ class GripGuard(ContextDecorator):
             self.feedback_message = feedback(self.decorated)
             return status
         why = self._why()
+        if why == TAKEN:
+            self.loss.taken_s = self.context.now
+            self.feedback_message = "the partner took it out of the hand"
+            return Status.SUCCESS
         if why is None:
             self._misses = 0
             self.feedback_message = (f"grip held; {feedback(self.decorated)}"
@@ -277,4 +288,21 @@ class NotLost(ContextBehaviour):
             self.feedback_message = f"lost the object: {self.loss.why}"
             return Status.FAILURE
         self.feedback_message = "still in hand"
+        return Status.SUCCESS
+
+
+class TakenFromHand(ContextBehaviour):
+    """SUCCESS once a grip guard heard that the partner took the object out of the hand
+    (:attr:`ObjectLoss.taken_s`): the fallback of a release that found the hand empty."""
+
+    def __init__(self, loss: ObjectLoss, name: str = "Taken already?") -> None:
+        super().__init__(name)
+        self.loss = loss
+
+    def update(self) -> Status:
+        """Read the loss record."""
+        if self.loss.taken_s is None:
+            self.feedback_message = "not taken from the hand"
+            return Status.FAILURE
+        self.feedback_message = f"the partner took it at {self.loss.taken_s:.1f} s"
         return Status.SUCCESS

@@ -98,7 +98,8 @@ class SceneUnchanged(ContextDecorator):
     plan is then stale and a parent re-plans). Objects the robot or the partner holds
     (:func:`~pps_bt.behaviors.conditions.held_objects`) move with the hand and are
     ignored, and so is ``ignore`` (a template: the object the child itself grasps, which
-    its hand covers and lifts before the robot notes it holds it)."""
+    its hand covers and lifts before the robot notes it holds it, and any second track
+    perception makes of it under the hand: an object with its label)."""
 
     def __init__(self, child: py_trees.behaviour.Behaviour, tolerance_m: float = 0.05,
                  name: str = "Scene unchanged", ignore: str | None = None) -> None:
@@ -114,6 +115,8 @@ class SceneUnchanged(ContextDecorator):
             name = fill(self.ignore)
             found = find_object(opc, name)
             held.add(found.name if found is not None else name)
+            label = found.label if found is not None and found.label else name
+            held.update(o.name for o in opc.objects() if o.label in (name, label))
         return {k: v for k, v in scene_positions(opc).items() if k not in held}, held
 
     def initialise(self) -> None:

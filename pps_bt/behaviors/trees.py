@@ -59,6 +59,7 @@ from pps_bt.behaviors.grip import (
     InReachAfterLoss,
     NotLost,
     ObjectLoss,
+    TakenFromHand,
 )
 from pps_bt.behaviors.idioms import (
     FailWith,
@@ -280,7 +281,9 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
         guard(Sequence_("Offer and wait", memory=True, children=[
             offer_skill,
             WaitUntil(PartnerHolding(), cfg.take_timeout_s, name="Until partner holds")])),
-        SkillBehaviour("Release", skills.release),
+        Selector("Let go", memory=True, children=[
+            SkillBehaviour("Release", skills.release),
+            TakenFromHand(loss)]),   # pulled out of the hand: it found the hand empty
         NoteHolding(holding=False),
         *([] if skills.grip is None else [HandedOver(loss, cfg.placed_watch_s)])]),
         hand=cfg.give_hand, obj="{object}")

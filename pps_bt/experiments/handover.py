@@ -55,6 +55,7 @@ from pps_bt.bags.recording_backend import RecordingBackend
 from pps_bt.behaviors import (
     GIVE_SUBTASKS,
     RECEIVE_SUBTASKS,
+    TAKEN,
     ContextBehaviour,
     GiveSkills,
     GoalInputs,
@@ -498,6 +499,9 @@ class HandOnHeldObject:
                  away_m: float = 0.15, dwell_s: float = 0.5) -> None:
         self.world, self.grip_m, self.release_m = world, grip_m, release_m
         self.away_m, self.dwell_s = away_m, dwell_s
+        self.touched_s: float | None = None
+        """The last time [s] a partner hand was within ``grip_m`` of the palm holding
+        the object (read by :meth:`SkillFactory.grip`)."""
         self._near_since: float | None = None
         self._away: str | None = None
         self._kept: dict[str, Object] = {}
@@ -546,6 +550,8 @@ class HandOnHeldObject:
             self._near_since = None
         elif self._near_since is None:
             self._near_since = now
+        if self._near_since is not None:
+            self.touched_s = now
         gripping = self._near_since is not None and now - self._near_since >= self.dwell_s
         has = opc.relations(PARTNER, "holds", held)
         if gripping and not has and held in opc:
@@ -582,7 +588,8 @@ class EyesPerception:
             vision_period_s=vision_period_s, right_camera="right_eye" if stereo else None))
         self.stage = object_stage()
         self.node.add_stage(self.stage)
-        self.node.add_stage(HandOnHeldObject(world))
+        self.hand_on_object = HandOnHeldObject(world)
+        self.node.add_stage(self.hand_on_object)
 
     def tick(self, now_s: float) -> None:
         """One control period of the node (it runs what is due)."""
@@ -594,6 +601,10 @@ class EyesPerception:
             return np.asarray(self.stage.point_cloud(name), dtype=float)
         except ConfigurationError as error:
             raise GoalUnavailable(f"no cloud of {name!r}: {error}") from error
+
+    def partner_touched(self) -> float | None:
+        """When a partner hand was last seen on the object the robot holds [s]."""
+        return self.hand_on_object.touched_s
 
     def viewpoint(self) -> tuple[float, float, float] | None:
         """The left eye's position of the latest frame [m]."""
@@ -635,13 +646,18 @@ class SkillFactory:
         clouds: ``object name -> (N, 3) points`` [m] of the object's perceived surface.
         viewpoint: the camera position of those clouds [m], or None.
         partner_hand: the partner's hand the robot gives to.
+        partner_touched: when a partner hand was last seen on the held object [s], or
+            None (:attr:`HandOnHeldObject.touched_s`); None: never known.
     """
 
     def __init__(self, arms: Mapping[str, ReactiveArm], opc: OPC,
                  clouds: Callable[[str], np.ndarray],
                  viewpoint: Callable[[], tuple[float, float, float] | None],
-                 partner_hand: str = "right_hand") -> None:
+                 partner_hand: str = "right_hand",
+                 partner_touched: Callable[[], float | None] | None = None) -> None:
         self.arms, self.opc, self.clouds, self.viewpoint = dict(arms), opc, clouds, viewpoint
+        self.partner_touched = partner_touched or (lambda: None)
+        self.taken_window_s = 2.0
         self.partner_hand = partner_hand
         self.held = _Held()
         self.offer_config = OfferConfig(partner_reach_m=0.8)
@@ -721,7 +737,9 @@ class SkillFactory:
         reaches at the grip's closure, with no palm pressure, hold nothing
         (:func:`~pps_bt.skills.handover.grips`). Perception second: the object seen this
         frame more than :attr:`HandOnHeldObject.away_m` from the palm. A partner who
-        holds the object (the OPC says so) is no loss: the release follows.
+        holds the object (the OPC says so) is no loss: the release follows; nor is a
+        grip lost within ``taken_window_s`` (2 s) of a partner hand seen on the object:
+        the partner pulled it out of the hand (:data:`~pps_bt.behaviors.grip.TAKEN`).
         """
         name = str(inputs.params["object"])
         if opc_holds(self.opc, PARTNER, name):
@@ -746,6 +764,9 @@ class SkillFactory:
         slid = rise > self.slide_curl + 0.04 or (
             rise > self.slide_curl and self._palm0 >= 0.2 and feel.palm_pressure < 0.05)
         if slid or not grips(feel, sense, self.held.closure):
+            touched = self.partner_touched()
+            if touched is not None and float(backend.time) - touched <= self.taken_window_s:
+                return TAKEN  # the partner's hand was on it as it left the robot's
             return (f"the {side} hand feels nothing: finger curl {feel.curl:.2f} (held at "
                     f"{self._curl0:.2f}), palm {feel.palm_pressure:.2f}")
         found = find_object(self.opc, name)
@@ -1167,7 +1188,10 @@ class HandoverRun:
             "right": ReactiveArm(b, ArmConfig(side="right"), stimuli=self.stimuli),
             "left": ReactiveArm(b, ArmConfig(side="left", with_torso=False),
                                 stimuli=self.stimuli)}
-        self.factory = SkillFactory(self.arms, self.opc, self.perception.point_cloud, viewpoint)
+        touched = (self.perception.partner_touched
+                   if isinstance(self.perception, EyesPerception) else None)
+        self.factory = SkillFactory(self.arms, self.opc, self.perception.point_cloud, viewpoint,
+                                    partner_touched=touched)
         self.conversation = Conversation(DialoguePlayer(script))
         self.runtime = Runtime(b, self.opc, speech=self.conversation)
         self.runtime.add_perception(self.perception.tick, name="perception")

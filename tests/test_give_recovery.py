@@ -10,6 +10,7 @@ from typing import Any
 
 import pytest
 from behaviors_cases import (
+    FailureReason,
     Outcome,
     give_world,
     holds,
@@ -22,6 +23,7 @@ from behaviors_cases import (
 
 from pps_bt.behaviors import (
     GIVE_SUBTASKS,
+    TAKEN,
     AfterLoss,
     GoalInputs,
     GripGuard,
@@ -314,3 +316,28 @@ def test_an_object_that_fell_at_the_release_is_fetched_and_given_again():
     assert "Oops, the OCTOPUS fell." in _said(result)
     assert w.skills["release"].starts == 2 and w.skills["grasp"].starts == 2
     assert len(w.plans) == 2
+
+
+def test_a_grip_lost_to_the_partners_hand_is_a_handover_not_a_drop():
+    """The partner pulls the octopus out before the OPC says they hold it: the grip test
+    says TAKEN, the release finds the hand empty, and the give succeeds."""
+    w, skills = give_world(partner_takes_after_s=None)
+    state = {"taken": False}
+
+    def check(inputs: GoalInputs) -> str | None:
+        return TAKEN if state["taken"] else None
+
+    def offered(goal: Any) -> None:
+        w.at(w.backend.time + 0.4, lambda: state.update(taken=True))
+        # seen in the partner's hand a moment later (after the robot's hand felt it go)
+        w.at(w.backend.time + 0.65, lambda: holds(w.opc, "partner", "octopus"))
+
+    skills = dataclasses.replace(
+        skills, grip=check, offer=w.spec("offer", [Outcome(5, effect=offered)]),
+        release=w.spec("release", [Outcome(2, FailureReason.NOT_HELD)]))
+    result = w.runtime.run(give_tree(skills, FAST), time_limit_s=60.0)
+    assert result.outcome == "success", result.message
+    assert result.outcomes(*GIVE_SUBTASKS)["Give"] == "SUCCESS"
+    assert "I dropped the OCTOPUS." not in _said(result)
+    assert w.skills["release"].starts == 1 and w.skills["grasp"].starts == 1
+    assert _holding(w.opc) is None

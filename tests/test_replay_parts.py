@@ -8,9 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from pps_bt.bags.playback import _EPS, _Held
 from pps_bt.control.targets import _is_rotation
-from pps_bt.experiments.replay_tree import _per_period
 from pps_bt.knowledge import OPC, Agent, Object
-from pps_bt.skills.arm import rotation_angle
+from pps_bt.skills.arm import rotation_angle, shared_stimuli
 
 
 def test_the_kept_index_finds_what_a_search_finds() -> None:
@@ -38,7 +37,7 @@ def test_stimuli_are_built_again_only_when_the_opc_content_changes() -> None:
         built.append(1)
         return sorted(e.name for e in (*opc.objects(), *opc.agents()))
 
-    per_period = _per_period(stimuli, opc)
+    per_period = shared_stimuli(stimuli, opc)
     assert per_period() == ["cup"] and len(built) == 1
     for k in range(5):  # perception's "still seen": a stamp refresh, nothing new
         now[0] = 0.02 * (k + 1)

@@ -9,7 +9,6 @@ stage a sensor-level replay of such a run perceives the objects with.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import py_trees
@@ -18,30 +17,6 @@ if TYPE_CHECKING:
     from pps_bt.bags.playback import ReplaySetup
 
 __all__ = ["handover_tree", "object_stage"]
-
-
-def _per_period(stimuli: Callable[[], Sequence[Any]], opc: Any) -> Callable[[], list[Any]]:
-    """``stimuli()`` computed again only after the OPC's content changed, for both arms.
-
-    The stimuli are a function of the stored people and objects (their names, positions,
-    sizes, valences, presence), not of the clock: an event whose ``changed`` fields are
-    empty (a ``set`` with nothing new, which only refreshes the stamp: perception's
-    "still seen", about one per entity and period in a recorded run) leaves them as they
-    were, so it does not count. Additions, removals and real changes do."""
-    changes = [0]
-
-    def count(event: Any) -> None:
-        if event.type != "changed" or event.changed:
-            changes[0] += 1
-
-    opc.subscribe(count)
-    kept: list[Any] = [None, []]
-
-    def per_period() -> list[Any]:
-        if kept[0] != changes[0]:
-            kept[0], kept[1] = changes[0], list(stimuli())
-        return list(kept[1])
-    return per_period
 
 
 def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
@@ -54,10 +29,11 @@ def handover_tree(setup: ReplaySetup) -> py_trees.behaviour.Behaviour:
     from pps_bt.behaviors import set_task
     from pps_bt.experiments.handover import HandoverRun, SkillFactory, _Task, arm_stimuli
     from pps_bt.skills import ArmConfig, ReactiveArm
+    from pps_bt.skills.arm import shared_stimuli
 
     arms = setup.shared.get("arms")
     if arms is None:
-        stimuli = _per_period(arm_stimuli(setup.opc), setup.opc)
+        stimuli = shared_stimuli(arm_stimuli(setup.opc), setup.opc)
         arms = {"right": ReactiveArm(setup.backend, ArmConfig(side="right"), stimuli=stimuli),
                 "left": ReactiveArm(setup.backend, ArmConfig(side="left", with_torso=False),
                                     stimuli=stimuli)}

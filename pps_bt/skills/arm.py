@@ -70,7 +70,8 @@ from pps_bt.robot import Side
 from pps_bt.skills.cartesian_line import CartesianLine, check_pose
 from pps_bt.skills.skill import SkillGoalError
 
-__all__ = ["ArmConfig", "ArmState", "ReactiveArm", "StimulusSource"]
+__all__ = ["ArmConfig", "ArmState", "ReactiveArm", "StimulusSource", "rotation_angle",
+           "shared_stimuli"]
 
 StimulusSource = Callable[[], Sequence[Stimulus]] | Sequence[Stimulus] | Any | None
 """Where the arm's stimuli come from each period: an OPC-like store (``agents()`` and
@@ -412,6 +413,40 @@ def _default_pps(threshold: float, fingertips: bool) -> PeripersonalSpace:
     """The default peripersonal space of these settings, one per process: its state is
     its configuration, so arms share it (and so share a period's evaluation)."""
     return PeripersonalSpace(threshold=threshold, layout=SkinLayout.default(fingertips))
+
+
+def shared_stimuli(stimuli: Callable[[], Sequence[Stimulus]], opc: Any
+                   ) -> Callable[[], Sequence[Stimulus]]:
+    """``stimuli()`` (a function of the OPC's content) computed again only after the
+    OPC's content changed: one source for every arm, so both arms of a period get the
+    very same stimulus objects (and share the period's PPS evaluation, see
+    :meth:`ReactiveArm.step`).
+
+    The stimuli are a function of the stored people and objects (their names, positions,
+    sizes, valences, presence), not of the clock: an event whose ``changed`` fields are
+    empty (a ``set`` with nothing new, which only refreshes the stamp: perception's
+    "still seen", about one per entity and period) leaves them as they were, so it does
+    not count. Additions, removals and real changes do.
+
+    Args:
+        stimuli: builds the stimuli from ``opc`` (e.g. a closure over
+            :func:`pps_bt.pps.stimuli_from_opc`).
+        opc: the store it reads (its change events are watched).
+    """
+    changes = [0]
+
+    def count(event: Any) -> None:
+        if event.type != "changed" or event.changed:
+            changes[0] += 1
+
+    opc.subscribe(count)
+    kept: list[Any] = [None, []]
+
+    def per_period() -> Sequence[Stimulus]:  # a list of its own for each caller
+        if kept[0] != changes[0]:
+            kept[0], kept[1] = changes[0], list(stimuli())
+        return list(kept[1])
+    return per_period
 
 
 def rotation_angle(R: np.ndarray) -> float:

@@ -105,6 +105,7 @@ from pps_bt.skills import (
     TakeGoal,
     TakeSkill,
 )
+from pps_bt.skills.arm import shared_stimuli
 from pps_bt.skills.hand_sense import HandSense
 from pps_bt.skills.handover import grips
 from pps_bt.skills.handover import holds as opc_holds
@@ -1181,7 +1182,7 @@ class HandoverRun:
             eyes = EyesPerception(w, self.opc, cfg.perception, cfg.seed, cfg.vision_period_s)
             self.perception = eyes
             viewpoint = eyes.viewpoint
-        self.stimuli = arm_stimuli(self.opc)
+        self.stimuli = shared_stimuli(arm_stimuli(self.opc), self.opc)  # both arms, once
         # the robot as the arms, skills and trees drive it: recorded by attach_recorder
         self.backend = b = RecordingBackend(w)
         self.arms: dict[str, ReactiveArm] = {

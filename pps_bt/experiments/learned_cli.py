@@ -110,16 +110,17 @@ def train_keypoints_command(data: str | Path, out: str | Path, epochs: int | Non
 
 def train_objects_command(data: str | Path, out: str | Path, epochs: int | None = None,
                           seed: int = 0, threads: int = 2, command: str | None = None,
-                          verbose: bool = True) -> dict[str, Any]:
+                          verbose: bool = True, lr: float | None = None) -> dict[str, Any]:
     """Train the object embedding and the recogniser's starting classes; writes ``out``
-    (.pt) and its ``.json`` metrics. Returns the metrics."""
+    (.pt) and its ``.json`` metrics. Returns the metrics. ``epochs``, ``lr``: the
+    recipe's when None."""
     from pps_bt.perception.learned.dataset import load_objects
     from pps_bt.perception.learned.recogniser import ObjectTrainConfig, train_objects
 
     t0 = time.time()
     data_set = load_objects(data)
-    cfg = (ObjectTrainConfig(seed=seed, threads=threads) if epochs is None
-           else ObjectTrainConfig(epochs=epochs, seed=seed, threads=threads))
+    given: dict[str, Any] = {k: v for k, v in (("epochs", epochs), ("lr", lr)) if v is not None}
+    cfg = ObjectTrainConfig(seed=seed, threads=threads, **given)
     metrics = train_objects(data_set, out, cfg,
                             log=(lambda s: print(s, flush=True)) if verbose else None,
                             extra={"command": command or f"pps-bt train objects --data DIR "
@@ -143,7 +144,7 @@ def _train(args: argparse.Namespace) -> int:
                                  "edge_margin_px", "wall_s")
     else:
         meta = train_objects_command(args.data, args.out, args.epochs, args.seed,
-                                     args.threads, _command())
+                                     args.threads, _command(), lr=args.lr)
         keys = ("val_top1_pct", "wall_s")
     print(json.dumps({k: meta.get(k) for k in keys}))
     return 0

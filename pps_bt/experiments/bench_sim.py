@@ -121,13 +121,17 @@ def _eyes_vs_default(world: Any, pairs: int) -> tuple[float, float]:
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, Any]:
     """Run the benchmark; see the module docstring."""
-    import mujoco
-
     from pps_bt.sim import World, WorldConfig
 
     seconds = 3.0 if quick else 10.0
+    import mujoco  # after pps_bt.sim, which chooses the headless GL backend
     world = World(WorldConfig(seed=seed, partner_holds="duck"))
     plain = _episode(world, seconds, render_eyes=False)
+    # The eyes' GL context is made once per world (the first frame): timed apart, so the
+    # episode measures the frames a running sim pays for.
+    t0 = time.perf_counter()
+    world.camera(world.camera_names[0])
+    setup_ms = (time.perf_counter() - t0) * 1e3
     eyes = _episode(world, seconds, render_eyes=True)
     # Bare physics on the same model: replay the plain episode's physics only.
     world.reset()
@@ -167,6 +171,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         "raw_urdf_rtf_x": float(world.config.physics_dt * 1e6 / raw_us),
         "default_renderer_eye_frame_ms": default_ms,
     }
+    metrics["eye_context_setup_ms"] = setup_ms
     config = {
         "episode_s": seconds,
         "physics_dt_s": world.config.physics_dt,

@@ -223,7 +223,6 @@ class EyeRenderer:
         changes, so the other eye at the same state is read from it without a render.
         """
         if self._pair is None or cam not in self._pair:
-            self._kept = None  # the buffers are drawn over
             rgb, raw = self._draw(data, (cam,), depth)
             return np.flipud(rgb).copy(), None if raw is None else self._depth_m(raw)
         state = self._state(data)
@@ -243,7 +242,6 @@ class EyeRenderer:
 
     def segment(self, data: mujoco.MjData, cam: int) -> np.ndarray:
         """(H, W, 2) int32 (object id, object type) of each pixel, -1 for background."""
-        self._kept = None  # the buffers are drawn over
         self._update(data, (cam,))
         rect = mujoco.MjrRect(0, 0, self._w, self._h)
         flags = self._scene.flags

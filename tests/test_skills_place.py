@@ -86,6 +86,7 @@ def test_the_held_box_is_seen_in_the_hand_and_put_on_the_spot_from_where_it_is(w
     grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
     assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
     held = grasp.result.value
+    assert grasp.grip_ok(Observation.from_backend(world))  # what a tree polls on the way
     assert held.in_hand_source == "seen" and "seen in the hand" in grasp.result.message
     T_true = np.linalg.inv(world.hand_pose(held.side)) @ world.prop_pose("box")
     assert np.linalg.norm(held.T_hand_object[:3, 3] - T_true[:3, 3]) < 0.01
@@ -103,6 +104,7 @@ def test_the_held_box_is_seen_in_the_hand_and_put_on_the_spot_from_where_it_is(w
     p = world.prop_pose("box")[:3, 3]
     assert np.linalg.norm(p[:2] - spot[:2]) < 0.03
     assert np.linalg.norm(p - world.hand_pose(held.side)[:3, 3]) > 0.08
+    assert not grasp.grip_ok(Observation.from_backend(world))  # the hand let go
 
 
 def test_a_place_whose_object_is_not_seen_after_the_release_is_not_stable(world, arms):

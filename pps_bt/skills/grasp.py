@@ -11,6 +11,9 @@ per :meth:`GraspSkill.step`:
    skill's plans, the result is taken up exactly ``compute_latency_s`` of backend time
    after the request (a :class:`~pps_bt.skills.worker.Worker` job, waited for when the
    machine is slower; see :mod:`pps_bt.skills.reach`).
+   The best candidates are checked with a 6-D IK (:class:`~pps_bt.skills.pose_ik.PoseIK`)
+   at the grasp and the pre-grasp poses, and the solved posture's forearm (a capsule on
+   its elbow-to-wrist axis) must stay out of the table, the object and the obstacles.
    A cloud that is unusable (too few or non-finite points, two objects, a flat or a
    degenerate cloud) fails BAD_INPUT; a cloud whose every pose is out of reach fails
    UNREACHABLE; no collision-free pose fails NO_GRASP.

@@ -30,7 +30,7 @@ Two of these change the image, slightly: at 16 slices a capsule's polygon stands
 arm at 0.5 m (23 px across), 0.6 px for the 10 cm head at 0.8 m; the nearest mipmap level
 moves 2 % of the pixels by more than 4 grey levels (surfaces seen at a grazing angle, far
 away) and none by more than 15. Together the colour images differ from MuJoCo's default
-renderer by about 1.5 grey levels on average, the depth by more than 1 cm on 1 % of the
+renderer by about 1.8 grey levels on average, the depth by more than 1 cm on 1 % of the
 pixels (silhouettes). Segmentation images come from the same context, so they match the
 colour images.
 

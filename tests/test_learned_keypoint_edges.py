@@ -11,7 +11,8 @@ import torch
 
 from pps_bt.errors import PPSBTError
 from pps_bt.perception import KEYPOINT_NAMES
-from pps_bt.perception.learned.detector import ModelSpec, OnnxKeypoints, within_image
+from pps_bt.perception.keypoints import within_image
+from pps_bt.perception.learned.detector import ModelSpec, OnnxKeypoints
 from pps_bt.perception.learned.keypoint_net import (
     INPUT_SIZE,
     KeypointNet,

@@ -65,7 +65,7 @@ def wrong_keypoints(pred: np.ndarray, conf: np.ndarray, uv: np.ndarray, vis: np.
     truth, hidden in view (``vis == 0``), more than 20 px from the truth, or swapped
     (nearer the other side's truth than its own by 10 px or more). ``pred``, ``uv``
     (N, K, 2) [px], ``conf``, ``vis`` (N, K)."""
-    from pps_bt.perception.learned.detector import within_image
+    from pps_bt.perception.keypoints import within_image
     from pps_bt.perception.learned.keypoint_net import FLIP_PAIRS
 
     reported = (conf >= threshold) & within_image(pred, image_size, edge_margin_px)

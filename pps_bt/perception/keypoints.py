@@ -33,6 +33,7 @@ __all__ = [
     "ProjectedKeypoints",
     "ProjectionNoise",
     "image_fault",
+    "within_image",
 ]
 
 KEYPOINT_NAMES: tuple[str, ...] = (
@@ -272,3 +273,14 @@ class ProjectedKeypoints:
                     time=frame.time,
                 ))
         return out
+
+
+def within_image(uv: np.ndarray, image_size: tuple[int, int] = (320, 240), margin_px: float = 0.0
+                 ) -> np.ndarray:
+    """Which of the points ``uv`` (..., 2) [px, pixel centres] lie inside an image of
+    ``image_size`` (W, H) and at least ``margin_px`` from its edge (bool (...,))."""
+    w, h = image_size
+    edge = np.minimum.reduce([uv[..., 0] + 0.5, uv[..., 1] + 0.5, w - 0.5 - uv[..., 0],
+                              h - 0.5 - uv[..., 1]])
+    inside: np.ndarray = edge >= max(float(margin_px), 0.0)
+    return inside

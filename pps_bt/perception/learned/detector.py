@@ -39,12 +39,12 @@ import cv2
 import numpy as np
 
 from pps_bt.errors import ConfigurationError
-from pps_bt.perception.keypoints import KEYPOINT_NAMES, Keypoints2D, image_fault
+from pps_bt.perception.keypoints import KEYPOINT_NAMES, Keypoints2D, image_fault, within_image
 from pps_bt.perception.learned.errors import WeightsError
 from pps_bt.robot.backend import CameraFrame
 
 __all__ = ["COCO17_NAMES", "DEFAULT_WEIGHTS", "LearnedKeypoints", "ModelSpec",
-           "OnnxKeypoints", "coco_to_pps", "default_weights", "export_onnx", "within_image"]
+           "OnnxKeypoints", "coco_to_pps", "default_weights", "export_onnx"]
 
 COCO17_NAMES: tuple[str, ...] = (
     "nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder",
@@ -328,17 +328,6 @@ def _exported(path: str, mtime_ns: int) -> tuple[bytes, str]:
     spec = ModelSpec(calibration=float(meta.get("confidence_calibration", 1.0)),
                      edge_margin_px=float(meta.get("edge_margin_px", 0.0)))
     return export_onnx(net, spec=spec), json.dumps(meta)
-
-
-def within_image(uv: np.ndarray, image_size: tuple[int, int] = (320, 240), margin_px: float = 0.0
-                 ) -> np.ndarray:
-    """Which of the points ``uv`` (..., 2) [px, pixel centres] lie inside an image of
-    ``image_size`` (W, H) and at least ``margin_px`` from its edge (bool (...,))."""
-    w, h = image_size
-    edge = np.minimum.reduce([uv[..., 0] + 0.5, uv[..., 1] + 0.5, w - 0.5 - uv[..., 0],
-                              h - 0.5 - uv[..., 1]])
-    inside: np.ndarray = edge >= max(float(margin_px), 0.0)
-    return inside
 
 
 def _detect(keypoints: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],

@@ -469,7 +469,7 @@ def target_mask(uv: np.ndarray, vis: np.ndarray, pad: int,
     for a padded network, those out of the image too (their peak belongs in the
     padding; a joint hidden behind something in the image gets none). ``uv`` (N, K, 2)
     [px]; (-1, -1) marks a keypoint behind the camera."""
-    from pps_bt.perception.learned.detector import within_image
+    from pps_bt.perception.keypoints import within_image
 
     known = vis > 0
     if pad:
@@ -492,7 +492,7 @@ def edge_margin(pred: np.ndarray, conf: np.ndarray, uv: np.ndarray,
     out of view in truth (``uv`` (N, K, 2) [px]). A network sees a hand at the border
     alike whether the wrist is a pixel inside or outside: without the margin the
     wrist just out of view is reported (a wrong part; a missed one is safer)."""
-    from pps_bt.perception.learned.detector import within_image
+    from pps_bt.perception.keypoints import within_image
 
     out = ~within_image(uv, image_size)
     for m in EDGE_MARGINS_PX:

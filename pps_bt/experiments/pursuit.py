@@ -298,7 +298,8 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
         diagnosis = (
             f"the PPS hardly saw the head (activation max {activation:.2f}): no "
             "receptive field faces it" if activation < 0.2 else
-            f"the arm retreated at its joint speed limit ({', '.join(sat_joints)} at "
+            "the arm retreated at its joint speed limit "
+            f"({', '.join(sat_joints) or 'joints in turn'} at "
             f"{math.degrees(max_speed):.0f} deg/s for {100 * saturated:.0f} % of the "
             f"approach): the head at {case.speed_m_s:.2f} m/s outran it"
             if saturated >= SATURATED_SHARE else

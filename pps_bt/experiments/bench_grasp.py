@@ -45,7 +45,9 @@ held / not held matches the ground truth),
 ``..._place_success_pct`` (of all trials: the prop rests upright within 4 cm of the spot,
 the hand away; in the basket: inside its walls, below the rim, the hand away),
 ``..._place_table_success_pct`` and ``..._place_basket_success_pct`` (of the trials of
-that target), each share with its 95 % Wilson interval (``..._lo_pct``, ``..._hi_pct``),
+that target), ``..._place_verdict_correct_pct`` (of the trials that placed: the place
+skill's success matches the ground truth), each share with its 95 % Wilson interval
+(``..._lo_pct``, ``..._hi_pct``),
 ``..._reach_s`` (backend time of the pre-grasp and grasp reaches),
 ``..._grasp_s`` (the whole grasp skill). ``--quick``: one trial of the box per cloud;
 otherwise ``trials`` per prop with the perceived cloud and ``max(1, trials // 5)`` with the
@@ -174,6 +176,10 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int
                [bool(r.data.get("verdict_correct")) for r in rs])
         _share(out, f"sim_{key}_place_success_pct", [r.subtasks.get("Place") == "success"
                                                      for r in rs])
+        _share(out, f"sim_{key}_place_verdict_correct_pct",
+               [(r.data.get("place_status") == "succeeded")
+                == (r.subtasks.get("Place") == "success")
+                for r in rs if r.data.get("place_status") is not None])
         for target in ("table", "basket"):
             _share(out, f"sim_{key}_place_{target}_success_pct",
                    [r.subtasks.get("Place") == "success" for r in rs
@@ -194,6 +200,10 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int
                [r.subtasks.get("Place") == "success" for r in picked])
         _share(out, f"sim_all_{cloud}_verdict_correct_pct",
                [bool(r.data.get("verdict_correct")) for r in picked])
+        _share(out, f"sim_all_{cloud}_place_verdict_correct_pct",
+               [(r.data.get("place_status") == "succeeded")
+                == (r.subtasks.get("Place") == "success")
+                for r in picked if r.data.get("place_status") is not None])
     return out, failures
 
 

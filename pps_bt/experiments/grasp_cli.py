@@ -59,7 +59,7 @@ def _picture(path: Path, trial: dict[str, Any]) -> None:
 
 
 def run_grasp(prop: str, seed: int, out: Path, cloud: str = "true", video: bool = True,
-              fps: int = 15) -> dict[str, Any]:
+              fps: int = 15, target: str = "table") -> dict[str, Any]:
     """Run one pick and place and write its video, picture and report into ``out``."""
     import imageio.v2 as imageio
 
@@ -80,7 +80,7 @@ def run_grasp(prop: str, seed: int, out: Path, cloud: str = "true", video: bool 
             writer.append_data(world.render("overview", 640, 480))
             state["next"] += 1.0 / fps
 
-    trial = pick_trial(world, prop, seed, cloud, place=True, each=frame)
+    trial = pick_trial(world, prop, seed, cloud, place=True, each=frame, target=target)
     if writer is not None:
         writer.close()
     if trial.get("superquadric") is not None:
@@ -106,7 +106,8 @@ def run_grasp(prop: str, seed: int, out: Path, cloud: str = "true", video: bool 
 
 
 def _run(args: argparse.Namespace) -> int:
-    report = run_grasp(args.prop, args.seed, Path(args.out), args.cloud, not args.no_video)
+    report = run_grasp(args.prop, args.seed, Path(args.out), args.cloud, not args.no_video,
+                       target=args.target)
     print(json.dumps({k: report.get(k) for k in (
         "prop", "seed", "cloud", "grasp_status", "verdict", "held_truth", "place_status",
         "placed_truth", "files")}, indent=2))
@@ -123,5 +124,7 @@ def register(sub: Any) -> None:
     p.add_argument("--out", default="runs/grasp", help="output directory")
     p.add_argument("--cloud", choices=("true", "perceived"), default="true",
                    help="the prop's points: its true geometry or what perception tracks")
+    p.add_argument("--target", choices=("table", "basket"), default="table",
+                   help="where to place it: 8 cm across Table 2, or into the basket")
     p.add_argument("--no-video", action="store_true", help="skip the video")
     p.set_defaults(func=_run)

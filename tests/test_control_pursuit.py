@@ -96,9 +96,9 @@ def test_batch_streams_jsonl_resumes_and_summarises(tmp_path, monkeypatch):
 
 
 def test_the_settings_follow_the_dof(monkeypatch):
-    """7 DoF: the head seen ANTICIPATION_S ahead too, no chest fields, the left arm holds;
-    10 DoF, where the torso gives way: the head where it is (anticipating leaned the torso
-    into the partner's head), chest fields, the left arm giving way; explicit values win."""
+    """The head is seen ANTICIPATION_S ahead too; 7 DoF: no chest fields, the left arm
+    holds; 10 DoF, where the torso gives way and carries the left arm and the robot's head:
+    chest fields, the left arm giving way; explicit values win."""
     seen: list[tuple[float, bool, bool]] = []
 
     class Stop(Exception):
@@ -117,6 +117,6 @@ def test_the_settings_follow_the_dof(monkeypatch):
     with pytest.raises(Stop):
         pursuit.run_pursuit_case(PursuitCase.sample(3), anticipation_s=0.2, chest=False,
                                  left_arm=False)
-    assert seen == [(pursuit.ANTICIPATION_S, False, False), (0.0, True, True),
+    assert seen == [(pursuit.ANTICIPATION_S, False, False), (pursuit.ANTICIPATION_S, True, True),
                     (0.2, False, False)]
     assert pursuit.ANTICIPATION_S > 0

@@ -12,7 +12,7 @@ Every run draws, from its seed alone (:meth:`PursuitCase.sample`):
 * whether the partner's left hand pursues the arm as well (θ = −0.5, contactable).
 
 The robot holds its hand where it is (``modulated-target``'s valences: hands −0.5, head +1;
-in 7 DoF the PPS sees the head where it is and where its velocity carries it in
+the PPS sees the head where it is and where its velocity carries it in
 :data:`ANTICIPATION_S`) while the head leans toward the robot's nearest point
 (:class:`~pps_bt.sim.motion.Pursuit`, re-aimed every 20 ms period at the point MuJoCo finds
 closest, arm and torso): from 35 cm surface distance on it keeps pursuing for 30 cm of
@@ -74,14 +74,10 @@ START_S = 1.0
 APPROACH_M = 0.30
 """The approach :func:`speed_saturation` looks at starts where the head comes this close [m]."""
 ANTICIPATION_S = 0.5
-"""How far ahead the PPS also sees the head in the 7-DoF runs [s] (:meth:`~pps_bt.pps.
-Stimulus.ahead`): at the joint speed limit (25 deg/s) the arm alone cannot outrun a head
-closing at 0.25-0.3 m/s once it is within reach of the receptive fields, so it starts giving
-way while the head is still one lead time out. Not in the 10-DoF runs, where the torso joins
-the retreat: anticipating there leans the torso further and carries what no receptive
-field covers and no controlled joint steers (the uncontrolled left hand, the robot's own
-head) into the partner's head (seeds 0-190: 5 runs with a head contact with it, all from
-above; 1 of those 5 without it)."""
+"""How far ahead the PPS also sees the head [s] (:meth:`~pps_bt.pps.Stimulus.ahead`): at the
+joint speed limit (25 deg/s) the arm cannot outrun a head closing at 0.25-0.3 m/s once it
+is within reach of the receptive fields, so it starts giving way while the head is still
+one lead time out."""
 SATURATED_SHARE = 0.3
 """A retreat counts as speed-limited when a joint ran at its speed limit for this share of
 the approach."""
@@ -188,19 +184,19 @@ def retreat_verdict(closest_body: str, with_torso: bool, joints_at_limit: list[s
 
 def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
                      hand_back: bool = True, chest: bool | None = None,
-                     anticipation_s: float | None = None, left_arm: bool | None = None
+                     anticipation_s: float = ANTICIPATION_S, left_arm: bool | None = None
                      ) -> dict[str, Any]:
     """One run of ``case`` in a new world with its partner; the run's report (JSON-ready).
 
     ``pps_threshold``, ``hand_back`` (the back-of-hand receptive fields), ``chest`` (the
     chest's, acting in the 10-DoF runs), ``anticipation_s`` (the PPS sees the head where it
     will be that many seconds ahead too) and ``left_arm`` (the left arm gives way too) as for
-    :func:`~pps_bt.experiments.control.run_episode`. None picks per DoF: in 7 DoF the head
-    is seen :data:`ANTICIPATION_S` ahead, no chest fields, the left arm holds its joints
-    (nothing moves it); in 10 DoF, where the torso gives way and carries the left arm and
-    the robot's head, the head is seen where it is, the chest has its fields (the torso
-    leans back from a head coming at the chest, which would otherwise meet the robot's own
-    head) and the left arm gives way (else the torso carries its fingers into the head).
+    :func:`~pps_bt.experiments.control.run_episode`. None picks per DoF: in 7 DoF no chest
+    fields and the left arm holds its joints (nothing moves it); in 10 DoF, where the torso
+    gives way and carries the left arm and the robot's head, the chest has its fields (the
+    torso leans back from a head coming at the chest, which would otherwise meet the
+    robot's own head) and the left arm gives way (else the torso carries its fingers into
+    the head).
     """
     import mujoco
 
@@ -265,8 +261,6 @@ def run_pursuit_case(case: PursuitCase, pps_threshold: float | None = None,
             state["ended_at"] = t
         return t < cap_s and (state["ended_at"] is None or t < state["ended_at"] + 1.0)
 
-    if anticipation_s is None:
-        anticipation_s = 0.0 if case.with_torso else ANTICIPATION_S
     chest = case.with_torso if chest is None else chest
     left_arm = case.with_torso if left_arm is None else left_arm
     base = SCENARIOS["modulated-target"]

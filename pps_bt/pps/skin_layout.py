@@ -110,8 +110,8 @@ class SkinLayout:
     def default(cls, fingertips: bool = False, hand_back: bool = False,
                 chest: bool = False) -> SkinLayout:
         """The 58 taxels of both hands and forearms (:func:`pps_bt.robot.all_taxels`);
-        +10 with ``fingertips`` (a field on each fingertip, a body part of its own), +36
-        with ``hand_back`` (the back and outer edges of each hand), +18 with ``chest``
+        +10 with ``fingertips`` (a field on each fingertip, a body part of its own), +52
+        with ``hand_back`` (the back, outer edges and corners of each hand), +18 with ``chest``
         (each arm's half of the chest's front, on the link ``chest``: its pose must be
         among the link poses given to the evaluation)."""
         return cls(all_taxels(fingertips, hand_back, chest))

@@ -110,7 +110,9 @@ class HandoverConfig:
             failed).
         grasp_attempts: grasp candidates tried per plan.
         scene_tolerance_m: how far an object may move before the plan is stale [m].
-        partner_timeout_s: how long to wait for the partner's hand in reach [s].
+        partner_timeout_s: how long to wait for the partner's hand in reach [s] (a
+            partner who walks off comes back in 10-13 s: 1.5 s to stand and 2.5 s of
+            walking, a moment there, 3 s back, 1.5 s to sit, then the hand raised).
         take_timeout_s: how long the offered object waits for the partner to hold it [s]
             (the thesis' handover lasts at least 15 s).
         hand_attempts: handover tries (give or take) in all.
@@ -133,7 +135,7 @@ class HandoverConfig:
     plan_attempts: int = 2
     grasp_attempts: int = 3
     scene_tolerance_m: float = 0.05
-    partner_timeout_s: float = 10.0
+    partner_timeout_s: float = 20.0
     take_timeout_s: float = 15.0
     hand_attempts: int = 2
     fetch_attempts: int = 3

@@ -151,3 +151,16 @@ def test_perception_feeds_the_opc_the_answer_and_the_plan() -> None:
         assert outcomes["Grasp"] == "INTERRUPTED"  # the time limit: still reaching
     finally:
         run.close()
+
+
+def test_a_duck_seen_off_its_place_in_the_partners_hand_is_taken_at_the_first_try() -> None:
+    # seed 2, RGB-D: the seated partner's duck is seen ~2.5 cm nearer the robot's middle
+    # than it is (the hands hide its flank), so the grasp pose lies inside the real duck
+    # and the palm stops on its flank 4-5 cm short of it: the palm's touch closes the hand
+    for _, report in _run("put_duck_in_basket", seed=2, perception="rgbd", time_limit_s=30.0):
+        (task,) = report.tasks
+        receive = {s.name: s for s in task.subtasks}["Receive"]
+        assert receive.outcome == "SUCCESS", summary(report)
+        assert receive.message.startswith("attempt 1/"), receive.message
+        assert report.places == {"duck": "basket"}, summary(report)
+        assert report.closest_head_m >= 0.15 and report.head_contacts == 0

@@ -16,9 +16,12 @@ and moves the arm only through its :class:`~pps_bt.skills.arm.ReactiveArm`:
    starts again when the object moves more than ``retarget_m``;
 2. **approach**: a slow straight line onto the grasp pose (re-aimed when the object moves;
    palm and fingertip touch expected), until the hand is within ``align_m`` of the grasp
-   pose for the object where it is now; held off further than that ``align_wait_s``
-   after the line ended (the PPS keeping the fingers from the partner's head, say), it
-   fails STALLED rather than pinching the object with its fingertips;
+   pose for the object where it is now, or the palm presses on it (``palm_touch``: the
+   eyes see a held object only in part, the partner's and the robot's hands hiding the
+   rest, so its seen centre may lie a few centimetres off and its grasp pose inside the
+   real object, where the palm stops on its flank); held off further than that
+   ``align_wait_s`` after the line ended (the PPS keeping the fingers from the partner's
+   head, say), it fails STALLED rather than pinching the object with its fingertips;
 3. **close**: the closure ramps up until the fingers stop curling (or the palm saturates),
    then ``squeeze`` more, with the constants of :class:`~pps_bt.skills.grasp.GraspConfig`:
    the force is bounded by how far the command leads the stopped fingers. Fingers curling
@@ -170,9 +173,12 @@ class TakeConfig:
         align_m: the hand this close to the grasp pose for the object where it is now is
             aligned: close [m].
         align_wait_s: a hand still not aligned this long after the approach line ended
-            has been held off (by the PPS, by the partner's fingers): STALLED [s].
+            has been held off (by the PPS, by the partner's fingers): STALLED [s] (the
+            palm's touch on an object seen off its real place builds up over 1-2 s).
+        palm_touch: palm pressure [0, 1] above which the palm lies on the object: close.
         approach_speed_m_s: peak speed of the approach line [m/s].
-        lost_s: the object unseen this long before the grip: LOST_TRACK [s].
+        lost_s: the object unseen this long before the grip: LOST_TRACK [s] (the
+            robot's own hand, coming onto it, hides it for up to a second at a time).
         away_s: the object out of reach this long before the grip: PARTNER_AWAY [s] (a
             partner bringing it from the lap takes about 2 s).
         confirm_s: the grip must last this long before the carry [s].
@@ -192,9 +198,10 @@ class TakeConfig:
     finger_offset_m: float = 0.015
     retarget_m: float = 0.02
     align_m: float = 0.015
-    align_wait_s: float = 1.0
+    align_wait_s: float = 2.5
+    palm_touch: float = 0.1
     approach_speed_m_s: float = 0.05
-    lost_s: float = 0.5
+    lost_s: float = 1.5
     away_s: float = 3.0
     confirm_s: float = 0.5
     let_go_s: float = 4.0
@@ -420,7 +427,7 @@ class TakeSkill(SkillBase[TakeOutcome]):
         self._approach_error = off
         if not state.path_done:
             return self._status
-        if off <= cfg.align_m or self._feel.palm_pressure > 0.3:
+        if off <= cfg.align_m or self._feel.palm_pressure > cfg.palm_touch:
             self._last_curl = self._feel.curl
             self._stopped_s = 0.0
             self._enter("close")

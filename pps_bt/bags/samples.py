@@ -5,7 +5,7 @@ oracle perception (``pps-bt run``, in a child process: the bags package does not
 the simulator) and writes a compact copy of its bag, :func:`compact`, to
 ``OUT/<name>/``: every OPC change that is not a pose update, every dialogue line, every
 tree tick whose statuses change, and the rest (poses, joints, commands, the links of
-interest on ``/tf``, any other topic) at ``rate_hz``. A full give run (24 s of sim
+interest on ``/tf``, any other topic) at ``rate_hz``. A full give run (28 s of sim
 time) is about 7 MB as recorded and well under 1 MB compacted; its scenarios read it in
 a fraction of a second.
 """
@@ -66,7 +66,7 @@ class Sample:
 
 
 SAMPLES = (
-    Sample("give_octopus", "give_octopus", seed=1, time_limit_s=24.0),
+    Sample("give_octopus", "give_octopus", seed=1, time_limit_s=28.0),
     Sample("put_duck_in_basket", "put_duck_in_basket", seed=0, time_limit_s=22.0),
 )
 """The samples of ``tests/bags``: a give (with the partner walking away mid-run) and a

@@ -8,17 +8,17 @@ rosbag2_bagfile_information:
     pps_bt.format: pps-bt-bag/2
     pps_bt.perception: oracle
     pps_bt.seed: '1'
-    pps_bt.tree_recipe: pps_bt.experiments.run_bag:handover_tree
+    pps_bt.tree_recipe: pps_bt.experiments.replay_tree:handover_tree
   duration:
-    nanoseconds: 23620000000
+    nanoseconds: 25620000000
   files:
   - duration:
-      nanoseconds: 23620000000
-    message_count: 1249
+      nanoseconds: 25620000000
+    message_count: 1480
     path: give_octopus.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1249
+  message_count: 1480
   relative_file_paths:
   - give_octopus.mcap
   ros_distro: rosbags
@@ -26,7 +26,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 249
+  - message_count: 269
     topic_metadata:
       name: /opc/events
       offered_qos_profiles: []
@@ -34,7 +34,7 @@ rosbag2_bagfile_information:
       type: pps_bt_msgs/msg/OpcEvent
       type_description_hash: 
         RIHS01_9cfe0d575a92fd2d8677cd69d318c6cbf5c295ca508524cc7f6bf2354832f99a
-  - message_count: 238
+  - message_count: 258
     topic_metadata:
       name: /control/command
       offered_qos_profiles: []
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
       type: pps_bt_msgs/msg/PPSActivation
       type_description_hash: 
         RIHS01_01ae342eb83a1d32e46d5f9b37e7f26aa51a56e8ea84e7defb4ae45e63c6eebc
-  - message_count: 119
+  - message_count: 129
     topic_metadata:
       name: /truth/partner
       offered_qos_profiles: []
@@ -58,7 +58,15 @@ rosbag2_bagfile_information:
       type: pps_bt_msgs/msg/BodyParts
       type_description_hash: 
         RIHS01_ef2111144c72d2220c2d253dbec8fb4a8c4fa642affa96b25efe72070d719fc8
-  - message_count: 119
+  - message_count: 129
+    topic_metadata:
+      name: /clock/sim
+      offered_qos_profiles: []
+      serialization_format: cdr
+      type: pps_bt_msgs/msg/SimClock
+      type_description_hash: 
+        RIHS01_bc9661ac977c125503aa9ae3c7b863dfe9e4665b6a874daea4c1514e42caa432
+  - message_count: 129
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -66,7 +74,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 119
+  - message_count: 129
     topic_metadata:
       name: /tf
       offered_qos_profiles: []
@@ -74,7 +82,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 119
+  - message_count: 129
     topic_metadata:
       name: /skin/pressures
       offered_qos_profiles: []
@@ -82,7 +90,7 @@ rosbag2_bagfile_information:
       type: pps_bt_msgs/msg/SkinPressures
       type_description_hash: 
         RIHS01_bab3de6d1644bc1f37a4bf289bc7f37caa09f4383a7feff30b0e500909d4cf28
-  - message_count: 119
+  - message_count: 129
     topic_metadata:
       name: /perception/people
       offered_qos_profiles: []
@@ -90,7 +98,7 @@ rosbag2_bagfile_information:
       type: pps_bt_msgs/msg/BodyParts
       type_description_hash: 
         RIHS01_ef2111144c72d2220c2d253dbec8fb4a8c4fa642affa96b25efe72070d719fc8
-  - message_count: 119
+  - message_count: 129
     topic_metadata:
       name: /perception/objects
       offered_qos_profiles: []
@@ -122,7 +130,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/PointCloud2
       type_description_hash: 
         RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5
-  - message_count: 24
+  - message_count: 26
     topic_metadata:
       name: /tree/status
       offered_qos_profiles: []

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from pps_bt.experiments.bench_grasp import wilson_interval
 from pps_bt.grasping import PointCloudError, Superquadric, locate_in_hand
 from pps_bt.grasping.superquadric import matrix_from_euler_zyz
 
@@ -54,12 +53,3 @@ def test_the_shift_is_bounded_and_bad_clouds_raise():
     with pytest.raises(PointCloudError, match="shape"):
         locate_in_hand(sq, np.zeros((10, 2)))
 
-
-def test_wilson_interval_brackets_the_share_and_stays_in_zero_one():
-    lo, hi = wilson_interval(0, 10)
-    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-3)
-    lo, hi = wilson_interval(10, 10)
-    assert lo == pytest.approx(0.7225, abs=1e-3) and hi == pytest.approx(1.0)
-    lo, hi = wilson_interval(48, 50)
-    assert lo < 0.96 < hi and lo == pytest.approx(0.865, abs=2e-3)
-    assert wilson_interval(0, 0) == (0.0, 1.0)

@@ -66,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from pps_bt.campaigns.stats import wilson_pct
 from pps_bt.experiments.prop_cloud import SURFACE_POINTS, prop_cloud
 from pps_bt.grasping import (
     Superquadric,
@@ -78,7 +79,7 @@ from pps_bt.sim.arena import TABLE_TOP_Z
 from pps_bt.sim.icub import EYE_CAMERAS
 from pps_bt.sim.props import PROPS
 
-__all__ = ["GOAL_GRASP_MS", "prop_cloud", "run", "wilson_interval"]
+__all__ = ["GOAL_GRASP_MS", "prop_cloud", "run"]
 
 GOAL_GRASP_MS = 100.0
 _REGION = {"x": (-0.42, -0.29), "y": (-0.05, 0.24)}  # the world's prop region on Table 2
@@ -123,27 +124,14 @@ def _rms_mm(sq: Superquadric, P: np.ndarray) -> float:
     return float(np.sqrt(np.mean(d**2)) * 1e3)
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval (low, high) of a success share k / n, in [0, 1] (95 % at
-    z = 1.96); (0, 1) for n = 0. Unlike k/n ± z·se it stays inside [0, 1] and is not
-    empty at 0 or n successes, which is where a grasp figure sits."""
-    if n <= 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1.0 + z * z / n
-    mid = (p + z * z / (2 * n)) / d
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, mid - half), min(1.0, mid + half)
-
-
 def _share(out: dict[str, float], key: str, hits: list[bool]) -> None:
     """``key_pct`` and its Wilson interval ``key_lo_pct``, ``key_hi_pct``."""
     n, k = len(hits), int(sum(hits))
-    lo, hi = wilson_interval(k, n)
+    lo, hi = wilson_pct(k, n)
     stem = key.removesuffix("_pct")
     out[key] = 100.0 * k / n if n else math.nan
-    out[f"{stem}_lo_pct"] = 100.0 * lo
-    out[f"{stem}_hi_pct"] = 100.0 * hi
+    out[f"{stem}_lo_pct"] = lo
+    out[f"{stem}_hi_pct"] = hi
 
 
 def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int,

@@ -19,7 +19,6 @@ All positions are in the robot root frame [m]; rotations are rotation vectors [r
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +27,12 @@ from scipy.optimize import least_squares
 
 from pps_bt.errors import ConfigurationError
 from pps_bt.grasping.errors import FitError, PointCloudError
-from pps_bt.grasping.superquadric import MIN_POINTS, Superquadric, euler_zyz_from_matrix
+from pps_bt.grasping.superquadric import (
+    MIN_POINTS,
+    Superquadric,
+    _rotvec_matrix,
+    euler_zyz_from_matrix,
+)
 
 __all__ = ["InHandEstimate", "locate_in_hand"]
 
@@ -52,15 +56,6 @@ class InHandEstimate:
     turn_rad: float
     rms_m: float
     points_used: int
-
-
-def _rotvec(w: FloatArray) -> FloatArray:
-    th = float(np.linalg.norm(w))
-    if th < 1e-12:
-        return np.eye(3)
-    k = w / th
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.asarray(np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K))
 
 
 def locate_in_hand(predicted: Superquadric, points: npt.ArrayLike, *,
@@ -107,7 +102,7 @@ def locate_in_hand(predicted: Superquadric, points: npt.ArrayLike, *,
     c0 = np.asarray(predicted.center)
 
     def residuals(x: FloatArray) -> FloatArray:
-        R = R0 @ _rotvec(x[3:6])
+        R = R0 @ _rotvec_matrix(x[3:6])
         local = (P - (c0 + x[0:3])) @ R
         q = np.abs(local / a) + 1e-12
         F = (q[:, 0] ** (2 / e2) + q[:, 1] ** (2 / e2)) ** (e2 / e1) + q[:, 2] ** (2 / e1)
@@ -126,7 +121,7 @@ def locate_in_hand(predicted: Superquadric, points: npt.ArrayLike, *,
     x = sol.x
     if not np.all(np.isfinite(x)):
         raise FitError(f"locating the held object diverged: {x}")
-    R = R0 @ _rotvec(x[3:6])
+    R = R0 @ _rotvec_matrix(x[3:6])
     c = c0 + x[0:3]
     sq = Superquadric(predicted.sizes, predicted.exponents, (c[0], c[1], c[2]),
                       euler_zyz_from_matrix(R))

@@ -3,36 +3,13 @@ what rosbags serialises for the same message (decoded back and serialised again)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from test_bags import _Command, _Point  # the recorder-facing fakes
 
 from pps_bt.bags import BagReader, BagRecorder, typestore
 from pps_bt.knowledge import OPC, Agent, Object
-
-
-@dataclass(frozen=True)
-class _Point:
-    side: str
-    part: str
-    link: str
-    p_root: np.ndarray
-    n_root: np.ndarray
-    activation: float
-    tactile: bool
-
-
-@dataclass(frozen=True)
-class _Command:
-    joint_names: tuple[str, ...]
-    qdot: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    q_ref: np.ndarray
-    status: str
-    message: str
-    active_points: int
 
 
 def test_direct_cdr_matches_rosbags_for_every_per_period_message(tmp_path: Path) -> None:

@@ -257,7 +257,6 @@ def _window_point(uv: np.ndarray, depth: DepthMap, name: str,
     if int(ok.sum()) < config.min_valid_points:
         return "no_depth"
     d = depth.depth_m[sl][ok].astype(float)
-    reference = float(np.median(d))
     c = config.centre_px // 2
     if config.centre_px:
         centre = (slice(max(v - c, 0), v + c + 1), slice(max(u - c, 0), u + c + 1))
@@ -265,6 +264,8 @@ def _window_point(uv: np.ndarray, depth: DepthMap, name: str,
         if float(ok_c.mean()) < config.centre_valid_share or not ok_c.any():
             return "no_depth"
         reference = float(np.median(depth.depth_m[centre][ok_c]))
+    else:
+        reference = float(np.median(d))
     pts = depth.points_root[sl][ok].astype(float)
     near = np.abs(d - reference) <= config.depth_band_m
     if int(near.sum()) < config.min_valid_points:

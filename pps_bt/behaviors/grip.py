@@ -36,10 +36,10 @@ from pps_bt.behaviors.context import GoalInputs, TaskContext
 from pps_bt.behaviors.errors import BehaviorConfigError
 from pps_bt.behaviors.idioms import feedback
 from pps_bt.behaviors.params import fill, task_params
-from pps_bt.knowledge import Agent
+from pps_bt.knowledge import Agent, Object
 
 __all__ = ["TAKEN", "AfterLoss", "GripCheck", "GripGuard", "InReachAfterLoss", "NotLost",
-           "ObjectLoss", "TakenFromHand", "forget_holding"]
+           "ObjectLoss", "TakenFromHand", "forget_holding", "is_seen"]
 
 Behaviour = py_trees.behaviour.Behaviour
 
@@ -52,6 +52,13 @@ must not block."""
 
 TAKEN = "taken by the partner"
 """What a :data:`GripCheck` returns for an object the partner pulled out of the hand."""
+
+
+def is_seen(found: Object | None) -> bool:
+    """Whether ``found`` was seen in the latest frame: a position and ``visibility``
+    ``seen`` (an object without the property, ground truth, counts as seen)."""
+    return (found is not None and found.position is not None
+            and found.properties.get("visibility", "seen") == "seen")
 
 
 def forget_holding(context: TaskContext, obj: str) -> None:
@@ -212,9 +219,7 @@ class AfterLoss(ContextBehaviour):
         self._looked = False
 
     def _seen(self) -> bool:
-        found = find_object(self.context.opc, fill(self.obj))
-        return (found is not None and found.position is not None
-                and found.properties.get("visibility", "seen") == "seen")
+        return is_seen(find_object(self.context.opc, fill(self.obj)))
 
     def update(self) -> Status:
         """Wait out the settling time, look, wait for a fresh sighting."""
@@ -232,12 +237,12 @@ class AfterLoss(ContextBehaviour):
             where = loss.seen_at or self.look_at
             if where is not None and context.gaze is not None:
                 context.gaze.set_gaze(where)
-        seen = self._seen()
-        if not seen and since < self.settle_s + self.find_s - 1e-9:
+        spotted = self._seen()
+        if not spotted and since < self.settle_s + self.find_s - 1e-9:
             self.feedback_message = f"lost ({loss.why}); looking for it"
             return Status.RUNNING
         loss.pending = False
-        self.feedback_message = (f"seen again after: {loss.why}" if seen else
+        self.feedback_message = (f"seen again after: {loss.why}" if spotted else
                                  f"not seen again {self.find_s:g} s after: {loss.why}")
         return Status.SUCCESS
 

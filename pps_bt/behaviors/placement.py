@@ -32,7 +32,7 @@ import numpy as np
 from pps_bt.behaviors.base import ContextBehaviour, Status
 from pps_bt.behaviors.conditions import find_object
 from pps_bt.behaviors.errors import BehaviorConfigError
-from pps_bt.behaviors.grip import ObjectLoss
+from pps_bt.behaviors.grip import ObjectLoss, is_seen
 from pps_bt.behaviors.params import fill
 
 __all__ = ["HandedOver", "PlacedIn", "Region"]
@@ -110,11 +110,7 @@ class PlacedIn(ContextBehaviour):
 
     def _sighting(self, name: str) -> tuple[float, float, float] | None:
         found = find_object(self.context.opc, name)
-        if found is None or found.position is None:
-            return None
-        if found.properties.get("visibility", "seen") != "seen":
-            return None
-        return found.position
+        return found.position if found is not None and is_seen(found) else None
 
     def update(self) -> Status:
         """SUCCESS, RUNNING while watching, or FAILURE (see the class docstring)."""
@@ -196,14 +192,13 @@ class HandedOver(ContextBehaviour):
         name = fill(self.obj)
         elapsed = context.now - self._start
         found = find_object(context.opc, name)
-        seen = (found is not None and found.position is not None
-                and found.properties.get("visibility", "seen") == "seen")
+        spotted = is_seen(found)
         holder = found.properties.get("holder") if found is not None else None
         held = (isinstance(holder, str) and holder.startswith(context.partner_name + "/")) or (
             found is not None and bool(context.opc.relations(context.partner_name, "holds",
                                                              found.name)))
         if elapsed >= self.settle_s - 1e-9:
-            self._free = self._free + 1 if seen and not held else 0
+            self._free = self._free + 1 if spotted and not held else 0
         if self._free >= self.confirm_ticks and found is not None and found.position:
             p = found.position
             where = tuple(round(float(v), 3) for v in p)

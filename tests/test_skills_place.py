@@ -40,15 +40,20 @@ def _drive(world, arms, skill, max_s=40.0):
     raise AssertionError(f"{skill.name} still {skill.status} ({skill.phase}) after {max_s} s")
 
 
+def _grasp_box(world, arms, locate=None):
+    """Grasp the box from a cloud of it: (its pose before, the skill, the outcome)."""
+    T = world.prop_pose("box")
+    P, _ = prop_cloud("box", np.random.default_rng(0), 400)
+    grasp = GraspSkill(arms, locate=locate)
+    grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
+    assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
+    return T, grasp, grasp.result.value
+
+
 def test_pick_and_place_puts_the_box_on_the_spot_and_lets_go(world, arms):
     # the object's pose in the hand is taken 3 cm too low (a fit off, the grip slid): the
     # hand lowers until the box touches down, it does not let go in the air
-    T = world.prop_pose("box")
-    P, _ = prop_cloud("box", np.random.default_rng(0), 400)
-    grasp = GraspSkill(arms)
-    grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
-    assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
-    held = grasp.result.value
+    T, grasp, held = _grasp_box(world, arms)
     spot = T[:3, 3] + (0.0, 0.08, 0.004)  # 8 cm to the robot's right on Table 2
     place = PlaceSkill(arms)
     T_hand_object = np.array(held.T_hand_object)
@@ -80,12 +85,7 @@ def test_the_held_box_is_seen_in_the_hand_and_put_on_the_spot_from_where_it_is(w
     from pps_bt.experiments.grasp_trial import true_locate
 
     locate = true_locate(world, "box", np.random.default_rng(1))
-    T = world.prop_pose("box")
-    P, _ = prop_cloud("box", np.random.default_rng(0), 400)
-    grasp = GraspSkill(arms, locate=locate)
-    grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
-    assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
-    held = grasp.result.value
+    T, grasp, held = _grasp_box(world, arms, locate)
     assert grasp.grip_ok(Observation.from_backend(world))  # what a tree polls on the way
     assert held.in_hand_source == "seen" and "seen in the hand" in grasp.result.message
     T_true = np.linalg.inv(world.hand_pose(held.side)) @ world.prop_pose("box")
@@ -113,12 +113,7 @@ def test_a_place_whose_object_is_not_seen_after_the_release_is_not_stable(world,
     from pps_bt.experiments.grasp_trial import true_locate
 
     seen = true_locate(world, "box", np.random.default_rng(1))
-    T = world.prop_pose("box")
-    P, _ = prop_cloud("box", np.random.default_rng(0), 400)
-    grasp = GraspSkill(arms)
-    grasp.start(GraspGoal("box", P @ T[:3, :3].T + T[:3, 3], table_z_m=TABLE_TOP_Z))
-    assert _drive(world, arms, grasp) is SkillStatus.SUCCEEDED, grasp.result.message
-    held = grasp.result.value
+    T, grasp, held = _grasp_box(world, arms)
     place = PlaceSkill(arms, locate=lambda name, guess: seen(name, guess)
                        if place.phase == "look" else None)
     place.start(PlaceGoal(held.side, T[:3, 3] + (0.0, 0.08, 0.004), held.T_hand_object,

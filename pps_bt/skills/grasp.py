@@ -76,7 +76,7 @@ from pps_bt.skills.skill import (
 from pps_bt.skills.worker import Job, JobStatus, Worker
 
 __all__ = ["GraspConfig", "GraspGoal", "GraspOutcome", "GraspSkill", "Locate", "check_cloud",
-           "look_at"]
+           "locate_seen", "look_at"]
 
 Locate = Callable[[str, np.ndarray], "np.ndarray | None"]
 """``locate(object_name, p_root_guess) -> (N, 3) points or None``: the points the eyes
@@ -290,6 +290,23 @@ def look_at(backend: Any, p_root: Any) -> None:
         backend.set_gaze(None if p_root is None else np.asarray(p_root, dtype=float))
     except PPSBTError:
         pass
+
+
+def locate_seen(locate: Locate, name: Any, guess: Any, max_rms_m: float) -> Any:
+    """The shape ``guess`` (a :class:`~pps_bt.grasping.Superquadric`, root frame)
+    registered by :func:`pps_bt.grasping.locate_in_hand` to what ``locate`` sees of
+    ``name`` near its centre: the :class:`~pps_bt.grasping.InHandEstimate`, or None when
+    nothing is seen, the registration fails or it fits worse than ``max_rms_m`` [m]."""
+    from pps_bt.grasping import GraspingError, locate_in_hand
+
+    seen = locate(name, np.asarray(guess.center))
+    if seen is None:
+        return None
+    try:
+        est = locate_in_hand(guess, seen)
+    except GraspingError:
+        return None
+    return est if est.rms_m <= max_rms_m else None
 
 
 def _same_grasp(T_a: np.ndarray, T_b: np.ndarray, near_m: float = 0.02,
@@ -793,22 +810,15 @@ class GraspSkill(SkillBase[GraspOutcome]):
                                         f"(curl {self._feel.curl:.2f})")
         if t - self._t_phase < self.config.look_s:
             return self._status
-        from pps_bt.grasping import GraspingError, locate_in_hand
-
         assert self._goal is not None and self.locate is not None and self._side is not None
-        guess = self._predicted_object()
-        seen = self.locate(self._goal.object_name, np.asarray(guess.center))
+        est = locate_seen(self.locate, self._goal.object_name, self._predicted_object(),
+                          self.config.max_seen_rms_m)
         look_at(self._backend, None)
-        if seen is not None:
-            try:
-                est = locate_in_hand(guess, seen)
-            except GraspingError:
-                est = None
-            if est is not None and est.rms_m <= self.config.max_seen_rms_m:
-                T_hand = self.arms[self._side].hand_pose
-                self._T_hand_object = readonly(np.linalg.inv(T_hand)
-                                               @ est.superquadric.T_root_sq)
-                self._in_hand = ("seen", est.shift_m, est.turn_rad)
+        if est is not None:
+            T_hand = self.arms[self._side].hand_pose
+            self._T_hand_object = readonly(np.linalg.inv(T_hand)
+                                           @ est.superquadric.T_root_sq)
+            self._in_hand = ("seen", est.shift_m, est.turn_rad)
         return self._held()
 
     def _held(self) -> SkillStatus:

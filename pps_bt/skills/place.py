@@ -43,7 +43,7 @@ import numpy as np
 from pps_bt.arrays import readonly
 from pps_bt.robot import Side
 from pps_bt.skills.arm import ReactiveArm
-from pps_bt.skills.grasp import Locate, look_at
+from pps_bt.skills.grasp import Locate, locate_seen, look_at
 from pps_bt.skills.hand_sense import HandFeel, HandSense
 from pps_bt.skills.reach import ReachConfig, ReachGoal, ReachSkill, arms_by_side
 from pps_bt.skills.skill import (
@@ -460,18 +460,9 @@ class PlaceSkill(SkillBase[PlaceOutcome]):
 
     def _locate(self, guess: Any) -> Any:
         """The model registered to what the eyes see near ``guess``, or None."""
-        from pps_bt.grasping import GraspingError, locate_in_hand
-
         goal = self._goal
         assert goal is not None and goal.object_name is not None and self.locate is not None
-        seen = self.locate(goal.object_name, np.asarray(guess.center))
-        if seen is None:
-            return None
-        try:
-            est = locate_in_hand(guess, seen)
-        except GraspingError:
-            return None
-        return est if est.rms_m <= self.config.max_seen_rms_m else None
+        return locate_seen(self.locate, goal.object_name, guess, self.config.max_seen_rms_m)
 
     def _look_and_correct(self) -> None:
         """Locate the held object over the place and move the hand across by what puts

@@ -191,7 +191,7 @@ def record_sample(sample: Sample, out: str | os.PathLike[str], *, rate_hz: float
             raise BagConfigError(f"pps-bt {' '.join(argv)} failed ({proc.returncode}):\n"
                                  f"{proc.stdout}{proc.stderr}")
         src = Path(tmp) / sample.dialogue / "bag"
-        remove_bag(target, "move it away first")
+        remove_bag(target)
         target.parent.mkdir(parents=True, exist_ok=True)
         compact(src, target, rate_hz=rate_hz)
     return target

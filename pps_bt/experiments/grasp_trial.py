@@ -168,9 +168,7 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     arms = {"right": ReactiveArm(world, ArmConfig(side="right")),
             "left": ReactiveArm(world, ArmConfig(side="left", with_torso=False))}
     locate = true_locate(world, prop, rng) if cloud == "true" else eye_locate(world, prop)
-    seen = None if cloud == "true" else perceived_cloud(world, prop)
-    P = true_cloud(world, prop, rng) if cloud == "true" else None if seen is None else seen[0]
-    eye = None if seen is None else (float(seen[1][0]), float(seen[1][1]), float(seen[1][2]))
+    P, eye = _cloud(world, prop, cloud, rng)
     T0 = world.prop_pose(prop)
     out: dict[str, Any] = {"prop": prop, "seed": seed, "cloud": cloud,
                            "prop_start_m": T0[:3, 3].round(4).tolist()}
@@ -262,6 +260,16 @@ def pick_trial(world: World, prop: str, seed: int, cloud: str = "true", place: b
     return out
 
 
+def _cloud(world: World, prop: str, cloud: str, rng: np.random.Generator
+           ) -> tuple[np.ndarray | None, tuple[float, float, float] | None]:
+    """The prop's cloud for the grasp (``cloud``: ``"true"`` or ``"perceived"``; None when
+    not seen) and the eye's position it was seen from (None for the true cloud)."""
+    seen = None if cloud == "true" else perceived_cloud(world, prop)
+    P = true_cloud(world, prop, rng) if cloud == "true" else None if seen is None else seen[0]
+    eye = None if seen is None else (float(seen[1][0]), float(seen[1][1]), float(seen[1][2]))
+    return P, eye
+
+
 def _repick(world: World, arms: dict[str, ReactiveArm], prop: str, cloud: str,
             rng: np.random.Generator, locate: Callable[[str, np.ndarray], np.ndarray | None],
             each: Callable[[], None] | None) -> Any:
@@ -270,11 +278,9 @@ def _repick(world: World, arms: dict[str, ReactiveArm], prop: str, cloud: str,
     for arm in arms.values():  # the hands open first
         world.set_hand_closure(arm.side, 0.0)
         arm.hold()
-    seen = None if cloud == "true" else perceived_cloud(world, prop)
-    P = true_cloud(world, prop, rng) if cloud == "true" else None if seen is None else seen[0]
+    P, eye = _cloud(world, prop, cloud, rng)
     if P is None:
         return None
-    eye = None if seen is None else (float(seen[1][0]), float(seen[1][1]), float(seen[1][2]))
     grasp = GraspSkill(arms, locate=locate)
     grasp.start(GraspGoal(prop, P, table_z_m=TABLE_TOP_Z, viewpoint=eye))
     _drive(world, arms, grasp, 60.0, each)

@@ -523,8 +523,7 @@ class HandOnHeldObject:
         if held not in opc and self._away != held:
             # the tracker forgot it (unseen in the hand too long): the robot still holds it
             kept = self._kept.get(held)
-            palm = self.world.hand_pose("right" if self._kept_side == "right" else "left")
-            p = palm[:3, 3]
+            p = palms[0 if self._kept_side == "right" else 1]
             opc.add(Object(name=held, position=(float(p[0]), float(p[1]), float(p[2])),
                            label=kept.label if kept is not None else held,
                            dimensions=kept.dimensions if kept is not None else None,
@@ -719,16 +718,18 @@ class SkillFactory:
                 if s is not None and s.result is not None and s.result.ok]
         return max(done, key=lambda r: r.ended_s) if done else None
 
-    def _update_held(self) -> None:
-        """What is in the hand: the outcome of the latest grasp or take that succeeded."""
+    def _update_held(self) -> Any:
+        """What is in the hand: the outcome of the latest grasp or take that succeeded
+        (returned: that result, or None)."""
         hold = self._latest_hold()
         if hold is None:
-            return
+            return None
         out = hold.value
         if out is not None and out.side is not None:
             self.held.side = out.side
             self.held.T_hand_object = out.T_hand_object
             self.held.closure = float(out.closure)
+        return hold
 
     def grip(self, inputs: GoalInputs) -> str | None:
         """The trees' grip test (:data:`~pps_bt.behaviors.grip.GripCheck`): None while
@@ -745,14 +746,13 @@ class SkillFactory:
         name = str(inputs.params["object"])
         if opc_holds(self.opc, PARTNER, name):
             return None
-        self._update_held()
+        hold = self._update_held()
         side = self.held.side
         arm = self.arms[side]
         backend = arm.backend
         sense = HandSense(side=side)
         T_root_hand = np.asarray(arm.hand_pose, dtype=float)
         feel = sense.feel(T_root_hand, backend.link_poses(), backend.skin_pressures())
-        hold = self._latest_hold()
         if hold is not self._hold:  # a new grip: what the fingers felt when it closed
             self._hold = hold
             curl = getattr(hold.value, "curl", None) if hold is not None else None

@@ -245,11 +245,6 @@ def _plan_and_grasp(plan_job: Callable[[GoalInputs], Callable[[], Sequence[Any]]
     return [RetryWithLimit(attempt, config.plan_attempts, name="Re-plan"), NoteHolding()]
 
 
-def _in_reach(loss: ObjectLoss, config: HandoverConfig) -> Behaviour:
-    """After a loss: the object must lie where the robot reaches, else say so and fail."""
-    return InReachAfterLoss(loss, config.reach_areas)
-
-
 def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
               stoppable: bool = True) -> Behaviour:
     """The robot → human handover tree (see the module docstring).
@@ -275,7 +270,7 @@ def give_tree(skills: GiveSkills, config: HandoverConfig | None = None,
         ask_again(WaitUntil(ObjectPresent(), cfg.find_timeout_s, name="Find object"),
                   "I cannot see the {OBJECT}. Where is it?", cfg.ask_attempts,
                   name="Find or ask"),
-        _in_reach(loss, cfg),
+        InReachAfterLoss(loss, cfg.reach_areas),
         _look("{object}"),
         Say("I have the {OBJECT} on my table. I will give it to you.")])
     offer_skill = SkillBehaviour("Offer", skills.offer)
@@ -363,7 +358,7 @@ def receive_tree(skills: ReceiveSkills, config: HandoverConfig | None = None,
             Sequence_("Pick up again", memory=True, children=[
                 AfterLoss(loss, cfg.settle_s, cfg.search_gaze, cfg.find_timeout_s),
                 WaitUntil(ObjectPresent(), cfg.find_timeout_s, name="Find it"),
-                _in_reach(loss, cfg), _look("{object}"),
+                InReachAfterLoss(loss, cfg.reach_areas), _look("{object}"),
                 *_plan_and_grasp(skills.plan, skills.grasp, cfg)])])]
     deliver = Sequence_(f"Into the {where}", memory=True, children=[*fetch, *put])
     drop = Sequence_("Drop", memory=True, children=[

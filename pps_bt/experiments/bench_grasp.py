@@ -134,6 +134,20 @@ def _share(out: dict[str, float], key: str, hits: list[bool]) -> None:
     out[f"{stem}_hi_pct"] = hi
 
 
+def _outcome_shares(out: dict[str, float], stem: str, rs: list[Any]) -> None:
+    """The grasp, verdict, place and place-verdict shares of the trial results ``rs``,
+    as ``stem_..._pct`` with their intervals (see :func:`_share`)."""
+    _share(out, f"{stem}_grasp_success_pct", [r.subtasks.get("Grasp") == "success"
+                                               for r in rs])
+    _share(out, f"{stem}_verdict_correct_pct", [bool(r.data.get("verdict_correct"))
+                                                 for r in rs])
+    _share(out, f"{stem}_place_success_pct", [r.subtasks.get("Place") == "success"
+                                               for r in rs])
+    _share(out, f"{stem}_place_verdict_correct_pct",
+           [(r.data.get("place_status") == "succeeded") == (r.subtasks.get("Place") == "success")
+            for r in rs if r.data.get("place_status") is not None])
+
+
 def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int,
                 workers: int | None = None) -> tuple[dict[str, float], list[str]]:
     """Pick-and-place trials of the skills in the simulated world (see the docstring), run
@@ -158,16 +172,7 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int
     for r in results:
         rows.setdefault(f"{r.trial.params['prop']}_{r.trial.params['cloud']}", []).append(r)
     for key, rs in rows.items():
-        _share(out, f"sim_{key}_grasp_success_pct", [r.subtasks.get("Grasp") == "success"
-                                                     for r in rs])
-        _share(out, f"sim_{key}_verdict_correct_pct",
-               [bool(r.data.get("verdict_correct")) for r in rs])
-        _share(out, f"sim_{key}_place_success_pct", [r.subtasks.get("Place") == "success"
-                                                     for r in rs])
-        _share(out, f"sim_{key}_place_verdict_correct_pct",
-               [(r.data.get("place_status") == "succeeded")
-                == (r.subtasks.get("Place") == "success")
-                for r in rs if r.data.get("place_status") is not None])
+        _outcome_shares(out, f"sim_{key}", rs)
         for target in ("table", "basket"):
             _share(out, f"sim_{key}_place_{target}_success_pct",
                    [r.subtasks.get("Place") == "success" for r in rs
@@ -182,16 +187,7 @@ def _sim_trials(props: tuple[str, ...], trials: int, seed: int, true_trials: int
         picked = [r for k, rs in rows.items() if k.endswith(f"_{cloud}") for r in rs]
         if not picked:
             continue
-        _share(out, f"sim_all_{cloud}_grasp_success_pct",
-               [r.subtasks.get("Grasp") == "success" for r in picked])
-        _share(out, f"sim_all_{cloud}_place_success_pct",
-               [r.subtasks.get("Place") == "success" for r in picked])
-        _share(out, f"sim_all_{cloud}_verdict_correct_pct",
-               [bool(r.data.get("verdict_correct")) for r in picked])
-        _share(out, f"sim_all_{cloud}_place_verdict_correct_pct",
-               [(r.data.get("place_status") == "succeeded")
-                == (r.subtasks.get("Place") == "success")
-                for r in picked if r.data.get("place_status") is not None])
+        _outcome_shares(out, f"sim_all_{cloud}", picked)
     return out, failures
 
 

@@ -30,6 +30,7 @@ from pps_bt.grasping.errors import FitError, PointCloudError
 from pps_bt.grasping.superquadric import (
     MIN_POINTS,
     Superquadric,
+    _inside_outside,
     _rotvec_matrix,
     euler_zyz_from_matrix,
 )
@@ -104,8 +105,7 @@ def locate_in_hand(predicted: Superquadric, points: npt.ArrayLike, *,
     def residuals(x: FloatArray) -> FloatArray:
         R = R0 @ _rotvec_matrix(x[3:6])
         local = (P - (c0 + x[0:3])) @ R
-        q = np.abs(local / a) + 1e-12
-        F = (q[:, 0] ** (2 / e2) + q[:, 1] ** (2 / e2)) ** (e2 / e1) + q[:, 2] ** (2 / e1)
+        F = _inside_outside(local, a, e1, e2)
         r = np.linalg.norm(local, axis=1) * (1.0 - F ** (-e1 / 2))
         return np.concatenate([r, turn_weight * x[3:6]])
 

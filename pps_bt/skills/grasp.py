@@ -686,15 +686,21 @@ class GraspSkill(SkillBase[GraspOutcome]):
         tgt = self.arms[self._side].target
         return float(getattr(tgt, "duration_s", 0.0))
 
+    def _track_stop(self, armed: bool = True) -> None:
+        """Count how long the fingers have flexed slower than ``stop_curl_rate_per_s``
+        (``_stopped_s`` [s]; reset while not ``armed``)."""
+        dt = float(self._backend.control_dt)
+        rate = (self._feel.curl - self._last_curl) / dt
+        self._last_curl = self._feel.curl
+        self._stopped_s = self._stopped_s + dt if (rate < self.config.stop_curl_rate_per_s
+                                                   and armed) else 0.0
+
     def _step_close(self, t: float) -> SkillStatus:
         cfg = self.config
         assert self._side is not None
         dt = float(self._backend.control_dt)
         curl = self._feel.curl
-        rate = (curl - self._last_curl) / dt
-        self._last_curl = curl
-        self._stopped_s = self._stopped_s + dt if (rate < cfg.stop_curl_rate_per_s
-                                                   and self._closure > 0.2) else 0.0
+        self._track_stop(armed=self._closure > 0.2)
         saturated = (self._feel.palm_pressure >= cfg.palm_saturation
                      and self._closure > cfg.saturation_closure)
         if curl >= cfg.sense.empty_curl:
@@ -713,11 +719,7 @@ class GraspSkill(SkillBase[GraspOutcome]):
 
     def _step_squeeze(self, t: float) -> SkillStatus:
         assert self._side is not None
-        dt = float(self._backend.control_dt)
-        rate = (self._feel.curl - self._last_curl) / dt
-        self._last_curl = self._feel.curl
-        self._stopped_s = self._stopped_s + dt if rate < self.config.stop_curl_rate_per_s \
-            else 0.0
+        self._track_stop()
         # the fingers wrap the object while the table still holds it: lifted half-wrapped
         # it turns in the grip and sits elsewhere in the hand than the fit said
         if t - self._t_phase < 0.3 or (self._stopped_s < 0.15
